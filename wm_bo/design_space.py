@@ -28,6 +28,7 @@ class DesignVariable:
         nominal: Standard value of the DV.
         lower: Lower bound.
         upper: Upper bound.
+
     """
 
     name: str
@@ -79,7 +80,9 @@ def get_dv(name: str) -> DesignVariable:
     try:
         return DV_BY_NAME[name]
     except KeyError:
-        raise DesignError(f"unknown design variable {name!r}; allowed: {_allowed_names()}") from None
+        raise DesignError(
+            f"unknown design variable {name!r}; allowed: {_allowed_names()}"
+        ) from None
 
 
 def check_value(name: str, value: float) -> float:
@@ -110,6 +113,7 @@ def make_design(values: Mapping[str, float] | None = None) -> dict[str, float]:
 
     Raises:
         DesignError: on an unknown name or an out-of-range value.
+
     """
     design = nominal_design()
     for name, value in (values or {}).items():
@@ -124,6 +128,7 @@ class DesignSpace:
     Attributes:
         names: The varied DVs, in order; the columns of every design matrix.
         fixed: Values of the DVs that are not varied (nominal unless given).
+
     """
 
     names: tuple[str, ...]
@@ -138,6 +143,7 @@ class DesignSpace:
         Raises:
             DesignError: on an unknown subset or DV name, a repeated name, or a fixed value that
                 is out of range or names a varied DV.
+
         """
         if isinstance(names, str):
             if names not in SUBSETS:
@@ -189,7 +195,7 @@ class DesignSpace:
         x = list(x)
         if len(x) != self.dim:
             raise DesignError(f"expected {self.dim} values for {list(self.names)}, got {len(x)}")
-        return make_design({**dict(self.fixed), **dict(zip(self.names, x))})
+        return make_design({**dict(self.fixed), **dict(zip(self.names, x, strict=True))})
 
     def vector(self, design: Mapping[str, float]) -> np.ndarray:
         """The varied DVs' values of a design, shape ``d``."""
