@@ -1,0 +1,146 @@
+"""The MuJoCo model against independent physics: statics, modes, energy, forced response.
+
+Every check runs real MuJoCo simulations; the references are computed in numpy from the model
+constants (``wm_bo.washer.linear``, ``wm_bo.washer.mass``), never read back from MuJoCo.
+"""
+
+import mujoco
+import numpy as np
+import pytest
+
+from wm_bo.design_space import make_design, nominal_design
+from wm_bo.washer.linear import linear_model, unbalance_response
+from wm_bo.washer.mass import composite
+from wm_bo.washer.model import SolverSettings, build_model
+from wm_bo.washer.parameters import DEFAULT_PARAMETERS as P
+from wm_bo.washer.simulate import SimulationSettings, run_rollout, simulate
+from wm_bo.washer.spin import RPM_TO_RAD_S
+
+CORNER = make_design(
+    {
+        "W": 1700,
+        "K": 0.65,
+        "A": 18.0,
+        "MD": 9.37e-6,
+        "C": 1.5,
+        "FA": 65.5,
+        "RA": 84.4,
+        "DFR": 70.25,
+        "DRR": 94.95,
+    }
+)
+STIFF = make_design(
+    {
+        "W": 800,
+        "K": 1.75,
+        "A": 5.0,
+        "MD": 4.07e-6,
+        "C": 0.2,
+        "FA": 71.5,
+        "RA": 77.9,
+        "DFR": 90.0,
+        "DRR": 75.0,
+    }
+)
+
+
+@pytest.mark.parametrize("design", [nominal_design(), CORNER, STIFF])
+def test_start_pose_is_static_equilibrium(design):
+    # Drum at rest (servo target 0) for 2 s: gravity and the preloaded springs must balance.
+    wm = build_model(design, P)
+    sensordata, _ = run_rollout(wm, np.zeros((2000, 1)))
+    drift_mm = np.abs(sensordata[:, wm.sensor_slices["sensor_pos"]] - wm.sensor_start) * 1e3
+    assert drift_mm.max() < 1e-4  # 0.1 um, against mm-scale responses
+
+
+def mujoco_frequencies(design):
+    """Natural frequencies (Hz) of the MuJoCo model from its linearised transition matrix."""
+    undamped = {**design, "C": 0.0}
+    wm = build_model(undamped, P, SolverSettings(1e-4, "euler"), lock_drum=True)
+    m, d = wm.model, mujoco.MjData(wm.model)
+    mujoco.mj_forward(m, d)
+    a = np.zeros((2 * m.nv, 2 * m.nv))
+    mujoco.mjd_transitionFD(m, d, 1e-7, True, a, None, None, None)
+    # Discrete eigenvalues exp(s dt) -> continuous s; semi-implicit Euler's frequency error is
+    # (w dt)^2 / 24 < 1e-7 here.
+    s = np.log(np.linalg.eigvals(a).astype(complex)) / m.opt.timestep
+    return np.sort(np.abs(s.imag))[::2] / (2 * np.pi)
+
+
+@pytest.mark.parametrize("design", [nominal_design(), CORNER, STIFF])
+def test_natural_frequencies_match_linear_six_dof_model(design):
+    reference = linear_model({**design, "C": 0.0}, P).natural_frequencies_hz()
+    got = mujoco_frequencies(design)
+    assert reference.shape == got.shape == (6,)
+    np.testing.assert_allclose(got, reference, rtol=0.01)
+    # A washer's rigid-body suspension modes lie between sway (< 1 Hz) and bounce (~3 Hz).
+    assert 0.3 < reference[0] and reference[-1] < 6.0
+
+
+def _energy(wm, qpos, qvel, mass, com0, inertia0, origin0):
+    """Total mechanical energy (J) from the free joint's state, computed in numpy."""
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, qpos[3:7])
+    rot = rot.reshape(3, 3)
+    com = qpos[:3] + rot @ (com0 - origin0)
+    omega = rot @ qvel[3:6]  # MuJoCo's free-joint angular velocity is in the body frame
+    v_com = qvel[:3] + np.cross(omega, com - qpos[:3])
+    kinetic = 0.5 * mass * v_com @ v_com + 0.5 * omega @ (rot @ inertia0 @ rot.T) @ omega
+    potential = mass * P.gravity * com[1]
+    for s in range(2):
+        tub_end = qpos[:3] + rot @ (wm.geometry.spring_tub[s] * 1e-3 - origin0)
+        stretch = np.linalg.norm(tub_end - wm.geometry.spring_cabinet[s] * 1e-3)
+        stretch -= wm.spring_rest_length[s]
+        potential += 0.5 * wm.spring_stiffness * stretch**2
+    return kinetic + potential, kinetic
+
+
+def test_energy_is_conserved_without_damping():
+    design = {**nominal_design(), "C": 0.0}
+    wm = build_model(design, P, SolverSettings(5e-4, "rk4"), lock_drum=True)
+    m, d = wm.model, mujoco.MjData(wm.model)
+    mass, com_mm, inertia = composite(wm.parts)
+    origin0 = np.asarray(P.shaft_centre) * 1e-3
+    d.qvel[:] = [0.05, 0.08, -0.03, 0.2, -0.1, 0.15]  # m/s, rad/s (body frame): all modes
+    e0, k0 = _energy(wm, d.qpos.copy(), d.qvel.copy(), mass, com_mm * 1e-3, inertia, origin0)
+    totals, kinetics = [], []
+    for _ in range(8000):  # 4 s, several periods of every mode
+        mujoco.mj_step(m, d)
+        total, kinetic = _energy(wm, d.qpos, d.qvel, mass, com_mm * 1e-3, inertia, origin0)
+        totals.append(total)
+        kinetics.append(kinetic)
+    # The motion really exchanges energy between kinetic and potential forms ...
+    assert min(kinetics) < 0.5 * k0
+    # ... while the sum stays put: RK4 at 0.5 ms truncates at ~(w dt)^4, far below this.
+    assert np.abs(np.array(totals) - e0).max() < 1e-5 * k0
+
+
+@pytest.mark.parametrize("design", [nominal_design(), CORNER, STIFF])
+def test_steady_response_matches_rotating_unbalance_estimate(design):
+    # Fast run-up (2 s to 200 rpm, then 400 rpm/s) and a hold at W; fit the synchronous
+    # component (at the drum speed) of the sensor's motion over the last 4 s.
+    params = P.with_(spin_knots=((0.0, 0.0), (2.0, 200.0)), ramp_rate_rpm_s=400.0, duration=12.0)
+    res = simulate(design, params, SimulationSettings(duration=12.0, output_interval=0.001))
+    assert res.status == "ok", res.reason
+    tail = res.timeseries[res.timeseries.time_s >= 8.0]
+    w, t = design["W"] * RPM_TO_RAD_S, tail.time_s.to_numpy()
+    # Synchronous terms plus the slowly decaying sway of the lowest mode and a drift.
+    f0 = linear_model(design, P).natural_frequencies_hz()[0]
+    basis = np.column_stack(
+        [
+            np.cos(w * t),
+            np.sin(w * t),
+            np.ones_like(t),
+            t,
+            np.cos(2 * np.pi * f0 * t),
+            np.sin(2 * np.pi * f0 * t),
+        ]
+    )
+    got = []
+    for col in ("x_mm", "y_mm", "z_mm"):
+        coef, *_ = np.linalg.lstsq(basis, tail[col].to_numpy(), rcond=None)
+        got.append(np.hypot(coef[0], coef[1]))
+    expected = np.abs(unbalance_response(design, P))
+    # 3 %: the linear model holds the unbalance's mass still (its turning m e^2 is 1-2 % of
+    # the rocking inertia) and is linear in mm-scale motions of 0.2 m long springs.
+    np.testing.assert_allclose(got, expected, rtol=0.03)
