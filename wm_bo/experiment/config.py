@@ -1,0 +1,365 @@
+"""Experiment configs: TOML files, loaded and validated strictly.
+
+A config names everything a case study depends on; an unknown key, a value of the wrong type
+or out of range is a :class:`ConfigError` whose message names the file, the key and what is
+allowed. Layout (every table and key optional unless marked)::
+
+    name = "case1_5dv_ei"            # required
+    description = "..."
+    seed = 0                         # integer >= 0; the CLI's --seed overrides it
+
+    [design]
+    dvs = "5dv"                      # a subset name or a list of DV names (required)
+    fixed = { W = 1000.0 }           # values of DVs that are not varied (default nominal)
+
+    [bo]
+    n_init = 20                      # LHS points (required)
+    n_iter = 50                      # infill evaluations (required)
+    acquisition = "ei"               # a name registered in wm_bo.bo (lb, ei, logei, qei, ...)
+    q = 1                            # points per infill batch
+    include_standard = false         # does iteration 0 (the standard design) train the GP?
+    failure_policy = "worst"         # GP stand-in for failed runs: "worst" or "exclude"
+    optimizer = "ga"                 # acquisition optimiser: "ga" or "lbfgsb"
+    [bo.acquisition_options]         # keyword options of the acquisition (A = 2.0 for lb)
+    [bo.ga]                          # wm_bo.bo.GAOptions fields (population_size = 50, ...)
+    [bo.gp]                          # wm_bo.bo.GPOptions fields (prior = "dim_scaled", ...)
+
+    [simulation]                     # wm_bo.washer.simulate.SimulationSettings
+    duration = 120.0                 # s
+    timestep = 0.001                 # s
+    integrator = "implicitfast"
+    runaway_mm = 1000.0
+    speed_tolerance = 0.02
+
+    [model]                          # scalar fields of WasherParameters (damping_unit = ...)
+
+    [evaluator]
+    kind = "process"                 # "serial", "process" (local cores) or "dask"
+    workers = 0                      # 0: every available core
+    address = ""                     # Dask scheduler ("" for a local cluster)
+
+``include_standard`` defaults to false: the paper's BO "starts with 20 training data obtained
+through the LHS", and the standard design appears only as iteration 0 of its traces.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import math
+import sys
+import types
+import typing
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # Python 3.10: the same parser, from PyPI
+    import tomli as tomllib
+
+from wm_bo.bo import GAOptions, GPOptions, available_acquisitions, get_acquisition
+from wm_bo.design_space import DesignError, DesignSpace
+from wm_bo.evaluators import EVALUATOR_KINDS
+from wm_bo.washer.model import INTEGRATORS, SolverSettings
+from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
+from wm_bo.washer.simulate import SimulationSettings
+
+
+class ConfigError(ValueError):
+    """An invalid config; the message names the file, the key and what is allowed."""
+
+
+@dataclass(frozen=True)
+class BOConfig:
+    """The optimiser's settings (arguments of :func:`wm_bo.bo.minimize`)."""
+
+    n_init: int
+    n_iter: int
+    acquisition: str = "ei"
+    q: int = 1
+    include_standard: bool = False
+    failure_policy: str = "worst"
+    optimizer: str = "ga"
+    acquisition_options: dict[str, Any] = field(default_factory=dict)
+    ga: dict[str, Any] = field(default_factory=dict)
+    gp: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    """How each design is simulated."""
+
+    duration: float = 120.0
+    timestep: float = SolverSettings().timestep
+    integrator: str = SolverSettings().integrator
+    runaway_mm: float = 1000.0
+    speed_tolerance: float = 0.02
+
+    def settings(self) -> SimulationSettings:
+        """The corresponding :class:`SimulationSettings`."""
+        return SimulationSettings(
+            duration=self.duration,
+            solver=SolverSettings(timestep=self.timestep, integrator=self.integrator),
+            runaway_mm=self.runaway_mm,
+            speed_tolerance=self.speed_tolerance,
+        )
+
+
+@dataclass(frozen=True)
+class EvaluatorConfig:
+    """Where the simulations run (does not change any result)."""
+
+    kind: str = "process"
+    workers: int = 0
+    address: str = ""
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """A validated case-study config.
+
+    Attributes:
+        name: Short name (used for run folders and figure titles).
+        description: Free text.
+        seed: Run seed.
+        dvs: The varied DVs, in column order.
+        fixed: Values of DVs that are not varied (the rest are nominal).
+        bo: Optimiser settings.
+        simulation: Simulation settings.
+        model: Overrides of :class:`WasherParameters` fields.
+        evaluator: Where the simulations run.
+
+    """
+
+    name: str
+    bo: BOConfig
+    dvs: tuple[str, ...]
+    description: str = ""
+    seed: int = 0
+    fixed: dict[str, float] = field(default_factory=dict)
+    simulation: SimulationConfig = field(default_factory=SimulationConfig)
+    model: dict[str, Any] = field(default_factory=dict)
+    evaluator: EvaluatorConfig = field(default_factory=EvaluatorConfig)
+
+    @property
+    def space(self) -> DesignSpace:
+        """The design space of the varied DVs."""
+        return DesignSpace.from_names(self.dvs, self.fixed)
+
+    @property
+    def params(self) -> WasherParameters:
+        """Model constants with the config's overrides."""
+        return DEFAULT_PARAMETERS.with_(**self.model)
+
+    def with_seed(self, seed: int | None) -> ExperimentConfig:
+        """A copy with another seed (``None`` keeps this one)."""
+        if seed is None:
+            return self
+        if seed < 0:
+            raise ConfigError(f"--seed={seed} is out of range; allowed: an integer >= 0")
+        return dataclasses.replace(self, seed=seed)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form (``summary.json``, ``config.json`` of a run)."""
+        d = dataclasses.asdict(self)
+        d["dvs"] = list(self.dvs)
+        return d
+
+    def result_fields(self) -> dict[str, Any]:
+        """The settings a history depends on (everything but names and the evaluator)."""
+        d = self.to_dict()
+        for key in ("name", "description", "evaluator"):
+            d.pop(key)
+        return d
+
+
+# --- validation ------------------------------------------------------------------------------
+
+
+def _type_name(hint: Any) -> str:
+    if typing.get_origin(hint) is typing.Literal:
+        return "one of " + ", ".join(repr(a) for a in typing.get_args(hint))
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):
+        return " or ".join(_type_name(a) for a in typing.get_args(hint) if a is not type(None))
+    return {int: "an integer", float: "a number", bool: "true or false", str: "a string"}.get(
+        hint, getattr(hint, "__name__", str(hint))
+    )
+
+
+def _matches(value: Any, hint: Any) -> bool:
+    """Whether a TOML value fits a type hint (an int is a float, a bool is not an int)."""
+    origin = typing.get_origin(hint)
+    if origin is typing.Literal:
+        return value in typing.get_args(hint)
+    if origin in (typing.Union, types.UnionType):
+        return any(_matches(value, a) for a in typing.get_args(hint) if a is not type(None))
+    if hint is float:
+        return isinstance(value, int | float) and not isinstance(value, bool)
+    if hint is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    return isinstance(value, hint)
+
+
+def _typed_table(table: Any, hints: Mapping[str, Any], where: str) -> dict[str, Any]:
+    """Check a table's keys against ``hints`` and its values against their types."""
+    if not isinstance(table, Mapping):
+        raise ConfigError(f"{where} must be a table")
+    out: dict[str, Any] = {}
+    for key, value in table.items():
+        if key not in hints:
+            raise ConfigError(
+                f"{where}.{key} is not a known key; allowed: {', '.join(sorted(hints))}"
+            )
+        if not _matches(value, hints[key]):
+            raise ConfigError(
+                f"{where}.{key} = {value!r} has the wrong type; allowed: {_type_name(hints[key])}"
+            )
+        out[key] = float(value) if hints[key] is float else value
+    return out
+
+
+def _range(where: str, value: float, ok: bool, allowed: str) -> None:
+    if not ok or (isinstance(value, float) and not math.isfinite(value)):
+        raise ConfigError(f"{where} = {value!r} is out of range; allowed: {allowed}")
+
+
+def _one_of(where: str, value: str, allowed: typing.Iterable[str]) -> None:
+    allowed = list(allowed)
+    if value not in allowed:
+        raise ConfigError(f"{where} = {value!r} is not known; allowed: {', '.join(allowed)}")
+
+
+def _acquisition_hints(name: str) -> dict[str, Any]:
+    """Keyword options of a registered acquisition factory, with their types."""
+    factory = get_acquisition(name)
+    fn = getattr(factory, "func", factory)
+    hints = typing.get_type_hints(fn)
+    params = inspect.signature(fn).parameters
+    return {k: hints.get(k, Any) for k, p in params.items() if p.kind is p.KEYWORD_ONLY}
+
+
+def _scalar_param_hints() -> dict[str, Any]:
+    hints = typing.get_type_hints(WasherParameters)
+    return {k: h for k, h in hints.items() if h in (int, float, str, bool)}
+
+
+def _hints(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def config_from_dict(raw: Mapping[str, Any]) -> ExperimentConfig:
+    """Validate a config table (as read from TOML) and build the config.
+
+    Raises:
+        ConfigError: naming the first offending key and what is allowed there.
+
+    """
+    top = {
+        "name": str,
+        "description": str,
+        "seed": int,
+        "design": dict,
+        "bo": dict,
+        "simulation": dict,
+        "model": dict,
+        "evaluator": dict,
+    }
+    raw = _typed_table(raw, top, "config")
+    for key in ("name", "design", "bo"):
+        if key not in raw:
+            raise ConfigError(f"config.{key} is missing; it is required")
+    _range("seed", raw.get("seed", 0), raw.get("seed", 0) >= 0, "an integer >= 0")
+
+    design = _typed_table(raw["design"], {"dvs": str | list, "fixed": dict}, "design")
+    if "dvs" not in design:
+        raise ConfigError("design.dvs is missing; allowed: a subset name (5dv, 9dv) or DV names")
+    try:
+        space = DesignSpace.from_names(design["dvs"], design.get("fixed"))
+    except (DesignError, TypeError, ValueError) as err:
+        raise ConfigError(f"design: {err}") from None
+
+    bo_hints = {**_hints(BOConfig), "acquisition_options": dict, "ga": dict, "gp": dict}
+    bo = _typed_table(raw["bo"], bo_hints, "bo")
+    for key in ("n_init", "n_iter"):
+        if key not in bo:
+            raise ConfigError(f"bo.{key} is missing; it is required")
+    _range("bo.n_init", bo["n_init"], bo["n_init"] >= 1, "an integer >= 1")
+    _range("bo.n_iter", bo["n_iter"], bo["n_iter"] >= 0, "an integer >= 0")
+    _range("bo.q", bo.get("q", 1), bo.get("q", 1) >= 1, "an integer >= 1")
+    acquisition = bo.get("acquisition", "ei")
+    _one_of("bo.acquisition", acquisition, available_acquisitions())
+    _one_of("bo.failure_policy", bo.get("failure_policy", "worst"), ("worst", "exclude"))
+    _one_of("bo.optimizer", bo.get("optimizer", "ga"), ("ga", "lbfgsb"))
+    bo["acquisition_options"] = _typed_table(
+        bo.get("acquisition_options", {}),
+        _acquisition_hints(acquisition),
+        "bo.acquisition_options",
+    )
+    for key, cls in (("ga", GAOptions), ("gp", GPOptions)):
+        bo[key] = _typed_table(bo.get(key, {}), _hints(cls), f"bo.{key}")
+        try:
+            cls(**bo[key])
+        except (ValueError, TypeError) as err:
+            raise ConfigError(f"bo.{key}: {err}") from None
+
+    sim = _typed_table(raw.get("simulation", {}), _hints(SimulationConfig), "simulation")
+    sim_cfg = SimulationConfig(**sim)
+    _one_of("simulation.integrator", sim_cfg.integrator, INTEGRATORS)
+    _range("simulation.runaway_mm", sim_cfg.runaway_mm, sim_cfg.runaway_mm > 0, "a number > 0")
+    _range(
+        "simulation.speed_tolerance",
+        sim_cfg.speed_tolerance,
+        sim_cfg.speed_tolerance > 0,
+        "a number > 0",
+    )
+    try:
+        sim_cfg.settings()
+    except ValueError as err:
+        raise ConfigError(f"simulation: {err}") from None
+
+    model = _typed_table(raw.get("model", {}), _scalar_param_hints(), "model")
+    try:
+        _ = DEFAULT_PARAMETERS.with_(**model).damping_factor
+    except ValueError as err:
+        raise ConfigError(f"model: {err}") from None
+
+    ev = _typed_table(raw.get("evaluator", {}), _hints(EvaluatorConfig), "evaluator")
+    ev_cfg = EvaluatorConfig(**ev)
+    _one_of("evaluator.kind", ev_cfg.kind, EVALUATOR_KINDS)
+    _range("evaluator.workers", ev_cfg.workers, ev_cfg.workers >= 0, "an integer >= 0 (0: all)")
+
+    return ExperimentConfig(
+        name=raw["name"],
+        description=raw.get("description", ""),
+        seed=raw.get("seed", 0),
+        dvs=space.names,
+        fixed=dict(space.fixed),
+        bo=BOConfig(**bo),
+        simulation=sim_cfg,
+        model=model,
+        evaluator=ev_cfg,
+    )
+
+
+def load_config(path: str | Path) -> ExperimentConfig:
+    """Read and validate a TOML config.
+
+    Raises:
+        ConfigError: if the file is missing, is not TOML or is not a valid config; the
+            message starts with the file's path.
+
+    """
+    path = Path(path)
+    try:
+        raw = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"config file {str(path)!r} does not exist") from None
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as err:
+        raise ConfigError(f"config {path}: not a readable TOML file: {err}") from None
+    try:
+        return config_from_dict(raw)
+    except ConfigError as err:
+        raise ConfigError(f"config {path}: {err}") from None

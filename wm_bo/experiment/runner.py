@@ -1,0 +1,387 @@
+"""One case study: the standard design, the LHS, the BO infill; history, summary, resume.
+
+Evaluation order (the ``iteration`` column of ``history.csv``):
+
+- iteration 0, phase ``standard``: the standard configuration (varied DVs nominal, the
+  config's fixed DVs at their values), as iteration 0 of the paper's DV traces. It trains
+  the GP only if ``bo.include_standard`` is true (default false, as in the paper).
+- iterations 1 .. n_init, phase ``initial``: the seeded Latin hypercube of
+  :func:`wm_bo.bo.latin_hypercube` (seed ``derive_seed(seed, 0)``, as ``minimize`` draws it).
+- then phase ``infill``: :func:`wm_bo.bo.minimize` continued from every finished
+  evaluation. Its ``infill_iteration`` (1 .. n_iter) is the paper's iteration number.
+
+The BO works in the unit cube of the varied DVs; ``history.csv`` holds their physical values
+and, in ``u_<DV>`` columns, the exact unit-cube points, which is what a resume feeds back.
+Because ``minimize`` seeds each batch from ``(seed, batch)`` alone and refits the GP from
+scratch, a resumed run's history equals an uninterrupted one's (timing columns aside).
+"""
+
+from __future__ import annotations
+
+import math
+import platform
+import time
+from collections import deque
+from collections.abc import Callable
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import torch
+from tqdm.auto import tqdm
+
+from wm_bo.bo import EvaluationRecord, derive_seed, latin_hypercube, minimize
+from wm_bo.design_space import DV_BY_NAME, DesignSpace
+from wm_bo.evaluators import Evaluator, make_evaluator
+from wm_bo.experiment.config import ExperimentConfig
+from wm_bo.experiment.store import RunMismatchError, RunStore
+from wm_bo.objective import Evaluation, WasherObjective
+from wm_bo.washer.simulate import simulate
+
+TIMING_COLUMNS = ("sim_time_s", "fit_time_s", "acq_time_s")
+STANDARD_TIMESERIES = "standard_timeseries.csv"
+BEST_TIMESERIES = "best_timeseries.csv"
+PACKAGES = ("wm-bo", "torch", "botorch", "gpytorch", "mujoco", "numpy", "scipy", "pandas")
+
+
+def history_columns(space: DesignSpace) -> list[str]:
+    """Columns of ``history.csv`` for a design space."""
+    dvs = list(space.names)
+    return [
+        "iteration",
+        "infill_iteration",
+        "phase",
+        *dvs,
+        "objective_mm",
+        "best_so_far_mm",
+        "acquisition",
+        "acq_value",
+        "status",
+        "reason",
+        *TIMING_COLUMNS,
+        "gp_outputscale",
+        "gp_noise",
+        *(f"gp_lengthscale_{n}" for n in dvs),
+        *(f"u_{n}" for n in dvs),
+    ]
+
+
+def standard_design(space: DesignSpace) -> dict[str, float]:
+    """The standard configuration: varied DVs nominal, fixed ones at their values."""
+    return space.design([DV_BY_NAME[n].nominal for n in space.names])
+
+
+def standard_point(space: DesignSpace) -> np.ndarray:
+    """The standard configuration's varied DVs in the unit cube, shape ``d``."""
+    return space.to_unit(space.vector(standard_design(space)))
+
+
+def unit_bounds(d: int) -> torch.Tensor:
+    """``2 x d`` bounds of the unit cube the BO works in."""
+    return torch.stack([torch.zeros(d), torch.ones(d)]).double()
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of Python and of the packages a result depends on."""
+    out = {"python": platform.python_version()}
+    for name in PACKAGES:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+class _History:
+    """Rows of a run: appended to the store as they complete, best-so-far kept up to date."""
+
+    def __init__(self, store: RunStore, space: DesignSpace, rows: pd.DataFrame) -> None:
+        self.store = store
+        self.space = space
+        self.rows: list[dict[str, Any]] = rows.to_dict("records")
+        finite = [r["objective_mm"] for r in self.rows if math.isfinite(r["objective_mm"])]
+        self.best = min(finite, default=math.nan)
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def add(
+        self,
+        phase: str,
+        u: np.ndarray,
+        ev: Evaluation,
+        infill_iteration: int = 0,
+        record: EvaluationRecord | None = None,
+    ) -> dict[str, Any]:
+        if math.isfinite(ev.objective_mm) and not ev.objective_mm >= self.best:
+            self.best = ev.objective_mm
+        row: dict[str, Any] = {
+            "iteration": len(self.rows),
+            "infill_iteration": infill_iteration,
+            "phase": phase,
+            **{n: float(ev.design[n]) for n in self.space.names},
+            "objective_mm": ev.objective_mm,
+            "best_so_far_mm": self.best,
+            "acquisition": "",
+            "acq_value": math.nan,
+            "status": ev.status,
+            "reason": ev.reason,
+            "sim_time_s": ev.sim_time_s,
+            "fit_time_s": 0.0,
+            "acq_time_s": 0.0,
+            "gp_outputscale": math.nan,
+            "gp_noise": math.nan,
+            **{f"gp_lengthscale_{n}": math.nan for n in self.space.names},
+            **{f"u_{n}": float(v) for n, v in zip(self.space.names, u, strict=True)},
+        }
+        if record is not None:
+            row.update(
+                acquisition=record.acquisition or "",
+                acq_value=float(record.acq_value),
+                fit_time_s=record.fit_time_s,
+                acq_time_s=record.acq_time_s,
+                gp_outputscale=float(record.outputscale),
+                gp_noise=float(record.noise),
+            )
+            for n, ls in zip(self.space.names, record.lengthscales or (), strict=False):
+                row[f"gp_lengthscale_{n}"] = float(ls)
+        self.store.append(row)
+        self.rows.append(row)
+        return row
+
+    def points(self, phases: tuple[str, ...]) -> tuple[torch.Tensor, torch.Tensor]:
+        """Unit-cube points (``n x d``) and objectives (``n``, NaN if failed) of some phases."""
+        rows = [r for r in self.rows if r["phase"] in phases]
+        U = [[r[f"u_{n}"] for n in self.space.names] for r in rows]
+        y = [r["objective_mm"] for r in rows]
+        dim = self.space.dim
+        return (
+            torch.tensor(U, dtype=torch.float64).reshape(-1, dim),
+            torch.tensor(y, dtype=torch.float64),
+        )
+
+
+def _open_store(
+    config: ExperimentConfig, out_dir: Path, resume: bool
+) -> tuple[RunStore, pd.DataFrame]:
+    store = RunStore(out_dir, history_columns(config.space))
+    run_config = config.result_fields()
+    if resume:
+        store.check(run_config)
+        return store, store.load()
+    if store.exists():
+        raise RunMismatchError(
+            f"--out {out_dir} already holds a run; allowed: --resume to continue it, or a new --out"
+        )
+    store.start(run_config)
+    return store, store.load()
+
+
+def _check_initial(done: pd.DataFrame, U0: np.ndarray, space: DesignSpace) -> None:
+    """A resumed initial design must be the one this seed draws."""
+    rows = done[done["phase"] == "initial"]
+    got = rows[[f"u_{n}" for n in space.names]].to_numpy()
+    if not np.array_equal(got, U0[: len(got)]):
+        raise RunMismatchError("--resume: the history's initial design is not this seed's LHS")
+
+
+def run_optimization(
+    config: ExperimentConfig,
+    out_dir: str | Path,
+    *,
+    resume: bool = False,
+    evaluator: Evaluator | None = None,
+    progress: bool = True,
+    stop_after: int | None = None,
+) -> dict[str, Any]:
+    """Run (or resume) one case study and write its folder.
+
+    Writes ``history.csv`` (a row per evaluation as it completes), ``config.json`` (the
+    settings the history depends on, checked on resume), and when the run is complete the
+    standard and best designs' time series and ``summary.json``.
+
+    Args:
+        config: The validated config (its seed is the run's seed).
+        out_dir: Run folder; must not hold a run unless ``resume``.
+        resume: Continue the run in ``out_dir`` without re-running finished evaluations.
+        evaluator: Where simulations run; default from ``config.evaluator`` (closed on exit).
+        progress: Show a tqdm bar (iteration, best so far, seconds per evaluation).
+        stop_after: Stop once the history has this many rows (an interruption, for tests
+            and for splitting a long run); the summary then says ``complete: false``.
+
+    Returns:
+        The summary (also written to ``summary.json``).
+
+    Raises:
+        RunMismatchError: ``out_dir`` holds another run, or a resumed one that does not match.
+
+    """
+    out_dir = Path(out_dir)
+    space = config.space
+    bo = config.bo
+    store, done = _open_store(config, out_dir, resume)
+    history = _History(store, space, done)
+    total = 1 + bo.n_init + bo.n_iter
+    limit = total if stop_after is None else min(total, stop_after)
+    U0 = latin_hypercube(
+        bo.n_init,
+        unit_bounds(space.dim),
+        seed=derive_seed(config.seed, 0),
+    ).numpy()
+    _check_initial(done, U0, space)
+    own_evaluator = evaluator is None
+    if evaluator is None:
+        ev = config.evaluator
+        evaluator = make_evaluator(ev.kind, ev.workers, ev.address)
+    objective = WasherObjective(space, config.params, config.simulation.settings(), evaluator)
+    start = time.perf_counter()
+    bar = tqdm(
+        total=total,
+        initial=len(history),
+        disable=not progress,
+        desc=config.name,
+        unit="eval",
+        dynamic_ncols=True,
+    )
+    last = [time.perf_counter()]
+
+    def tick(row: dict[str, Any]) -> None:
+        now = time.perf_counter()
+        bar.set_postfix(
+            it=row["iteration"],
+            best=f"{history.best:.4f} mm",
+            s_per_eval=f"{now - last[0]:.1f}",
+            refresh=False,
+        )
+        last[0] = now
+        bar.update(1)
+
+    try:
+        if len(history) == 0 and len(history) < limit:
+            u = standard_point(space)
+            tick(history.add("standard", u, next(iter(objective.evaluate(u[None])))))
+        todo = U0[max(len(history) - 1, 0) : max(limit - 1, 0)]
+        for u, ev in zip(todo, objective.evaluate(todo), strict=True):
+            tick(history.add("initial", u, ev))
+        if len(history) >= 1 + bo.n_init and len(history) < limit:
+            _infill(config, objective, history, limit, tick)
+    finally:
+        bar.close()
+        if own_evaluator:
+            evaluator.close()
+    return finish(
+        config, out_dir, history.rows, time.perf_counter() - start, complete=len(history) >= total
+    )
+
+
+def _infill(
+    config: ExperimentConfig,
+    objective: WasherObjective,
+    history: _History,
+    limit: int,
+    tick: Callable[[dict[str, Any]], None],
+) -> None:
+    """Continue ``minimize`` from every finished evaluation until ``limit`` rows exist."""
+    bo = config.bo
+    phases = ("standard", "initial", "infill") if bo.include_standard else ("initial", "infill")
+    X_init, y_init = history.points(phases)
+    n_init = bo.n_init + int(bo.include_standard)
+    n_infill_done = sum(r["phase"] == "infill" for r in history.rows)
+    pending: deque[Evaluation] = deque()
+
+    def f(U: torch.Tensor) -> torch.Tensor:
+        evs = list(objective.evaluate(U.numpy()))
+        pending.extend(evs)
+        return torch.tensor([e.objective_mm for e in evs], dtype=torch.float64)
+
+    def callback(record: EvaluationRecord) -> bool | None:
+        if record.phase == "given":
+            return None
+        nonlocal n_infill_done
+        n_infill_done += 1
+        row = history.add("infill", record.x.numpy(), pending.popleft(), n_infill_done, record)
+        tick(row)
+        return len(history) < limit
+
+    minimize(
+        f,
+        unit_bounds(objective.space.dim),
+        n_init=n_init,
+        n_iter=bo.n_iter,
+        acquisition=bo.acquisition,
+        q=bo.q,
+        seed=config.seed,
+        acq_options=bo.acquisition_options,
+        ga_options=bo.ga,
+        gp_options=bo.gp,
+        callback=callback,
+        X_init=X_init,
+        y_init=y_init,
+        failure_policy=bo.failure_policy,
+        optimizer=bo.optimizer,
+    )
+
+
+def best_row(history: pd.DataFrame) -> pd.Series | None:
+    """The first row with the lowest finite objective (None if every evaluation failed)."""
+    ok = history[np.isfinite(history["objective_mm"].astype(float))]
+    return None if ok.empty else ok.loc[ok["objective_mm"].idxmin()]
+
+
+def finish(
+    config: ExperimentConfig,
+    out_dir: str | Path,
+    rows: list[dict[str, Any]],
+    wall_time_s: float,
+    *,
+    complete: bool,
+) -> dict[str, Any]:
+    """Write ``summary.json`` (and, for a complete run, the standard and best time series).
+
+    The two time series (for Figs 11 and 15) come from re-simulating the standard and the
+    best design with the run's settings: the same numbers, since the simulation is
+    deterministic.
+    """
+    out_dir = Path(out_dir)
+    history = pd.DataFrame(rows, columns=history_columns(config.space))
+    space = config.space
+    summary: dict[str, Any] = {
+        "name": config.name,
+        "complete": complete,
+        "seed": config.seed,
+        "n_evaluations": len(history),
+        "n_failed": int((history["status"] != "ok").sum()),
+        "best": None,
+        "standard": None,
+        "config": config.to_dict(),
+        "versions": package_versions(),
+        "timings": {
+            "wall_time_s": wall_time_s,
+            **{f"{c}_total": float(history[c].sum()) for c in TIMING_COLUMNS},
+            "sim_time_s_mean": float(history["sim_time_s"].mean()) if len(history) else None,
+        },
+    }
+    best = best_row(history)
+    if best is not None:
+        summary["best"] = {
+            "iteration": int(best["iteration"]),
+            "infill_iteration": int(best["infill_iteration"]),
+            "phase": best["phase"],
+            "objective_mm": float(best["objective_mm"]),
+            "design": space.design([float(best[n]) for n in space.names]),
+        }
+    if len(history):
+        summary["standard"] = {"objective_mm": float(history["objective_mm"].iloc[0])}
+    if complete:
+        settings = config.simulation.settings()
+        for key, name in (("standard", STANDARD_TIMESERIES), ("best", BEST_TIMESERIES)):
+            if summary[key] is None:
+                continue
+            design = summary[key].get("design") or standard_design(space)
+            result = simulate(design, config.params, settings)
+            result.timeseries.to_csv(out_dir / name, index=False)
+            summary[key].update(design=result.design, metrics=result.metrics)
+    RunStore(out_dir, history_columns(space)).write_summary(summary)
+    return summary

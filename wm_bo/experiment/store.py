@@ -1,0 +1,147 @@
+"""A run's folder on disk: ``history.csv`` written row by row, JSON files written atomically.
+
+Each history row is appended, flushed and fsync'ed as soon as its evaluation completes, so a
+run that is killed loses at most the evaluations in flight. Floats are written with ``repr``
+and read back with pandas' ``round_trip`` parser: a resumed run sees bit-identical data.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+HISTORY = "history.csv"
+SUMMARY = "summary.json"
+RUN_CONFIG = "config.json"
+
+
+class RunMismatchError(ValueError):
+    """A run folder that does not belong to the config it is resumed (or reused) with."""
+
+
+def _cell(value: Any) -> Any:
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return repr(value)
+    return value
+
+
+def json_ready(obj: Any) -> Any:
+    """Replace non-finite floats by None (JSON has no NaN) and tuples by lists, recursively."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, Mapping):
+        return {str(k): json_ready(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [json_ready(v) for v in obj]
+    return obj
+
+
+def write_json(path: Path, obj: Any) -> None:
+    """Write JSON atomically (a temporary file renamed over the target)."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(json_ready(obj), indent=2) + "\n")
+    os.replace(tmp, path)
+
+
+def read_json(path: Path) -> Any:
+    """Read a JSON file; a missing file is a :class:`FileNotFoundError` naming it."""
+    try:
+        return json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{path} does not exist") from None
+
+
+def read_history(path: Path) -> pd.DataFrame:
+    """Read a ``history.csv`` with exact floats; empty text cells become empty strings."""
+    df = pd.read_csv(path, float_precision="round_trip", keep_default_na=False, na_values=["nan"])
+    for col in ("acquisition", "reason", "status", "phase"):
+        if col in df:
+            df[col] = df[col].astype(str).replace("nan", "")
+    return df
+
+
+class RunStore:
+    """The files of one run folder.
+
+    Args:
+        root: The run folder (created if missing).
+        columns: The history's columns, in order.
+
+    """
+
+    def __init__(self, root: str | Path, columns: Sequence[str]) -> None:
+        self.root = Path(root)
+        self.columns = list(columns)
+        self.history_path = self.root / HISTORY
+
+    def exists(self) -> bool:
+        """Whether the folder already holds a run (a history or a run config)."""
+        return self.history_path.exists() or (self.root / RUN_CONFIG).exists()
+
+    def start(self, run_config: Mapping[str, Any]) -> None:
+        """Create the folder, the run config and an empty history with its header."""
+        self.root.mkdir(parents=True, exist_ok=True)
+        write_json(self.root / RUN_CONFIG, run_config)
+        with open(self.history_path, "w", newline="") as fh:
+            csv.writer(fh).writerow(self.columns)
+            fh.flush()
+            os.fsync(fh.fileno())
+
+    def check(self, run_config: Mapping[str, Any]) -> None:
+        """Refuse a folder whose run config or history columns differ from this run's.
+
+        Raises:
+            RunMismatchError: naming the settings that differ.
+            FileNotFoundError: if the folder holds no run to resume.
+
+        """
+        if not self.history_path.exists():
+            raise FileNotFoundError(f"--resume: {self.history_path} does not exist")
+        stored = json_ready(read_json(self.root / RUN_CONFIG))
+        current = json_ready(dict(run_config))
+        diff = [
+            f"{k}: run has {stored.get(k)!r}, config has {current.get(k)!r}"
+            for k in sorted(set(stored) | set(current))
+            if stored.get(k) != current.get(k)
+        ]
+        if diff:
+            raise RunMismatchError(
+                f"--resume: {self.root} was made with other settings ({'; '.join(diff)}); "
+                "allowed: the same config and seed, or a new --out"
+            )
+        with open(self.history_path, newline="") as fh:
+            header = next(csv.reader(fh), [])
+        if header != self.columns:
+            raise RunMismatchError(
+                f"--resume: {self.history_path} has columns {header}, this run writes "
+                f"{self.columns}; allowed: the same design variables, or a new --out"
+            )
+
+    def load(self) -> pd.DataFrame:
+        """The rows written so far; a last line cut off mid-write is dropped from the file."""
+        text = self.history_path.read_text()
+        if text and not text.endswith("\n"):
+            text = text[: text.rfind("\n") + 1]
+            self.history_path.write_text(text)
+        return read_history(io.StringIO(text))
+
+    def append(self, row: Mapping[str, Any]) -> None:
+        """Append one row (missing columns empty) and force it to disk."""
+        with open(self.history_path, "a", newline="") as fh:
+            csv.writer(fh).writerow([_cell(row.get(c)) for c in self.columns])
+            fh.flush()
+            os.fsync(fh.fileno())
+
+    def write_summary(self, summary: Mapping[str, Any]) -> None:
+        """Write ``summary.json``."""
+        write_json(self.root / SUMMARY, summary)

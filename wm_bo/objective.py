@@ -1,0 +1,101 @@
+"""The washer objective: design matrices to objective values, through an evaluator.
+
+A design that cannot be simulated is a failed evaluation, never an exception and never a
+number: a run that diverges (``simulate``'s ``status="failed"``) and a design inside the
+bounds whose suspension geometry has no real solution (:class:`DesignError` raised while the
+model is built) both come back with ``status="failed"``, their reason and a NaN objective.
+The GP then sees the stand-in that :func:`wm_bo.bo.minimize`'s ``failure_policy`` chooses for
+non-finite values (``"worst"``: the largest finite value so far; ``"exclude"``: left out).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from functools import partial
+
+import numpy as np
+
+from wm_bo.design_space import DesignError, DesignSpace
+from wm_bo.evaluators import Evaluator, SerialEvaluator
+from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
+from wm_bo.washer.simulate import SimulationSettings, simulate
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """The outcome of one design's simulation, without its time series.
+
+    Attributes:
+        design: The nine-DV design (Table 1 units).
+        status: ``"ok"`` or ``"failed"``.
+        reason: Why it failed (empty when ok).
+        objective_mm: Max |dX| of the front-top sensor (mm); NaN when failed.
+        metrics: ``SimulationResult.metrics`` (empty when failed).
+        sim_time_s: Wall time of the simulation (s), model building included.
+
+    """
+
+    design: dict[str, float]
+    status: str
+    reason: str
+    objective_mm: float
+    metrics: dict[str, float] = field(default_factory=dict)
+    sim_time_s: float = 0.0
+
+
+def evaluate_design(
+    design: dict[str, float],
+    params: WasherParameters = DEFAULT_PARAMETERS,
+    settings: SimulationSettings | None = None,
+) -> Evaluation:
+    """Simulate one full design; a design with no real geometry is a failed evaluation.
+
+    Module-level (picklable) so that process pools and Dask can run it.
+    """
+    try:
+        result = simulate(design, params, settings, timeseries=False)
+    except DesignError as err:
+        return Evaluation(dict(design), "failed", f"infeasible geometry: {err}", math.nan)
+    return Evaluation(
+        result.design,
+        result.status,
+        result.reason,
+        float(result.objective_mm),
+        result.metrics,
+        result.wall_time_s,
+    )
+
+
+@dataclass
+class WasherObjective:
+    """Objective values of unit-cube points of a design space.
+
+    Attributes:
+        space: The varied DVs; points are ``n x d`` in the unit cube, columns in
+            ``space.names`` order.
+        params: Model constants.
+        settings: Simulation settings (duration, integrator, failure thresholds).
+        evaluator: Where the simulations run.
+
+    """
+
+    space: DesignSpace
+    params: WasherParameters = DEFAULT_PARAMETERS
+    settings: SimulationSettings = field(default_factory=SimulationSettings)
+    evaluator: Evaluator = field(default_factory=SerialEvaluator)
+
+    def designs(self, U: np.ndarray) -> list[dict[str, float]]:
+        """Full nine-DV designs of ``n x d`` unit-cube points."""
+        X = self.space.from_unit(np.atleast_2d(np.asarray(U, dtype=float)))
+        return [self.space.design(x) for x in X]
+
+    def evaluate(self, U: np.ndarray) -> Iterator[Evaluation]:
+        """Simulate ``n x d`` unit-cube points; yield the evaluations in order as they finish."""
+        fn = partial(evaluate_design, params=self.params, settings=self.settings)
+        return self.evaluator.imap(fn, self.designs(U))
+
+    def __call__(self, U: np.ndarray) -> np.ndarray:
+        """Objective values (mm) of ``n x d`` unit-cube points, NaN where a run failed."""
+        return np.array([e.objective_mm for e in self.evaluate(U)])
