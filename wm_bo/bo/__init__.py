@@ -1,0 +1,43 @@
+"""Bayesian optimisation of a black-box function on a box (BoTorch GP, LB/EI, our GA).
+
+Knows nothing of washing machines: ``minimize(f, bounds, ...)`` works on any function of an
+``n x d`` tensor. See ``docs/bo.md`` and ``docs/extending.md``.
+"""
+
+from wm_bo.bo.acquisition import (
+    AcquisitionContext,
+    AcquisitionFactory,
+    available_acquisitions,
+    build_acquisition,
+    get_acquisition,
+    register_acquisition,
+)
+from wm_bo.bo.ga import GAOptions, GAResult, ga_maximize, gen_candidates_ga, optimize_acqf_ga
+from wm_bo.bo.initial import latin_hypercube
+from wm_bo.bo.loop import BOResult, EvaluationRecord, derive_seed, minimize, training_data
+from wm_bo.bo.surrogate import FittedGP, GPFitWarning, GPOptions, build_gp, fit_gp
+
+__all__ = [
+    "AcquisitionContext",
+    "AcquisitionFactory",
+    "BOResult",
+    "EvaluationRecord",
+    "FittedGP",
+    "GAOptions",
+    "GAResult",
+    "GPFitWarning",
+    "GPOptions",
+    "available_acquisitions",
+    "build_acquisition",
+    "build_gp",
+    "derive_seed",
+    "fit_gp",
+    "ga_maximize",
+    "gen_candidates_ga",
+    "get_acquisition",
+    "latin_hypercube",
+    "minimize",
+    "optimize_acqf_ga",
+    "register_acquisition",
+    "training_data",
+]

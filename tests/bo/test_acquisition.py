@@ -1,0 +1,110 @@
+import pytest
+import torch
+from botorch.acquisition import (
+    ExpectedImprovement,
+    LogExpectedImprovement,
+    UpperConfidenceBound,
+    qExpectedImprovement,
+    qLogExpectedImprovement,
+    qUpperConfidenceBound,
+)
+from scipy.stats import norm
+
+from wm_bo.bo import (
+    AcquisitionContext,
+    available_acquisitions,
+    build_acquisition,
+    fit_gp,
+    get_acquisition,
+    latin_hypercube,
+    register_acquisition,
+)
+
+
+@pytest.fixture(scope="module")
+def context():
+    bounds = torch.tensor([[0.0] * 3, [1.0] * 3], dtype=torch.float64)
+    X = latin_hypercube(15, bounds, seed=0)
+    y = ((X - 0.3) ** 2).sum(-1) + 0.2 * torch.cos(7 * X[:, 1])
+    model = fit_gp(X, y, bounds).model
+    return AcquisitionContext(model, X, y, float(y.min()), bounds, q=1, seed=0)
+
+
+@pytest.fixture(scope="module")
+def points(context):
+    return latin_hypercube(64, context.bounds, seed=9)
+
+
+def moments(context, X):
+    with torch.no_grad():
+        post = context.model.posterior(X)
+    return post.mean.squeeze(-1).numpy(), post.variance.squeeze(-1).sqrt().numpy()
+
+
+def test_lb_is_mean_minus_two_sigma(context, points):
+    acq = build_acquisition("lb", context)
+    assert isinstance(acq, UpperConfidenceBound) and not acq.maximize
+    mu, sigma = moments(context, points)
+    with torch.no_grad():
+        value = acq(points.unsqueeze(1)).numpy()
+    # The acquisition is maximised, so it is -LB.
+    assert value == pytest.approx(-(mu - 2 * sigma), rel=1e-9, abs=1e-12)
+
+
+def test_lb_weight_option(context, points):
+    mu, sigma = moments(context, points)
+    with torch.no_grad():
+        value = build_acquisition("lb", context, {"A": 0.5})(points.unsqueeze(1)).numpy()
+    assert value == pytest.approx(-(mu - 0.5 * sigma), rel=1e-9, abs=1e-12)
+
+
+def test_ei_is_eq17(context, points):
+    acq = build_acquisition("ei", context)
+    assert isinstance(acq, ExpectedImprovement)
+    mu, s = moments(context, points)
+    z = (context.best_f - mu) / s
+    eq17 = (context.best_f - mu) * norm.cdf(z) + s * norm.pdf(z)
+    with torch.no_grad():
+        value = acq(points.unsqueeze(1)).numpy()
+    assert value == pytest.approx(eq17, rel=1e-6, abs=1e-10)
+    with torch.no_grad():
+        log_value = build_acquisition("logei", context)(points.unsqueeze(1)).exp().numpy()
+    assert log_value == pytest.approx(eq17, rel=1e-6, abs=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("name", "mc_name", "cls"),
+    [("lb", "qlb", qUpperConfidenceBound), ("ei", "qei", qExpectedImprovement)],
+)
+def test_batch_versions_agree_with_analytic_at_q1(context, points, name, mc_name, cls):
+    mc = build_acquisition(mc_name, context, {"mc_samples": 4096})
+    assert isinstance(mc, cls)
+    with torch.no_grad():
+        exact = build_acquisition(name, context)(points.unsqueeze(1))
+        approx = mc(points.unsqueeze(1))
+    scale = exact.abs().max()
+    assert (approx - exact).abs().max() < 0.03 * scale
+
+
+def test_q_above_one_dispatches_to_batch_acquisitions(context):
+    batch = AcquisitionContext(**{**context.__dict__, "q": 3})
+    assert isinstance(build_acquisition("ei", batch), qExpectedImprovement)
+    assert isinstance(build_acquisition("logei", batch), qLogExpectedImprovement)
+    assert isinstance(build_acquisition("lb", batch), qUpperConfidenceBound)
+    assert isinstance(build_acquisition("logei", context), LogExpectedImprovement)
+    X = latin_hypercube(3, context.bounds, seed=1).unsqueeze(0)
+    with torch.no_grad():
+        assert build_acquisition("qlogei", batch)(X).shape == (1,)
+
+
+def test_registry():
+    assert {"lb", "ei", "logei", "qlb", "qei", "qlogei"} <= set(available_acquisitions())
+
+    @register_acquisition("test_mean")
+    def mean_only(context):
+        return UpperConfidenceBound(context.model, beta=0.0, maximize=False)
+
+    assert get_acquisition("test_mean") is mean_only
+    assert get_acquisition("wm_bo.bo.acquisition:lower_bound") is get_acquisition("lb")
+    with pytest.raises(KeyError, match="unknown acquisition"):
+        get_acquisition("no_such_acquisition")

@@ -1,0 +1,51 @@
+import pytest
+import torch
+from botorch.models.transforms.input import Normalize
+from botorch.models.transforms.outcome import Standardize
+from gpytorch.kernels import MaternKernel, ScaleKernel
+
+from wm_bo.bo import GPFitWarning, GPOptions, fit_gp, latin_hypercube
+
+
+def data(n=20, d=4, seed=0):
+    bounds = torch.tensor([[-1.0] * d, [2.0] * d], dtype=torch.float64)
+    X = latin_hypercube(n, bounds, seed=seed)
+    y = (X**2).sum(-1) + torch.sin(3 * X[:, 0])
+    return X, y, bounds
+
+
+@pytest.mark.parametrize("prior", ["none", "gamma", "dim_scaled"])
+def test_kernel_is_ard_matern52_with_d_lengthscales(prior):
+    X, y, bounds = data(d=4)
+    fit = fit_gp(X, y, bounds, GPOptions(prior=prior))
+    model = fit.model
+    assert fit.ok
+    assert isinstance(model.covar_module, ScaleKernel)
+    kernel = model.covar_module.base_kernel
+    assert type(kernel) is MaternKernel and kernel.nu == 2.5
+    assert kernel.ard_num_dims == 4 and kernel.lengthscale.shape == (1, 4)
+    assert len(fit.lengthscales) == 4 and len(set(fit.lengthscales)) == 4  # learned per dimension
+    assert isinstance(model.input_transform, Normalize)
+    assert torch.equal(model.input_transform.bounds, bounds)
+    assert isinstance(model.outcome_transform, Standardize)
+    assert fit.noise >= 1e-4 * (1 - 1e-6)
+
+
+def test_noise_floor_is_respected():
+    X, y, bounds = data()
+    fit = fit_gp(X, y, bounds, GPOptions(prior="none", noise_floor=1e-2))
+    assert fit.noise >= 1e-2 * (1 - 1e-6)
+
+
+def test_failed_fit_falls_back_with_a_warning():
+    # Conflicting values at one repeated point and no noise floor: the optimiser drives the
+    # noise to 0, where the likelihood is singular and the noise prior undefined.
+    bounds = torch.tensor([[0.0] * 3, [1.0] * 3], dtype=torch.float64)
+    X = torch.full((10, 3), 0.5, dtype=torch.float64)
+    y = torch.linspace(0, 1, 10, dtype=torch.float64)
+    with pytest.warns(GPFitWarning, match="GP fit failed"):
+        fit = fit_gp(X, y, bounds, GPOptions(noise_floor=0.0))
+    assert not fit.ok
+    assert all(torch.isfinite(p).all() for p in fit.model.parameters())
+    with torch.no_grad():
+        assert torch.isfinite(fit.model.posterior(X[:2]).mean).all()

@@ -1,0 +1,233 @@
+"""Acquisition functions for minimisation and the registry that names them.
+
+Every factory returns a BoTorch ``AcquisitionFunction`` that is to be *maximised* (BoTorch's
+convention) while the objective is minimised: analytic acquisitions get ``maximize=False``,
+Monte-Carlo ones a negating objective and ``best_f = -y_min``.
+
+Built-in names (``q`` is the batch size the loop asks for):
+
+- ``"lb"``: statistical lower bound LB(x) = μ(x) − A·σ(x), paper Eq 16, A = 2 by default.
+  BoTorch's ``UpperConfidenceBound(beta=A**2, maximize=False)`` returns −LB(x); for q > 1
+  ``qUpperConfidenceBound`` on the negated objective (batch LB).
+- ``"ei"``: expected improvement over y_min, the best observed value, paper Eq 17
+  (``ExpectedImprovement(maximize=False)``); ``qExpectedImprovement`` for q > 1.
+- ``"logei"``: log of EI, same maximiser, numerically stable where EI underflows
+  (``LogExpectedImprovement``); ``qLogExpectedImprovement`` for q > 1.
+- ``"qlb"``, ``"qei"``, ``"qlogei"``: the Monte-Carlo versions for any q.
+
+A researcher adds one with :func:`register_acquisition`; see ``docs/extending.md``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass
+from functools import partial
+from typing import Any, overload
+
+import torch
+from botorch.acquisition import (
+    AcquisitionFunction,
+    ExpectedImprovement,
+    LogExpectedImprovement,
+    UpperConfidenceBound,
+    qExpectedImprovement,
+    qLogExpectedImprovement,
+    qUpperConfidenceBound,
+)
+from botorch.acquisition.objective import GenericMCObjective
+from botorch.exceptions.warnings import NumericsWarning
+from botorch.models.model import Model
+from botorch.sampling import SobolQMCNormalSampler
+from torch import Tensor
+
+
+@dataclass(frozen=True)
+class AcquisitionContext:
+    """What a factory may use to build an acquisition function.
+
+    Attributes:
+        model: The fitted GP of the objective (minimisation, units of the objective).
+        train_X: ``n x d`` points the GP was fitted to, in the units of the box.
+        train_y: ``n`` values the GP was fitted to (after the failed-evaluation policy).
+        best_f: y_min, the best (lowest) finite observed value.
+        bounds: ``2 x d`` box.
+        q: Number of points the loop will ask for jointly.
+        seed: Seed for this iteration's Monte-Carlo samplers (derived from the run seed
+            and the iteration, so a resumed run draws the same samples).
+
+    """
+
+    model: Model
+    train_X: Tensor
+    train_y: Tensor
+    best_f: float
+    bounds: Tensor
+    q: int
+    seed: int
+
+
+AcquisitionFactory = Callable[..., AcquisitionFunction]
+"""``factory(context: AcquisitionContext, **options) -> AcquisitionFunction`` (maximised)."""
+
+_REGISTRY: dict[str, AcquisitionFactory] = {}
+
+
+@overload
+def register_acquisition(name: str) -> Callable[[AcquisitionFactory], AcquisitionFactory]: ...
+
+
+@overload
+def register_acquisition(name: str, factory: AcquisitionFactory) -> AcquisitionFactory: ...
+
+
+def register_acquisition(
+    name: str, factory: AcquisitionFactory | None = None
+) -> AcquisitionFactory | Callable[[AcquisitionFactory], AcquisitionFactory]:
+    """Register an acquisition factory under a name, as a decorator or a plain call.
+
+    Args:
+        name: The name configs and ``minimize(acquisition=...)`` use. Re-registering a
+            name replaces the earlier factory.
+        factory: ``factory(context, **options) -> AcquisitionFunction``; omitted when used
+            as ``@register_acquisition("name")``.
+
+    Returns:
+        The factory (so the decorator leaves the function usable), or the decorator.
+
+    """
+
+    def add(fn: AcquisitionFactory) -> AcquisitionFactory:
+        _REGISTRY[name] = fn
+        return fn
+
+    return add if factory is None else add(factory)
+
+
+def available_acquisitions() -> list[str]:
+    """Names currently registered, sorted."""
+    return sorted(_REGISTRY)
+
+
+def get_acquisition(name: str) -> AcquisitionFactory:
+    """Look an acquisition factory up by name.
+
+    Args:
+        name: A registered name, or ``"package.module:attribute"``, which is imported (so a
+            config can name a factory in the researcher's own module without the module
+            having been imported first; importing it also runs its registrations).
+
+    Returns:
+        The factory.
+
+    Raises:
+        KeyError: If the name is neither registered nor importable as ``module:attribute``.
+
+    """
+    if name in _REGISTRY:
+        return _REGISTRY[name]
+    if ":" in name:
+        module, _, attribute = name.partition(":")
+        return getattr(importlib.import_module(module), attribute)
+    raise KeyError(f"unknown acquisition {name!r}; registered: {available_acquisitions()}")
+
+
+def build_acquisition(
+    acquisition: str | AcquisitionFactory,
+    context: AcquisitionContext,
+    options: dict[str, Any] | None = None,
+) -> AcquisitionFunction:
+    """Build the acquisition function for one BO iteration.
+
+    Args:
+        acquisition: A registered name, ``"module:attribute"``, or a factory.
+        context: The fitted model and data of this iteration.
+        options: Keyword options passed to the factory (e.g. ``{"A": 3.0}`` for ``"lb"``).
+
+    Returns:
+        An acquisition function to be maximised.
+
+    """
+    factory = get_acquisition(acquisition) if isinstance(acquisition, str) else acquisition
+    return factory(context, **(options or {}))
+
+
+def _negate(samples: Tensor, X: Tensor | None = None) -> Tensor:
+    """MC objective for minimisation: BoTorch's MC acquisitions maximise."""
+    return -samples[..., 0]
+
+
+def _mc_kwargs(context: AcquisitionContext, mc_samples: int) -> dict[str, Any]:
+    return {
+        "sampler": SobolQMCNormalSampler(sample_shape=torch.Size([mc_samples]), seed=context.seed),
+        "objective": GenericMCObjective(_negate),
+    }
+
+
+def lower_bound(
+    context: AcquisitionContext, *, A: float = 2.0, mc: bool = False, mc_samples: int = 256
+) -> AcquisitionFunction:
+    """Negated statistical lower bound, −LB(x) = A·σ(x) − μ(x) (paper Eq 16), to maximise.
+
+    Args:
+        context: Model and data of the iteration.
+        A: Exploration weight; the paper's value is 2.
+        mc: Use the Monte-Carlo batch version even for q = 1.
+        mc_samples: Number of quasi-MC samples of the batch version.
+
+    Returns:
+        ``UpperConfidenceBound(beta=A**2, maximize=False)`` for q = 1, else
+        ``qUpperConfidenceBound(beta=A**2)`` on the negated objective.
+
+    """
+    if context.q == 1 and not mc:
+        return UpperConfidenceBound(context.model, beta=A**2, maximize=False)
+    return qUpperConfidenceBound(context.model, beta=A**2, **_mc_kwargs(context, mc_samples))
+
+
+def expected_improvement(
+    context: AcquisitionContext, *, log: bool = False, mc: bool = False, mc_samples: int = 256
+) -> AcquisitionFunction:
+    """Expected improvement over y_min (paper Eq 17), or its logarithm.
+
+    Args:
+        context: Model and data of the iteration; ``best_f`` is y_min.
+        log: Return log EI (same maximiser, stable where EI underflows to 0).
+        mc: Use the Monte-Carlo batch version even for q = 1.
+        mc_samples: Number of quasi-MC samples of the batch version.
+
+    Returns:
+        ``(Log)ExpectedImprovement(best_f=y_min, maximize=False)`` for q = 1, else
+        ``q(Log)ExpectedImprovement(best_f=-y_min)`` on the negated objective.
+
+    """
+    if context.q == 1 and not mc:
+        if log:
+            return LogExpectedImprovement(context.model, best_f=context.best_f, maximize=False)
+        with warnings.catch_warnings():
+            # The paper's EI is asked for by name; LogEI is one option away.
+            warnings.simplefilter("ignore", NumericsWarning)
+            return ExpectedImprovement(context.model, best_f=context.best_f, maximize=False)
+    cls = qLogExpectedImprovement if log else qExpectedImprovement
+    return cls(context.model, best_f=-context.best_f, **_mc_kwargs(context, mc_samples))
+
+
+register_acquisition("lb", lower_bound)
+register_acquisition("qlb", partial(lower_bound, mc=True))
+register_acquisition("ei", expected_improvement)
+register_acquisition("qei", partial(expected_improvement, mc=True))
+register_acquisition("logei", partial(expected_improvement, log=True))
+register_acquisition("qlogei", partial(expected_improvement, log=True, mc=True))
+
+__all__ = [
+    "AcquisitionContext",
+    "AcquisitionFactory",
+    "available_acquisitions",
+    "build_acquisition",
+    "expected_improvement",
+    "get_acquisition",
+    "lower_bound",
+    "register_acquisition",
+]

@@ -1,0 +1,374 @@
+"""The BO loop: ``minimize(f, bounds, ...)``, paper Fig 2 (LHS, fit GP, acquisition, GA).
+
+Reproducibility: every random choice of infill batch ``j`` (GA, MC samples, GP-fit restarts,
+L-BFGS starts) is seeded from ``(seed, j)`` alone, and the GP is refitted from its initial
+hyperparameters each iteration. A batch therefore depends only on the seed and the data
+before it, so a run resumed from its first ``k`` evaluations reproduces the rest exactly.
+
+Failed evaluations: ``f`` returns a non-finite value (NaN or ±inf) for a point it could not
+evaluate. Such a point stays in the result (``y`` NaN-or-inf, ``best_so_far`` ignores it).
+With ``failure_policy="worst"`` (default) the GP sees it with the worst finite value observed
+so far, which steers the search away from regions that fail; ``"exclude"`` leaves it out of
+the fit (the GA may then propose points near it again).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+import torch
+from botorch.optim import optimize_acqf
+from torch import Tensor
+
+from wm_bo.bo.acquisition import AcquisitionContext, AcquisitionFactory, build_acquisition
+from wm_bo.bo.ga import GAOptions, optimize_acqf_ga
+from wm_bo.bo.initial import latin_hypercube
+from wm_bo.bo.surrogate import FittedGP, GPOptions, fit_gp
+
+Phase = Literal["given", "initial", "infill"]
+FailurePolicy = Literal["worst", "exclude"]
+Optimizer = Literal["ga", "lbfgsb"]
+Callback = Callable[["EvaluationRecord"], bool | None]
+
+
+@dataclass(frozen=True)
+class EvaluationRecord:
+    """One evaluation of the objective and how its point was chosen.
+
+    Times and GP hyperparameters belong to the batch that proposed the point and are repeated
+    on each of its records. Hyperparameters are in model units: lengthscales of the unit cube
+    the box is normalised to, outputscale and noise variance of the standardised outputs.
+
+    Attributes:
+        index: Position in ``BOResult.X`` (0-based).
+        iteration: 0 for the initial design (and given points), ``j + 1`` for infill batch j.
+        phase: ``"given"`` (passed in with its value), ``"initial"`` (LHS or ``X_init``
+            without values) or ``"infill"``.
+        x: ``d`` point, units of the box.
+        y: Objective value; non-finite for a failed evaluation.
+        best_so_far: Lowest finite value up to and including this record (NaN if none).
+        acquisition: Name of the acquisition that proposed the point (infill only).
+        acq_value: That acquisition at ``x`` alone, as maximised (BoTorch convention: −LB
+            for ``"lb"``, EI for ``"ei"``, log EI for ``"logei"``); NaN if not infill.
+        lengthscales: ``d`` ARD lengthscales of the GP, or None if not infill.
+        outputscale: GP kernel variance (NaN if not infill).
+        noise: GP noise variance (NaN if not infill).
+        fit_ok: False if the GP fit fell back to default hyperparameters; None if not
+            infill or if no GP could be fitted (too few finite values: a random point).
+        fit_time_s: GP fit wall time, seconds.
+        acq_time_s: Acquisition optimisation wall time, seconds.
+        eval_time_s: Wall time of the ``f`` call that evaluated the point's batch, seconds.
+
+    """
+
+    index: int
+    iteration: int
+    phase: Phase
+    x: Tensor
+    y: float
+    best_so_far: float
+    acquisition: str | None = None
+    acq_value: float = math.nan
+    lengthscales: tuple[float, ...] | None = None
+    outputscale: float = math.nan
+    noise: float = math.nan
+    fit_ok: bool | None = None
+    fit_time_s: float = 0.0
+    acq_time_s: float = 0.0
+    eval_time_s: float = 0.0
+
+
+@dataclass
+class BOResult:
+    """Outcome of :func:`minimize`.
+
+    Attributes:
+        X: ``n x d`` evaluated points, in order.
+        y: ``n`` objective values (non-finite where an evaluation failed).
+        history: One record per evaluation.
+
+    """
+
+    X: Tensor
+    y: Tensor
+    history: list[EvaluationRecord] = field(default_factory=list)
+
+    @property
+    def best_index(self) -> int | None:
+        """Index of the lowest finite value, or None if every evaluation failed."""
+        finite = torch.isfinite(self.y)
+        if not finite.any():
+            return None
+        return int(torch.where(finite, self.y, math.inf).argmin())
+
+    @property
+    def best_x(self) -> Tensor | None:
+        """``d`` point of the lowest finite value."""
+        i = self.best_index
+        return None if i is None else self.X[i]
+
+    @property
+    def best_y(self) -> float:
+        """Lowest finite value (NaN if every evaluation failed)."""
+        i = self.best_index
+        return math.nan if i is None else float(self.y[i])
+
+
+def derive_seed(seed: int, *keys: int) -> int:
+    """A 32-bit seed for a sub-stream, a pure function of ``(seed, *keys)``."""
+    return int(np.random.SeedSequence([seed, *keys]).generate_state(1)[0])
+
+
+def training_data(X: Tensor, y: Tensor, policy: FailurePolicy = "worst") -> tuple[Tensor, Tensor]:
+    """Apply the failed-evaluation policy to the data the GP is fitted to.
+
+    Args:
+        X: ``n x d`` evaluated points.
+        y: ``n`` values, non-finite where an evaluation failed.
+        policy: ``"worst"``: replace non-finite values by the largest finite one;
+            ``"exclude"``: drop those points.
+
+    Returns:
+        ``m x d`` points and ``m`` finite values (``m = 0`` if no value is finite).
+
+    """
+    finite = torch.isfinite(y)
+    if policy == "exclude" or not finite.any():
+        return X[finite], y[finite]
+    if policy == "worst":
+        return X, torch.where(finite, y, y[finite].max())
+    raise ValueError(f"failure_policy must be 'worst' or 'exclude', got {policy!r}")
+
+
+def _evaluate(f: Callable[[Tensor], Any], X: Tensor) -> tuple[Tensor, float]:
+    start = time.perf_counter()
+    values = f(X.clone())
+    seconds = time.perf_counter() - start
+    y = torch.as_tensor(values, dtype=X.dtype).detach().cpu().reshape(-1)
+    if y.numel() != X.shape[0]:
+        raise ValueError(f"f returned {y.numel()} values for {X.shape[0]} points")
+    return y, seconds
+
+
+def _options(cls: type, options: Any) -> Any:
+    if options is None or isinstance(options, cls):
+        return options or cls()
+    if isinstance(options, Mapping):
+        return cls.from_mapping(options) if hasattr(cls, "from_mapping") else cls(**options)
+    raise TypeError(f"expected {cls.__name__}, a mapping or None, got {type(options).__name__}")
+
+
+@dataclass(frozen=True)
+class _Proposal:
+    X: Tensor
+    acq_values: Tensor
+    fit: FittedGP | None
+    acq_time_s: float
+
+
+def _propose(
+    X: Tensor,
+    y: Tensor,
+    bounds: Tensor,
+    n: int,
+    *,
+    iteration_seed: int,
+    acquisition: str | AcquisitionFactory,
+    acq_options: dict[str, Any] | None,
+    q: int,
+    gp_options: GPOptions,
+    ga_options: GAOptions,
+    failure_policy: FailurePolicy,
+    optimizer: Optimizer,
+) -> _Proposal:
+    """Fit the GP to the data and pick ``n`` new points (one infill batch)."""
+    train_X, train_y = training_data(X, y, failure_policy)
+    if train_y.numel() < 2 or train_y.unique().numel() < 2:
+        warnings.warn(
+            "fewer than two distinct finite values: proposing random points", stacklevel=3
+        )
+        generator = torch.Generator().manual_seed(iteration_seed)
+        unit = torch.rand(n, bounds.shape[-1], generator=generator, dtype=bounds.dtype)
+        return _Proposal(
+            bounds[0] + (bounds[1] - bounds[0]) * unit, torch.full((n,), math.nan), None, 0.0
+        )
+    fit = fit_gp(train_X, train_y, bounds, gp_options, seed=iteration_seed)
+    context = AcquisitionContext(
+        model=fit.model,
+        train_X=train_X,
+        train_y=train_y,
+        best_f=float(y[torch.isfinite(y)].min()),
+        bounds=bounds,
+        q=q,
+        seed=iteration_seed,
+    )
+    acq = build_acquisition(acquisition, context, acq_options)
+    start = time.perf_counter()
+    if optimizer == "ga":
+        candidates, _ = optimize_acqf_ga(acq, bounds, n, options=ga_options, seed=iteration_seed)
+    elif optimizer == "lbfgsb":
+        candidates, _ = optimize_acqf(
+            acq, bounds, n, num_restarts=20, raw_samples=1024, sequential=n > 1
+        )
+    else:
+        raise ValueError(f"optimizer must be 'ga' or 'lbfgsb', got {optimizer!r}")
+    acq_time = time.perf_counter() - start
+    with torch.no_grad():
+        values = acq(candidates.unsqueeze(-2)).reshape(-1)
+    return _Proposal(candidates.detach(), values, fit, acq_time)
+
+
+def minimize(
+    f: Callable[[Tensor], Any],
+    bounds: Tensor,
+    *,
+    n_init: int,
+    n_iter: int,
+    acquisition: str | AcquisitionFactory = "ei",
+    q: int = 1,
+    seed: int = 0,
+    acq_options: dict[str, Any] | None = None,
+    ga_options: GAOptions | Mapping[str, Any] | None = None,
+    gp_options: GPOptions | Mapping[str, Any] | None = None,
+    callback: Callback | None = None,
+    X_init: Tensor | None = None,
+    y_init: Tensor | None = None,
+    failure_policy: FailurePolicy = "worst",
+    optimizer: Optimizer = "ga",
+) -> BOResult:
+    r"""Minimise a black-box function on a box by Bayesian optimisation.
+
+    ``n_init`` points of a seeded Latin hypercube, then infill batches of ``q`` points, each
+    maximising the acquisition of a GP fitted to all data so far, until ``n_init + n_iter``
+    evaluations exist (given ones included).
+
+    Args:
+        f: Objective. Takes an ``n x d`` float64 tensor of points inside ``bounds`` (units
+            of the box) and returns ``n`` values (tensor, array or list); non-finite for a
+            failed evaluation. Called once for the initial design, then once per batch.
+        bounds: ``2 x d`` lower and upper bounds.
+        n_init: Size of the initial design.
+        n_iter: Number of infill evaluations (points, not batches).
+        acquisition: A registered name (``"ei"``, ``"logei"``, ``"lb"``, ``"qei"``,
+            ``"qlogei"``, ``"qlb"`` or one added with ``register_acquisition``),
+            ``"module:attribute"``, or a factory.
+        q: Points per infill batch (the last batch may be smaller).
+        seed: Non-negative run seed; the same seed and data give the same history.
+        acq_options: Keyword options for the acquisition factory (``{"A": 2.0}`` for LB).
+        ga_options: GA options (a ``GAOptions`` or a dict of its fields).
+        gp_options: GP options (a ``GPOptions`` or a dict of its fields).
+        callback: Called with each new record as it is appended; returning False or raising
+            ``StopIteration`` stops the run once the current batch has been recorded.
+        X_init: ``k x d`` points to start from: with ``y_init``, evaluations already made
+            (resume, warm start; phase ``"given"``); without, a user initial design that is
+            evaluated instead of the first ``k`` LHS points. When ``k < n_init`` the
+            remaining LHS points ``k .. n_init-1`` of the seeded design follow.
+        y_init: ``k`` values of ``X_init`` (non-finite for failures).
+        failure_policy: ``"worst"`` or ``"exclude"``; see the module docstring.
+        optimizer: ``"ga"`` (ours, the paper's choice) or ``"lbfgsb"`` (``optimize_acqf``
+            with 20 restarts from 1024 raw samples).
+
+    Returns:
+        The evaluations and their history.
+
+    """
+    bounds = torch.as_tensor(bounds, dtype=torch.float64)
+    if bounds.ndim != 2 or bounds.shape[0] != 2 or not (bounds[1] > bounds[0]).all():
+        raise ValueError("bounds must be a 2 x d tensor with upper > lower in every column")
+    if n_init < 0 or n_iter < 0 or q < 1 or seed < 0:
+        raise ValueError("n_init and n_iter must be >= 0, q >= 1 and seed >= 0")
+    gp_opts = _options(GPOptions, gp_options)
+    ga_opts = _options(GAOptions, ga_options)
+    acq_name = acquisition if isinstance(acquisition, str) else acquisition.__name__
+    result = BOResult(X=bounds.new_zeros(0, bounds.shape[-1]), y=bounds.new_zeros(0))
+    stop = False
+
+    def record(X: Tensor, y: Tensor, phase: Phase, iteration: int, **fields: Any) -> None:
+        nonlocal stop
+        for i in range(X.shape[0]):
+            result.X = torch.cat([result.X, X[i : i + 1]])
+            result.y = torch.cat([result.y, y[i : i + 1]])
+            rec = EvaluationRecord(
+                index=result.X.shape[0] - 1,
+                iteration=iteration,
+                phase=phase,
+                x=X[i],
+                y=float(y[i]),
+                best_so_far=result.best_y,
+                **{k: v[i] if isinstance(v, list) else v for k, v in fields.items()},
+            )
+            result.history.append(rec)
+            if callback is not None:
+                try:
+                    stop = callback(rec) is False or stop
+                except StopIteration:
+                    stop = True
+
+    if X_init is not None:
+        X_init = torch.as_tensor(X_init, dtype=torch.float64).reshape(-1, bounds.shape[-1])
+        if ((X_init < bounds[0]) | (X_init > bounds[1])).any():
+            raise ValueError("X_init has points outside bounds")
+        if y_init is None:
+            y_new, seconds = _evaluate(f, X_init)
+            record(X_init, y_new, "initial", 0, eval_time_s=seconds)
+        else:
+            y_given = torch.as_tensor(y_init, dtype=torch.float64).reshape(-1)
+            if y_given.numel() != X_init.shape[0]:
+                raise ValueError("y_init must have one value per row of X_init")
+            record(X_init, y_given, "given", 0)
+    n_done = result.X.shape[0]
+    if n_done < n_init and not stop:
+        design = latin_hypercube(n_init, bounds, seed=derive_seed(seed, 0))[n_done:]
+        y_new, seconds = _evaluate(f, design)
+        record(design, y_new, "initial", 0, eval_time_s=seconds)
+
+    total = n_init + n_iter
+    while not stop and result.X.shape[0] < total:
+        n_done = result.X.shape[0]
+        batch, offset = divmod(max(n_done - n_init, 0), q)
+        # A batch starts where the previous one ended; a resume inside a batch recomputes it
+        # from the same data and seed and evaluates only its missing points.
+        start = n_done - offset
+        n = min(q, total - start)
+        iteration_seed = derive_seed(seed, 1, batch)
+        with torch.random.fork_rng():
+            torch.manual_seed(iteration_seed)
+            proposal = _propose(
+                result.X[:start],
+                result.y[:start],
+                bounds,
+                n,
+                iteration_seed=iteration_seed,
+                acquisition=acquisition,
+                acq_options=acq_options,
+                q=q,
+                gp_options=gp_opts,
+                ga_options=ga_opts,
+                failure_policy=failure_policy,
+                optimizer=optimizer,
+            )
+        X_new = proposal.X[offset:]
+        y_new, seconds = _evaluate(f, X_new)
+        fit = proposal.fit
+        record(
+            X_new,
+            y_new,
+            "infill",
+            batch + 1,
+            acquisition=acq_name,
+            acq_value=proposal.acq_values[offset:].tolist(),
+            lengthscales=None if fit is None else fit.lengthscales,
+            outputscale=math.nan if fit is None else fit.outputscale,
+            noise=math.nan if fit is None else fit.noise,
+            fit_ok=None if fit is None else fit.ok,
+            fit_time_s=0.0 if fit is None else fit.fit_time_s,
+            acq_time_s=proposal.acq_time_s,
+            eval_time_s=seconds,
+        )
+    return result

@@ -1,0 +1,197 @@
+"""Gaussian-process surrogate: ARD Matérn-5/2 ``SingleTaskGP`` (MATLAB ``fitrgp``).
+
+The GP models the objective as given (minimisation); acquisitions take care of the sign.
+
+Noise of a deterministic simulator: the noise variance is *learned*, bounded below by
+``GPOptions.noise_floor`` (1e-4 in standardised units, i.e. a noise standard deviation of at
+least 1 % of the standard deviation of the observations). This is the lower bound MATLAB's
+``fitrgp`` uses (``SigmaLowerBound = 1e-2 * std(y)``) and BoTorch's
+``MIN_INFERRED_NOISE_LEVEL``. A floor rather than a fixed tiny noise because a "deterministic"
+simulator is not smooth at the scale of its integrator and failure detection, and because the
+acquisition optimiser proposes near-duplicate points late in a run: an interpolating GP then
+becomes ill-conditioned and chases numerical noise.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass
+from typing import Literal
+
+import torch
+from botorch.fit import fit_gpytorch_mll
+from botorch.models import SingleTaskGP
+from botorch.models.transforms.input import Normalize
+from botorch.models.transforms.outcome import Standardize
+from botorch.models.utils.gpytorch_modules import (
+    get_covar_module_with_dim_scaled_prior,
+    get_gaussian_likelihood_with_gamma_prior,
+    get_gaussian_likelihood_with_lognormal_prior,
+    get_matern_kernel_with_gamma_prior,
+)
+from gpytorch.constraints import GreaterThan
+from gpytorch.kernels import MaternKernel, ScaleKernel
+from gpytorch.likelihoods import GaussianLikelihood
+from gpytorch.mlls import ExactMarginalLogLikelihood
+from torch import Tensor
+
+Prior = Literal["none", "gamma", "dim_scaled"]
+
+
+class GPFitWarning(RuntimeWarning):
+    """The hyperparameter fit failed and the GP fell back to default hyperparameters."""
+
+
+@dataclass(frozen=True)
+class GPOptions:
+    """Options of the GP surrogate.
+
+    Attributes:
+        prior: Hyperparameter priors. ``"none"``: maximum likelihood, no priors (as MATLAB
+            ``fitrgp``). ``"gamma"``: the classic BoTorch priors, Gamma(3, 6) on the
+            lengthscales, Gamma(2, 0.15) on the outputscale, Gamma(1.1, 0.05) on the noise.
+            ``"dim_scaled"``: BoTorch's default since 0.12, LogNormal(√2 + ln(d)/2, √3) on the
+            lengthscales and LogNormal(-4, 1) on the noise (Hvarfner et al. 2024); the
+            outputscale has no prior. Default ``"dim_scaled"``, chosen by
+            ``experiments/bench_gp_prior.py`` (see ``docs/bo.md``).
+        noise_floor: Lower bound of the learned noise variance, in standardised output
+            units (see the module docstring).
+
+    """
+
+    prior: Prior = "dim_scaled"
+    noise_floor: float = 1e-4
+
+
+@dataclass(frozen=True)
+class FittedGP:
+    """A fitted GP and what the history records about it.
+
+    Attributes:
+        model: The fitted ``SingleTaskGP`` (in eval mode).
+        ok: False when the fit failed and default hyperparameters are in use.
+        fit_time_s: Wall time of the fit, seconds.
+
+    """
+
+    model: SingleTaskGP
+    ok: bool
+    fit_time_s: float
+
+    @property
+    def lengthscales(self) -> tuple[float, ...]:
+        """ARD lengthscales, in units of the unit cube (inputs are normalised to the box)."""
+        ls = self.model.covar_module.base_kernel.lengthscale
+        return tuple(ls.detach().flatten().tolist())
+
+    @property
+    def outputscale(self) -> float:
+        """Kernel variance, in standardised output units."""
+        return float(self.model.covar_module.outputscale.detach())
+
+    @property
+    def noise(self) -> float:
+        """Noise variance, in standardised output units."""
+        return float(self.model.likelihood.noise.detach().flatten()[0])
+
+
+def _modules(d: int, options: GPOptions) -> tuple[ScaleKernel, GaussianLikelihood]:
+    """Build the covariance module and likelihood for a prior choice."""
+    if options.prior == "none":
+        covar = ScaleKernel(MaternKernel(nu=2.5, ard_num_dims=d))
+        likelihood = GaussianLikelihood()
+    elif options.prior == "gamma":
+        covar = get_matern_kernel_with_gamma_prior(ard_num_dims=d)
+        likelihood = get_gaussian_likelihood_with_gamma_prior()
+    elif options.prior == "dim_scaled":
+        # BoTorch returns a bare kernel here; the outputscale stays, as in the paper's model.
+        covar = ScaleKernel(get_covar_module_with_dim_scaled_prior(d, use_rbf_kernel=False))
+        likelihood = get_gaussian_likelihood_with_lognormal_prior()
+    else:
+        raise ValueError(f"prior must be 'none', 'gamma' or 'dim_scaled', got {options.prior!r}")
+    initial = max(options.noise_floor * 2, float(likelihood.noise.detach().flatten()[0]))
+    likelihood.noise_covar.register_constraint(
+        "raw_noise", GreaterThan(options.noise_floor, transform=None, initial_value=initial)
+    )
+    likelihood.noise = initial
+    return covar, likelihood
+
+
+def build_gp(
+    X: Tensor, y: Tensor, bounds: Tensor, options: GPOptions | None = None
+) -> SingleTaskGP:
+    """Build an unfitted GP on the training data.
+
+    Args:
+        X: ``n x d`` training inputs, inside ``bounds``.
+        y: ``n`` finite training outputs.
+        bounds: ``2 x d`` box, used to normalise the inputs to the unit cube.
+        options: GP options; defaults to ``GPOptions()``.
+
+    Returns:
+        A ``SingleTaskGP`` with ``ScaleKernel(MaternKernel(nu=2.5, ard_num_dims=d))``,
+        ``Normalize(d, bounds)`` inputs and ``Standardize(1)`` outputs.
+
+    """
+    options = options or GPOptions()
+    d = X.shape[-1]
+    covar, likelihood = _modules(d, options)
+    return SingleTaskGP(
+        X,
+        y.reshape(-1, 1),
+        likelihood=likelihood,
+        covar_module=covar,
+        input_transform=Normalize(d=d, bounds=bounds),
+        outcome_transform=Standardize(m=1),
+    ).to(X)
+
+
+def _finite_hyperparameters(model: SingleTaskGP) -> bool:
+    return all(torch.isfinite(p).all() for p in model.parameters())
+
+
+def fit_gp(
+    X: Tensor, y: Tensor, bounds: Tensor, options: GPOptions | None = None, *, seed: int = 0
+) -> FittedGP:
+    """Fit a GP by maximising the (log-prior-penalised) marginal likelihood.
+
+    A fit that raises or ends with non-finite hyperparameters falls back to the initial
+    hyperparameters (the prior modes, or GPyTorch's defaults without priors) with a
+    ``GPFitWarning``, so a BO run goes on.
+
+    Args:
+        X: ``n x d`` training inputs, inside ``bounds``.
+        y: ``n`` finite training outputs.
+        bounds: ``2 x d`` box.
+        options: GP options; defaults to ``GPOptions()``.
+        seed: Seeds the random restarts ``fit_gpytorch_mll`` draws after a failed attempt,
+            without touching the caller's global RNG state.
+
+    Returns:
+        The fitted GP with its fit status and fit time.
+
+    """
+    start = time.perf_counter()
+    model = build_gp(X, y, bounds, options)
+    initial_state = {k: v.clone() for k, v in model.state_dict().items()}
+    ok = True
+    try:
+        with torch.random.fork_rng(), warnings.catch_warnings():
+            torch.manual_seed(seed)
+            # fit_gpytorch_mll retries and then raises; its per-attempt warnings are noise.
+            warnings.simplefilter("ignore")
+            fit_gpytorch_mll(ExactMarginalLogLikelihood(model.likelihood, model))
+        ok = _finite_hyperparameters(model)
+    except Exception as err:  # noqa: BLE001 - any failure of the fit must not stop the run
+        ok = False
+        reason = repr(err)
+    else:
+        reason = "non-finite hyperparameters"
+    if not ok:
+        warnings.warn(
+            f"GP fit failed ({reason}); using the initial hyperparameters", GPFitWarning, 2
+        )
+        model.load_state_dict(initial_state)
+    model.eval()
+    return FittedGP(model=model, ok=ok, fit_time_s=time.perf_counter() - start)
