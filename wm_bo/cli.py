@@ -1,0 +1,235 @@
+"""The ``wm-bo`` command: parses arguments and calls the library; no logic of its own.
+
+Bad input (a DV name or value, a config, a run folder that does not match, a missing file) is
+exit status 2 with one line on stderr that starts with ``error:``; this is the only place
+where those errors are caught.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from wm_bo.design_space import DV_BY_NAME, DesignError
+from wm_bo.washer.simulate import SimulationSettings
+
+MAX_DURATION_S = 3600.0
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors follow the one-line ``error:`` rule."""
+
+    def error(self, message: str) -> None:  # noqa: D102 (argparse's hook)
+        self.exit(2, f"error: {message}; see '{self.prog} --help'\n")
+
+
+def _duration(text: str) -> float:
+    allowed = f"allowed: seconds in (0, {MAX_DURATION_S:g}]"
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number; {allowed}") from None
+    if not 0.0 < value <= MAX_DURATION_S:
+        raise argparse.ArgumentTypeError(f"{text} is out of range; {allowed}")
+    return value
+
+
+def _count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text!r} is not allowed; allowed: an integer >= 0")
+    return value
+
+
+def parse_sets(items: Sequence[str] | None) -> dict[str, float]:
+    """``["W=1000", "K=0.8"]`` to ``{"W": 1000.0, "K": 0.8}``.
+
+    Raises:
+        DesignError: for a malformed item, an unknown DV or a value that is not a number
+            (ranges are checked where the design is built).
+
+    """
+    values: dict[str, float] = {}
+    for item in items or ():
+        name, sep, text = item.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise DesignError(
+                f"--set {item!r}: expected NAME=VALUE with NAME one of {', '.join(DV_BY_NAME)}"
+            )
+        dv = DV_BY_NAME.get(name)
+        if dv is None:
+            raise DesignError(
+                f"--set {name}: unknown design variable; allowed: {', '.join(DV_BY_NAME)}"
+            )
+        try:
+            values[name] = float(text)
+        except ValueError:
+            raise DesignError(
+                f"--set {name}={text!r} is not a number; allowed: [{dv.lower:g}, {dv.upper:g}] "
+                f"{dv.unit}"
+            ) from None
+    return values
+
+
+def _settings(duration: float | None) -> SimulationSettings:
+    return SimulationSettings() if duration is None else SimulationSettings(duration=duration)
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from wm_bo.experiment.single import simulate_to_dir
+
+    result = simulate_to_dir(parse_sets(args.set), args.out, settings=_settings(args.duration))
+    if result.status != "ok":
+        print(f"simulation failed: {result.reason} (written to {args.out})", file=sys.stderr)
+        return 1
+    print(f"max |X| = {result.objective_mm:.4f} mm ({result.wall_time_s:.2f} s); wrote {args.out}")
+    return 0
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from wm_bo.experiment.single import export_mjcf
+
+    print(f"wrote {export_mjcf(parse_sets(args.set), args.out)}")
+    return 0
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from wm_bo.evaluators import make_evaluator
+    from wm_bo.experiment.sweep import run_sweep, trend_directions
+
+    with make_evaluator("process", args.workers) as evaluator:
+        sweep = run_sweep(
+            args.out,
+            settings=_settings(args.duration),
+            evaluator=evaluator,
+            progress=not args.quiet,
+        )
+    print(trend_directions(sweep).to_string())
+    print(f"wrote {Path(args.out) / 'sweep.csv'}")
+    return 0
+
+
+def _cmd_optimize(args: argparse.Namespace) -> int:
+    from wm_bo.experiment.config import load_config
+    from wm_bo.experiment.runner import run_optimization
+
+    config = load_config(args.config).with_seed(args.seed)
+    summary = run_optimization(config, args.out, resume=args.resume, progress=not args.quiet)
+    best = summary["best"]
+    if best is None:
+        print(f"every evaluation failed; wrote {args.out}", file=sys.stderr)
+        return 1
+    print(
+        f"best max |X| = {best['objective_mm']:.4f} mm at iteration {best['iteration']} "
+        f"({best['phase']}); wrote {args.out}"
+    )
+    return 0
+
+
+def _cmd_figures(args: argparse.Namespace) -> int:
+    from wm_bo.experiment.paper import figures_for_dir
+
+    for run_dir in args.run_dirs:
+        for path in figures_for_dir(run_dir):
+            print(path)
+    return 0
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from wm_bo.experiment.paper import reproduce
+
+    report = reproduce(
+        args.out, configs_dir=args.configs, workers=args.workers, progress=not args.quiet
+    )
+    print(f"wrote {report}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``wm-bo`` argument parser."""
+    parser = _Parser(prog="wm-bo", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def command(name: str, help: str) -> argparse.ArgumentParser:
+        p = sub.add_parser(name, help=help, description=help)
+        p.add_argument("--quiet", action="store_true", help="no progress bar")
+        return p
+
+    dv_help = f"set a DV (Table 1 units): one of {', '.join(DV_BY_NAME)}; repeatable"
+    p = command("simulate", "simulate one design: summary.json, timeseries.csv, response.png")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE", help=dv_help)
+    p.add_argument("--duration", type=_duration, metavar="S", help="simulated time (default 120)")
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.set_defaults(func=_cmd_simulate)
+
+    p = command("export", "write the exact MJCF model that simulate runs")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE", help=dv_help)
+    p.add_argument("--out", required=True, metavar="FILE.xml")
+    p.set_defaults(func=_cmd_export)
+
+    p = command("sweep", "one-at-a-time parametric analysis (paper Fig 9): sweep.csv, sweep.png")
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--duration", type=_duration, metavar="S", help="simulated time (default 120)")
+    p.add_argument(
+        "--workers",
+        type=_count,
+        default=0,
+        metavar="N",
+        help="worker processes (default 0: every core)",
+    )
+    p.set_defaults(func=_cmd_sweep)
+
+    p = command("optimize", "run (or resume) a case study from a TOML config")
+    p.add_argument("config", metavar="CONFIG", help="a TOML config, e.g. configs/smoke.toml")
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--seed", type=_count, metavar="N", help="override the config's seed")
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the run in DIR without re-running finished evaluations",
+    )
+    p.set_defaults(func=_cmd_optimize)
+
+    p = command("figures", "draw the paper's figures for run, sweep or simulate folders")
+    p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
+    p.set_defaults(func=_cmd_figures)
+
+    p = command("reproduce", "the paper end to end: sweep, four case studies, figures, REPORT.md")
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument(
+        "--configs",
+        default=None,
+        metavar="DIR",
+        help="folder with case1_5dv_lb.toml ... case2_9dv_ei.toml (default configs/)",
+    )
+    p.add_argument(
+        "--workers",
+        type=_count,
+        default=0,
+        metavar="N",
+        help="worker processes for the sweep (default 0: every core)",
+    )
+    p.set_defaults(func=_cmd_reproduce)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``wm-bo`` command; returns the exit status."""
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (ValueError, OSError, ImportError) as err:
+        # DesignError, ConfigError and RunMismatchError are ValueErrors.
+        message = " ".join(str(err).split()) or type(err).__name__
+        print(f"error: {message}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,340 @@
+"""The paper end to end: sweep, the four case studies, every figure, Tables 2 and 3, REPORT.md.
+
+:func:`reproduce` is restartable: a sweep or a complete case study already in the output
+folder is reused, an interrupted case study is resumed.
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from wm_bo.design_space import DV_BY_NAME, DesignSpace
+from wm_bo.evaluators import make_evaluator
+from wm_bo.experiment.config import load_config
+from wm_bo.experiment.runner import (
+    BEST_TIMESERIES,
+    STANDARD_TIMESERIES,
+    package_versions,
+    run_optimization,
+)
+from wm_bo.experiment.single import RESPONSE_PLOT, TIMESERIES, simulate_to_dir
+from wm_bo.experiment.store import HISTORY, SUMMARY, read_history, read_json
+from wm_bo.experiment.sweep import SWEEP_CSV, run_sweep, trend_directions
+from wm_bo.figures import (
+    markdown_table,
+    optimum_table,
+    plot_convergence,
+    plot_dv_traces,
+    plot_response,
+    plot_spin_profile,
+    plot_standard_vs_optimum,
+    plot_sweep,
+    write_table,
+)
+
+# Case studies: (case, acquisition label) per paper table, in the paper's order.
+STUDIES: dict[str, dict[str, str]] = {
+    "case1": {"LB": "case1_5dv_lb", "EI": "case1_5dv_ei"},
+    "case2": {"LB": "case2_9dv_lb", "EI": "case2_9dv_ei"},
+}
+TABLES = {"case1": "table2", "case2": "table3"}
+# Figure numbers: convergence, standard vs optimum, DV traces (LB, EI).
+FIGURES = {"case1": (10, 11, 12, 13), "case2": (14, 15, 16, 17)}
+
+# The paper's Tables 2 and 3 (DFR/DRR there are the lower ends' Z in mm).
+PAPER_RESULTS: dict[str, dict[str, float]] = {
+    "case1_5dv_lb": {"W": 809.9439, "K": 0.65, "A": 5.0, "MD": 9.3749e-6, "C": 1.5,
+                     "F_X": 3.4505, "IN": 43},
+    "case1_5dv_ei": {"W": 800.0, "K": 0.65, "A": 5.0, "MD": 9.3749e-6, "C": 1.5,
+                     "F_X": 3.4506, "IN": 19},
+    "case2_9dv_lb": {"W": 822.4339, "K": 0.65, "A": 16.5614, "MD": 9.3367e-6, "C": 1.5,
+                     "DFR_Z_mm": 538.6186, "DRR_Z_mm": 147.4810, "FA": 65.5, "RA": 84.4,
+                     "F_X": 2.5901, "IN": 46},
+    "case2_9dv_ei": {"W": 800.0, "K": 0.65, "A": 11.3126, "MD": 9.3355e-6, "C": 1.5,
+                     "DFR_Z_mm": 537.9556, "DRR_Z_mm": 100.2430, "FA": 65.5, "RA": 83.5445,
+                     "F_X": 2.5468, "IN": 26},
+}  # fmt: skip
+BOUND_TOLERANCE = 0.01  # a DV within 1 % of its range from a bound "ends at the bound"
+
+
+def default_configs_dir() -> Path:
+    """The repository's ``configs/`` folder."""
+    return Path(__file__).resolve().parents[2] / "configs"
+
+
+# --- one folder's figures ----------------------------------------------------------------------
+
+
+def _run_space(summary: Mapping[str, Any]) -> DesignSpace:
+    config = summary["config"]
+    return DesignSpace.from_names(config["dvs"], config.get("fixed"))
+
+
+def figures_for_dir(run_dir: str | Path) -> list[Path]:
+    """Draw the figures a folder written by ``optimize``, ``sweep`` or ``simulate`` supports.
+
+    - a case study (``history.csv``): ``figures/convergence.png``, ``figures/dv_traces.png``,
+      ``figures/standard_vs_optimum.png`` (complete runs) and ``figures/optimum.{csv,md}``;
+    - a sweep (``sweep.csv``): ``sweep.png`` and ``trends.{csv,md}``;
+    - a simulation (``timeseries.csv``): ``response.png``.
+
+    Raises:
+        FileNotFoundError: if the folder holds none of these.
+
+    """
+    run_dir = Path(run_dir)
+    if (run_dir / HISTORY).exists():
+        summary = read_json(run_dir / SUMMARY)
+        history = read_history(run_dir / HISTORY)
+        space = _run_space(summary)
+        name = summary["name"]
+        out = run_dir / "figures"
+        paths = [
+            plot_convergence({name: history}, out / "convergence.png"),
+            plot_dv_traces(history, space, out / "dv_traces.png", name),
+        ]
+        if (run_dir / BEST_TIMESERIES).exists():
+            paths.append(
+                plot_standard_vs_optimum(
+                    pd.read_csv(run_dir / STANDARD_TIMESERIES),
+                    {name: pd.read_csv(run_dir / BEST_TIMESERIES)},
+                    out / "standard_vs_optimum.png",
+                )
+            )
+        if summary.get("best"):
+            paths += write_table(optimum_table({name: summary}, space.names), out / "optimum")
+        return paths
+    if (run_dir / SWEEP_CSV).exists():
+        sweep = pd.read_csv(run_dir / SWEEP_CSV)
+        return [
+            plot_sweep(sweep, run_dir / "sweep.png"),
+            *write_table(trend_directions(sweep), run_dir / "trends", "dv"),
+        ]
+    if (run_dir / TIMESERIES).exists():
+        return [plot_response(pd.read_csv(run_dir / TIMESERIES), run_dir / RESPONSE_PLOT)]
+    raise FileNotFoundError(
+        f"{run_dir}: no {HISTORY}, {SWEEP_CSV} or {TIMESERIES}; allowed: a folder written by "
+        "wm-bo optimize, sweep or simulate"
+    )
+
+
+# --- the whole paper -------------------------------------------------------------------------
+
+
+def _case_study(config_path: Path, run_dir: Path, progress: bool) -> dict[str, Any]:
+    """Run, resume or reuse one case study; returns its summary."""
+    config = load_config(config_path)
+    if (run_dir / SUMMARY).exists() and read_json(run_dir / SUMMARY).get("complete"):
+        return read_json(run_dir / SUMMARY)
+    resume = (run_dir / HISTORY).exists()
+    return run_optimization(config, run_dir, resume=resume, progress=progress)
+
+
+def _at_bounds(design: Mapping[str, float], dvs: list[str]) -> str:
+    ends = []
+    for name in dvs:
+        if name not in design or name not in DV_BY_NAME:
+            continue
+        u = DV_BY_NAME[name].to_unit(design[name])
+        if u <= BOUND_TOLERANCE:
+            ends.append(f"{name} lower")
+        elif u >= 1.0 - BOUND_TOLERANCE:
+            ends.append(f"{name} upper")
+    return ", ".join(ends) or "none"
+
+
+def _git_commit() -> str:
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            cwd=Path(__file__).resolve().parent,
+            capture_output=True,
+            text=True,
+            timeout=10,
+        )
+        return out.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def _paper_design(case: str) -> dict[str, float]:
+    """The paper's optimum as a design (DFR/DRR are Z there, not angles: left out)."""
+    return {k: v for k, v in PAPER_RESULTS[case].items() if k in DV_BY_NAME}
+
+
+def write_report(
+    out_dir: Path,
+    summaries: Mapping[str, Mapping[str, Any]],
+    sweep: pd.DataFrame,
+    standard: Mapping[str, Any],
+    wall_time_s: float,
+    case_times: Mapping[str, float],
+) -> Path:
+    """Write ``REPORT.md``: our results beside the paper's."""
+    lines = [
+        "# wm-bo: the paper reproduced",
+        "",
+        f"Command: `wm-bo reproduce --out {out_dir}`; commit `{_git_commit()}`; "
+        f"wall time {wall_time_s / 60:.1f} min ("
+        + ", ".join(f"{k} {v / 60:.1f} min" for k, v in case_times.items())
+        + ").",
+        "",
+        "Versions: " + ", ".join(f"{k} {v}" for k, v in package_versions().items()) + ".",
+        "",
+        "## Standard design (Fig 8)",
+        "",
+        f"max |X| = {standard['objective_mm']:.4f} mm, max |Y| = "
+        f"{standard['metrics'].get('max_abs_y_mm', np.nan):.4f} mm, max |Z| = "
+        f"{standard['metrics'].get('max_abs_z_mm', np.nan):.4f} mm; the largest X occurs at "
+        f"t = {standard['metrics'].get('time_of_max_x_s', np.nan):.1f} s "
+        "(the paper: every maximum in the transient).",
+        "",
+        "## Parametric analysis (Fig 9)",
+        "",
+        "Direction of each DV's effect on max |X| (least-squares slope over the five levels):",
+        "",
+        markdown_table(trend_directions(sweep), "DV"),
+        f"{int(trend_directions(sweep)['agree'].sum())} of {sweep['dv'].nunique()} directions "
+        "agree with the paper's.",
+        "",
+    ]
+    for study, runs in STUDIES.items():
+        table = TABLES[study]
+        lines += [f"## {table.capitalize()} ({study}: {', '.join(runs.values())})", ""]
+        lines += [markdown_table(pd.read_csv(out_dir / "tables" / f"{table}.csv", index_col=0)), ""]
+        for label, case in runs.items():
+            best = summaries[case]["best"]
+            dvs = list(summaries[case]["config"]["dvs"])
+            lines.append(
+                f"- {label}: ours {best['objective_mm']:.4f} mm at "
+                f"{_iteration_text(best)} (paper {PAPER_RESULTS[case]['F_X']:.4f} mm at "
+                f"iteration {PAPER_RESULTS[case]['IN']}); at a bound: ours "
+                f"{_at_bounds(best['design'], dvs)}; paper {_at_bounds(_paper_design(case), dvs)}."
+            )
+        lines.append("")
+    lines += ["## Comparisons", ""]
+    for label in ("LB", "EI"):
+        c1 = summaries[STUDIES["case1"][label]]["best"]["objective_mm"]
+        c2 = summaries[STUDIES["case2"][label]]["best"]["objective_mm"]
+        lines.append(
+            f"- 9 DVs beat 5 under {label}: {'yes' if c2 < c1 else 'no'} ({c2:.4f} vs "
+            f"{c1:.4f} mm; the paper: yes, "
+            f"{PAPER_RESULTS[STUDIES['case2'][label]]['F_X']} vs "
+            f"{PAPER_RESULTS[STUDIES['case1'][label]]['F_X']} mm)."
+        )
+    for study, runs in STUDIES.items():
+        lb, ei = (summaries[runs[k]]["best"] for k in ("LB", "EI"))
+        p_lb, p_ei = (PAPER_RESULTS[runs[k]] for k in ("LB", "EI"))
+        lines.append(
+            f"- EI beats LB in {study}: lower value "
+            f"{'yes' if ei['objective_mm'] < lb['objective_mm'] else 'no'} "
+            f"({ei['objective_mm']:.4f} vs {lb['objective_mm']:.4f} mm), found earlier "
+            f"{'yes' if ei['iteration'] < lb['iteration'] else 'no'} ({_iteration_text(ei)} vs "
+            f"{_iteration_text(lb)}); the paper: {p_ei['F_X']} vs {p_lb['F_X']} mm at "
+            f"iterations {p_ei['IN']} vs {p_lb['IN']}."
+        )
+    lines += [
+        "",
+        "Iteration numbers follow the paper: 0 is the standard design and k the k-th infill "
+        "after the LHS; an optimum found in the LHS itself is named so. DFR and DRR are "
+        "optimised as side angles (Table 1) and reported both as angles and as the dampers' "
+        "floor-end Z (Table 3's form).",
+        "",
+    ]
+    path = out_dir / "REPORT.md"
+    path.write_text("\n".join(lines))
+    return path
+
+
+def _iteration_text(best: Mapping[str, Any]) -> str:
+    if best["phase"] == "infill":
+        return f"iteration {best['infill_iteration']}"
+    return f"{best['phase']} point (evaluation {best['iteration']})"
+
+
+def reproduce(
+    out_dir: str | Path,
+    *,
+    configs_dir: str | Path | None = None,
+    workers: int = 0,
+    progress: bool = True,
+) -> Path:
+    """Regenerate the paper's results: sweep, four case studies, figures, tables, report.
+
+    Args:
+        out_dir: Output folder; reruns reuse finished parts and resume interrupted ones.
+        configs_dir: Folder with ``case1_5dv_lb.toml`` ... ``case2_9dv_ei.toml``.
+        workers: Worker processes for the sweep (0: every core).
+        progress: Show progress bars.
+
+    Returns:
+        The path of ``REPORT.md``.
+
+    """
+    start = time.perf_counter()
+    out = Path(out_dir)
+    configs = Path(configs_dir) if configs_dir else default_configs_dir()
+    config_paths = {c: configs / f"{c}.toml" for runs in STUDIES.values() for c in runs.values()}
+    for path in config_paths.values():
+        load_config(path)  # fail before hours of work, not after
+    figs = out / "figures"
+    figs.mkdir(parents=True, exist_ok=True)
+    times: dict[str, float] = {}
+
+    t = time.perf_counter()
+    standard = simulate_to_dir(None, out / "standard")
+    shutil.copy(out / "standard" / RESPONSE_PLOT, figs / "fig08_standard_response.png")
+    plot_spin_profile(figs / "fig03_spin_profile.png")
+    if (out / "sweep" / SWEEP_CSV).exists():
+        sweep = pd.read_csv(out / "sweep" / SWEEP_CSV)
+    else:
+        with make_evaluator("process", workers) as evaluator:
+            sweep = run_sweep(out / "sweep", evaluator=evaluator, progress=progress)
+    figures_for_dir(out / "sweep")
+    shutil.copy(out / "sweep" / "sweep.png", figs / "fig09_sweep.png")
+    times["sweep"] = time.perf_counter() - t
+
+    summaries: dict[str, dict[str, Any]] = {}
+    for case, path in config_paths.items():
+        t = time.perf_counter()
+        summaries[case] = _case_study(path, out / case, progress)
+        figures_for_dir(out / case)
+        times[case] = time.perf_counter() - t
+
+    for study, runs in STUDIES.items():
+        conv, vs, *traces = FIGURES[study]
+        histories = {label: read_history(out / case / HISTORY) for label, case in runs.items()}
+        plot_convergence(histories, figs / f"fig{conv}_convergence_{study}.png")
+        plot_standard_vs_optimum(
+            pd.read_csv(out / runs["LB"] / STANDARD_TIMESERIES),
+            {label: pd.read_csv(out / case / BEST_TIMESERIES) for label, case in runs.items()},
+            figs / f"fig{vs}_standard_vs_optimum_{study}.png",
+        )
+        for number, (label, case) in zip(traces, runs.items(), strict=True):
+            space = _run_space(summaries[case])
+            plot_dv_traces(
+                histories[label],
+                space,
+                figs / f"fig{number}_dv_traces_{case}.png",
+                f"{study}, {label}",
+            )
+        ours = optimum_table(
+            {label: summaries[c] for label, c in runs.items()},
+            _run_space(summaries[runs["LB"]]).names,
+        )
+        for label, case in runs.items():
+            ours[f"paper {label}"] = pd.Series(
+                [PAPER_RESULTS[case].get(k, np.nan) for k in ours.index], ours.index, dtype=object
+            )
+        write_table(ours, out / "tables" / TABLES[study])
+    return write_report(
+        out, summaries, sweep, standard.to_dict(), time.perf_counter() - start, times
+    )

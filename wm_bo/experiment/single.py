@@ -1,0 +1,77 @@
+"""One design: simulate it into a folder (summary, time series, Fig 8 plot) or export its MJCF."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+
+from wm_bo.design_space import make_design
+from wm_bo.experiment.store import write_json
+from wm_bo.figures import plot_response
+from wm_bo.washer.model import SolverSettings, build_model
+from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
+from wm_bo.washer.simulate import SimulationResult, SimulationSettings, simulate
+
+SUMMARY = "summary.json"
+TIMESERIES = "timeseries.csv"
+RESPONSE_PLOT = "response.png"
+
+
+def simulate_to_dir(
+    values: Mapping[str, float] | None,
+    out_dir: str | Path,
+    *,
+    settings: SimulationSettings | None = None,
+    params: WasherParameters = DEFAULT_PARAMETERS,
+) -> SimulationResult:
+    """Simulate a design and write ``summary.json``, ``timeseries.csv`` and ``response.png``.
+
+    Args:
+        values: DV name to value (Table 1 units); missing DVs are nominal.
+        out_dir: Output folder (created if missing).
+        settings: Simulation settings (default: the paper's 120 s run).
+        params: Model constants.
+
+    Returns:
+        The simulation result (``status`` may be ``"failed"``; the files are written anyway).
+
+    Raises:
+        DesignError: for an unknown DV, an out-of-range value or an infeasible geometry.
+
+    """
+    settings = settings or SimulationSettings()
+    result = simulate(values, params, settings)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    summary = result.to_dict()
+    summary["settings"] = {
+        "duration_s": settings.duration,
+        "timestep_s": settings.solver.timestep,
+        "integrator": settings.solver.integrator,
+        "damping_unit": params.damping_unit,
+    }
+    write_json(out / SUMMARY, summary)
+    result.timeseries.to_csv(out / TIMESERIES, index=False)
+    title = f"{result.status}: max |X| = {result.objective_mm:.4f} mm"
+    plot_response(result.timeseries, out / RESPONSE_PLOT, title)
+    return result
+
+
+def export_mjcf(
+    values: Mapping[str, float] | None,
+    path: str | Path,
+    *,
+    params: WasherParameters = DEFAULT_PARAMETERS,
+    solver: SolverSettings | None = None,
+) -> Path:
+    """Write the exact MJCF model (options included) that :func:`simulate` runs for a design.
+
+    Raises:
+        DesignError: for an unknown DV, an out-of-range value or an infeasible geometry.
+
+    """
+    wm = build_model(make_design(values), params, solver or SolverSettings())
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(wm.spec.to_xml())
+    return path

@@ -1,0 +1,127 @@
+"""The one-at-a-time parametric analysis of the paper's Fig 9.
+
+Each of the nine DVs is set to the normalised levels 0, 0.25, 0.5, 0.75 and 1 of its range
+with every other DV nominal; the simulations run in parallel through an evaluator.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from functools import partial
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from tqdm.auto import tqdm
+
+from wm_bo.design_space import DV_BY_NAME, DV_NAMES, make_design
+from wm_bo.evaluators import Evaluator, SerialEvaluator
+from wm_bo.figures import plot_sweep
+from wm_bo.objective import evaluate_design
+from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
+from wm_bo.washer.simulate import SimulationSettings
+
+LEVELS: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0)
+SWEEP_CSV = "sweep.csv"
+SWEEP_PLOT = "sweep.png"
+
+# The paper's reading of its Fig 9: max X grows with these DVs ...
+PAPER_TRENDS: dict[str, str] = {
+    **dict.fromkeys(("W", "K", "DFR", "DRR", "FA"), "grows"),
+    # ... and falls with these.
+    **dict.fromkeys(("A", "RA", "MD", "C"), "falls"),
+}
+
+
+def sweep_designs(
+    dvs: Sequence[str] = DV_NAMES, levels: Sequence[float] = LEVELS
+) -> list[tuple[str, float, dict[str, float]]]:
+    """``(dv, level, full design)`` for each DV at each normalised level, the rest nominal."""
+    return [
+        (name, float(u), make_design({name: DV_BY_NAME[name].from_unit(u)}))
+        for name in dvs
+        for u in levels
+    ]
+
+
+def run_sweep(
+    out_dir: str | Path,
+    *,
+    settings: SimulationSettings | None = None,
+    params: WasherParameters = DEFAULT_PARAMETERS,
+    evaluator: Evaluator | None = None,
+    dvs: Sequence[str] = DV_NAMES,
+    levels: Sequence[float] = LEVELS,
+    progress: bool = True,
+) -> pd.DataFrame:
+    """Run the sweep and write ``sweep.csv`` and ``sweep.png`` (Fig 9).
+
+    Returns:
+        One row per simulation: ``dv, level, value, objective_mm, status, reason``, the
+        sensor's ``max_abs_y_mm``/``max_abs_z_mm``, the dampers' floor-end Z (mm) and
+        ``sim_time_s``.
+
+    """
+    evaluator = evaluator or SerialEvaluator()
+    points = sweep_designs(dvs, levels)
+    fn = partial(evaluate_design, params=params, settings=settings or SimulationSettings())
+    results = evaluator.imap(fn, [design for _, _, design in points])
+    rows = []
+    for (name, level, design), ev in tqdm(
+        zip(points, results, strict=True), total=len(points), disable=not progress, desc="sweep"
+    ):
+        rows.append(
+            {
+                "dv": name,
+                "level": level,
+                "value": design[name],
+                "objective_mm": ev.objective_mm,
+                "status": ev.status,
+                "reason": ev.reason,
+                **{
+                    k: ev.metrics.get(k, np.nan)
+                    for k in (
+                        "max_abs_y_mm",
+                        "max_abs_z_mm",
+                        "front_damper_z_mm",
+                        "rear_damper_z_mm",
+                    )
+                },
+                "sim_time_s": ev.sim_time_s,
+            }
+        )
+    sweep = pd.DataFrame(rows)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    sweep.to_csv(out / SWEEP_CSV, index=False)
+    plot_sweep(sweep, out / SWEEP_PLOT)
+    return sweep
+
+
+def trend_directions(sweep: pd.DataFrame) -> pd.DataFrame:
+    """Each DV's effect on max |X| in a sweep, beside the paper's reading of Fig 9.
+
+    Returns:
+        Indexed by DV: ``direction`` ("grows"/"falls"/"flat", the sign of the least-squares
+        slope over the levels), ``monotone``, ``change_mm`` (value at level 1 minus level 0), the
+        ``paper`` direction and whether they ``agree``.
+
+    """
+    out = {}
+    for name, g in sweep.groupby("dv", sort=False):
+        g = g.sort_values("level")
+        y = g["objective_mm"].to_numpy(float)
+        ok = np.isfinite(y)
+        slope = np.polyfit(g["level"].to_numpy(float)[ok], y[ok], 1)[0] if ok.sum() > 1 else 0.0
+        steps = np.diff(y[ok])
+        # A DV with no effect at all (W before the drum reaches it) is "flat", not a trend.
+        scale = np.abs(y[ok]).max() if ok.any() else 0.0
+        direction = "flat" if abs(slope) <= 1e-9 * scale else "grows" if slope > 0 else "falls"
+        out[name] = {
+            "direction": direction,
+            "monotone": bool((steps >= 0).all() or (steps <= 0).all()),
+            "change_mm": float(y[ok][-1] - y[ok][0]) if ok.any() else np.nan,
+            "paper": PAPER_TRENDS.get(name, ""),
+            "agree": direction == PAPER_TRENDS.get(name, ""),
+        }
+    return pd.DataFrame.from_dict(out, orient="index")

@@ -1,0 +1,293 @@
+"""Every plot and table of the paper, from run folders and data frames.
+
+Figures are drawn on ``matplotlib.figure.Figure`` objects (the Agg canvas, no pyplot and no
+display), so they work on headless machines and in worker processes.
+
+=============  ===========================================================================
+Paper          Function
+=============  ===========================================================================
+Fig 3          :func:`plot_spin_profile`: the drum speed over a run
+Fig 8          :func:`plot_response`: the standard design's X/Y/Z sensor displacement
+Fig 9          :func:`plot_sweep`: the one-at-a-time parametric analysis
+Figs 10, 14    :func:`plot_convergence`: best so far against the infill iteration
+Figs 11, 15    :func:`plot_standard_vs_optimum`: X response, standard against optimum
+Figs 12, 13,   :func:`plot_dv_traces`: each DV against the iteration (0 = standard)
+16, 17
+Tables 2, 3    :func:`optimum_table`, :func:`write_table`
+=============  ===========================================================================
+
+Iterations follow the paper: 0 is the standard design and ``k >= 1`` the k-th infill
+(``history.csv``'s ``infill_iteration``); the best so far at ``k`` includes the LHS points.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
+
+from wm_bo.design_space import DV_BY_NAME, DesignSpace
+from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
+from wm_bo.washer.spin import speed_rpm
+
+STANDARD_COLOR = "tab:red"
+OPTIMUM_COLOR = "tab:blue"
+
+
+def _save(fig: Figure, path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    return path
+
+
+def _panel_label(i: int) -> str:
+    return f"({chr(ord('a') + i)})"
+
+
+def plot_spin_profile(
+    path: str | Path,
+    params: WasherParameters = DEFAULT_PARAMETERS,
+    w_rpm: Sequence[float] = (800.0, 1300.0, 1700.0),
+) -> Path:
+    """Fig 3: drum speed (rpm) against time (s) for a few target speeds W."""
+    fig = Figure(figsize=(6.4, 3.6))
+    ax = fig.add_subplot()
+    t = np.linspace(0.0, params.duration, 2401)
+    for w in w_rpm:
+        ax.plot(t, speed_rpm(t, w, params), label=f"W = {w:g} rpm")
+    ax.set(xlabel="time (s)", ylabel="drum speed (rpm)", title="Spin profile (paper Fig 3)")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    return _save(fig, path)
+
+
+def plot_response(timeseries: pd.DataFrame, path: str | Path, title: str = "") -> Path:
+    """Fig 8: the front-top sensor's X, Y and Z displacement (mm) against time (s)."""
+    fig = Figure(figsize=(7.0, 7.5))
+    axes = fig.subplots(3, 1, sharex=True)
+    for i, (ax, c) in enumerate(zip(axes, "xyz", strict=True)):
+        ax.plot(timeseries["time_s"], timeseries[f"{c}_mm"], lw=0.6)
+        peak = np.abs(timeseries[f"{c}_mm"]).max()
+        ax.set(ylabel=f"{c.upper()} displacement (mm)")
+        ax.set_title(
+            f"{_panel_label(i)} front sensor {c.upper()}: max |d| = {peak:.3f} mm", fontsize=9
+        )
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("time (s)")
+    if title:
+        fig.suptitle(title)
+    return _save(fig, path)
+
+
+def plot_sweep(sweep: pd.DataFrame, path: str | Path) -> Path:
+    """Fig 9: max |dX| (mm) against each DV's normalised level, the rest nominal."""
+    fig = Figure(figsize=(7.0, 4.5))
+    ax = fig.add_subplot()
+    for dv, group in sweep.groupby("dv", sort=False):
+        ax.plot(group["level"], group["objective_mm"], marker="o", label=dv)
+    ax.set(
+        xlabel="normalised DV value (0 = lower bound, 1 = upper bound)",
+        ylabel="front sensor max |X| (mm)",
+        title="Parametric analysis (paper Fig 9)",
+    )
+    ax.grid(alpha=0.3)
+    ax.legend(ncol=3, fontsize=8)
+    return _save(fig, path)
+
+
+def paper_iterations(history: pd.DataFrame) -> pd.DataFrame:
+    """Per paper iteration (0 = standard, k = k-th infill): the best so far and the sample.
+
+    Returns:
+        Columns ``iteration``, ``best_so_far_mm`` (at iteration k, over the standard, the LHS
+        and infills 1..k) and ``objective_mm`` (of the point evaluated at that iteration).
+
+    """
+    standard = history[history["phase"] == "standard"]
+    infill = history[history["phase"] == "infill"]
+    rows = [standard.iloc[:1], infill]
+    out = pd.concat(rows)[["infill_iteration", "best_so_far_mm", "objective_mm"]]
+    return out.rename(columns={"infill_iteration": "iteration"}).reset_index(drop=True)
+
+
+def plot_convergence(runs: Mapping[str, pd.DataFrame], path: str | Path, title: str = "") -> Path:
+    """Figs 10, 14: one panel per run, best so far (mm) against the paper iteration."""
+    fig = Figure(figsize=(5.0 * len(runs), 3.8))
+    axes = np.atleast_1d(fig.subplots(1, len(runs), squeeze=False)[0])
+    for i, (ax, (label, history)) in enumerate(zip(axes, runs.items(), strict=True)):
+        it = paper_iterations(history)
+        ax.plot(it["iteration"][1:], it["objective_mm"][1:], ".", color="0.6", label="sample")
+        ax.step(
+            it["iteration"],
+            it["best_so_far_mm"],
+            where="post",
+            color=OPTIMUM_COLOR,
+            label="best so far",
+        )
+        best = it["best_so_far_mm"].iloc[-1]
+        first = int(it.loc[np.isclose(it["best_so_far_mm"], best), "iteration"].iloc[0])
+        ax.plot(
+            [first], [best], "o", color=STANDARD_COLOR, label=f"{best:.4f} mm at iteration {first}"
+        )
+        ax.set(xlabel="iteration (0 = standard)", ylabel="max |X| (mm)")
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.set_title(f"{_panel_label(i)} {label}", fontsize=10)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    if title:
+        fig.suptitle(title)
+    return _save(fig, path)
+
+
+def plot_standard_vs_optimum(
+    standard: pd.DataFrame, optima: Mapping[str, pd.DataFrame], path: str | Path, title: str = ""
+) -> Path:
+    """Figs 11, 15: X displacement (mm) of the standard and the optimum, one panel per run."""
+    fig = Figure(figsize=(5.5 * len(optima), 3.8))
+    axes = fig.subplots(1, len(optima), squeeze=False)[0]
+    for i, (ax, (label, ts)) in enumerate(zip(axes, optima.items(), strict=True)):
+        for series, color, name in (
+            (standard, STANDARD_COLOR, "standard"),
+            (ts, OPTIMUM_COLOR, "optimum"),
+        ):
+            peak = np.abs(series["x_mm"]).max()
+            ax.plot(
+                series["time_s"],
+                series["x_mm"],
+                lw=0.5,
+                color=color,
+                label=f"{name}: max |X| = {peak:.3f} mm",
+            )
+        ax.set(xlabel="time (s)", ylabel="front sensor X (mm)")
+        ax.set_title(f"{_panel_label(i)} {label}", fontsize=10)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    if title:
+        fig.suptitle(title)
+    return _save(fig, path)
+
+
+def plot_dv_traces(
+    history: pd.DataFrame, space: DesignSpace, path: str | Path, title: str = ""
+) -> Path:
+    """Figs 12, 13, 16, 17: each DV against the paper iteration (0 = standard).
+
+    Dots are the sampled points; the step line is the DV value of the best design so far,
+    which jumps to the optimum at the iteration that found it (the paper's "abrupt change").
+    """
+    n = space.dim
+    cols = min(n, 3)
+    rows = -(-n // cols)
+    fig = Figure(figsize=(4.2 * cols, 3.0 * rows))
+    axes = fig.subplots(rows, cols, squeeze=False).ravel()
+    positions = np.flatnonzero(history["phase"].isin(("standard", "infill")).to_numpy())
+    trace = history.iloc[positions]
+    it = trace["infill_iteration"].to_numpy()
+    # The design holding the best so far after each of those rows (LHS points included).
+    best_rows = history.iloc[_best_so_far_index(history["objective_mm"].to_numpy(float))[positions]]
+    for i, (ax, name) in enumerate(zip(axes, space.names, strict=False)):
+        dv = DV_BY_NAME[name]
+        ax.plot(it, trace[name], ".", color="0.6", label="sample")
+        ax.step(it, best_rows[name], where="post", color=OPTIMUM_COLOR, label="best design")
+        for bound in (dv.lower, dv.upper):
+            ax.axhline(bound, color="0.3", ls="--", lw=0.7)
+        ax.set(xlabel="iteration (0 = standard)", ylabel=f"{name} ({dv.unit})")
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.set_title(f"{_panel_label(i)} {dv.label}", fontsize=9)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    for ax in axes[n:]:
+        ax.set_visible(False)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _best_so_far_index(y: np.ndarray) -> np.ndarray:
+    """Position of the first lowest finite value up to each position (0 before any)."""
+    y = np.where(np.isfinite(y), y, np.inf)
+    out = np.zeros(len(y), dtype=int)
+    best = 0
+    for i, v in enumerate(y):
+        if v < y[best]:
+            best = i
+        out[i] = best
+    return out
+
+
+def optimum_table(summaries: Mapping[str, Mapping], dvs: Sequence[str]) -> pd.DataFrame:
+    """Tables 2, 3: the optimum DV values, max |X| and iteration of each run.
+
+    Args:
+        summaries: Run label (e.g. ``"LB"``) to its ``summary.json`` content.
+        dvs: The varied DVs, in row order.
+
+    Returns:
+        Rows indexed by key (each DV; ``DFR_Z_mm``/``DRR_Z_mm``, the dampers' floor-end Z as
+        Table 3 reports them, when DFR/DRR are varied; ``F_X`` in mm; ``IN``, the paper
+        iteration of the optimum), a ``definition`` column and one column per run.
+
+    """
+    rows: dict[str, dict[str, object]] = {}
+    for name in dvs:
+        dv = DV_BY_NAME[name]
+        rows[name] = {"definition": f"{dv.label} ({dv.unit})"}
+    for name, metric, label in (
+        ("DFR", "front_damper_z_mm", "Front damper floor-end Z (mm)"),
+        ("DRR", "rear_damper_z_mm", "Rear damper floor-end Z (mm)"),
+    ):
+        if name in dvs:
+            rows[f"{name}_Z_mm"] = {"definition": label, "metric": metric}
+    rows["F_X"] = {"definition": "Maximum displacement (mm)"}
+    rows["IN"] = {"definition": "The optimum design's iteration number"}
+    for run, summary in summaries.items():
+        best = summary["best"]
+        for key, row in rows.items():
+            if key in DV_BY_NAME:
+                row[run] = best["design"][key]
+            elif key == "F_X":
+                row[run] = best["objective_mm"]
+            elif key == "IN":
+                row[run] = (
+                    best["infill_iteration"]
+                    if best["phase"] == "infill"
+                    else f"{best['phase']} (evaluation {best['iteration']})"
+                )
+            else:
+                row[run] = best.get("metrics", {}).get(row["metric"], np.nan)
+    # object dtype keeps the iteration numbers integers beside the float rows.
+    table = pd.DataFrame(list(rows.values()), index=list(rows), dtype=object)
+    return table.drop(columns="metric", errors="ignore")
+
+
+def _fmt(value: object) -> str:
+    if isinstance(value, float | np.floating):
+        if not np.isfinite(value):
+            return "n/a"
+        return f"{value:.4e}" if 0 < abs(value) < 1e-3 else f"{value:.4f}"
+    return str(value)
+
+
+def markdown_table(table: pd.DataFrame, index_name: str = "") -> str:
+    """A GitHub-flavoured Markdown table (floats to 4 decimals, tiny ones in e-notation)."""
+    header = [index_name, *map(str, table.columns)]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for key, row in table.iterrows():
+        lines.append("| " + " | ".join([str(key), *(_fmt(v) for v in row)]) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def write_table(table: pd.DataFrame, stem: str | Path, index_name: str = "symbol") -> list[Path]:
+    """Write ``stem.csv`` and ``stem.md``; returns both paths."""
+    stem = Path(stem)
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    csv_path, md_path = stem.with_suffix(".csv"), stem.with_suffix(".md")
+    table.to_csv(csv_path, index_label=index_name)
+    md_path.write_text(markdown_table(table, index_name))
+    return [csv_path, md_path]
