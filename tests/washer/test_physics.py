@@ -120,7 +120,7 @@ def test_steady_response_matches_rotating_unbalance_estimate(design):
     # Fast run-up (2 s to 200 rpm, then 400 rpm/s) and a hold at W; fit the synchronous
     # component (at the drum speed) of the sensor's motion over the last 4 s.
     params = P.with_(spin_knots=((0.0, 0.0), (2.0, 200.0)), ramp_rate_rpm_s=400.0, duration=12.0)
-    res = simulate(design, params, SimulationSettings(duration=12.0, output_interval=0.001))
+    res = simulate(design, params, SimulationSettings(duration=12.0, output_interval=0.002))
     assert res.status == "ok", res.reason
     tail = res.timeseries[res.timeseries.time_s >= 8.0]
     w, t = design["W"] * RPM_TO_RAD_S, tail.time_s.to_numpy()

@@ -97,6 +97,8 @@ class WasherParameters:
     front_damper_z_nominal: float = 530.0  # Z_m at the nominal side angle (mm)
     rear_damper_z_nominal: float = 125.0  # Z_f at the nominal side angle (mm)
     damping_unit: str = "N.s/mm"  # reading of Table 1's damping (DAMPING_UNITS)
+    # Parasitic damping of each spring (coil and hook friction, the door bellows' share), N*s/m.
+    spring_damping: float = 0.0
 
     # Front-top sensor: on the tub's front rim, at the top.
     sensor_axial: float = 530.0

@@ -31,8 +31,9 @@ class SimulationSettings:
     Attributes:
         duration: Simulated time (s); the paper's runs are 120 s.
         solver: Integrator and timestep.
-        runaway_mm: A sensor displacement beyond this (mm) means the integration ran away (the
-            real tub would have hit the cabinet long before): the run fails.
+        max_displacement_mm: A sensor displacement beyond this (mm) fails the run: the tub of a
+            real machine would have struck its cabinet, and the model, which has no contact
+            with the cabinet, is no longer a model of the machine (``docs/model.md``).
         speed_tolerance: Largest allowed relative error of the drum speed against the profile
             at the end of the run; beyond it the servo lost the drum and the run fails.
         output_interval: Sampling interval (s) of the returned time series; metrics always use
@@ -42,7 +43,7 @@ class SimulationSettings:
 
     duration: float = 120.0
     solver: SolverSettings = field(default_factory=SolverSettings)
-    runaway_mm: float = 1000.0
+    max_displacement_mm: float = 50.0
     speed_tolerance: float = 0.02
     output_interval: float = 0.01
 
@@ -138,8 +139,11 @@ def _failure(
     if warned:
         return f"MuJoCo warnings: {', '.join(warned)}"
     peak = np.abs(disp_mm).max()
-    if peak > settings.runaway_mm:
-        return f"runaway: sensor displacement {peak:.0f} mm exceeds {settings.runaway_mm:g} mm"
+    if peak > settings.max_displacement_mm:
+        return (
+            f"collision: sensor displacement {peak:.0f} mm exceeds the "
+            f"{settings.max_displacement_mm:g} mm the tub has before it strikes the cabinet"
+        )
     if speed is not None:
         err = abs(speed[-1] - target[-1]) / max(abs(target[-1]), 1e-9)
         if err > settings.speed_tolerance:

@@ -1,0 +1,76 @@
+"""Benchmark of one washer evaluation (issue 2, item 8). Medians, measured side by side.
+
+- wall time of a full 120 s ``simulate`` call (model build + rollout + metrics) and steps/s;
+- its ratio to a bare ``mujoco.rollout`` of the same compiled model and control sequence;
+- throughput (evaluations/s) of a process pool with 2 workers against 1.
+
+    .venv/bin/python experiments/bench_simulation.py [--repeats 5] [--jobs 8]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+import mujoco
+from mujoco import rollout
+
+from wm_bo.design_space import nominal_design
+from wm_bo.washer.model import build_model
+from wm_bo.washer.parameters import DEFAULT_PARAMETERS
+from wm_bo.washer.simulate import SimulationSettings, control_sequence, initial_state, simulate
+
+
+def evaluate(_: int) -> float:
+    return simulate(nominal_design(), timeseries=False).objective_mm
+
+
+def throughput(workers: int, jobs: int) -> float:
+    with ProcessPoolExecutor(workers) as pool:
+        list(pool.map(evaluate, range(workers)))  # warm the workers (imports)
+        start = time.perf_counter()
+        list(pool.map(evaluate, range(jobs)))
+        return jobs / (time.perf_counter() - start)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--jobs", type=int, default=8)
+    args = parser.parse_args()
+    settings = SimulationSettings()
+    design = nominal_design()
+    wm = build_model(design, DEFAULT_PARAMETERS, settings.solver)
+    control = control_sequence(design, DEFAULT_PARAMETERS, settings)[None]
+    state0 = initial_state(wm)[None]
+    data = mujoco.MjData(wm.model)
+    bare, full = [], []
+    simulate(design, timeseries=False)  # warm-up
+    for _ in range(args.repeats):
+        start = time.perf_counter()
+        rollout.rollout(wm.model, data, state0, control)
+        bare.append(time.perf_counter() - start)
+        start = time.perf_counter()
+        simulate(design, timeseries=False)
+        full.append(time.perf_counter() - start)
+    b, f = statistics.median(bare), statistics.median(full)
+    print(
+        f"solver: {settings.solver.integrator}, dt = {settings.solver.timestep * 1e3:g} ms, "
+        f"{settings.nstep} steps per 120 s run"
+    )
+    print(f"bare mujoco.rollout      median {b:.3f} s  ({settings.nstep / b / 1e3:.0f} k steps/s)")
+    print(
+        f"simulate (build+run+metrics) median {f:.3f} s  ({settings.nstep / f / 1e3:.0f} k steps/s)"
+    )
+    print(f"ratio simulate / bare rollout: {f / b:.3f}")
+    one = throughput(1, args.jobs)
+    two = throughput(2, args.jobs)
+    print(
+        f"throughput 1 worker {one:.2f} eval/s, 2 workers {two:.2f} eval/s, ratio {two / one:.2f}"
+    )
+
+
+if __name__ == "__main__":
+    main()

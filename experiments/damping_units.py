@@ -1,0 +1,51 @@
+"""Evidence for the reading of Table 1's damping unit (DESIGN.md's trap; docs/model.md).
+
+For both readings (N*s/mm, Adams' default unit system; kgf*s/mm, Table 1 read literally) and
+C at its nominal 0.5 and upper bound 1.5: modal damping ratios of the suspension (from the
+independent linear model), the standard run's max |dX| and the dampers' peak force.
+
+    .venv/bin/python experiments/damping_units.py
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from wm_bo.design_space import make_design
+from wm_bo.washer.linear import linear_model
+from wm_bo.washer.parameters import DAMPING_UNITS, DEFAULT_PARAMETERS
+from wm_bo.washer.simulate import simulate
+
+
+def modal_damping(design, params) -> tuple[list[str], int]:
+    """Underdamped modes as "f Hz / zeta" strings, and the number of overdamped real roots."""
+    lin = linear_model(design, params)
+    n = 6
+    state = np.zeros((2 * n, 2 * n))
+    state[:n, n:] = np.eye(n)
+    state[n:, :n] = -np.linalg.solve(lin.mass, lin.stiffness)
+    state[n:, n:] = -np.linalg.solve(lin.mass, lin.damping)
+    s = np.linalg.eigvals(state)
+    pairs = sorted((abs(r), -r.real / abs(r)) for r in s if r.imag > 1e-9)
+    modes = [f"{w / (2 * np.pi):.2f} Hz/{z:.2f}" for w, z in pairs]
+    return modes, int(np.sum(np.abs(s.imag) <= 1e-9))
+
+
+def main() -> None:
+    for unit in DAMPING_UNITS:
+        params = DEFAULT_PARAMETERS.with_(damping_unit=unit)
+        for c in (0.5, 1.5):
+            design = make_design({"C": c})
+            modes, overdamped = modal_damping(design, params)
+            res = simulate(design, params, timeseries=False)
+            peak = max(v for k, v in res.metrics.items() if k.startswith("peak_damper_"))
+            print(
+                f"{unit:9s} C={c}: {c * params.damping_factor:7.0f} N*s/m per damper | "
+                f"modes (f/zeta) {', '.join(modes)}; {overdamped} overdamped roots | "
+                f"max|dX| {res.objective_mm:6.2f} mm | peak damper force {peak:6.0f} N | "
+                f"steady X {res.metrics['steady_x_amplitude_mm']:.2f} mm"
+            )
+
+
+if __name__ == "__main__":
+    main()
