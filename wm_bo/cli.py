@@ -145,7 +145,11 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     from wm_bo.experiment.paper import reproduce
 
     report = reproduce(
-        args.out, configs_dir=args.configs, workers=args.workers, progress=not args.quiet
+        args.out,
+        configs_dir=args.configs,
+        workers=args.workers,
+        duration=args.duration,
+        progress=not args.quiet,
     )
     print(f"wrote {report}")
     return 0
@@ -214,6 +218,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=0,
         metavar="N",
         help="worker processes for the sweep (default 0: every core)",
+    )
+    p.add_argument(
+        "--duration",
+        type=_duration,
+        metavar="S",
+        help="simulated time of the standard run and the sweep (default 120; the case "
+        "studies use their configs)",
     )
     p.set_defaults(func=_cmd_reproduce)
     return parser

@@ -50,7 +50,11 @@ def test_start_pose_is_static_equilibrium(design):
     wm = build_model(design, P)
     sensordata, _ = run_rollout(wm, np.zeros((2000, 1)))
     drift_mm = np.abs(sensordata[:, wm.sensor_slices["sensor_pos"]] - wm.sensor_start) * 1e3
-    assert drift_mm.max() < 1e-4  # 0.1 um, against mm-scale responses
+    # The model is compiled from its MJCF text, whose numbers carry six significant digits:
+    # that alone leaves the start pose ~1 um off equilibrium (measured 0.5-1.3 um). A wrong
+    # rest length would show far more: 0.1 % of a spring's ~300 N preload over its 10-30 N/mm
+    # stiffness is a 10-30 um offset. 5 um separates the two, against mm-scale responses.
+    assert drift_mm.max() < 5e-3
 
 
 def mujoco_frequencies(design):
@@ -111,8 +115,11 @@ def test_energy_is_conserved_without_damping():
         kinetics.append(kinetic)
     # The motion really exchanges energy between kinetic and potential forms ...
     assert min(kinetics) < 0.5 * k0
-    # ... while the sum stays put: RK4 at 0.5 ms truncates at ~(w dt)^4, far below this.
-    assert np.abs(np.array(totals) - e0).max() < 1e-5 * k0
+    # ... while the sum stays put. RK4 at 0.5 ms truncates at ~(w dt)^4 ~ 1e-8; the model's
+    # constants come from MJCF text with six significant digits while this sum uses the exact
+    # ones, which shows as ~2e-5 * k0 (measured). A real leak (a damper left on, a wrong
+    # stiffness or lever arm) is percent-level.
+    assert np.abs(np.array(totals) - e0).max() < 2e-4 * k0
 
 
 @pytest.mark.parametrize("design", [nominal_design(), CORNER, STIFF])

@@ -24,12 +24,11 @@ allowed. Layout (every table and key optional unless marked)::
     [bo.ga]                          # wm_bo.bo.GAOptions fields (population_size = 50, ...)
     [bo.gp]                          # wm_bo.bo.GPOptions fields (prior = "dim_scaled", ...)
 
-    [simulation]                     # wm_bo.washer.simulate.SimulationSettings
+    [simulation]                     # fields of SimulationSettings and SolverSettings
     duration = 120.0                 # s
-    timestep = 0.001                 # s
-    integrator = "implicitfast"
-    runaway_mm = 1000.0
-    speed_tolerance = 0.02
+    timestep = 0.002                 # s (default: the simulator's converged setting)
+    integrator = "rk4"               # (default: idem)
+    max_displacement_mm = 50.0       # ... and the simulator's other scalar settings
 
     [model]                          # scalar fields of WasherParameters (damping_unit = ...)
 
@@ -88,24 +87,52 @@ class BOConfig:
     gp: dict[str, Any] = field(default_factory=dict)
 
 
+def _settings_fields(cls: type) -> dict[str, Any]:
+    """Scalar fields of a settings dataclass with their defaults."""
+    hints = typing.get_type_hints(cls)
+    return {
+        f.name: f.default
+        for f in dataclasses.fields(cls)
+        if hints[f.name] in (int, float, str, bool) and f.default is not dataclasses.MISSING
+    }
+
+
 @dataclass(frozen=True)
 class SimulationConfig:
-    """How each design is simulated."""
+    """How each design is simulated, as one flat table of settings.
 
-    duration: float = 120.0
-    timestep: float = SolverSettings().timestep
-    integrator: str = SolverSettings().integrator
-    runaway_mm: float = 1000.0
-    speed_tolerance: float = 0.02
+    The scalar fields of ``SimulationSettings`` and of its ``SolverSettings``, every one
+    resolved to its value. The keys follow those dataclasses, so a setting the simulator
+    adds is a config key.
+
+    Attributes:
+        values: Field name to value, defaults filled in.
+
+    """
+
+    values: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def defaults(cls) -> dict[str, Any]:
+        """Every key with its default value."""
+        return {**_settings_fields(SimulationSettings), **_settings_fields(SolverSettings)}
+
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, Any]) -> SimulationConfig:
+        """Fill in the defaults of the keys not given."""
+        return cls({**cls.defaults(), **values})
+
+    @property
+    def duration(self) -> float:
+        """Simulated time of a run (s)."""
+        return self.values["duration"]
 
     def settings(self) -> SimulationSettings:
         """The corresponding :class:`SimulationSettings`."""
-        return SimulationSettings(
-            duration=self.duration,
-            solver=SolverSettings(timestep=self.timestep, integrator=self.integrator),
-            runaway_mm=self.runaway_mm,
-            speed_tolerance=self.speed_tolerance,
-        )
+        solver_keys = _settings_fields(SolverSettings)
+        solver = SolverSettings(**{k: v for k, v in self.values.items() if k in solver_keys})
+        rest = {k: v for k, v in self.values.items() if k not in solver_keys}
+        return SimulationSettings(solver=solver, **rest)
 
 
 @dataclass(frozen=True)
@@ -140,7 +167,7 @@ class ExperimentConfig:
     description: str = ""
     seed: int = 0
     fixed: dict[str, float] = field(default_factory=dict)
-    simulation: SimulationConfig = field(default_factory=SimulationConfig)
+    simulation: SimulationConfig = field(default_factory=lambda: SimulationConfig.from_mapping({}))
     model: dict[str, Any] = field(default_factory=dict)
     evaluator: EvaluatorConfig = field(default_factory=EvaluatorConfig)
 
@@ -166,6 +193,7 @@ class ExperimentConfig:
         """JSON-ready form (``summary.json``, ``config.json`` of a run)."""
         d = dataclasses.asdict(self)
         d["dvs"] = list(self.dvs)
+        d["simulation"] = dict(self.simulation.values)
         return d
 
     def result_fields(self) -> dict[str, Any]:
@@ -305,16 +333,18 @@ def config_from_dict(raw: Mapping[str, Any]) -> ExperimentConfig:
         except (ValueError, TypeError) as err:
             raise ConfigError(f"bo.{key}: {err}") from None
 
-    sim = _typed_table(raw.get("simulation", {}), _hints(SimulationConfig), "simulation")
-    sim_cfg = SimulationConfig(**sim)
-    _one_of("simulation.integrator", sim_cfg.integrator, INTEGRATORS)
-    _range("simulation.runaway_mm", sim_cfg.runaway_mm, sim_cfg.runaway_mm > 0, "a number > 0")
-    _range(
-        "simulation.speed_tolerance",
-        sim_cfg.speed_tolerance,
-        sim_cfg.speed_tolerance > 0,
-        "a number > 0",
+    sim_hints = {
+        **typing.get_type_hints(SimulationSettings),
+        **typing.get_type_hints(SolverSettings),
+    }
+    sim_hints = {k: sim_hints[k] for k in SimulationConfig.defaults()}
+    sim_cfg = SimulationConfig.from_mapping(
+        _typed_table(raw.get("simulation", {}), sim_hints, "simulation")
     )
+    _one_of("simulation.integrator", sim_cfg.values["integrator"], INTEGRATORS)
+    for key, value in sim_cfg.values.items():
+        if isinstance(value, float):
+            _range(f"simulation.{key}", value, value > 0, "a number > 0")
     try:
         sim_cfg.settings()
     except ValueError as err:

@@ -39,6 +39,7 @@ from wm_bo.figures import (
     plot_sweep,
     write_table,
 )
+from wm_bo.washer.simulate import SimulationSettings
 
 # Case studies: (case, acquisition label) per paper table, in the paper's order.
 STUDIES: dict[str, dict[str, str]] = {
@@ -265,6 +266,7 @@ def reproduce(
     *,
     configs_dir: str | Path | None = None,
     workers: int = 0,
+    duration: float | None = None,
     progress: bool = True,
 ) -> Path:
     """Regenerate the paper's results: sweep, four case studies, figures, tables, report.
@@ -273,6 +275,8 @@ def reproduce(
         out_dir: Output folder; reruns reuse finished parts and resume interrupted ones.
         configs_dir: Folder with ``case1_5dv_lb.toml`` ... ``case2_9dv_ei.toml``.
         workers: Worker processes for the sweep (0: every core).
+        duration: Simulated time (s) of the standard run and the sweep; default the paper's
+            120 s (the case studies take theirs from their configs).
         progress: Show progress bars.
 
     Returns:
@@ -290,14 +294,17 @@ def reproduce(
     times: dict[str, float] = {}
 
     t = time.perf_counter()
-    standard = simulate_to_dir(None, out / "standard")
+    settings = SimulationSettings() if duration is None else SimulationSettings(duration=duration)
+    standard = simulate_to_dir(None, out / "standard", settings=settings)
     shutil.copy(out / "standard" / RESPONSE_PLOT, figs / "fig08_standard_response.png")
     plot_spin_profile(figs / "fig03_spin_profile.png")
     if (out / "sweep" / SWEEP_CSV).exists():
         sweep = pd.read_csv(out / "sweep" / SWEEP_CSV)
     else:
         with make_evaluator("process", workers) as evaluator:
-            sweep = run_sweep(out / "sweep", evaluator=evaluator, progress=progress)
+            sweep = run_sweep(
+                out / "sweep", settings=settings, evaluator=evaluator, progress=progress
+            )
     figures_for_dir(out / "sweep")
     shutil.copy(out / "sweep" / "sweep.png", figs / "fig09_sweep.png")
     times["sweep"] = time.perf_counter() - t

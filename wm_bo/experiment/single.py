@@ -73,5 +73,5 @@ def export_mjcf(
     wm = build_model(make_design(values), params, solver or SolverSettings())
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(wm.spec.to_xml())
+    path.write_text(wm.mjcf)
     return path

@@ -2,7 +2,7 @@
 
 Each history row is appended, flushed and fsync'ed as soon as its evaluation completes, so a
 run that is killed loses at most the evaluations in flight. Floats are written with ``repr``
-and read back with pandas' ``round_trip`` parser: a resumed run sees bit-identical data.
+and read back with ``float``: a resumed run sees bit-identical data.
 """
 
 from __future__ import annotations
@@ -61,13 +61,28 @@ def read_json(path: Path) -> Any:
         raise FileNotFoundError(f"{path} does not exist") from None
 
 
-def read_history(path: Path) -> pd.DataFrame:
-    """Read a ``history.csv`` with exact floats; empty text cells become empty strings."""
-    df = pd.read_csv(path, float_precision="round_trip", keep_default_na=False, na_values=["nan"])
-    for col in ("acquisition", "reason", "status", "phase"):
-        if col in df:
-            df[col] = df[col].astype(str).replace("nan", "")
-    return df
+TEXT_COLUMNS = ("phase", "acquisition", "status", "reason")
+INT_COLUMNS = ("iteration", "infill_iteration")
+
+
+def read_history(source: str | Path | io.TextIOBase) -> pd.DataFrame:
+    """Read a ``history.csv`` with bit-exact floats (Python's ``float``, not pandas' parser).
+
+    Text columns stay strings (empty when unset), iteration columns are integers and every
+    other column is a float (``nan`` where a value does not exist).
+    """
+    with open(source, newline="") if isinstance(source, str | Path) else source as fh:
+        reader = csv.reader(fh)
+        header = next(reader, [])
+        rows = list(reader)
+
+    def parse(col: str, cell: str) -> Any:
+        if col in TEXT_COLUMNS:
+            return cell
+        return int(cell) if col in INT_COLUMNS else float(cell or "nan")
+
+    data = {c: [parse(c, row[i]) for row in rows] for i, c in enumerate(header)}
+    return pd.DataFrame(data, columns=header)
 
 
 class RunStore:

@@ -72,7 +72,8 @@ class WasherModel:
 
     Attributes:
         model: The compiled ``mujoco.MjModel``.
-        spec: The ``MjSpec`` it was compiled from (``spec.to_xml()`` is the exact MJCF).
+        spec: The ``MjSpec`` the model was built with.
+        mjcf: The MJCF text ``model`` was compiled from (what ``wm-bo export`` writes).
         design: The nine-DV design it was built for.
         geometry: Attachment points (mm, paper frame).
         parts: Mass parts of the suspended assembly.
@@ -86,6 +87,7 @@ class WasherModel:
 
     model: mujoco.MjModel
     spec: mujoco.MjSpec
+    mjcf: str
     design: dict[str, float]
     geometry: SuspensionGeometry
     parts: list[MassPart]
@@ -295,16 +297,27 @@ def build_model(
             1,
         )
 
-    model = spec.compile()
+    spec.compile()
+    # Simulate the MJCF text itself, not the spec: ``to_xml`` prints numbers to about six
+    # significant digits, so compiling the text is what makes ``wm-bo export`` write exactly
+    # the model every evaluation runs. The rounding is ~1e-6 relative (a spring rest length
+    # moves < 1 um, a static force error of ~0.01 N against ~580 N of weight), far below what
+    # the convergence study resolves; the equilibrium test runs on this model.
+    mjcf = spec.to_xml()
+    model = mujoco.MjModel.from_xml_string(mjcf)
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    sensor_start = data.site("front_top_sensor").xpos.copy()
     return WasherModel(
         model=model,
         spec=spec,
+        mjcf=mjcf,
         design=design,
         geometry=geo,
         parts=parts,
         spring_stiffness=k,
         spring_rest_length=rest,
         damper_coefficient=c,
-        sensor_start=sensor_mm * MM,
+        sensor_start=sensor_start,
         sensor_slices=slices,
     )

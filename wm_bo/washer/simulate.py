@@ -23,6 +23,11 @@ from wm_bo.washer.spin import RPM_TO_RAD_S, speed_rpm
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
+# MuJoCo's default handler prints each warning and appends it to MUJOCO_LOG.TXT in the working
+# directory. Warnings are still counted in MjData.warning, and a run with any is reported as
+# failed with the warning's name, so the text adds nothing but noise under progress bars.
+mujoco.set_mju_user_warning(lambda _message: None)
+
 
 @dataclass(frozen=True)
 class SimulationSettings:
@@ -137,7 +142,7 @@ def _failure(
         )
     warned = [mujoco.mjtWarning(i).name for i, w in enumerate(data.warning) if w.number > 0]
     if warned:
-        return f"MuJoCo warnings: {', '.join(warned)}"
+        return f"diverged: MuJoCo warned {', '.join(warned)}"
     peak = np.abs(disp_mm).max()
     if peak > settings.max_displacement_mm:
         return (

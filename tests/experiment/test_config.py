@@ -1,0 +1,128 @@
+import copy
+from pathlib import Path
+
+import pytest
+
+from wm_bo.experiment.config import ConfigError, config_from_dict, load_config
+from wm_bo.washer.simulate import SimulationSettings
+
+REPO = Path(__file__).resolve().parents[2]
+
+BASE = {
+    "name": "t",
+    "design": {"dvs": ["K", "C"]},
+    "bo": {"n_init": 3, "n_iter": 2, "acquisition": "lb", "acquisition_options": {"A": 2}},
+}
+
+
+def with_(path, value):
+    raw = copy.deepcopy(BASE)
+    *parents, key = path.split(".")
+    table = raw
+    for p in parents:
+        table = table.setdefault(p, {})
+    table[key] = value
+    return raw
+
+
+@pytest.mark.parametrize(
+    "name", ["smoke", "case1_5dv_lb", "case1_5dv_ei", "case2_9dv_lb", "case2_9dv_ei"]
+)
+def test_shipped_configs_load(name):
+    config = load_config(REPO / "configs" / f"{name}.toml")
+    assert config.name == name
+    assert isinstance(config.simulation.settings(), SimulationSettings)
+
+
+def test_paper_case_sizes():
+    c1 = load_config(REPO / "configs" / "case1_5dv_ei.toml")
+    c2 = load_config(REPO / "configs" / "case2_9dv_lb.toml")
+    assert (c1.dvs, c1.bo.n_init, c1.bo.n_iter, c1.bo.ga["population_size"]) == (
+        ("W", "K", "A", "MD", "C"),
+        20,
+        50,
+        50,
+    )
+    assert (len(c2.dvs), c2.bo.n_init, c2.bo.n_iter, c2.bo.ga["population_size"]) == (
+        9,
+        50,
+        70,
+        200,
+    )
+    assert c2.bo.acquisition_options == {"A": 2.0}
+
+
+def test_defaults():
+    config = config_from_dict(BASE)
+    assert config.bo.include_standard is False
+    assert config.simulation.duration == 120.0
+    assert config.simulation.settings() == SimulationSettings()
+    assert config.evaluator.kind == "process"
+    assert config.space.names == ("K", "C")
+
+
+@pytest.mark.parametrize(
+    ("path", "value", "words"),
+    [
+        ("colour", 1, ["config.colour", "allowed"]),
+        ("bo.n_inti", 3, ["bo.n_inti", "n_init"]),
+        ("bo.n_init", "3", ["bo.n_init", "integer"]),
+        ("bo.n_init", 0, ["bo.n_init", ">= 1"]),
+        ("bo.n_iter", 1.5, ["bo.n_iter", "integer"]),
+        ("bo.q", True, ["bo.q", "integer"]),
+        ("bo.acquisition", "pi", ["bo.acquisition", "ei", "lb"]),
+        ("bo.acquisition_options.B", 1.0, ["bo.acquisition_options.B", "A"]),
+        ("bo.acquisition_options.A", "two", ["bo.acquisition_options.A", "number"]),
+        ("bo.ga.population", 50, ["bo.ga.population", "population_size"]),
+        ("bo.gp.prior", "flat", ["bo.gp.prior", "dim_scaled"]),
+        ("bo.failure_policy", "skip", ["bo.failure_policy", "worst", "exclude"]),
+        ("design.dvs", ["K", "Q"], ["design", "'Q'", "allowed"]),
+        ("design.dvs", "7dv", ["design", "5dv"]),
+        ("design.fixed", {"W": 5000.0}, ["design", "W", "800"]),
+        ("simulation.duration", -1.0, ["duration", "allowed"]),
+        ("simulation.integrator", "leapfrog", ["simulation.integrator", "rk4"]),
+        ("simulation.speed_tolerance", 0.0, ["simulation.speed_tolerance", "> 0"]),
+        ("simulation.solver", 1.0, ["simulation.solver", "duration"]),
+        ("model.damping_unit", "furlong", ["model", "damping_unit", "N.s/mm"]),
+        ("model.spin_knots", 1, ["model.spin_knots", "allowed"]),
+        ("evaluator.kind", "mpi", ["evaluator.kind", "dask"]),
+        ("evaluator.workers", -2, ["evaluator.workers", ">= 0"]),
+        ("seed", -1, ["seed", ">= 0"]),
+    ],
+)
+def test_invalid_values_name_the_key(path, value, words):
+    with pytest.raises(ConfigError) as err:
+        config_from_dict(with_(path, value))
+    message = str(err.value)
+    assert "\n" not in message
+    for word in words:
+        assert word in message, message
+
+
+def test_missing_required_keys():
+    for key in ("name", "design", "bo"):
+        raw = copy.deepcopy(BASE)
+        raw.pop(key)
+        with pytest.raises(ConfigError, match=key):
+            config_from_dict(raw)
+
+
+def test_load_config_errors_name_the_file(tmp_path):
+    with pytest.raises(ConfigError, match="does not exist"):
+        load_config(tmp_path / "nope.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("name = \n")
+    with pytest.raises(ConfigError, match="bad.toml.*TOML"):
+        load_config(bad)
+    wrong = tmp_path / "wrong.toml"
+    wrong.write_text('name = "x"\n[design]\ndvs = "5dv"\n[bo]\nn_init = 2\nn_iter = 1\nfoo = 1\n')
+    with pytest.raises(ConfigError, match=r"wrong.toml: bo.foo"):
+        load_config(wrong)
+
+
+def test_with_seed():
+    config = config_from_dict(BASE)
+    assert config.with_seed(7).seed == 7
+    assert config.with_seed(None) is config
+    with pytest.raises(ConfigError, match="seed"):
+        config.with_seed(-1)

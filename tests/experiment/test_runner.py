@@ -1,0 +1,135 @@
+import dataclasses
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from wm_bo.design_space import DV_BY_NAME
+from wm_bo.experiment.config import BOConfig, SimulationConfig
+from wm_bo.experiment.runner import TIMING_COLUMNS, history_columns, run_optimization
+from wm_bo.experiment.store import RunMismatchError, read_history, read_json
+
+TIMING = list(TIMING_COLUMNS)
+
+
+def test_smoke_history_is_consistent(smoke_config, smoke_run):
+    out, summary = smoke_run
+    h = read_history(out / "history.csv")
+    bo = smoke_config.bo
+    assert list(h.columns) == history_columns(smoke_config.space)
+    assert len(h) == 1 + bo.n_init + bo.n_iter == summary["n_evaluations"]
+    assert h["iteration"].tolist() == list(range(len(h)))
+    assert h["phase"].tolist() == ["standard"] + ["initial"] * bo.n_init + ["infill"] * bo.n_iter
+    assert h["infill_iteration"].tolist() == [0] * (1 + bo.n_init) + list(range(1, bo.n_iter + 1))
+    # iteration 0 is the standard design
+    for name in smoke_config.dvs:
+        assert h[name].iloc[0] == pytest.approx(DV_BY_NAME[name].nominal)
+        dv = DV_BY_NAME[name]
+        assert h[name].between(dv.lower, dv.upper).all()
+        assert np.allclose(dv.from_unit(h[f"u_{name}"]), h[name], rtol=1e-12)
+    assert (h["status"] == "ok").all()
+    best = h["best_so_far_mm"].to_numpy()
+    assert (np.diff(best) <= 0).all()
+    assert np.allclose(best, np.minimum.accumulate(h["objective_mm"]))
+    infill = h[h["phase"] == "infill"]
+    assert (infill["acquisition"] == "ei").all()
+    assert np.isfinite(infill["acq_value"]).all() and (infill["fit_time_s"] > 0).all()
+    assert np.isfinite(infill[[f"gp_lengthscale_{n}" for n in smoke_config.dvs]]).all().all()
+    assert (h["sim_time_s"] > 0).all()
+
+
+def test_summary_matches_best_row(smoke_config, smoke_run):
+    out, summary = smoke_run
+    h = read_history(out / "history.csv")
+    assert read_json(out / "summary.json")["best"]["iteration"] == summary["best"]["iteration"]
+    best = h.loc[h["objective_mm"].idxmin()]
+    assert summary["complete"] is True
+    assert summary["seed"] == smoke_config.seed
+    assert summary["best"]["iteration"] == best["iteration"]
+    assert summary["best"]["objective_mm"] == best["objective_mm"] == h["best_so_far_mm"].iloc[-1]
+    for name in smoke_config.dvs:
+        assert summary["best"]["design"][name] == best[name]
+    # The best design, re-simulated for Figs 11/15, gives the same number (deterministic).
+    assert summary["best"]["metrics"]["max_abs_x_mm"] == pytest.approx(
+        best["objective_mm"], rel=1e-12
+    )
+    ts = pd.read_csv(out / "best_timeseries.csv")
+    assert np.abs(ts["x_mm"]).max() <= best["objective_mm"] + 1e-9
+    assert summary["standard"]["objective_mm"] == h["objective_mm"].iloc[0]
+    assert set(summary["versions"]) >= {"python", "torch", "botorch", "mujoco"}
+    assert summary["config"]["dvs"] == list(smoke_config.dvs)
+    assert summary["timings"]["wall_time_s"] > 0
+
+
+@pytest.mark.parametrize("stop_after", [3, 6])
+def test_resume_gives_the_uninterrupted_history(smoke_config, smoke_run, tmp_path, stop_after):
+    out = tmp_path / "run"
+    partial = run_optimization(smoke_config, out, progress=False, stop_after=stop_after)
+    assert partial["complete"] is False and partial["n_evaluations"] == stop_after
+    assert len(read_history(out / "history.csv")) == stop_after
+    run_optimization(smoke_config, out, progress=False, resume=True)
+    resumed = read_history(out / "history.csv").drop(columns=TIMING)
+    reference = read_history(smoke_run[0] / "history.csv").drop(columns=TIMING)
+    pd.testing.assert_frame_equal(resumed, reference)
+    assert read_json(out / "summary.json")["best"] == smoke_run[1]["best"]
+
+
+def test_resume_of_a_finished_run_runs_nothing(smoke_config, smoke_run, tmp_path):
+    import shutil
+
+    out = tmp_path / "run"
+    shutil.copytree(smoke_run[0], out)
+    before = (out / "history.csv").read_text()
+    summary = run_optimization(smoke_config, out, progress=False, resume=True)
+    assert (out / "history.csv").read_text() == before
+    assert summary["best"] == smoke_run[1]["best"]
+
+
+@pytest.mark.parametrize(
+    ("change", "word"),
+    [
+        (lambda c: c.with_seed(5), "seed"),
+        (lambda c: dataclasses.replace(c, dvs=("K", "C")), "dvs"),
+        (
+            lambda c: dataclasses.replace(c, bo=dataclasses.replace(c.bo, acquisition="lb")),
+            "acquisition",
+        ),
+    ],
+)
+def test_mismatched_resume_is_refused(smoke_config, smoke_run, change, word):
+    before = (smoke_run[0] / "history.csv").read_text()
+    with pytest.raises(RunMismatchError, match=word):
+        run_optimization(change(smoke_config), smoke_run[0], progress=False, resume=True)
+    assert (smoke_run[0] / "history.csv").read_text() == before
+
+
+def test_a_run_folder_is_never_overwritten(smoke_config, smoke_run):
+    with pytest.raises(RunMismatchError, match="already holds a run"):
+        run_optimization(smoke_config, smoke_run[0], progress=False)
+
+
+def test_resume_without_a_run(smoke_config, tmp_path):
+    with pytest.raises(FileNotFoundError, match="history.csv"):
+        run_optimization(smoke_config, tmp_path, progress=False, resume=True)
+
+
+def test_failed_evaluations_are_recorded(smoke_config, tmp_path):
+    """Every run fails (a 1 um runaway threshold): rows carry the reason, NaN values."""
+    config = dataclasses.replace(
+        smoke_config,
+        bo=BOConfig(n_init=2, n_iter=0),
+        simulation=SimulationConfig.from_mapping(
+            {**smoke_config.simulation.values, "duration": 2.0, "max_displacement_mm": 1e-3}
+        ),
+    )
+    summary = run_optimization(config, tmp_path / "run", progress=False)
+    h = read_history(tmp_path / "run" / "history.csv")
+    assert (h["status"] == "failed").all() and h["reason"].str.contains("mm").all()
+    assert h["objective_mm"].isna().all() and h["best_so_far_mm"].isna().all()
+    assert summary["best"] is None and summary["n_failed"] == 3
+    assert (
+        math.isnan(summary["standard"]["objective_mm"])
+        if summary["standard"]["objective_mm"] is not None
+        else True
+    )

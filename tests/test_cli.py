@@ -1,0 +1,231 @@
+"""The ``wm-bo`` command end to end, through the installed console script and ``main``."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pandas as pd
+import pytest
+
+from wm_bo.cli import main
+from wm_bo.design_space import DV_BY_NAME, make_design
+from wm_bo.experiment.runner import TIMING_COLUMNS
+from wm_bo.experiment.store import read_history
+from wm_bo.washer.model import SolverSettings, build_model
+from wm_bo.washer.parameters import DEFAULT_PARAMETERS
+from wm_bo.washer.simulate import SimulationSettings, control_sequence, run_rollout
+
+REPO = Path(__file__).resolve().parents[1]
+SMOKE = REPO / "configs" / "smoke.toml"
+WM_BO = [str(Path(sys.executable).with_name("wm-bo"))]
+
+
+def wm_bo(*args, **kw):
+    return subprocess.run([*WM_BO, *map(str, args)], capture_output=True, text=True, **kw)
+
+
+def assert_one_line_error(stderr, *words):
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1, stderr
+    assert lines[0].startswith("error: "), stderr
+    assert "Traceback" not in stderr
+    for word in words:
+        assert word in lines[0], lines[0]
+
+
+@pytest.fixture(scope="module")
+def smoke_cli(tmp_path_factory):
+    """``wm-bo optimize configs/smoke.toml`` then ``wm-bo figures`` on its folder."""
+    out = tmp_path_factory.mktemp("cli") / "smoke"
+    start = time.perf_counter()
+    run = wm_bo("optimize", SMOKE, "--out", out)
+    assert run.returncode == 0, run.stderr
+    assert time.perf_counter() - start < 60.0  # the smoke config's promise
+    figs = wm_bo("figures", out)
+    assert figs.returncode == 0, figs.stderr
+    return out, run
+
+
+def test_optimize_smoke_end_to_end(smoke_cli):
+    out, run = smoke_cli
+    h = read_history(out / "history.csv")
+    summary = json.loads((out / "summary.json").read_text())
+    assert "best max |X|" in run.stdout
+    assert "it=" in run.stderr and "best=" in run.stderr  # the tqdm bar's fields
+    assert summary["complete"] and len(h) == summary["n_evaluations"] == 8
+    assert (np.diff(h["best_so_far_mm"]) <= 0).all()
+    best = h.loc[h["objective_mm"].idxmin()]
+    assert summary["best"]["iteration"] == best["iteration"]
+    assert summary["best"]["objective_mm"] == best["objective_mm"]
+    for name in summary["config"]["dvs"]:
+        dv = DV_BY_NAME[name]
+        assert h[name].between(dv.lower, dv.upper).all()
+        assert summary["best"]["design"][name] == best[name]
+    for name in ("convergence.png", "dv_traces.png", "standard_vs_optimum.png", "optimum.md"):
+        assert (out / "figures" / name).stat().st_size > 0
+    table = pd.read_csv(out / "figures" / "optimum.csv", index_col=0)
+    assert float(table.loc["F_X", "smoke"]) == pytest.approx(best["objective_mm"], rel=1e-9)
+
+
+def test_resume_after_a_kill_gives_the_uninterrupted_history(smoke_cli, tmp_path):
+    out = tmp_path / "killed"
+    proc = subprocess.Popen(
+        [*WM_BO, "optimize", str(SMOKE), "--out", str(out), "--quiet"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    history = out / "history.csv"
+    deadline = time.time() + 60
+    # Kill it during the infill phase: the standard, 4 LHS points and one infill are done.
+    while time.time() < deadline and proc.poll() is None:
+        if history.exists() and len(history.read_text().splitlines()) >= 1 + 6:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    done = len(read_history(history))
+    assert 6 <= done < 8, "the run should have been killed before it finished"
+    run = wm_bo("optimize", SMOKE, "--out", out, "--resume", "--quiet")
+    assert run.returncode == 0, run.stderr
+    resumed = read_history(history).drop(columns=list(TIMING_COLUMNS))
+    reference = read_history(smoke_cli[0] / "history.csv").drop(columns=list(TIMING_COLUMNS))
+    pd.testing.assert_frame_equal(resumed, reference)
+
+
+def test_mismatched_resume_exits_2(smoke_cli, tmp_path):
+    out = smoke_cli[0]
+    before = (out / "history.csv").read_text()
+    run = wm_bo("optimize", SMOKE, "--out", out, "--resume", "--seed", "9")
+    assert run.returncode == 2
+    assert_one_line_error(run.stderr, "seed", "allowed")
+    other = tmp_path / "other.toml"
+    other.write_text(SMOKE.read_text().replace('dvs = ["K", "A", "C"]', 'dvs = ["K", "C"]'))
+    run = wm_bo("optimize", other, "--out", out, "--resume")
+    assert run.returncode == 2
+    assert_one_line_error(run.stderr, "dvs")
+    assert (out / "history.csv").read_text() == before
+
+
+@pytest.mark.parametrize(
+    ("args", "words"),
+    [
+        (["simulate", "--set", "Q=1", "--out", "{tmp}/s"], ["Q", "allowed", "W, K"]),
+        (["simulate", "--set", "W=fast", "--out", "{tmp}/s"], ["W", "not a number", "800"]),
+        (["simulate", "--set", "W=2000", "--out", "{tmp}/s"], ["W", "out of range", "1700"]),
+        (["simulate", "--set", "K", "--out", "{tmp}/s"], ["NAME=VALUE"]),
+        (["simulate", "--duration", "0", "--out", "{tmp}/s"], ["--duration", "allowed"]),
+        (["simulate", "--duration", "long", "--out", "{tmp}/s"], ["--duration", "not a number"]),
+        (["export", "--set", "FA=99", "--out", "{tmp}/m.xml"], ["FA", "71.5"]),
+        (
+            ["optimize", "{tmp}/missing.toml", "--out", "{tmp}/o"],
+            ["missing.toml", "does not exist"],
+        ),
+        (["optimize", "{tmp}/bad.toml", "--out", "{tmp}/o"], ["bad.toml", "bo.n_iter", ">= 0"]),
+        (["optimize", str(SMOKE), "--out", "{tmp}/o", "--seed", "-1"], ["--seed", "allowed"]),
+        (["figures", "{tmp}"], ["no history.csv", "allowed"]),
+        (["sweep", "--out", "{tmp}/w", "--workers", "two"], ["--workers", "integer"]),
+        (["nonsense"], ["invalid choice"]),
+        ([], ["required"]),
+    ],
+)
+def test_bad_input_exits_2_with_one_error_line(args, words, tmp_path, capsys):
+    (tmp_path / "bad.toml").write_text(SMOKE.read_text().replace("n_iter = 3", "n_iter = -3"))
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in args]
+    with pytest.raises(SystemExit) if _is_usage_error(argv) else _no_raise():
+        status = main(argv)
+        assert status == 2
+    err = capsys.readouterr().err
+    assert_one_line_error(err, *words)
+
+
+def _is_usage_error(argv):
+    return (
+        not argv
+        or argv[0] == "nonsense"
+        or "--duration" in argv
+        or "--seed" in argv
+        or ("--workers" in argv)
+    )
+
+
+class _no_raise:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+
+def test_bad_input_through_the_console_script(tmp_path):
+    run = wm_bo("simulate", "--set", "C=-1", "--out", tmp_path)
+    assert run.returncode == 2
+    assert_one_line_error(run.stderr, "C", "allowed")
+
+
+def test_simulate_writes_summary_timeseries_and_plot(tmp_path):
+    assert (
+        main(
+            [
+                "simulate",
+                "--set",
+                "K=0.8",
+                "--set",
+                "C=1.0",
+                "--duration",
+                "5",
+                "--out",
+                str(tmp_path),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["status"] == "ok" and summary["reason"] == ""
+    assert summary["design"] == make_design({"K": 0.8, "C": 1.0})
+    assert {"max_abs_x_mm", "max_abs_y_mm", "max_abs_z_mm"} <= set(summary["metrics"])
+    ts = pd.read_csv(tmp_path / "timeseries.csv")
+    assert list(ts.columns) == ["time_s", "speed_rpm", "x_mm", "y_mm", "z_mm"]
+    assert summary["objective_mm"] == pytest.approx(np.abs(ts["x_mm"]).max(), rel=0.02)
+    assert (tmp_path / "response.png").stat().st_size > 0
+
+
+def test_export_is_the_model_simulate_runs(tmp_path):
+    path = tmp_path / "washer.xml"
+    assert main(["export", "--set", "A=9", "--set", "DFR=75", "--out", str(path)]) == 0
+    loaded = mujoco.MjModel.from_xml_path(str(path))
+    wm = build_model(make_design({"A": 9.0, "DFR": 75.0}), DEFAULT_PARAMETERS, SolverSettings())
+    assert path.read_text() == wm.mjcf
+    assert loaded.opt.timestep == wm.model.opt.timestep
+    assert loaded.opt.integrator == wm.model.opt.integrator
+    np.testing.assert_allclose(loaded.body_mass, wm.model.body_mass)
+    # The loaded model runs the same 1 s of spin-up to the last digit.
+    settings = SimulationSettings(duration=1.0)
+    control = control_sequence(wm.design, DEFAULT_PARAMETERS, settings)
+    ref, _ = run_rollout(wm, control)
+    got, _ = run_rollout(type(wm)(**{**wm.__dict__, "model": loaded}), control)
+    np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-12)
+
+
+def test_sweep_command(tmp_path):
+    run = wm_bo("sweep", "--out", tmp_path, "--duration", "1", "--workers", "2", "--quiet")
+    assert run.returncode == 0, run.stderr
+    sweep = pd.read_csv(tmp_path / "sweep.csv")
+    assert len(sweep) == 45 and set(sweep["dv"]) == set(DV_BY_NAME)
+    assert {"dv", "level", "value", "objective_mm", "status", "reason"} <= set(sweep.columns)
+    assert sorted(set(sweep["level"])) == [0.0, 0.25, 0.5, 0.75, 1.0]
+    assert (tmp_path / "sweep.png").stat().st_size > 0
+    assert "direction" in run.stdout
+
+
+def test_help_lists_every_command():
+    run = wm_bo("--help")
+    for command in ("simulate", "export", "sweep", "optimize", "figures", "reproduce"):
+        assert command in run.stdout
+    assert os.environ.get("NO_SUCH") is None
