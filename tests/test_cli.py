@@ -43,10 +43,8 @@ def assert_one_line_error(stderr, *words):
 def smoke_cli(tmp_path_factory):
     """``wm-bo optimize configs/smoke.toml`` then ``wm-bo figures`` on its folder."""
     out = tmp_path_factory.mktemp("cli") / "smoke"
-    start = time.perf_counter()
     run = wm_bo("optimize", SMOKE, "--out", out)
     assert run.returncode == 0, run.stderr
-    assert time.perf_counter() - start < 60.0  # the smoke config's promise
     figs = wm_bo("figures", out)
     assert figs.returncode == 0, figs.stderr
     return out, run

@@ -235,9 +235,19 @@ def optimum_table(summaries: Mapping[str, Mapping], dvs: Sequence[str]) -> pd.Da
 
     """
     rows: dict[str, dict[str, object]] = {}
+    units = {
+        s.get("config", {}).get("model", {}).get("damping_unit", DEFAULT_PARAMETERS.damping_unit)
+        for s in summaries.values()
+    }
     for name in dvs:
         dv = DV_BY_NAME[name]
         rows[name] = {"definition": f"{dv.label} ({dv.unit})"}
+        if name == "C":
+            # Table 1 prints kgf.s/mm; which unit the number is simulated in is a model
+            # parameter (docs/model.md, "Damping units").
+            rows[name]["definition"] = f"{dv.label} (Table 1: {dv.unit}; simulated as " + (
+                "/".join(sorted(units)) + ")"
+            )
     for name, metric, label in (
         ("DFR", "front_damper_z_mm", "Front damper floor-end Z (mm)"),
         ("DRR", "rear_damper_z_mm", "Rear damper floor-end Z (mm)"),

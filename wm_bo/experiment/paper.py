@@ -209,7 +209,10 @@ def write_report(
     ]
     for study, runs in STUDIES.items():
         table = TABLES[study]
-        lines += [f"## {table.capitalize()} ({study}: {', '.join(runs.values())})", ""]
+        lines += [
+            f"## Table {table.removeprefix('table')} ({study}: {', '.join(runs.values())})",
+            "",
+        ]
         lines += [markdown_table(pd.read_csv(out_dir / "tables" / f"{table}.csv", index_col=0)), ""]
         for label, case in runs.items():
             best = summaries[case]["best"]

@@ -1,0 +1,79 @@
+"""``reproduce`` end to end on miniature case studies (real simulations and GP fits)."""
+
+import re
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from wm_bo.design_space import SUBSETS
+from wm_bo.experiment.paper import FIGURES, PAPER_RESULTS, STUDIES, reproduce
+from wm_bo.experiment.store import read_history
+
+REPO = Path(__file__).resolve().parents[2]
+
+# The four paper configs shrunk to 3 LHS points + 1 infill of 2 s runs, serial, small GA.
+SHRINK = {
+    r"^n_init = .*$": "n_init = 3",
+    r"^n_iter = .*$": "n_iter = 1",
+    r"^duration = .*$": "duration = 2.0",
+    r"^population_size = .*$": "population_size = 10\nmax_generations = 5",
+    r'^kind = "process".*$': 'kind = "serial"',
+}
+
+
+@pytest.fixture(scope="module")
+def tiny_paper(tmp_path_factory):
+    configs = tmp_path_factory.mktemp("configs")
+    for runs in STUDIES.values():
+        for case in runs.values():
+            text = (REPO / "configs" / f"{case}.toml").read_text()
+            for pattern, repl in SHRINK.items():
+                text = re.sub(pattern, repl, text, flags=re.M)
+            (configs / f"{case}.toml").write_text(text)
+    out = tmp_path_factory.mktemp("paper")
+    report = reproduce(out, configs_dir=configs, workers=2, duration=2.0, progress=False)
+    return out, report, configs
+
+
+def test_every_figure_and_table_exists(tiny_paper):
+    out, report, _ = tiny_paper
+    names = ["fig03_spin_profile.png", "fig08_standard_response.png", "fig09_sweep.png"]
+    for study, (conv, vs, lb, ei) in FIGURES.items():
+        names += [f"fig{conv}_convergence_{study}.png", f"fig{vs}_standard_vs_optimum_{study}.png"]
+        names += [f"fig{lb}_dv_traces_{STUDIES[study]['LB']}.png"]
+        names += [f"fig{ei}_dv_traces_{STUDIES[study]['EI']}.png"]
+    for name in names:
+        assert (out / "figures" / name).stat().st_size > 1000, name
+    for table, study, dvs in (("table2", "case1", "5dv"), ("table3", "case2", "9dv")):
+        t = pd.read_csv(out / "tables" / f"{table}.csv", index_col=0)
+        assert set(SUBSETS[dvs]) <= set(t.index)
+        assert {"LB", "EI", "paper LB", "paper EI"} <= set(t.columns)
+        # Our columns are the case studies' summaries; the paper's are Tables 2 and 3.
+        assert float(t.loc["F_X", "paper LB"]) == PAPER_RESULTS[STUDIES[study]["LB"]]["F_X"]
+        h = read_history(out / STUDIES[study]["EI"] / "history.csv")
+        assert float(t.loc["F_X", "EI"]) == pytest.approx(h["objective_mm"].min())
+        assert (out / "tables" / f"{table}.md").read_text().startswith("|")
+
+
+def test_report_sets_our_numbers_beside_the_papers(tiny_paper):
+    out, report, _ = tiny_paper
+    text = report.read_text()
+    assert report == out / "REPORT.md"
+    for heading in ("Standard design", "Parametric analysis", "Table 2", "Table 3", "Comparisons"):
+        assert f"## {heading}" in text
+    assert "wall time" in text and "commit" in text
+    sweep = pd.read_csv(out / "sweep" / "sweep.csv")
+    assert len(sweep) == 45
+    assert re.search(r"\d of 9 directions agree", text)
+    for case in PAPER_RESULTS:
+        assert f"paper {PAPER_RESULTS[case]['F_X']:.4f} mm" in text
+
+
+def test_rerun_reuses_finished_work(tiny_paper):
+    out, _, configs = tiny_paper
+    before = {p: p.stat().st_mtime_ns for p in out.glob("*/history.csv")}
+    sweep_before = (out / "sweep" / "sweep.csv").stat().st_mtime_ns
+    reproduce(out, configs_dir=configs, workers=2, duration=2.0, progress=False)
+    assert {p: p.stat().st_mtime_ns for p in out.glob("*/history.csv")} == before
+    assert (out / "sweep" / "sweep.csv").stat().st_mtime_ns == sweep_before
