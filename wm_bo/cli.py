@@ -117,6 +117,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 def _cmd_optimize(args: argparse.Namespace) -> int:
     from wm_bo.experiment.config import load_config
+    from wm_bo.experiment.paper import figures_for_dir, iteration_text
     from wm_bo.experiment.runner import run_optimization
 
     config = load_config(args.config).with_seed(args.seed)
@@ -126,9 +127,11 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
         print(f"every evaluation failed; wrote {args.out}", file=sys.stderr)
         return 1
     print(
-        f"best max |X| = {best['objective_mm']:.4f} mm at iteration {best['iteration']} "
-        f"({best['phase']}); wrote {args.out}"
+        f"best max |X| = {best['objective_mm']:.4f} mm at {iteration_text(best)}; wrote {args.out}"
     )
+    if summary.get("complete"):
+        figures = figures_for_dir(args.out)
+        print(f"figures: {', '.join(str(p) for p in figures)}")
     return 0
 
 

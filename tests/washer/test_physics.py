@@ -117,7 +117,7 @@ def test_energy_is_conserved_without_damping():
     assert min(kinetics) < 0.5 * k0
     # ... while the sum stays put. RK4 at 0.5 ms truncates at ~(w dt)^4 ~ 1e-8; the model's
     # constants come from MJCF text with six significant digits while this sum uses the exact
-    # ones, which shows as ~2e-5 * k0 (measured). A real leak (a damper left on, a wrong
+    # ones, which shows as ~8e-5 * k0 (measured). A real leak (a damper left on, a wrong
     # stiffness or lever arm) is percent-level.
     assert np.abs(np.array(totals) - e0).max() < 2e-4 * k0
 

@@ -219,7 +219,7 @@ def write_report(
             dvs = list(summaries[case]["config"]["dvs"])
             lines.append(
                 f"- {label}: ours {best['objective_mm']:.4f} mm at "
-                f"{_iteration_text(best)} (paper {PAPER_RESULTS[case]['F_X']:.4f} mm at "
+                f"{iteration_text(best)} (paper {PAPER_RESULTS[case]['F_X']:.4f} mm at "
                 f"iteration {PAPER_RESULTS[case]['IN']}); at a bound: ours "
                 f"{_at_bounds(best['design'], dvs)}; paper {_at_bounds(_paper_design(case), dvs)}."
             )
@@ -241,8 +241,8 @@ def write_report(
             f"- EI beats LB in {study}: lower value "
             f"{'yes' if ei['objective_mm'] < lb['objective_mm'] else 'no'} "
             f"({ei['objective_mm']:.4f} vs {lb['objective_mm']:.4f} mm), found earlier "
-            f"{'yes' if ei['iteration'] < lb['iteration'] else 'no'} ({_iteration_text(ei)} vs "
-            f"{_iteration_text(lb)}); the paper: {p_ei['F_X']} vs {p_lb['F_X']} mm at "
+            f"{'yes' if ei['iteration'] < lb['iteration'] else 'no'} ({iteration_text(ei)} vs "
+            f"{iteration_text(lb)}); the paper: {p_ei['F_X']} vs {p_lb['F_X']} mm at "
             f"iterations {p_ei['IN']} vs {p_lb['IN']}."
         )
     lines += [
@@ -258,7 +258,8 @@ def write_report(
     return path
 
 
-def _iteration_text(best: Mapping[str, Any]) -> str:
+def iteration_text(best: Mapping[str, Any]) -> str:
+    """Where a run's best row lies, in the paper's numbering (0 = standard, k = k-th infill)."""
     if best["phase"] == "infill":
         return f"iteration {best['infill_iteration']}"
     return f"{best['phase']} point (evaluation {best['iteration']})"
