@@ -65,6 +65,32 @@ PAPER_RESULTS: dict[str, dict[str, float]] = {
 }  # fmt: skip
 BOUND_TOLERANCE = 0.01  # a DV within 1 % of its range from a bound "ends at the bound"
 
+# Physical reasons for the Fig 9 directions that differ from the paper's, keyed by (DV, our
+# direction) so that a reason is printed only for the result it explains. The numbers are the
+# linear model's damped modes (experiments/sweep_modes.py, results/sweep_modes.txt); the model
+# card (docs/model.md, "Parametric analysis") gives the full argument.
+TREND_REASONS: dict[tuple[str, str], str] = {
+    ("W", "flat"): (
+        "the spin profile ramps at a fixed rate, so the speed history below W, and with it "
+        "the resonance passage that sets the peak, is the same for every W; above ~4x the "
+        "highest mode the steady response sits on the mass line (4.88, 4.86, 4.85 mm at 800, "
+        "1300, 1700 rpm). A W effect needs a profile that changes with W, which the paper "
+        "does not give"
+    ),
+    ("K", "falls"): (
+        "stiffer springs move the lightly damped 115-140 rpm mode away from the 95-110 rpm "
+        "distribution dwell (114 -> 121 rpm from K = 0.65 to 1.75)"
+    ),
+    ("A", "grows"): (
+        "springs inclined further from the vertical lower that mode from 140 rpm (5 deg) "
+        "to 115 rpm (18 deg), onto the end of the dwell"
+    ),
+    ("FA", "falls"): (
+        "a larger front angle turns the front dampers towards that mode's motion; its "
+        "damping ratio rises from 0.11 to 0.16"
+    ),
+}
+
 
 def default_configs_dir() -> Path:
     """The repository's ``configs/`` folder."""
@@ -204,7 +230,10 @@ def write_report(
         "",
         markdown_table(trend_directions(sweep), "DV"),
         f"{int(trend_directions(sweep)['agree'].sum())} of {sweep['dv'].nunique()} directions "
-        "agree with the paper's.",
+        "agree with the paper's. Where they differ (the model's constants were not tuned to "
+        'match; docs/model.md, "Parametric analysis", has the argument):',
+        "",
+        *_trend_reasons(trend_directions(sweep)),
         "",
     ]
     for study, runs in STUDIES.items():
@@ -223,6 +252,7 @@ def write_report(
                 f"iteration {PAPER_RESULTS[case]['IN']}); at a bound: ours "
                 f"{_at_bounds(best['design'], dvs)}; paper {_at_bounds(_paper_design(case), dvs)}."
             )
+            lines += _bound_consistency(best["design"], dvs, trend_directions(sweep))
         lines.append("")
     lines += ["## Comparisons", ""]
     for label in ("LB", "EI"):
@@ -256,6 +286,41 @@ def write_report(
     path = out_dir / "REPORT.md"
     path.write_text("\n".join(lines))
     return path
+
+
+def _trend_reasons(trends: pd.DataFrame) -> list[str]:
+    """One bullet per DV whose direction differs from the paper's."""
+    lines = []
+    for name, row in trends.iterrows():
+        if row["agree"]:
+            continue
+        reason = TREND_REASONS.get((str(name), row["direction"]))
+        text = reason or "no reason recorded for this result; see docs/model.md"
+        lines.append(f"- {name} {row['direction']} (paper: {row['paper']}): {text}.")
+    return lines or ["- none"]
+
+
+def _bound_consistency(
+    design: Mapping[str, float], dvs: list[str], trends: pd.DataFrame
+) -> list[str]:
+    """For each DV of an optimum that ends at a bound, whether Fig 9's direction predicts it."""
+    lines = []
+    for end in _at_bounds(design, dvs).split(", "):
+        if end == "none":
+            continue
+        name, side = end.split()
+        direction = trends.loc[name, "direction"] if name in trends.index else ""
+        if direction == "flat":
+            why = "it has no effect in Fig 9, so where it ends is arbitrary"
+        elif (side, direction) in (("upper", "falls"), ("lower", "grows")):
+            why = f"as Fig 9 predicts (max |X| {direction} as {name} grows)"
+        else:
+            why = (
+                f"against Fig 9's one-at-a-time direction ({direction}): an interaction "
+                "with the other DVs' optimum values"
+            )
+        lines.append(f"  - {name} at its {side} bound: {why}.")
+    return lines
 
 
 def iteration_text(best: Mapping[str, Any]) -> str:

@@ -113,9 +113,11 @@ def trend_directions(sweep: pd.DataFrame) -> pd.DataFrame:
         y = g["objective_mm"].to_numpy(float)
         ok = np.isfinite(y)
         slope = np.polyfit(g["level"].to_numpy(float)[ok], y[ok], 1)[0] if ok.sum() > 1 else 0.0
-        steps = np.diff(y[ok])
-        # A DV with no effect at all (W before the drum reaches it) is "flat", not a trend.
+        # A DV with no effect at all (W before the drum reaches it) is "flat", not a trend;
+        # steps at rounding level count as no change.
         scale = np.abs(y[ok]).max() if ok.any() else 0.0
+        steps = np.diff(y[ok])
+        steps[np.abs(steps) <= 1e-9 * scale] = 0.0
         direction = "flat" if abs(slope) <= 1e-9 * scale else "grows" if slope > 0 else "falls"
         out[name] = {
             "direction": direction,
