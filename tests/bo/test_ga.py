@@ -32,6 +32,8 @@ CASES = [
     (Ackley, 9, (-32.768, 32.768), 5e-2),
     (Rosenbrock, 2, (-5.0, 10.0), 1e-2),
     (Rosenbrock, 5, (-5.0, 10.0), 1.0),
+    # Rosenbrock's curved valley is the GA's hard case: from ~1e5 at random to below 5.
+    (Rosenbrock, 9, (-5.0, 10.0), 5.0),
 ]
 
 

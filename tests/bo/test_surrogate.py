@@ -5,6 +5,7 @@ from botorch.models.transforms.outcome import Standardize
 from gpytorch.kernels import MaternKernel, ScaleKernel
 
 from wm_bo.bo import GPFitWarning, GPOptions, fit_gp, latin_hypercube
+from wm_bo.bo.surrogate import CachedMoments, supports_cached_moments
 
 
 def data(n=20, d=4, seed=0):
@@ -49,3 +50,19 @@ def test_failed_fit_falls_back_with_a_warning():
     assert all(torch.isfinite(p).all() for p in fit.model.parameters())
     with torch.no_grad():
         assert torch.isfinite(fit.model.posterior(X[:2]).mean).all()
+
+
+@pytest.mark.parametrize("prior", ["none", "dim_scaled"])
+def test_cached_moments_equal_the_posterior(prior):
+    X, y, bounds = data(n=30, d=3)
+    model = fit_gp(X, 10 * y + 4, bounds, GPOptions(prior=prior)).model
+    assert supports_cached_moments(model)
+    Z = latin_hypercube(50, bounds, seed=4).unsqueeze(1).requires_grad_(True)
+    exact = model.posterior(Z)
+    fast = CachedMoments(model).posterior(Z)
+    assert torch.allclose(fast.mean, exact.mean, rtol=1e-10, atol=1e-10)
+    assert torch.allclose(fast.variance, exact.variance, rtol=1e-8, atol=1e-12)
+    # Differentiable (the GA's L-BFGS-B polish runs through it).
+    (g_fast,) = torch.autograd.grad(fast.variance.sum(), Z)
+    (g_exact,) = torch.autograd.grad(exact.variance.sum(), Z)
+    assert torch.allclose(g_fast, g_exact, rtol=1e-6, atol=1e-10)

@@ -36,14 +36,18 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass, fields
 from typing import Any
 
 import torch
 from botorch.acquisition import AcquisitionFunction
+from botorch.acquisition.analytic import AnalyticAcquisitionFunction
 from botorch.generation.gen import gen_candidates_scipy
 from torch import Tensor
+
+from wm_bo.bo.surrogate import CachedMoments, supports_cached_moments
 
 
 @dataclass(frozen=True)
@@ -204,6 +208,28 @@ def ga_maximize(
     return GAResult(population=pop, fitness=fit, generations=generation)
 
 
+@contextmanager
+def _fast_moments(acq_function: AcquisitionFunction, q: int) -> Iterator[None]:
+    """Evaluate an analytic acquisition on a ``SingleTaskGP`` through ``CachedMoments``.
+
+    Same values to rounding, several times faster per generation; the model is restored on
+    exit. Anything else is left as it is.
+    """
+    model = getattr(acq_function, "model", None)
+    fast = (
+        q == 1
+        and isinstance(acq_function, AnalyticAcquisitionFunction)
+        and supports_cached_moments(model)
+    )
+    if fast:
+        acq_function.model = CachedMoments(model)
+    try:
+        yield
+    finally:
+        if fast:
+            acq_function.model = model
+
+
 def _acquisition_ga(
     acq_function: AcquisitionFunction,
     bounds: Tensor,
@@ -216,38 +242,39 @@ def _acquisition_ga(
     timeout_sec: float | None,
 ) -> tuple[Tensor, Tensor]:
     """Run ``n_runs`` GAs on ``q x d`` candidate sets; return ``R x q x d`` and ``R`` values."""
-    d = bounds.shape[-1]
+    with _fast_moments(acq_function, q):
+        d = bounds.shape[-1]
 
-    def fitness(Z: Tensor) -> Tensor:
-        with torch.no_grad():
-            return acq_function(Z.view(-1, q, d))
+        def fitness(Z: Tensor) -> Tensor:
+            with torch.no_grad():
+                return acq_function(Z.view(-1, q, d))
 
-    result = ga_maximize(
-        fitness,
-        bounds.repeat(1, q),
-        n_runs=n_runs,
-        initial=None if initial is None else initial.reshape(n_runs, -1, q * d),
-        options=options,
-        generator=generator,
-        timeout_sec=timeout_sec,
-    )
-    if not options.polish:
-        return result.best_x.view(n_runs, q, d), result.best_fitness
-    _, elite, _ = options.sizes(q * d)
-    k = max(elite, 1)
-    starts = result.population[:, :k].reshape(n_runs * k, q, d)
-    polished, values = gen_candidates_scipy(
-        starts, acq_function, lower_bounds=bounds[0], upper_bounds=bounds[1]
-    )
-    values = values.view(n_runs, k)
-    # L-BFGS-B may end below its start on a non-smooth acquisition; keep the better.
-    start_values = result.fitness[:, :k]
-    use_start = ~(values >= start_values)
-    values = torch.where(use_start, start_values, values)
-    polished = torch.where(use_start.view(-1, 1, 1), starts, polished.view(n_runs * k, q, d))
-    pick = values.argmax(dim=-1)
-    candidates = polished.view(n_runs, k, q, d)[torch.arange(n_runs), pick]
-    return candidates, values.max(dim=-1).values
+        result = ga_maximize(
+            fitness,
+            bounds.repeat(1, q),
+            n_runs=n_runs,
+            initial=None if initial is None else initial.reshape(n_runs, -1, q * d),
+            options=options,
+            generator=generator,
+            timeout_sec=timeout_sec,
+        )
+        if not options.polish:
+            return result.best_x.view(n_runs, q, d), result.best_fitness
+        _, elite, _ = options.sizes(q * d)
+        k = max(elite, 1)
+        starts = result.population[:, :k].reshape(n_runs * k, q, d)
+        polished, values = gen_candidates_scipy(
+            starts, acq_function, lower_bounds=bounds[0], upper_bounds=bounds[1]
+        )
+        values = values.view(n_runs, k)
+        # L-BFGS-B may end below its start on a non-smooth acquisition; keep the better.
+        start_values = result.fitness[:, :k]
+        use_start = ~(values >= start_values)
+        values = torch.where(use_start, start_values, values)
+        polished = torch.where(use_start.view(-1, 1, 1), starts, polished.view(n_runs * k, q, d))
+        pick = values.argmax(dim=-1)
+        candidates = polished.view(n_runs, k, q, d)[torch.arange(n_runs), pick]
+        return candidates, values.max(dim=-1).values
 
 
 def gen_candidates_ga(

@@ -8,8 +8,11 @@ before it, so a run resumed from its first ``k`` evaluations reproduces the rest
 Failed evaluations: ``f`` returns a non-finite value (NaN or ±inf) for a point it could not
 evaluate. Such a point stays in the result (``y`` NaN-or-inf, ``best_so_far`` ignores it).
 With ``failure_policy="worst"`` (default) the GP sees it with the worst finite value observed
-so far, which steers the search away from regions that fail; ``"exclude"`` leaves it out of
-the fit (the GA may then propose points near it again).
+so far, which steers the search away from regions that fail. ``"exclude"`` leaves it out of
+the fit; since the GP then learns nothing from the failure, the acquisition would propose the
+same failing point again and again, so the acquisition is also set to −inf within an
+∞-norm ball of radius ``EXCLUDE_RADIUS`` (a fraction of the box width) around every failed
+point. Each failure then costs one evaluation and rules out its neighbourhood.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from typing import Any, Literal
 
 import numpy as np
 import torch
+from botorch.acquisition import AcquisitionFunction
 from botorch.optim import optimize_acqf
 from torch import Tensor
 
@@ -33,8 +37,15 @@ from wm_bo.bo.surrogate import FittedGP, GPOptions, fit_gp
 
 Phase = Literal["given", "initial", "infill"]
 FailurePolicy = Literal["worst", "exclude"]
-Optimizer = Literal["ga", "lbfgsb"]
+AcqOptimizer = Callable[..., tuple[Tensor, Tensor]]
+"""``optimizer(acq_function, bounds, q, *, seed) -> (q x d candidates, values)``, the
+signature of :func:`~wm_bo.bo.ga.optimize_acqf_ga` (and of ``optimize_acqf`` up to ``seed``)."""
+Optimizer = Literal["ga", "lbfgsb"] | AcqOptimizer
 Callback = Callable[["EvaluationRecord"], bool | None]
+
+EXCLUDE_RADIUS = 0.05
+"""Half-width, as a fraction of the box, of the cube around a failed point that
+``failure_policy="exclude"`` keeps the acquisition out of."""
 
 
 @dataclass(frozen=True)
@@ -164,6 +175,30 @@ def _options(cls: type, options: Any) -> Any:
     raise TypeError(f"expected {cls.__name__}, a mapping or None, got {type(options).__name__}")
 
 
+class _AvoidPoints(AcquisitionFunction):
+    """An acquisition set to −inf near given points (``failure_policy="exclude"``)."""
+
+    def __init__(self, base: AcquisitionFunction, points: Tensor, bounds: Tensor, radius: float):
+        super().__init__(base.model)
+        self.base = base
+        self.lower, self.span = bounds[0], bounds[1] - bounds[0]
+        self.points = (points - self.lower) / self.span
+        self.radius = radius
+
+    @property
+    def X_pending(self) -> Tensor | None:  # noqa: D102 - the wrapped acquisition's
+        return getattr(self.base, "X_pending", None)
+
+    def set_X_pending(self, X_pending: Tensor | None = None) -> None:  # noqa: D102
+        self.base.set_X_pending(X_pending)
+
+    def forward(self, X: Tensor) -> Tensor:  # noqa: D102 - ``b x q x d`` -> ``b``
+        value = self.base(X)
+        unit = ((X - self.lower) / self.span).unsqueeze(-2)  # b x q x 1 x d
+        near = ((unit - self.points).abs().amax(-1) < self.radius).flatten(-2).any(-1)
+        return value.masked_fill(near, -math.inf)
+
+
 @dataclass(frozen=True)
 class _Proposal:
     X: Tensor
@@ -209,6 +244,9 @@ def _propose(
         seed=iteration_seed,
     )
     acq = build_acquisition(acquisition, context, acq_options)
+    failed = ~torch.isfinite(y)
+    if failure_policy == "exclude" and failed.any():
+        acq = _AvoidPoints(acq, X[failed], bounds, EXCLUDE_RADIUS)
     start = time.perf_counter()
     if optimizer == "ga":
         candidates, _ = optimize_acqf_ga(acq, bounds, n, options=ga_options, seed=iteration_seed)
@@ -216,8 +254,12 @@ def _propose(
         candidates, _ = optimize_acqf(
             acq, bounds, n, num_restarts=20, raw_samples=1024, sequential=n > 1
         )
+    elif callable(optimizer):
+        candidates, _ = optimizer(acq, bounds, n, seed=iteration_seed)
+        candidates = torch.as_tensor(candidates, dtype=bounds.dtype).reshape(n, -1)
+        candidates = candidates.clamp(bounds[0], bounds[1])
     else:
-        raise ValueError(f"optimizer must be 'ga' or 'lbfgsb', got {optimizer!r}")
+        raise ValueError(f"optimizer must be 'ga', 'lbfgsb' or a callable, got {optimizer!r}")
     acq_time = time.perf_counter() - start
     with torch.no_grad():
         values = acq(candidates.unsqueeze(-2)).reshape(-1)
@@ -271,8 +313,10 @@ def minimize(
             remaining LHS points ``k .. n_init-1`` of the seeded design follow.
         y_init: ``k`` values of ``X_init`` (non-finite for failures).
         failure_policy: ``"worst"`` or ``"exclude"``; see the module docstring.
-        optimizer: ``"ga"`` (ours, the paper's choice) or ``"lbfgsb"`` (``optimize_acqf``
-            with 20 restarts from 1024 raw samples).
+        optimizer: ``"ga"`` (ours, the paper's choice), ``"lbfgsb"`` (``optimize_acqf``
+            with 20 restarts from 1024 raw samples), or a callable
+            ``optimizer(acq_function, bounds, q, *, seed) -> (candidates, values)``
+            returning ``q x d`` points (clamped to ``bounds``); see ``docs/extending.md``.
 
     Returns:
         The evaluations and their history.
@@ -285,7 +329,11 @@ def minimize(
         raise ValueError("n_init and n_iter must be >= 0, q >= 1 and seed >= 0")
     gp_opts = _options(GPOptions, gp_options)
     ga_opts = _options(GAOptions, ga_options)
-    acq_name = acquisition if isinstance(acquisition, str) else acquisition.__name__
+    acq_name = (
+        acquisition
+        if isinstance(acquisition, str)
+        else getattr(acquisition, "__name__", type(acquisition).__name__)
+    )
     result = BOResult(X=bounds.new_zeros(0, bounds.shape[-1]), y=bounds.new_zeros(0))
     stop = False
 

@@ -33,7 +33,9 @@ from botorch.models.utils.gpytorch_modules import (
 from gpytorch.constraints import GreaterThan
 from gpytorch.kernels import MaternKernel, ScaleKernel
 from gpytorch.likelihoods import GaussianLikelihood
+from gpytorch.means import ConstantMean
 from gpytorch.mlls import ExactMarginalLogLikelihood
+from linear_operator.utils.cholesky import psd_safe_cholesky
 from torch import Tensor
 
 Prior = Literal["none", "gamma", "dim_scaled"]
@@ -195,3 +197,71 @@ def fit_gp(
         model.load_state_dict(initial_state)
     model.eval()
     return FittedGP(model=model, ok=ok, fit_time_s=time.perf_counter() - start)
+
+
+@dataclass(frozen=True)
+class _Moments:
+    """The part of a posterior that analytic acquisitions read."""
+
+    mean: Tensor
+    variance: Tensor
+
+
+class CachedMoments(torch.nn.Module):
+    """Posterior moments of a fitted ``SingleTaskGP`` at single points, computed directly.
+
+    BoTorch evaluates an analytic acquisition on ``b x 1 x d`` points as ``b`` separate
+    one-point posteriors, each of which re-forms the covariance of the training points and
+    the test point (a ``b x (n+1) x (n+1)`` kernel). Here the training Cholesky factor is
+    computed once and ``b`` points cost one ``b x n`` cross-covariance: several times faster,
+    the same values to rounding. Differentiable, so it also serves gradient-based polishing.
+
+    Only what ``AnalyticAcquisitionFunction._mean_and_sigma`` reads is provided (``mean``,
+    ``variance``), for ``... x 1 x d`` inputs, without a posterior transform or observation
+    noise; :func:`supports_cached_moments` says whether a model qualifies.
+    """
+
+    def __init__(self, model: SingleTaskGP):
+        super().__init__()
+        self.gp = model
+        train_X = model.train_inputs[0]  # transformed (unit-cube) inputs in eval mode
+        y = model.train_targets
+        with torch.no_grad():
+            K = model.covar_module(train_X).to_dense()
+            K = K + model.likelihood.noise.reshape(-1) * torch.eye(
+                K.shape[-1], dtype=K.dtype, device=K.device
+            )
+            self._L = psd_safe_cholesky(K)
+            self._alpha = torch.cholesky_solve(
+                (y - model.mean_module(train_X)).unsqueeze(-1), self._L
+            )
+        self._train_X = train_X
+
+    def posterior(self, X: Tensor, posterior_transform: object = None) -> _Moments:
+        """Moments at ``... x 1 x d`` points, in the units of the objective."""
+        if posterior_transform is not None:
+            raise NotImplementedError("CachedMoments does not take a posterior transform")
+        model = self.gp
+        shape = X.shape[:-1]
+        Z = model.input_transform(X).reshape(-1, X.shape[-1])
+        k = model.covar_module(Z, self._train_X).to_dense()  # N x n
+        mean = model.mean_module(Z) + (k @ self._alpha).squeeze(-1)
+        v = torch.linalg.solve_triangular(self._L, k.transpose(-1, -2), upper=False)
+        prior_var = model.covar_module(Z, diag=True)
+        var = (prior_var - (v**2).sum(-2)).clamp_min(1e-10)
+        tf = model.outcome_transform
+        mean = mean * tf.stdvs.reshape(()) + tf.means.reshape(())
+        var = var * tf.stdvs.reshape(()) ** 2
+        return _Moments(mean.reshape(*shape, 1), var.reshape(*shape, 1))
+
+
+def supports_cached_moments(model: object) -> bool:
+    """True for a single-output ``SingleTaskGP`` as :func:`build_gp` makes it, in eval mode."""
+    return (
+        type(model) is SingleTaskGP
+        and not model.training
+        and model.num_outputs == 1
+        and isinstance(model.mean_module, ConstantMean)
+        and isinstance(model.outcome_transform, Standardize)
+        and model.train_inputs[0].ndim == 2
+    )

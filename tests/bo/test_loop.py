@@ -1,0 +1,171 @@
+import dataclasses
+import math
+
+import pytest
+import torch
+from botorch.test_functions import Branin, Hartmann
+
+from wm_bo.bo import EvaluationRecord, GPFitWarning, minimize, surrogate, training_data
+from wm_bo.bo.loop import EXCLUDE_RADIUS
+
+TIMES = {"fit_time_s", "acq_time_s", "eval_time_s"}
+
+
+def same_record(a: EvaluationRecord, b: EvaluationRecord) -> bool:
+    for f in dataclasses.fields(EvaluationRecord):
+        if f.name in TIMES:
+            continue
+        u, v = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(u, torch.Tensor):
+            if not torch.equal(u, v):
+                return False
+        elif not (u == v or (isinstance(u, float) and math.isnan(u) and math.isnan(v))):
+            return False
+    return True
+
+
+def branin():
+    fn = Branin().to(torch.float64)
+    return fn, fn.bounds
+
+
+def random_search_regret(fn, bounds, n, seed=0, optimal_value=None):
+    """Simple regret of n uniform points (failed, non-finite values ignored)."""
+    g = torch.Generator().manual_seed(seed)
+    unit = torch.rand(n, bounds.shape[1], generator=g, dtype=torch.float64)
+    y = fn(bounds[0] + (bounds[1] - bounds[0]) * unit)
+    best = float(y[torch.isfinite(y)].min())
+    return best - (fn.optimal_value if optimal_value is None else optimal_value)
+
+
+# Budgets and margins: BO's regret must be below a third of random search's at the same
+# budget (observed: Branin ~1e-3 vs ~0.5, Hartmann-6 ~0.05-0.2 vs ~1).
+@pytest.mark.parametrize("acquisition", ["ei", "lb"])
+@pytest.mark.parametrize(("name", "n_init", "n_iter"), [("branin", 8, 12), ("hartmann6", 12, 24)])
+def test_bo_beats_random_search(name, n_init, n_iter, acquisition):
+    fn = (Branin() if name == "branin" else Hartmann(dim=6)).to(torch.float64)
+    result = minimize(fn, fn.bounds, n_init=n_init, n_iter=n_iter, acquisition=acquisition, seed=0)
+    assert result.X.shape == (n_init + n_iter, fn.dim)
+    regret = result.best_y - fn.optimal_value
+    random_regret = random_search_regret(fn, fn.bounds, n_init + n_iter)
+    assert regret < random_regret / 3, (regret, random_regret)
+
+
+def test_history_records():
+    fn, bounds = branin()
+    result = minimize(fn, bounds, n_init=5, n_iter=3, acquisition="lb", seed=1)
+    h = result.history
+    assert [r.phase for r in h] == ["initial"] * 5 + ["infill"] * 3
+    assert [r.iteration for r in h] == [0] * 5 + [1, 2, 3]
+    assert [r.index for r in h] == list(range(8))
+    best = [r.best_so_far for r in h]
+    assert best == [float(result.y[: i + 1].min()) for i in range(8)]
+    assert result.best_y == best[-1] and torch.equal(result.best_x, result.X[result.best_index])
+    for r in h[5:]:
+        assert r.acquisition == "lb" and math.isfinite(r.acq_value)
+        assert len(r.lengthscales) == 2 and r.outputscale > 0 and r.noise >= 1e-4 * 0.999
+        assert r.fit_ok and r.fit_time_s > 0 and r.acq_time_s > 0 and r.eval_time_s >= 0
+        assert ((r.x >= bounds[0]) & (r.x <= bounds[1])).all()
+
+
+def test_same_seed_same_history_and_resume_reproduces_it():
+    fn, bounds = branin()
+    kwargs = dict(n_init=5, n_iter=6, q=2, acquisition="qlogei", seed=7)
+    full = minimize(fn, bounds, **kwargs)
+    again = minimize(fn, bounds, **kwargs)
+    assert all(same_record(a, b) for a, b in zip(full.history, again.history, strict=True))
+    # Resume inside the second infill batch (5 initial + 2 + 1 evaluations).
+    k = 8
+    resumed = minimize(fn, bounds, X_init=full.X[:k], y_init=full.y[:k], **kwargs)
+    assert torch.equal(resumed.X, full.X) and torch.equal(resumed.y, full.y)
+    assert [r.phase for r in resumed.history[:k]] == ["given"] * k
+    assert all(
+        same_record(a, b) for a, b in zip(full.history[k:], resumed.history[k:], strict=True)
+    )
+    # Resume inside the initial design: the rest of the seeded LHS follows.
+    early = minimize(fn, bounds, X_init=full.X[:3], y_init=full.y[:3], **kwargs)
+    assert torch.equal(early.X, full.X)
+
+
+def test_callback_can_stop_the_run():
+    fn, bounds = branin()
+    seen = []
+
+    def callback(record):
+        seen.append(record.index)
+        if record.phase == "infill" and record.iteration == 2:
+            raise StopIteration
+
+    result = minimize(fn, bounds, n_init=4, n_iter=10, callback=callback, seed=0)
+    assert seen == list(range(6)) and result.X.shape[0] == 6
+    stopped = minimize(fn, bounds, n_init=4, n_iter=10, callback=lambda r: r.index < 4, seed=0)
+    assert stopped.X.shape[0] == 5
+
+
+def test_user_initial_design_without_values_is_evaluated():
+    fn, bounds = branin()
+    X0 = torch.tensor([[0.0, 5.0], [5.0, 10.0]], dtype=torch.float64)
+    result = minimize(fn, bounds, n_init=4, n_iter=1, X_init=X0, seed=0)
+    assert torch.equal(result.X[:2], X0)
+    assert [r.phase for r in result.history] == ["initial"] * 4 + ["infill"]
+
+
+def test_training_data_policies():
+    X = torch.arange(8, dtype=torch.float64).reshape(4, 2)
+    y = torch.tensor([1.0, float("nan"), 3.0, float("inf")], dtype=torch.float64)
+    Xw, yw = training_data(X, y, "worst")
+    assert torch.equal(Xw, X) and yw.tolist() == [1.0, 3.0, 3.0, 3.0]
+    Xe, ye = training_data(X, y, "exclude")
+    assert torch.equal(Xe, X[[0, 2]]) and ye.tolist() == [1.0, 3.0]
+
+
+def failing_branin(X):
+    """Branin that fails (NaN) right of x0 = 5; two of its three minima stay feasible."""
+    fn = Branin().to(torch.float64)
+    y = fn(X)
+    return torch.where(X[:, 0] > 5.0, torch.full_like(y, float("nan")), y)
+
+
+@pytest.mark.parametrize("policy", ["worst", "exclude"])
+def test_failed_evaluations_do_not_poison_the_gp(policy):
+    fn, bounds = branin()
+    n_init, n_iter = 6, 14
+    result = minimize(
+        failing_branin, bounds, n_init=n_init, n_iter=n_iter, seed=0, failure_policy=policy
+    )
+    failed = ~torch.isfinite(result.y)
+    assert failed[:n_init].any()  # the LHS hits the failing region
+    assert math.isfinite(result.best_y) and result.best_x[0] <= 5.0
+    infill = [r for r in result.history if r.phase == "infill"]
+    assert all(r.fit_ok and math.isfinite(r.acq_value) for r in infill)
+    # Against random search at the same budget on the same failing function: the median of
+    # 21 seeds is ~2.3; observed BO regret: 'worst' ~0.08, 'exclude' ~0.2.
+    random = sorted(
+        random_search_regret(failing_branin, bounds, n_init + n_iter, s, fn.optimal_value)
+        for s in range(21)
+    )
+    assert result.best_y - fn.optimal_value < random[10] / 4, (result.best_y, random[10])
+    if policy == "worst":
+        # The imputed worst value steers infill away from the failing region.
+        assert failed[n_init:].sum() <= 2
+    else:
+        # 'exclude' never proposes a point within EXCLUDE_RADIUS of an earlier failure.
+        unit = (result.X - bounds[0]) / (bounds[1] - bounds[0])
+        for i in range(n_init, n_init + n_iter):
+            before = unit[:i][failed[:i]]
+            if before.numel():
+                assert (unit[i] - before).abs().amax(-1).min() >= EXCLUDE_RADIUS
+
+
+def test_failed_gp_fit_warns_and_the_run_goes_on(monkeypatch):
+    fn, bounds = branin()
+
+    def broken_fit(mll, **kwargs):
+        raise RuntimeError("simulated ill-conditioned fit")
+
+    monkeypatch.setattr(surrogate, "fit_gpytorch_mll", broken_fit)
+    with pytest.warns(GPFitWarning, match="simulated ill-conditioned fit"):
+        result = minimize(fn, bounds, n_init=5, n_iter=2, seed=0)
+    infill = result.history[5:]
+    assert len(infill) == 2 and all(r.fit_ok is False for r in infill)
+    assert all(math.isfinite(r.y) and math.isfinite(r.acq_value) for r in infill)
