@@ -59,11 +59,17 @@ class GPOptions:
             ``experiments/bench_gp_prior.py`` (see ``docs/bo.md``).
         noise_floor: Lower bound of the learned noise variance, in standardised output
             units (see the module docstring).
+        max_iter: Iteration limit of the L-BFGS-B hyperparameter fit (scipy's default is
+            15000). The log likelihood is flat along inert dimensions, where the fit can
+            creep for hundreds of iterations without changing the model; 100 iterations
+            reach the same marginal likelihood to ~1e-5 at n = 120, d = 9 in a fraction
+            of the time (``experiments/bench_bo_overhead.py``). None: no limit.
 
     """
 
     prior: Prior = "dim_scaled"
     noise_floor: float = 1e-4
+    max_iter: int | None = 100
 
 
 @dataclass(frozen=True)
@@ -175,6 +181,7 @@ def fit_gp(
 
     """
     start = time.perf_counter()
+    options = options or GPOptions()
     model = build_gp(X, y, bounds, options)
     initial_state = {k: v.clone() for k, v in model.state_dict().items()}
     ok = True
@@ -183,7 +190,9 @@ def fit_gp(
             torch.manual_seed(seed)
             # fit_gpytorch_mll retries and then raises; its per-attempt warnings are noise.
             warnings.simplefilter("ignore")
-            fit_gpytorch_mll(ExactMarginalLogLikelihood(model.likelihood, model))
+            mll = ExactMarginalLogLikelihood(model.likelihood, model)
+            limit = {} if options.max_iter is None else {"maxiter": options.max_iter}
+            fit_gpytorch_mll(mll, optimizer_kwargs={"options": limit})
         ok = _finite_hyperparameters(model)
     except Exception as err:  # noqa: BLE001 - any failure of the fit must not stop the run
         ok = False
