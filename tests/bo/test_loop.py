@@ -38,16 +38,24 @@ def random_search_regret(fn, bounds, n, seed=0, optimal_value=None):
     return best - (fn.optimal_value if optimal_value is None else optimal_value)
 
 
-# Budgets and margins: BO's regret must be below a third of random search's at the same
-# budget (observed: Branin ~1e-3 vs ~0.5, Hartmann-6 ~0.05-0.2 vs ~1).
+def median_random_regret(fn, bounds, n, optimal_value=None, seeds=21):
+    """Median simple regret of random search with n points over 21 seeds (a stable yardstick)."""
+    regrets = sorted(random_search_regret(fn, bounds, n, s, optimal_value) for s in range(seeds))
+    return regrets[seeds // 2]
+
+
+# Budgets and margins: BO's regret must be below a third of random search's median regret
+# at the same budget (30 evaluations). Observed at seed 0: Branin EI ~3e-3, LB ~2e-2 (seeds
+# 0-2: at most 1e-2 and 2.5e-2); Hartmann-6 EI ~0.01, LB ~0.12. Random search (median of 21
+# seeds): Branin 0.50, Hartmann-6 2.0, so the margins are 6x or more.
 @pytest.mark.parametrize("acquisition", ["ei", "lb"])
-@pytest.mark.parametrize(("name", "n_init", "n_iter"), [("branin", 8, 12), ("hartmann6", 12, 24)])
+@pytest.mark.parametrize(("name", "n_init", "n_iter"), [("branin", 8, 22), ("hartmann6", 10, 20)])
 def test_bo_beats_random_search(name, n_init, n_iter, acquisition):
     fn = (Branin() if name == "branin" else Hartmann(dim=6)).to(torch.float64)
     result = minimize(fn, fn.bounds, n_init=n_init, n_iter=n_iter, acquisition=acquisition, seed=0)
     assert result.X.shape == (n_init + n_iter, fn.dim)
     regret = result.best_y - fn.optimal_value
-    random_regret = random_search_regret(fn, fn.bounds, n_init + n_iter)
+    random_regret = median_random_regret(fn, fn.bounds, n_init + n_iter)
     assert regret < random_regret / 3, (regret, random_regret)
 
 
@@ -140,11 +148,8 @@ def test_failed_evaluations_do_not_poison_the_gp(policy):
     assert all(r.fit_ok and math.isfinite(r.acq_value) for r in infill)
     # Against random search at the same budget on the same failing function: the median of
     # 21 seeds is ~2.3; observed BO regret: 'worst' ~0.08, 'exclude' ~0.2.
-    random = sorted(
-        random_search_regret(failing_branin, bounds, n_init + n_iter, s, fn.optimal_value)
-        for s in range(21)
-    )
-    assert result.best_y - fn.optimal_value < random[10] / 4, (result.best_y, random[10])
+    random = median_random_regret(failing_branin, bounds, n_init + n_iter, fn.optimal_value)
+    assert result.best_y - fn.optimal_value < random / 4, (result.best_y, random)
     if policy == "worst":
         # The imputed worst value steers infill away from the failing region.
         assert failed[n_init:].sum() <= 2
