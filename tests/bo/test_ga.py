@@ -133,3 +133,18 @@ def test_batches(acqf, sequential):
     assert values.shape == ((3,) if sequential else ())
     assert acq.X_pending is None  # restored after the greedy steps
     assert torch.cdist(X, X)[~torch.eye(3, dtype=bool)].min() > 1e-3  # distinct points
+
+
+def test_polish_skips_an_acquisition_without_gradients(acqf):
+    model, bounds, best = acqf
+    acq = LogExpectedImprovement(model, best_f=best, maximize=False)
+
+    class Detached(torch.nn.Module):
+        def forward(self, X):
+            return acq(X).detach()
+
+    with pytest.warns(RuntimeWarning, match="GA polish skipped"):
+        X, value = optimize_acqf_ga(
+            Detached(), bounds, 1, options=GAOptions(polish=True, max_generations=20), seed=0
+        )
+    assert X.shape == (1, 4) and torch.isfinite(value)

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass, fields
@@ -69,7 +70,8 @@ class GAOptions:
         function_tolerance: Relative tolerance of the stall test.
         polish: Refine the final elite of each population with L-BFGS-B
             (``gen_candidates_scipy``), like MATLAB's ``HybridFcn``; acquisition
-            optimisation only, and only for differentiable acquisitions.
+            optimisation only, and only for differentiable acquisitions (for one without
+            gradients the polish is skipped with a warning).
 
     """
 
@@ -263,9 +265,13 @@ def _acquisition_ga(
         _, elite, _ = options.sizes(q * d)
         k = max(elite, 1)
         starts = result.population[:, :k].reshape(n_runs * k, q, d)
-        polished, values = gen_candidates_scipy(
-            starts, acq_function, lower_bounds=bounds[0], upper_bounds=bounds[1]
-        )
+        try:
+            polished, values = gen_candidates_scipy(
+                starts, acq_function, lower_bounds=bounds[0], upper_bounds=bounds[1]
+            )
+        except RuntimeError as err:  # e.g. an acquisition without gradients
+            warnings.warn(f"GA polish skipped ({err})", RuntimeWarning, stacklevel=3)
+            return result.best_x.view(n_runs, q, d), result.best_fitness
         values = values.view(n_runs, k)
         # L-BFGS-B may end below its start on a non-smooth acquisition; keep the better.
         start_values = result.fitness[:, :k]
