@@ -6,7 +6,6 @@ import torch
 from botorch.test_functions import Branin, Hartmann
 
 from wm_bo.bo import EvaluationRecord, GPFitWarning, minimize, surrogate, training_data
-from wm_bo.bo.loop import EXCLUDE_RADIUS
 
 TIMES = {"fit_time_s", "acq_time_s", "eval_time_s"}
 
@@ -147,19 +146,12 @@ def test_failed_evaluations_do_not_poison_the_gp(policy):
     infill = [r for r in result.history if r.phase == "infill"]
     assert all(r.fit_ok and math.isfinite(r.acq_value) for r in infill)
     # Against random search at the same budget on the same failing function: the median of
-    # 21 seeds is ~2.3; observed BO regret: 'worst' ~0.08, 'exclude' ~0.2.
+    # 21 seeds is ~2.3; observed BO regret at seed 0: 'worst' ~0.11, 'exclude' ~0.05.
     random = median_random_regret(failing_branin, bounds, n_init + n_iter, fn.optimal_value)
     assert result.best_y - fn.optimal_value < random / 4, (result.best_y, random)
-    if policy == "worst":
-        # The imputed worst value steers infill away from the failing region.
-        assert failed[n_init:].sum() <= 2
-    else:
-        # 'exclude' never proposes a point within EXCLUDE_RADIUS of an earlier failure.
-        unit = (result.X - bounds[0]) / (bounds[1] - bounds[0])
-        for i in range(n_init, n_init + n_iter):
-            before = unit[:i][failed[:i]]
-            if before.numel():
-                assert (unit[i] - before).abs().amax(-1).min() >= EXCLUDE_RADIUS
+    # Both policies keep the infill out of the failing region: 'worst' through the imputed
+    # values, 'exclude' through its failure GP (observed at seed 0: 0 and 1 infill failures).
+    assert failed[n_init:].sum() <= 2
 
 
 def test_failed_gp_fit_warns_and_the_run_goes_on(monkeypatch):

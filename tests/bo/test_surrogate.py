@@ -40,12 +40,12 @@ def test_noise_floor_is_respected():
 
 def test_failed_fit_falls_back_with_a_warning():
     # Conflicting values at one repeated point and no noise floor: the optimiser drives the
-    # noise to 0, where the likelihood is singular and the noise prior undefined.
+    # noise to 0, where the likelihood is singular and the LogNormal noise prior undefined.
     bounds = torch.tensor([[0.0] * 3, [1.0] * 3], dtype=torch.float64)
     X = torch.full((10, 3), 0.5, dtype=torch.float64)
     y = torch.linspace(0, 1, 10, dtype=torch.float64)
     with pytest.warns(GPFitWarning, match="GP fit failed"):
-        fit = fit_gp(X, y, bounds, GPOptions(noise_floor=0.0))
+        fit = fit_gp(X, y, bounds, GPOptions(prior="dim_scaled", noise_floor=0.0))
     assert not fit.ok
     assert all(torch.isfinite(p).all() for p in fit.model.parameters())
     with torch.no_grad():

@@ -9,10 +9,12 @@ Failed evaluations: ``f`` returns a non-finite value (NaN or ±inf) for a point 
 evaluate. Such a point stays in the result (``y`` NaN-or-inf, ``best_so_far`` ignores it).
 With ``failure_policy="worst"`` (default) the GP sees it with the worst finite value observed
 so far, which steers the search away from regions that fail. ``"exclude"`` leaves it out of
-the fit; since the GP then learns nothing from the failure, the acquisition would propose the
-same failing point again and again, so the acquisition is also set to −inf within an
-∞-norm ball of radius ``EXCLUDE_RADIUS`` (a fraction of the box width) around every failed
-point. Each failure then costs one evaluation and rules out its neighbourhood.
+the objective's GP, which then learns nothing from it; so that the acquisition does not
+propose the failing region again and again, a second GP (same options) is fitted to failure
+labels (+1 failed, −1 succeeded) on all points, and the acquisition is set to −inf wherever
+that GP's mean is above 0, i.e. where a failure is predicted more likely than not (MATLAB
+``bayesopt``'s error model, used as a hard constraint so that it works for acquisitions of
+any sign).
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ from torch import Tensor
 from wm_bo.bo.acquisition import AcquisitionContext, AcquisitionFactory, build_acquisition
 from wm_bo.bo.ga import GAOptions, optimize_acqf_ga
 from wm_bo.bo.initial import latin_hypercube
-from wm_bo.bo.surrogate import FittedGP, GPOptions, fit_gp
+from wm_bo.bo.surrogate import CachedMoments, FittedGP, GPOptions, fit_gp
 
 Phase = Literal["given", "initial", "infill"]
 FailurePolicy = Literal["worst", "exclude"]
@@ -42,10 +44,6 @@ AcqOptimizer = Callable[..., tuple[Tensor, Tensor]]
 signature of :func:`~wm_bo.bo.ga.optimize_acqf_ga` (and of ``optimize_acqf`` up to ``seed``)."""
 Optimizer = Literal["ga", "lbfgsb"] | AcqOptimizer
 Callback = Callable[["EvaluationRecord"], bool | None]
-
-EXCLUDE_RADIUS = 0.05
-"""Half-width, as a fraction of the box, of the cube around a failed point that
-``failure_policy="exclude"`` keeps the acquisition out of."""
 
 
 @dataclass(frozen=True)
@@ -175,15 +173,13 @@ def _options(cls: type, options: Any) -> Any:
     raise TypeError(f"expected {cls.__name__}, a mapping or None, got {type(options).__name__}")
 
 
-class _AvoidPoints(AcquisitionFunction):
-    """An acquisition set to −inf near given points (``failure_policy="exclude"``)."""
+class _PredictedFeasible(AcquisitionFunction):
+    """An acquisition set to −inf where a failure GP predicts failure (``"exclude"``)."""
 
-    def __init__(self, base: AcquisitionFunction, points: Tensor, bounds: Tensor, radius: float):
+    def __init__(self, base: AcquisitionFunction, failure_model: CachedMoments):
         super().__init__(base.model)
         self.base = base
-        self.lower, self.span = bounds[0], bounds[1] - bounds[0]
-        self.points = (points - self.lower) / self.span
-        self.radius = radius
+        self.failure_model = failure_model
 
     @property
     def X_pending(self) -> Tensor | None:  # noqa: D102 - the wrapped acquisition's
@@ -193,10 +189,8 @@ class _AvoidPoints(AcquisitionFunction):
         self.base.set_X_pending(X_pending)
 
     def forward(self, X: Tensor) -> Tensor:  # noqa: D102 - ``b x q x d`` -> ``b``
-        value = self.base(X)
-        unit = ((X - self.lower) / self.span).unsqueeze(-2)  # b x q x 1 x d
-        near = ((unit - self.points).abs().amax(-1) < self.radius).flatten(-2).any(-1)
-        return value.masked_fill(near, -math.inf)
+        label = self.failure_model.posterior(X).mean  # b x q x 1, > 0: failure more likely
+        return self.base(X).masked_fill((label > 0).flatten(-2).any(-1), -math.inf)
 
 
 @dataclass(frozen=True)
@@ -246,7 +240,9 @@ def _propose(
     acq = build_acquisition(acquisition, context, acq_options)
     failed = ~torch.isfinite(y)
     if failure_policy == "exclude" and failed.any():
-        acq = _AvoidPoints(acq, X[failed], bounds, EXCLUDE_RADIUS)
+        labels = failed.to(X.dtype) * 2 - 1
+        failure_fit = fit_gp(X, labels, bounds, gp_options, seed=iteration_seed)
+        acq = _PredictedFeasible(acq, CachedMoments(failure_fit.model))
     start = time.perf_counter()
     if optimizer == "ga":
         candidates, _ = optimize_acqf_ga(acq, bounds, n, options=ga_options, seed=iteration_seed)

@@ -55,8 +55,9 @@ class GPOptions:
             lengthscales, Gamma(2, 0.15) on the outputscale, Gamma(1.1, 0.05) on the noise.
             ``"dim_scaled"``: BoTorch's default since 0.12, LogNormal(√2 + ln(d)/2, √3) on the
             lengthscales and LogNormal(-4, 1) on the noise (Hvarfner et al. 2024); the
-            outputscale has no prior. Default ``"dim_scaled"``, chosen by
-            ``experiments/bench_gp_prior.py`` (see ``docs/bo.md``).
+            outputscale has no prior. Default ``"gamma"``: in
+            ``experiments/bench_gp_prior.py`` it has the lowest median regret on all three
+            problems and the best mean rank (see ``docs/bo.md``).
         noise_floor: Lower bound of the learned noise variance, in standardised output
             units (see the module docstring).
         max_iter: Iteration limit of the L-BFGS-B hyperparameter fit (scipy's default is
@@ -67,7 +68,7 @@ class GPOptions:
 
     """
 
-    prior: Prior = "dim_scaled"
+    prior: Prior = "gamma"
     noise_floor: float = 1e-4
     max_iter: int | None = 100
 
