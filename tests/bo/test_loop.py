@@ -166,3 +166,15 @@ def test_failed_gp_fit_warns_and_the_run_goes_on(monkeypatch):
     infill = result.history[5:]
     assert len(infill) == 2 and all(r.fit_ok is False for r in infill)
     assert all(math.isfinite(r.y) and math.isfinite(r.acq_value) for r in infill)
+
+
+def test_exclude_policy_with_lbfgsb_and_batches():
+    # The failure mask must be finite for optimize_acqf's start selection, and pass
+    # X_pending through to a batch acquisition.
+    _, bounds = branin()
+    for kwargs in ({"optimizer": "lbfgsb"}, {"q": 2, "acquisition": "qlogei"}):
+        result = minimize(
+            failing_branin, bounds, n_init=6, n_iter=2, seed=0, failure_policy="exclude", **kwargs
+        )
+        assert result.X.shape == (8, 2)
+        assert all(math.isfinite(r.acq_value) for r in result.history[6:])

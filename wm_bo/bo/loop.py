@@ -11,10 +11,10 @@ With ``failure_policy="worst"`` (default) the GP sees it with the worst finite v
 so far, which steers the search away from regions that fail. ``"exclude"`` leaves it out of
 the objective's GP, which then learns nothing from it; so that the acquisition does not
 propose the failing region again and again, a second GP (same options) is fitted to failure
-labels (+1 failed, −1 succeeded) on all points, and the acquisition is set to −inf wherever
-that GP's mean is above 0, i.e. where a failure is predicted more likely than not (MATLAB
-``bayesopt``'s error model, used as a hard constraint so that it works for acquisitions of
-any sign).
+labels (+1 failed, −1 succeeded) on all points, and the acquisition is set to
+``INFEASIBLE_VALUE`` (−1e12) wherever that GP's mean is above 0, i.e. where a failure is
+predicted more likely than not (MATLAB ``bayesopt``'s error model, used as a hard constraint
+so that it works for acquisitions of any sign).
 """
 
 from __future__ import annotations
@@ -44,6 +44,11 @@ AcqOptimizer = Callable[..., tuple[Tensor, Tensor]]
 signature of :func:`~wm_bo.bo.ga.optimize_acqf_ga` (and of ``optimize_acqf`` up to ``seed``)."""
 Optimizer = Literal["ga", "lbfgsb"] | AcqOptimizer
 Callback = Callable[["EvaluationRecord"], bool | None]
+
+INFEASIBLE_VALUE = -1e12
+"""Acquisition value where ``failure_policy="exclude"`` predicts failure: below any real
+acquisition value, but finite, since BoTorch's ``optimize_acqf`` cannot pick starting points
+among non-finite values."""
 
 
 @dataclass(frozen=True)
@@ -174,7 +179,7 @@ def _options(cls: type, options: Any) -> Any:
 
 
 class _PredictedFeasible(AcquisitionFunction):
-    """An acquisition set to −inf where a failure GP predicts failure (``"exclude"``)."""
+    """An acquisition set to ``INFEASIBLE_VALUE`` where a failure GP predicts failure."""
 
     def __init__(self, base: AcquisitionFunction, failure_model: CachedMoments):
         super().__init__(base.model)
@@ -190,7 +195,7 @@ class _PredictedFeasible(AcquisitionFunction):
 
     def forward(self, X: Tensor) -> Tensor:  # noqa: D102 - ``b x q x d`` -> ``b``
         label = self.failure_model.posterior(X).mean  # b x q x 1, > 0: failure more likely
-        return self.base(X).masked_fill((label > 0).flatten(-2).any(-1), -math.inf)
+        return self.base(X).masked_fill((label > 0).flatten(-2).any(-1), INFEASIBLE_VALUE)
 
 
 @dataclass(frozen=True)
