@@ -6,7 +6,7 @@ import pandas as pd
 import pytest
 
 from wm_bo.design_space import DV_BY_NAME
-from wm_bo.experiment.config import BOConfig, SimulationConfig
+from wm_bo.experiment.config import BOConfig, ConfigError, SimulationConfig, config_from_dict
 from wm_bo.experiment.runner import TIMING_COLUMNS, history_columns, run_optimization
 from wm_bo.experiment.store import RunMismatchError, read_history, read_json
 
@@ -133,3 +133,42 @@ def test_failed_evaluations_are_recorded(smoke_config, tmp_path):
         if summary["standard"]["objective_mm"] is not None
         else True
     )
+
+
+USER_ACQUISITION = '''
+from botorch.acquisition import UpperConfidenceBound
+
+
+def my_lb(context, *, A: float = 2.0):
+    """A researcher's own lower bound, mu - A sigma (BoTorch's UCB, minimising)."""
+    return UpperConfidenceBound(context.model, beta=A**2, maximize=False)
+'''
+
+
+def test_user_acquisition_named_in_a_config_runs_end_to_end(tmp_path, monkeypatch):
+    (tmp_path / "mylab_acq.py").write_text(USER_ACQUISITION)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    raw = {
+        "name": "user_acq",
+        "design": {"dvs": ["K", "C"]},
+        "bo": {
+            "n_init": 3,
+            "n_iter": 2,
+            "acquisition": "mylab_acq:my_lb",
+            "acquisition_options": {"A": 1.5},
+            "ga": {"population_size": 10, "max_generations": 5},
+        },
+        "simulation": {"duration": 2.0},
+    }
+    config = config_from_dict(raw)
+    summary = run_optimization(config, tmp_path / "run", progress=False)
+    h = read_history(tmp_path / "run" / "history.csv")
+    infill = h[h["phase"] == "infill"]
+    assert summary["complete"] and len(infill) == 2
+    assert set(infill["acquisition"]) == {"mylab_acq:my_lb"}
+    assert np.isfinite(infill["acq_value"]).all()
+    # A wrong option name or an unimportable module fails at load time, naming the key.
+    with pytest.raises(ConfigError, match="bo.acquisition_options"):
+        config_from_dict({**raw, "bo": {**raw["bo"], "acquisition_options": {"B": 1.0}}})
+    with pytest.raises(ConfigError, match="cannot be imported"):
+        config_from_dict({**raw, "bo": {**raw["bo"], "acquisition": "nosuch_mod:f"}})

@@ -15,14 +15,15 @@ allowed. Layout (every table and key optional unless marked)::
     [bo]
     n_init = 20                      # LHS points (required)
     n_iter = 50                      # infill evaluations (required)
-    acquisition = "ei"               # a name registered in wm_bo.bo (lb, ei, logei, qei, ...)
+    acquisition = "ei"               # registered in wm_bo.bo (lb, ei, logei, qei, ...) or
+                                     # "package.module:attribute", your own factory
     q = 1                            # points per infill batch
     include_standard = false         # does iteration 0 (the standard design) train the GP?
     failure_policy = "worst"         # GP stand-in for failed runs: "worst" or "exclude"
     optimizer = "ga"                 # acquisition optimiser: "ga" or "lbfgsb"
     [bo.acquisition_options]         # keyword options of the acquisition (A = 2.0 for lb)
     [bo.ga]                          # wm_bo.bo.GAOptions fields (population_size = 50, ...)
-    [bo.gp]                          # wm_bo.bo.GPOptions fields (prior = "dim_scaled", ...)
+    [bo.gp]                          # wm_bo.bo.GPOptions fields (prior = "gamma", ...)
 
     [simulation]                     # fields of SimulationSettings and SolverSettings
     duration = 120.0                 # s
@@ -318,7 +319,24 @@ def config_from_dict(raw: Mapping[str, Any]) -> ExperimentConfig:
     _range("bo.n_iter", bo["n_iter"], bo["n_iter"] >= 0, "an integer >= 0")
     _range("bo.q", bo.get("q", 1), bo.get("q", 1) >= 1, "an integer >= 1")
     acquisition = bo.get("acquisition", "ei")
-    _one_of("bo.acquisition", acquisition, available_acquisitions())
+    if not isinstance(acquisition, str):
+        raise ConfigError(f"bo.acquisition = {acquisition!r} is not a string")
+    if ":" in acquisition:
+        # "package.module:attribute": a researcher's own factory, imported here so that a
+        # typo fails at load time, not after the initial design has run.
+        try:
+            get_acquisition(acquisition)
+        except (ImportError, AttributeError, ValueError) as err:
+            raise ConfigError(
+                f"bo.acquisition = {acquisition!r} cannot be imported ({err}); allowed: "
+                f"{', '.join(available_acquisitions())} or 'package.module:attribute'"
+            ) from None
+    else:
+        _one_of(
+            "bo.acquisition",
+            acquisition,
+            [*available_acquisitions(), "or 'package.module:attribute'"],
+        )
     _one_of("bo.failure_policy", bo.get("failure_policy", "worst"), ("worst", "exclude"))
     _one_of("bo.optimizer", bo.get("optimizer", "ga"), ("ga", "lbfgsb"))
     bo["acquisition_options"] = _typed_table(
