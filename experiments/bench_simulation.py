@@ -2,7 +2,9 @@
 
 - wall time of a full 120 s ``simulate`` call (model build + rollout + metrics) and steps/s;
 - its ratio to a bare ``mujoco.rollout`` of the same compiled model and control sequence;
-- throughput (evaluations/s) of a process pool with 2 workers against 1.
+- throughput (evaluations/s) of a process pool with 2 workers against 1, and as a control the
+  same for bare rollouts (no wm-bo code): what the machine's two cores give to any
+  CPU-bound MuJoCo job, so the two ratios separate our overhead from the hardware's scaling.
 
     .venv/bin/python experiments/bench_simulation.py [--repeats 5] [--jobs 8]
 """
@@ -27,11 +29,26 @@ def evaluate(_: int) -> float:
     return simulate(nominal_design(), timeseries=False).objective_mm
 
 
-def throughput(workers: int, jobs: int) -> float:
+_BARE: tuple | None = None
+
+
+def bare_rollout(_: int) -> float:
+    """One bare ``mujoco.rollout`` of the nominal model (built once per worker)."""
+    global _BARE
+    if _BARE is None:
+        settings, design = SimulationSettings(), nominal_design()
+        wm = build_model(design, DEFAULT_PARAMETERS, settings.solver)
+        control = control_sequence(design, DEFAULT_PARAMETERS, settings)[None]
+        _BARE = (wm.model, mujoco.MjData(wm.model), initial_state(wm)[None], control)
+    _, sensordata = rollout.rollout(*_BARE)
+    return float(sensordata[0, -1, 0])
+
+
+def throughput(workers: int, jobs: int, job=evaluate) -> float:
     with ProcessPoolExecutor(workers) as pool:
-        list(pool.map(evaluate, range(workers)))  # warm the workers (imports)
+        list(pool.map(job, range(workers)))  # warm the workers (imports, model)
         start = time.perf_counter()
-        list(pool.map(evaluate, range(jobs)))
+        list(pool.map(job, range(jobs), chunksize=1))
         return jobs / (time.perf_counter() - start)
 
 
@@ -69,6 +86,12 @@ def main() -> None:
     two = throughput(2, args.jobs)
     print(
         f"throughput 1 worker {one:.2f} eval/s, 2 workers {two:.2f} eval/s, ratio {two / one:.2f}"
+    )
+    one_bare = throughput(1, args.jobs, bare_rollout)
+    two_bare = throughput(2, args.jobs, bare_rollout)
+    print(
+        f"control, bare rollouts: 1 worker {one_bare:.2f}/s, 2 workers {two_bare:.2f}/s, "
+        f"ratio {two_bare / one_bare:.2f}"
     )
 
 

@@ -156,6 +156,11 @@ def _failure(
     return ""
 
 
+def _row_norm(v: np.ndarray) -> np.ndarray:
+    """Euclidean norm of each row of an ``n x 3`` array (2-3x faster than ``linalg.norm``)."""
+    return np.sqrt(np.einsum("ij,ij->i", v, v))
+
+
 def element_forces(wm: WasherModel, sensordata: np.ndarray) -> dict[str, np.ndarray]:
     """Force vectors (N) that each spring and damper puts on its fixed end, ``nstep x 3`` each.
 
@@ -174,7 +179,7 @@ def element_forces(wm: WasherModel, sensordata: np.ndarray) -> dict[str, np.ndar
     for d, name in enumerate(DAMPER_NAMES):
         tub_end = sensordata[:, sl[f"damper_{name}_tub_pos"]]
         unit = tub_end - wm.geometry.damper_floor[d] * 1e-3
-        unit /= np.linalg.norm(unit, axis=1, keepdims=True)
+        unit /= _row_norm(unit)[:, None]
         out[f"damper_{name}"] = (
             wm.damper_coefficient * sensordata[:, sl[f"damper_{name}_speed"]] * unit
         )
@@ -185,17 +190,15 @@ def _metrics(wm: WasherModel, sensordata: np.ndarray, disp_mm: np.ndarray) -> di
     forces = element_forces(wm, sensordata)
     peak = np.abs(disp_mm).max(axis=0)
     metrics = {"max_abs_x_mm": peak[0], "max_abs_y_mm": peak[1], "max_abs_z_mm": peak[2]}
-    metrics["max_abs_disp_mm"] = float(np.linalg.norm(disp_mm, axis=1).max())
+    metrics["max_abs_disp_mm"] = float(_row_norm(disp_mm).max())
     for name, f in forces.items():
-        metrics[f"peak_{name}_force_N"] = float(np.linalg.norm(f, axis=1).max())
+        metrics[f"peak_{name}_force_N"] = float(_row_norm(f).max())
     cabinet = sum(forces[f"spring_{n}"] for n in SPRING_NAMES)
     floor = sum(forces[f"damper_{n}"] for n in DAMPER_NAMES)
     # The static part of the cabinet load is the machine's weight; what shakes the cabinet is
     # the dynamic part.
-    metrics["peak_cabinet_dynamic_force_N"] = float(
-        np.linalg.norm(cabinet - cabinet[0], axis=1).max()
-    )
-    metrics["peak_floor_force_N"] = float(np.linalg.norm(floor, axis=1).max())
+    metrics["peak_cabinet_dynamic_force_N"] = float(_row_norm(cabinet - cabinet[0]).max())
+    metrics["peak_floor_force_N"] = float(_row_norm(floor).max())
     x = disp_mm[:, 0]
     metrics["time_of_max_x_s"] = float(np.argmax(np.abs(x)) * wm.model.opt.timestep)
     # Quasi-steady amplitude: half the peak-to-peak X over the last 10 % of the run.
