@@ -178,18 +178,30 @@ def _at_bounds(design: Mapping[str, float], dvs: list[str]) -> str:
     return ", ".join(ends) or "none"
 
 
-def _git_commit() -> str:
+def _git(*args: str) -> str:
     try:
         out = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"],
+            ["git", *args],
             cwd=Path(__file__).resolve().parent,
             capture_output=True,
             text=True,
             timeout=10,
         )
-        return out.stdout.strip() or "unknown"
+        return out.stdout.strip() if out.returncode == 0 else ""
     except (OSError, subprocess.SubprocessError):
-        return "unknown"
+        return ""
+
+
+def code_version() -> str:
+    """The git commit of the code (``+ uncommitted changes`` if its package or configs differ).
+
+    Read when a reproduction starts, so the report names the code its numbers came from.
+    """
+    commit = _git("rev-parse", "--short", "HEAD")
+    if not commit:
+        return "unknown (not a git checkout)"
+    dirty = _git("status", "--porcelain", "--", "wm_bo", "configs")
+    return f"{commit} + uncommitted changes" if dirty else commit
 
 
 def _paper_design(case: str) -> dict[str, float]:
@@ -204,12 +216,13 @@ def write_report(
     standard: Mapping[str, Any],
     wall_time_s: float,
     case_times: Mapping[str, float],
+    version: str | None = None,
 ) -> Path:
     """Write ``REPORT.md``: our results beside the paper's."""
     lines = [
         "# wm-bo: the paper reproduced",
         "",
-        f"Command: `wm-bo reproduce --out {out_dir}`; commit `{_git_commit()}`; "
+        f"Command: `wm-bo reproduce --out {out_dir}`; commit `{version or code_version()}`; "
         f"wall time {wall_time_s / 60:.1f} min ("
         + ", ".join(f"{k} {v / 60:.1f} min" for k, v in case_times.items())
         + ").",
@@ -258,12 +271,20 @@ def write_report(
     for label in ("LB", "EI"):
         c1 = summaries[STUDIES["case1"][label]]["best"]["objective_mm"]
         c2 = summaries[STUDIES["case2"][label]]["best"]["objective_mm"]
+        bo2 = summaries[STUDIES["case2"][label]]["config"]["bo"]
         lines.append(
             f"- 9 DVs beat 5 under {label}: {'yes' if c2 < c1 else 'no'} ({c2:.4f} vs "
             f"{c1:.4f} mm; the paper: yes, "
             f"{PAPER_RESULTS[STUDIES['case2'][label]]['F_X']} vs "
             f"{PAPER_RESULTS[STUDIES['case1'][label]]['F_X']} mm)."
         )
+        if c2 >= c1:
+            lines.append(
+                "  The 9-DV box contains the 5-DV optimum (its four damper angles at their "
+                f"nominal values), so a design of at most {c1:.4f} mm exists there: not "
+                f"finding it in {bo2['n_init']} + {bo2['n_iter']} evaluations is the search's "
+                "shortfall in 9 dimensions with one seed, not a property of the model."
+            )
     for study, runs in STUDIES.items():
         lb, ei = (summaries[runs[k]]["best"] for k in ("LB", "EI"))
         p_lb, p_ei = (PAPER_RESULTS[runs[k]] for k in ("LB", "EI"))
@@ -275,12 +296,21 @@ def write_report(
             f"{iteration_text(lb)}); the paper: {p_ei['F_X']} vs {p_lb['F_X']} mm at "
             f"iterations {p_ei['IN']} vs {p_lb['IN']}."
         )
+        gap = abs(ei["objective_mm"] - lb["objective_mm"]) / lb["objective_mm"]
+        lines.append(
+            f"  The two differ by {100 * gap:.2f} %, from one seed each: which acquisition is "
+            "better is a question for repeated seeds (the paper's runs are single too)."
+        )
     lines += [
         "",
         "Iteration numbers follow the paper: 0 is the standard design and k the k-th infill "
         "after the LHS; an optimum found in the LHS itself is named so. DFR and DRR are "
         "optimised as side angles (Table 1) and reported both as angles and as the dampers' "
         "floor-end Z (Table 3's form).",
+        "",
+        "Each case-study folder holds `history.csv` (every evaluation, in order), "
+        "`summary.json` and `figures/`; the 120 s time series behind Figs 8, 11 and 15 "
+        "(`*timeseries.csv`, 1 MB each) are rewritten by the command and not kept in git.",
         "",
     ]
     path = out_dir / "REPORT.md"
@@ -353,6 +383,7 @@ def reproduce(
 
     """
     start = time.perf_counter()
+    version = code_version()
     out = Path(out_dir)
     configs = Path(configs_dir) if configs_dir else default_configs_dir()
     config_paths = {c: configs / f"{c}.toml" for runs in STUDIES.values() for c in runs.values()}
@@ -412,5 +443,5 @@ def reproduce(
             )
         write_table(ours, out / "tables" / TABLES[study])
     return write_report(
-        out, summaries, sweep, standard.to_dict(), time.perf_counter() - start, times
+        out, summaries, sweep, standard.to_dict(), time.perf_counter() - start, times, version
     )
