@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 
 from wm_bo.design_space import SUBSETS
-from wm_bo.experiment.paper import FIGURES, PAPER_RESULTS, STUDIES, reproduce
+from wm_bo.experiment.paper import FIGURES, FOLLOWUP, PAPER_RESULTS, STUDIES, reproduce
 from wm_bo.experiment.store import read_history
 
 REPO = Path(__file__).resolve().parents[2]
@@ -68,6 +68,14 @@ def test_report_sets_our_numbers_beside_the_papers(tiny_paper):
     assert re.search(r"\d of 9 directions agree", text)
     for case in PAPER_RESULTS:
         assert f"paper {PAPER_RESULTS[case]['F_X']:.4f} mm" in text
+    # The follow-up varies only the damper angles, the rest fixed at the case-1 optimum.
+    follow = read_history(out / FOLLOWUP / "history.csv")
+    case1 = min(
+        read_history(out / STUDIES["case1"][k] / "history.csv")["objective_mm"].min()
+        for k in ("LB", "EI")
+    )
+    assert {"u_FA", "u_RA", "u_DFR", "u_DRR"} == {c for c in follow.columns if c[:2] == "u_"}
+    assert f"- Follow-up (`{FOLLOWUP}/`)" in text and f"against {case1:.4f} mm" in text
 
 
 def test_rerun_reuses_finished_work(tiny_paper):

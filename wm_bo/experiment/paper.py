@@ -6,6 +6,7 @@ folder is reused, an interrupted case study is resumed.
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 import subprocess
 import time
@@ -18,7 +19,7 @@ import pandas as pd
 
 from wm_bo.design_space import DV_BY_NAME, DesignSpace
 from wm_bo.evaluators import make_evaluator
-from wm_bo.experiment.config import load_config
+from wm_bo.experiment.config import ExperimentConfig, load_config
 from wm_bo.experiment.runner import (
     BEST_TIMESERIES,
     STANDARD_TIMESERIES,
@@ -158,11 +159,37 @@ def figures_for_dir(run_dir: str | Path) -> list[Path]:
 
 def _case_study(config_path: Path, run_dir: Path, progress: bool) -> dict[str, Any]:
     """Run, resume or reuse one case study; returns its summary."""
-    config = load_config(config_path)
+    return _run_case(load_config(config_path), run_dir, progress)
+
+
+def _run_case(config: ExperimentConfig, run_dir: Path, progress: bool) -> dict[str, Any]:
     if (run_dir / SUMMARY).exists() and read_json(run_dir / SUMMARY).get("complete"):
         return read_json(run_dir / SUMMARY)
     resume = (run_dir / HISTORY).exists()
     return run_optimization(config, run_dir, resume=resume, progress=progress)
+
+
+FOLLOWUP = "followup_damper_angles"
+DAMPER_ANGLES = ("FA", "RA", "DFR", "DRR")
+
+
+def followup_config(case1: Path, best_design: Mapping[str, float]) -> ExperimentConfig:
+    """Case study 1's config turned to the four damper angles, the rest fixed at its optimum.
+
+    It asks whether the 9-DV space holds a design better than the 5-DV optimum: the paper's
+    9-DV runs beat its 5-DV ones, ours (one seed, 50 + 70 evaluations) did not. Same budget,
+    GA, GP, simulation and seed as ``case1``; EI.
+    """
+    base = load_config(case1)
+    return dataclasses.replace(
+        base,
+        name=FOLLOWUP,
+        description="The four damper angles (FA, RA, DFR, DRR) optimised with W, K, A, MD, "
+        "C fixed at the best case-study-1 optimum",
+        dvs=DAMPER_ANGLES,
+        fixed={k: float(v) for k, v in best_design.items() if k not in DAMPER_ANGLES},
+        bo=dataclasses.replace(base.bo, acquisition="ei", acquisition_options={}),
+    )
 
 
 def _at_bounds(design: Mapping[str, float], dvs: list[str]) -> str:
@@ -285,6 +312,23 @@ def write_report(
                 f"finding it in {bo2['n_init']} + {bo2['n_iter']} evaluations is the search's "
                 "shortfall in 9 dimensions with one seed, not a property of the model."
             )
+    follow = summaries.get(FOLLOWUP)
+    if follow and follow.get("best"):
+        fb, cfg = follow["best"], follow["config"]
+        c1 = min(summaries[c]["best"]["objective_mm"] for c in STUDIES["case1"].values())
+        angles = ", ".join(f"{k} = {fb['design'][k]:.2f}" for k in DAMPER_ANGLES)
+        verdict = (
+            "so in our model the damper angles do improve on the best 5-DV design"
+            if fb["objective_mm"] < c1
+            else "so in our model the damper angles add nothing to the best 5-DV design"
+        )
+        lines.append(
+            f"- Follow-up (`{FOLLOWUP}/`): the four damper angles optimised with the other "
+            f"five DVs fixed at the best case-1 optimum ({cfg['bo']['n_init']} + "
+            f"{cfg['bo']['n_iter']} EI evaluations) reach {fb['objective_mm']:.4f} mm against "
+            f"{c1:.4f} mm ({angles}; at a bound: {_at_bounds(fb['design'], list(cfg['dvs']))})"
+            f", {verdict}."
+        )
     for study, runs in STUDIES.items():
         lb, ei = (summaries[runs[k]]["best"] for k in ("LB", "EI"))
         p_lb, p_ei = (PAPER_RESULTS[runs[k]] for k in ("LB", "EI"))
@@ -415,6 +459,16 @@ def reproduce(
         summaries[case] = _case_study(path, out / case, progress)
         figures_for_dir(out / case)
         times[case] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    case1_best = min(
+        (summaries[c]["best"] for c in STUDIES["case1"].values()),
+        key=lambda b: b["objective_mm"],
+    )
+    followup = followup_config(config_paths[STUDIES["case1"]["LB"]], case1_best["design"])
+    summaries[FOLLOWUP] = _run_case(followup, out / FOLLOWUP, progress)
+    figures_for_dir(out / FOLLOWUP)
+    times[FOLLOWUP] = time.perf_counter() - t
 
     for study, runs in STUDIES.items():
         conv, vs, *traces = FIGURES[study]
