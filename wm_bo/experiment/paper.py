@@ -1,4 +1,4 @@
-"""The paper end to end: sweep, the four case studies, every figure, Tables 2 and 3, REPORT.md.
+"""The paper end to end: sweep, four case studies, a follow-up, every figure, tables, REPORT.md.
 
 :func:`reproduce` is restartable: a sweep or a complete case study already in the output
 folder is reused, an interrupted case study is resumed.
@@ -412,7 +412,7 @@ def reproduce(
     duration: float | None = None,
     progress: bool = True,
 ) -> Path:
-    """Regenerate the paper's results: sweep, four case studies, figures, tables, report.
+    """Regenerate the paper's results: sweep, case studies, follow-up, figures, tables, report.
 
     Args:
         out_dir: Output folder; reruns reuse finished parts and resume interrupted ones.
