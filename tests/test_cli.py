@@ -227,3 +227,36 @@ def test_help_lists_every_command():
     for command in ("simulate", "export", "sweep", "optimize", "figures", "reproduce"):
         assert command in run.stdout
     assert os.environ.get("NO_SUCH") is None
+
+
+def _children(pid):
+    """PIDs of a process's children (Linux /proc)."""
+    found = []
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        children = (task / "children").read_text().split() if (task / "children").exists() else []
+        found += [int(c) for c in children]
+    return found
+
+
+@pytest.mark.skipif(
+    not Path(f"/proc/self/task/{os.getpid()}/children").exists(),
+    reason="needs Linux /proc/PID/task/TID/children",
+)
+def test_sigterm_stops_a_parallel_run_and_its_workers(tmp_path):
+    proc = subprocess.Popen(
+        [*WM_BO, "sweep", "--out", str(tmp_path), "--duration", "30", "--workers", "2", "--quiet"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    deadline = time.time() + 60
+    workers = []
+    while time.time() < deadline and proc.poll() is None and len(workers) < 2:
+        workers = _children(proc.pid)
+        time.sleep(0.1)
+    assert len(workers) >= 2, "the sweep's process pool never started"
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=60) == 128 + signal.SIGTERM
+    deadline = time.time() + 30
+    while time.time() < deadline and any(Path(f"/proc/{w}").exists() for w in workers):
+        time.sleep(0.1)
+    assert not any(Path(f"/proc/{w}").exists() for w in workers), "workers outlived the run"
