@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
@@ -38,7 +39,9 @@ STANDARD_COLOR = "tab:red"
 OPTIMUM_COLOR = "tab:blue"
 
 
-def _save(fig: Figure, path: str | Path) -> Path:
+def _save(fig: Figure, path: str | Path, title: str = "") -> Path:
+    if title:
+        fig.suptitle(title)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120, bbox_inches="tight")
@@ -47,6 +50,13 @@ def _save(fig: Figure, path: str | Path) -> Path:
 
 def _panel_label(i: int) -> str:
     return f"({chr(ord('a') + i)})"
+
+
+def _style_panel(ax: Axes, i: int, label: str) -> None:
+    """Title "(a) label", light grid and a small legend: the per-run panels' common style."""
+    ax.set_title(f"{_panel_label(i)} {label}", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
 
 
 def plot_spin_profile(
@@ -79,9 +89,7 @@ def plot_response(timeseries: pd.DataFrame, path: str | Path, title: str = "") -
         )
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("time (s)")
-    if title:
-        fig.suptitle(title)
-    return _save(fig, path)
+    return _save(fig, path, title)
 
 
 def plot_sweep(sweep: pd.DataFrame, path: str | Path) -> Path:
@@ -136,12 +144,8 @@ def plot_convergence(runs: Mapping[str, pd.DataFrame], path: str | Path, title: 
         )
         ax.set(xlabel="iteration (0 = standard)", ylabel="max |X| (mm)")
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-        ax.set_title(f"{_panel_label(i)} {label}", fontsize=10)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-    if title:
-        fig.suptitle(title)
-    return _save(fig, path)
+        _style_panel(ax, i, label)
+    return _save(fig, path, title)
 
 
 def plot_standard_vs_optimum(
@@ -164,12 +168,8 @@ def plot_standard_vs_optimum(
                 label=f"{name}: max |X| = {peak:.3f} mm",
             )
         ax.set(xlabel="time (s)", ylabel="front sensor X (mm)")
-        ax.set_title(f"{_panel_label(i)} {label}", fontsize=10)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-    if title:
-        fig.suptitle(title)
-    return _save(fig, path)
+        _style_panel(ax, i, label)
+    return _save(fig, path, title)
 
 
 def plot_dv_traces(
