@@ -2,12 +2,16 @@
 
 The loop itself is timed: ``minimize`` is given 120 evaluated points (a Latin hypercube of
 Hartmann-6 embedded in 9 dimensions, three inert variables, like the paper's 9-DV case with
-its 120 evaluations) and runs ``--iters`` infill iterations; each record's ``fit_time_s``
-and ``acq_time_s`` are what the loop measured. Every GP prior and both of the paper's
-acquisitions, with the default GA. Goal (issue 3): below ~0.5 s, half of one washer
-evaluation, so that runs stay simulation-bound.
+its 120 evaluations) and runs ``--iters`` + 1 infill iterations; each record's
+``fit_time_s`` and ``acq_time_s`` are what the loop measured. The first iteration's fit has
+no previous fit to warm-start from (as after a resume from points alone), so the medians
+are over the ``--iters`` after it, as in a running optimisation; the first is reported
+apart. Every GP prior and both of the paper's acquisitions, with the default GA and GP
+options. Goal (issue 3): below half of one washer evaluation (0.31 s of the 0.62 s in
+``results/bench/simulation.txt``; the issue says about 0.5 s), so that runs stay
+simulation-bound.
 
-    .venv/bin/python experiments/bench_bo_overhead.py [--iters 5] [--out results/bench]
+    .venv/bin/python experiments/bench_bo_overhead.py [--iters 10] [--out results/bench]
 
 Writes ``bo_overhead.csv`` (one row per iteration) and ``bo_overhead.txt`` (medians).
 """
@@ -28,7 +32,7 @@ PRIORS = ("none", "gamma", "dim_scaled")
 
 def main() -> None:
     parser = argparse.ArgumentParser()
-    parser.add_argument("--iters", type=int, default=5)
+    parser.add_argument("--iters", type=int, default=10)
     parser.add_argument("--n", type=int, default=120)
     parser.add_argument("--out", type=Path, default=Path("results/bench"))
     args = parser.parse_args()
@@ -48,7 +52,7 @@ def main() -> None:
                 f,
                 bounds,
                 n_init=args.n,
-                n_iter=args.iters,
+                n_iter=args.iters + 1,
                 acquisition=acquisition,
                 gp_options={"prior": prior},
                 X_init=X0,
@@ -64,17 +68,22 @@ def main() -> None:
         for a, p, i, fit, acq in rows:
             fh.write(f"{a},{p},{i},{fit:.4f},{acq:.4f},{fit + acq:.4f}\n")
     lines = [
-        f"BO overhead per iteration, n = {args.n}..{args.n + args.iters - 1}, d = 9, "
-        f"default GA, medians of {args.iters} iterations",
-        f"  {'acq':4s} {'prior':11s} {'fit s':>7s} {'GA s':>7s} {'total s':>8s}",
+        f"BO overhead per iteration, n = {args.n + 1}..{args.n + args.iters}, d = 9, "
+        f"default GA and GP options, medians of {args.iters} warm-started iterations",
+        f"  {'acq':4s} {'prior':11s} {'fit s':>7s} {'GA s':>7s} {'total s':>8s}"
+        f"  {'first (cold) fit s':>18s}",
     ]
     for acquisition in ("ei", "lb"):
         for prior in PRIORS:
             sel = [r for r in rows if r[0] == acquisition and r[1] == prior]
+            first, sel = sel[0], sel[1:]
             fit = statistics.median(r[3] for r in sel)
             acq = statistics.median(r[4] for r in sel)
             total = statistics.median(r[3] + r[4] for r in sel)
-            lines.append(f"  {acquisition:4s} {prior:11s} {fit:7.3f} {acq:7.3f} {total:8.3f}")
+            lines.append(
+                f"  {acquisition:4s} {prior:11s} {fit:7.3f} {acq:7.3f} {total:8.3f}"
+                f"  {first[3]:18.3f}"
+            )
     text = "\n".join(lines)
     print(text)
     (args.out / "bo_overhead.txt").write_text(text + "\n")

@@ -5,7 +5,14 @@ import pytest
 import torch
 from botorch.test_functions import Branin, Hartmann
 
-from wm_bo.bo import EvaluationRecord, GPFitWarning, minimize, surrogate, training_data
+from wm_bo.bo import (
+    EvaluationRecord,
+    GPFitWarning,
+    minimize,
+    recorded_hyperparameters,
+    surrogate,
+    training_data,
+)
 
 TIMES = {"fit_time_s", "acq_time_s", "eval_time_s"}
 
@@ -83,12 +90,21 @@ def test_same_seed_same_history_and_resume_reproduces_it():
     assert all(same_record(a, b) for a, b in zip(full.history, again.history, strict=True))
     # Resume inside the second infill batch (5 initial + 2 + 1 evaluations).
     k = 8
-    resumed = minimize(fn, bounds, X_init=full.X[:k], y_init=full.y[:k], **kwargs)
+    hyper = [recorded_hyperparameters(r) for r in full.history[:k]]
+    assert hyper[:5] == [None] * 5 and all(h is not None for h in hyper[5:])
+    resumed = minimize(
+        fn, bounds, X_init=full.X[:k], y_init=full.y[:k], hyperparameters_init=hyper, **kwargs
+    )
     assert torch.equal(resumed.X, full.X) and torch.equal(resumed.y, full.y)
     assert [r.phase for r in resumed.history[:k]] == ["given"] * k
     assert all(
         same_record(a, b) for a, b in zip(full.history[k:], resumed.history[k:], strict=True)
     )
+    # Cold fits need no hyperparameters to resume exactly.
+    cold = dict(kwargs, gp_options={"warm_start": False})
+    full_cold = minimize(fn, bounds, **cold)
+    resumed_cold = minimize(fn, bounds, X_init=full_cold.X[:k], y_init=full_cold.y[:k], **cold)
+    assert torch.equal(resumed_cold.X, full_cold.X)
     # Resume inside the initial design: the rest of the seeded LHS follows.
     early = minimize(fn, bounds, X_init=full.X[:3], y_init=full.y[:3], **kwargs)
     assert torch.equal(early.X, full.X)

@@ -1,10 +1,11 @@
 import pytest
 import torch
+from botorch.models import SingleTaskGP
 from botorch.models.transforms.input import Normalize
 from botorch.models.transforms.outcome import Standardize
-from gpytorch.kernels import MaternKernel, ScaleKernel
+from gpytorch.kernels import MaternKernel, RBFKernel, ScaleKernel
 
-from wm_bo.bo import GPFitWarning, GPOptions, fit_gp, latin_hypercube
+from wm_bo.bo import GPFitWarning, GPHyperparameters, GPOptions, fit_gp, latin_hypercube
 from wm_bo.bo.surrogate import CachedMoments, supports_cached_moments
 
 
@@ -52,7 +53,7 @@ def test_failed_fit_falls_back_with_a_warning():
         assert torch.isfinite(fit.model.posterior(X[:2]).mean).all()
 
 
-@pytest.mark.parametrize("prior", ["none", "dim_scaled"])
+@pytest.mark.parametrize("prior", ["none", "gamma", "dim_scaled"])
 def test_cached_moments_equal_the_posterior(prior):
     X, y, bounds = data(n=30, d=3)
     model = fit_gp(X, 10 * y + 4, bounds, GPOptions(prior=prior)).model
@@ -66,3 +67,53 @@ def test_cached_moments_equal_the_posterior(prior):
     (g_fast,) = torch.autograd.grad(fast.variance.sum(), Z)
     (g_exact,) = torch.autograd.grad(exact.variance.sum(), Z)
     assert torch.allclose(g_fast, g_exact, rtol=1e-6, atol=1e-10)
+
+
+def test_cached_moments_of_another_kernel_equal_the_posterior():
+    # Not ScaleKernel(Matérn-5/2): the generic path through the kernel's own forward.
+    X, y, bounds = data(n=25, d=2)
+    model = SingleTaskGP(
+        X,
+        y.reshape(-1, 1),
+        covar_module=ScaleKernel(RBFKernel(ard_num_dims=2)),
+        input_transform=Normalize(d=2, bounds=bounds),
+        outcome_transform=Standardize(m=1),
+    )
+    model.covar_module.base_kernel.lengthscale = torch.tensor([0.3, 0.7])
+    model.eval()
+    assert supports_cached_moments(model)
+    fast = CachedMoments(model)
+    assert fast._matern is None
+    Z = latin_hypercube(40, bounds, seed=5).unsqueeze(1)
+    with torch.no_grad():
+        exact, got = model.posterior(Z), fast.posterior(Z)
+    assert torch.allclose(got.mean, exact.mean, rtol=1e-10, atol=1e-10)
+    assert torch.allclose(got.variance, exact.variance, rtol=1e-8, atol=1e-12)
+
+
+def test_warm_start_starts_from_the_given_hyperparameters():
+    X, y, bounds = data(n=30, d=3)
+    cold = fit_gp(X, y, bounds, GPOptions(prior="none"))
+    start = cold.hyperparameters
+    # One L-BFGS-B iteration from a converged fit stays next to it; from the defaults it
+    # cannot get there (the defaults are lengthscale 0.69, outputscale 0.69).
+    one = GPOptions(prior="none", max_iter=1)
+    near = fit_gp(X, y, bounds, one, start=start)
+    far = fit_gp(X, y, bounds, one)
+    gap = torch.tensor(near.lengthscales).log() - torch.tensor(start.lengthscales).log()
+    assert gap.abs().max() < 0.05
+    far_gap = torch.tensor(far.lengthscales).log() - torch.tensor(start.lengthscales).log()
+    assert far_gap.abs().max() > 0.2
+    # The same start gives the same fit, bit for bit (what an exact resume relies on).
+    again = fit_gp(X, y, bounds, one, start=start)
+    assert again.hyperparameters == near.hyperparameters
+    with pytest.raises(ValueError, match="lengthscales"):
+        fit_gp(X, y, bounds, start=GPHyperparameters((1.0, 1.0), 1.0, 1e-3))
+
+
+@pytest.mark.parametrize(
+    "field, value", [("prior", "rbf"), ("noise_floor", -1.0), ("max_iter", 0), ("ftol", 0.0)]
+)
+def test_gp_options_are_checked(field, value):
+    with pytest.raises(ValueError, match=field):
+        GPOptions(**{field: value})

@@ -14,8 +14,22 @@ from wm_bo.bo.acquisition import (
 )
 from wm_bo.bo.ga import GAOptions, GAResult, ga_maximize, gen_candidates_ga, optimize_acqf_ga
 from wm_bo.bo.initial import latin_hypercube
-from wm_bo.bo.loop import BOResult, EvaluationRecord, derive_seed, minimize, training_data
-from wm_bo.bo.surrogate import FittedGP, GPFitWarning, GPOptions, build_gp, fit_gp
+from wm_bo.bo.loop import (
+    BOResult,
+    EvaluationRecord,
+    derive_seed,
+    minimize,
+    recorded_hyperparameters,
+    training_data,
+)
+from wm_bo.bo.surrogate import (
+    FittedGP,
+    GPFitWarning,
+    GPHyperparameters,
+    GPOptions,
+    build_gp,
+    fit_gp,
+)
 
 __all__ = [
     "AcquisitionContext",
@@ -26,6 +40,7 @@ __all__ = [
     "GAOptions",
     "GAResult",
     "GPFitWarning",
+    "GPHyperparameters",
     "GPOptions",
     "available_acquisitions",
     "build_acquisition",
@@ -38,6 +53,7 @@ __all__ = [
     "latin_hypercube",
     "minimize",
     "optimize_acqf_ga",
+    "recorded_hyperparameters",
     "register_acquisition",
     "training_data",
 ]

@@ -1,9 +1,12 @@
 """The BO loop: ``minimize(f, bounds, ...)``, paper Fig 2 (LHS, fit GP, acquisition, GA).
 
 Reproducibility: every random choice of infill batch ``j`` (GA, MC samples, GP-fit restarts,
-L-BFGS starts) is seeded from ``(seed, j)`` alone, and the GP is refitted from its initial
-hyperparameters each iteration. A batch therefore depends only on the seed and the data
-before it, so a run resumed from its first ``k`` evaluations reproduces the rest exactly.
+L-BFGS starts) is seeded from ``(seed, j)`` alone, and the GP fit starts either from its
+initial hyperparameters or (``GPOptions.warm_start``, the default) from the hyperparameters
+recorded with the previous batch, exactly the floats its records carry. A batch therefore
+depends only on the seed and the records before it, so a run resumed from its first ``k``
+records (points, values and hyperparameters: ``X_init``, ``y_init``, ``hyperparameters_init``)
+reproduces the rest exactly.
 
 Failed evaluations: ``f`` returns a non-finite value (NaN or ±inf) for a point it could not
 evaluate. Such a point stays in the result (``y`` NaN-or-inf, ``best_so_far`` ignores it).
@@ -22,7 +25,7 @@ from __future__ import annotations
 import math
 import time
 import warnings
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -35,7 +38,7 @@ from torch import Tensor
 from wm_bo.bo.acquisition import AcquisitionContext, AcquisitionFactory, build_acquisition
 from wm_bo.bo.ga import GAOptions, optimize_acqf_ga
 from wm_bo.bo.initial import latin_hypercube
-from wm_bo.bo.surrogate import CachedMoments, FittedGP, GPOptions, fit_gp
+from wm_bo.bo.surrogate import CachedMoments, FittedGP, GPHyperparameters, GPOptions, fit_gp
 
 Phase = Literal["given", "initial", "infill"]
 FailurePolicy = Literal["worst", "exclude"]
@@ -70,9 +73,10 @@ class EvaluationRecord:
         acquisition: Name of the acquisition that proposed the point (infill only).
         acq_value: That acquisition at ``x`` alone, as maximised (BoTorch convention: −LB
             for ``"lb"``, EI for ``"ei"``, log EI for ``"logei"``); NaN if not infill.
-        lengthscales: ``d`` ARD lengthscales of the GP, or None if not infill.
-        outputscale: GP kernel variance (NaN if not infill).
-        noise: GP noise variance (NaN if not infill).
+        lengthscales: ``d`` ARD lengthscales of the GP, or None if no GP chose the point
+            (initial points; given points without ``hyperparameters_init``).
+        outputscale: GP kernel variance (NaN where ``lengthscales`` is None).
+        noise: GP noise variance (NaN where ``lengthscales`` is None).
         fit_ok: False if the GP fit fell back to default hyperparameters; None if not
             infill or if no GP could be fitted (too few finite values: a random point).
         fit_time_s: GP fit wall time, seconds.
@@ -132,6 +136,22 @@ class BOResult:
         """Lowest finite value (NaN if every evaluation failed)."""
         i = self.best_index
         return math.nan if i is None else float(self.y[i])
+
+
+def recorded_hyperparameters(record: EvaluationRecord) -> GPHyperparameters | None:
+    """The GP hyperparameters a record carries (None if its point was not chosen by a GP)."""
+    if record.lengthscales is None:
+        return None
+    return GPHyperparameters(tuple(record.lengthscales), record.outputscale, record.noise)
+
+
+def _warm_start(history: list[EvaluationRecord], end: int) -> GPHyperparameters | None:
+    """Hyperparameters of the last fitted batch among the first ``end`` records."""
+    for record in reversed(history[:end]):
+        hyper = recorded_hyperparameters(record)
+        if hyper is not None:
+            return hyper
+    return None
 
 
 def derive_seed(seed: int, *keys: int) -> int:
@@ -220,6 +240,7 @@ def _propose(
     ga_options: GAOptions,
     failure_policy: FailurePolicy,
     optimizer: Optimizer,
+    gp_start: GPHyperparameters | None,
 ) -> _Proposal:
     """Fit the GP to the data and pick ``n`` new points (one infill batch)."""
     train_X, train_y = training_data(X, y, failure_policy)
@@ -232,7 +253,7 @@ def _propose(
         return _Proposal(
             bounds[0] + (bounds[1] - bounds[0]) * unit, torch.full((n,), math.nan), None, 0.0
         )
-    fit = fit_gp(train_X, train_y, bounds, gp_options, seed=iteration_seed)
+    fit = fit_gp(train_X, train_y, bounds, gp_options, seed=iteration_seed, start=gp_start)
     context = AcquisitionContext(
         model=fit.model,
         train_X=train_X,
@@ -282,6 +303,7 @@ def minimize(
     callback: Callback | None = None,
     X_init: Tensor | None = None,
     y_init: Tensor | None = None,
+    hyperparameters_init: Sequence[GPHyperparameters | None] | None = None,
     failure_policy: FailurePolicy = "worst",
     optimizer: Optimizer = "ga",
 ) -> BOResult:
@@ -313,6 +335,11 @@ def minimize(
             evaluated instead of the first ``k`` LHS points. When ``k < n_init`` the
             remaining LHS points ``k .. n_init-1`` of the seeded design follow.
         y_init: ``k`` values of ``X_init`` (non-finite for failures).
+        hyperparameters_init: With ``y_init``, per given point the GP hyperparameters
+            recorded with it (:func:`recorded_hyperparameters` of its record; None for
+            initial points). The first fit warm-starts from the last of them, as the
+            uninterrupted run did, so that a resume is exact; without them the first fit
+            after the given points starts cold.
         failure_policy: ``"worst"`` or ``"exclude"``; see the module docstring.
         optimizer: ``"ga"`` (ours, the paper's choice), ``"lbfgsb"`` (``optimize_acqf``
             with 20 restarts from 1024 raw samples), or a callable
@@ -364,13 +391,26 @@ def minimize(
         if ((X_init < bounds[0]) | (X_init > bounds[1])).any():
             raise ValueError("X_init has points outside bounds")
         if y_init is None:
+            if hyperparameters_init is not None:
+                raise ValueError("hyperparameters_init needs y_init (evaluated points)")
             y_new, seconds = _evaluate(f, X_init)
             record(X_init, y_new, "initial", 0, eval_time_s=seconds)
         else:
             y_given = torch.as_tensor(y_init, dtype=torch.float64).reshape(-1)
             if y_given.numel() != X_init.shape[0]:
                 raise ValueError("y_init must have one value per row of X_init")
-            record(X_init, y_given, "given", 0)
+            hyper = list(hyperparameters_init or [None] * X_init.shape[0])
+            if len(hyper) != X_init.shape[0]:
+                raise ValueError("hyperparameters_init must have one entry per row of X_init")
+            record(
+                X_init,
+                y_given,
+                "given",
+                0,
+                lengthscales=[None if h is None else tuple(h.lengthscales) for h in hyper],
+                outputscale=[math.nan if h is None else h.outputscale for h in hyper],
+                noise=[math.nan if h is None else h.noise for h in hyper],
+            )
     n_done = result.X.shape[0]
     if n_done < n_init and not stop:
         design = latin_hypercube(n_init, bounds, seed=derive_seed(seed, 0))[n_done:]
@@ -401,6 +441,7 @@ def minimize(
                 ga_options=ga_opts,
                 failure_policy=failure_policy,
                 optimizer=optimizer,
+                gp_start=_warm_start(result.history, start) if gp_opts.warm_start else None,
             )
         X_new = proposal.X[offset:]
         y_new, seconds = _evaluate(f, X_new)

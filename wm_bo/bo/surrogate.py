@@ -14,6 +14,7 @@ becomes ill-conditioned and chases numerical noise.
 
 from __future__ import annotations
 
+import math
 import time
 import warnings
 from dataclasses import dataclass
@@ -65,12 +66,53 @@ class GPOptions:
             creep for hundreds of iterations without changing the model; 100 iterations
             reach the same marginal likelihood to ~1e-5 at n = 120, d = 9 in a fraction
             of the time (``experiments/bench_bo_overhead.py``). None: no limit.
+        ftol: L-BFGS-B's tolerance on the relative reduction of the loss (the negative
+            marginal log likelihood per observation) from one iteration to the next,
+            scipy's ``ftol``. Its default, 2.2e-9, polishes hyperparameters far beyond what
+            the acquisition can tell apart: at n = 121..140, d = 9, 1e-6 ends warm-started
+            fits after a median 16 iterations instead of 38 with a total log likelihood
+            within 0.01 nats of the full fit's (``docs/bo.md``). None: scipy's default.
+        warm_start: In :func:`~wm_bo.bo.minimize`, start each infill fit from the
+            hyperparameters of the previous batch's fit instead of the initial ones (the
+            prior modes, or GPyTorch's defaults without priors), as Ax's
+            ``warm_start_refitting`` does. Adding a point moves the optimum little, so the
+            fit takes a fraction of the iterations; it also keeps the model from jumping
+            between likelihood modes from one iteration to the next. Default True
+            (``experiments/bench_gp_warm_start.py``, ``docs/bo.md``).
 
     """
 
     prior: Prior = "gamma"
     noise_floor: float = 1e-4
     max_iter: int | None = 100
+    ftol: float | None = 1e-6
+    warm_start: bool = True
+
+    def __post_init__(self) -> None:
+        if self.prior not in ("none", "gamma", "dim_scaled"):
+            raise ValueError(f"prior must be 'none', 'gamma' or 'dim_scaled', got {self.prior!r}")
+        if not self.noise_floor >= 0:
+            raise ValueError(f"noise_floor must be >= 0, got {self.noise_floor}")
+        if self.max_iter is not None and self.max_iter < 1:
+            raise ValueError(f"max_iter must be >= 1 or None, got {self.max_iter}")
+        if self.ftol is not None and not self.ftol > 0:
+            raise ValueError(f"ftol must be > 0 or None, got {self.ftol}")
+
+
+@dataclass(frozen=True)
+class GPHyperparameters:
+    """The hyperparameters a fit can start from, in model units.
+
+    Attributes:
+        lengthscales: ``d`` ARD lengthscales, in units of the unit cube.
+        outputscale: Kernel variance, in standardised output units.
+        noise: Noise variance, in standardised output units.
+
+    """
+
+    lengthscales: tuple[float, ...]
+    outputscale: float
+    noise: float
 
 
 @dataclass(frozen=True)
@@ -103,6 +145,11 @@ class FittedGP:
     def noise(self) -> float:
         """Noise variance, in standardised output units."""
         return float(self.model.likelihood.noise.detach().flatten()[0])
+
+    @property
+    def hyperparameters(self) -> GPHyperparameters:
+        """Lengthscales, outputscale and noise, to start another fit from."""
+        return GPHyperparameters(self.lengthscales, self.outputscale, self.noise)
 
 
 def _modules(d: int, options: GPOptions) -> tuple[ScaleKernel, GaussianLikelihood]:
@@ -160,14 +207,39 @@ def _finite_hyperparameters(model: SingleTaskGP) -> bool:
     return all(torch.isfinite(p).all() for p in model.parameters())
 
 
+def _set_hyperparameters(model: SingleTaskGP, start: GPHyperparameters) -> None:
+    """Set a model's lengthscales, outputscale and noise (the constant mean stays)."""
+    kernel = model.covar_module
+    if len(start.lengthscales) != kernel.base_kernel.lengthscale.shape[-1]:
+        raise ValueError(
+            f"start has {len(start.lengthscales)} lengthscales, the model "
+            f"{kernel.base_kernel.lengthscale.shape[-1]}"
+        )
+    values = {"lengthscales": start.lengthscales, "outputscale": start.outputscale}
+    if not all(math.isfinite(v) and v > 0 for v in (*start.lengthscales, start.outputscale)):
+        raise ValueError(f"start hyperparameters must be finite and > 0, got {values}")
+    like = kernel.base_kernel.lengthscale
+    kernel.base_kernel.lengthscale = torch.tensor(start.lengthscales).to(like).reshape(like.shape)
+    kernel.outputscale = torch.tensor(start.outputscale).to(like)
+    # A noise below this model's floor (another GPOptions) is raised to the floor.
+    floor = float(model.likelihood.noise_covar.raw_noise_constraint.lower_bound)
+    model.likelihood.noise = torch.tensor(max(float(start.noise), floor)).to(like)
+
+
 def fit_gp(
-    X: Tensor, y: Tensor, bounds: Tensor, options: GPOptions | None = None, *, seed: int = 0
+    X: Tensor,
+    y: Tensor,
+    bounds: Tensor,
+    options: GPOptions | None = None,
+    *,
+    seed: int = 0,
+    start: GPHyperparameters | None = None,
 ) -> FittedGP:
     """Fit a GP by maximising the (log-prior-penalised) marginal likelihood.
 
     A fit that raises or ends with non-finite hyperparameters falls back to the initial
-    hyperparameters (the prior modes, or GPyTorch's defaults without priors) with a
-    ``GPFitWarning``, so a BO run goes on.
+    hyperparameters (``start``, or else the prior modes, or GPyTorch's defaults without
+    priors) with a ``GPFitWarning``, so a BO run goes on.
 
     Args:
         X: ``n x d`` training inputs, inside ``bounds``.
@@ -176,14 +248,18 @@ def fit_gp(
         options: GP options; defaults to ``GPOptions()``.
         seed: Seeds the random restarts ``fit_gpytorch_mll`` draws after a failed attempt,
             without touching the caller's global RNG state.
+        start: Hyperparameters to start the optimisation from (a warm start); None: the
+            initial ones. The same ``start`` floats give the same fit, bit for bit.
 
     Returns:
         The fitted GP with its fit status and fit time.
 
     """
-    start = time.perf_counter()
+    started = time.perf_counter()
     options = options or GPOptions()
     model = build_gp(X, y, bounds, options)
+    if start is not None:
+        _set_hyperparameters(model, start)
     initial_state = {k: v.clone() for k, v in model.state_dict().items()}
     ok = True
     try:
@@ -193,6 +269,8 @@ def fit_gp(
             warnings.simplefilter("ignore")
             mll = ExactMarginalLogLikelihood(model.likelihood, model)
             limit = {} if options.max_iter is None else {"maxiter": options.max_iter}
+            if options.ftol is not None:
+                limit["ftol"] = options.ftol
             fit_gpytorch_mll(mll, optimizer_kwargs={"options": limit})
         ok = _finite_hyperparameters(model)
     except Exception as err:  # noqa: BLE001 - any failure of the fit must not stop the run
@@ -206,7 +284,7 @@ def fit_gp(
         )
         model.load_state_dict(initial_state)
     model.eval()
-    return FittedGP(model=model, ok=ok, fit_time_s=time.perf_counter() - start)
+    return FittedGP(model=model, ok=ok, fit_time_s=time.perf_counter() - started)
 
 
 @dataclass(frozen=True)
@@ -233,36 +311,84 @@ class CachedMoments(torch.nn.Module):
 
     def __init__(self, model: SingleTaskGP):
         super().__init__()
-        self.gp = model
         train_X = model.train_inputs[0]  # transformed (unit-cube) inputs in eval mode
         y = model.train_targets
+        # Everything that does not depend on the test points is read once: in a GA, the
+        # per-call overhead of GPyTorch's modules (constraint transforms, lazy kernel
+        # tensors, the input transform's device checks) costs more than the arithmetic.
+        # The kernel is kept out of the submodules on purpose: BoTorch's analytic acquisitions
+        # call ``self.to(X)`` on every evaluation, which walks every registered submodule
+        # (a whole ``SingleTaskGP`` costs ~0.5 ms a call, a third of a GA generation).
+        object.__setattr__(self, "_kernel", model.covar_module)
         with torch.no_grad():
-            K = model.covar_module(train_X).to_dense()
+            K = self._kernel(train_X).to_dense()
             K = K + model.likelihood.noise.reshape(-1) * torch.eye(
                 K.shape[-1], dtype=K.dtype, device=K.device
             )
             self._L = psd_safe_cholesky(K)
+            self._prior_mean = model.mean_module.constant.detach().reshape(())
             self._alpha = torch.cholesky_solve(
-                (y - model.mean_module(train_X)).unsqueeze(-1), self._L
-            )
+                (y - self._prior_mean).unsqueeze(-1), self._L
+            ).squeeze(-1)
+            tf = model.input_transform
+            self._offset = tf.offset.detach().clone()
+            self._coefficient = tf.coefficient.detach().clone()
+            self._y_mean = model.outcome_transform.means.detach().reshape(()).clone()
+            self._y_std = model.outcome_transform.stdvs.detach().reshape(()).clone()
+            self._matern: tuple[Tensor, Tensor, Tensor, Tensor] | None = None
+            base = getattr(self._kernel, "base_kernel", None)
+            if (
+                type(self._kernel) is ScaleKernel
+                and type(base) is MaternKernel
+                and base.nu == 2.5
+                and base.active_dims is None
+                and base.lengthscale.shape == (1, train_X.shape[-1])
+            ):
+                # Box units -> unit cube (Normalize) -> centred -> √5 / lengthscale.
+                center = train_X.mean(dim=0)
+                factor = math.sqrt(5.0) / base.lengthscale.detach().reshape(-1)
+                scale = factor / self._coefficient.reshape(-1)
+                unit_offset = self._offset.reshape(-1) / self._coefficient.reshape(-1)
+                shift = -(unit_offset + center) * factor
+                outputscale = self._kernel.outputscale.detach().reshape(()).clone()
+                self._matern = (scale, shift, outputscale, (train_X - center) * factor)
         self._train_X = train_X
 
     def posterior(self, X: Tensor, posterior_transform: object = None) -> _Moments:
         """Moments at ``... x 1 x d`` points, in the units of the objective."""
         if posterior_transform is not None:
             raise NotImplementedError("CachedMoments does not take a posterior transform")
-        model = self.gp
         shape = X.shape[:-1]
-        Z = model.input_transform(X).reshape(-1, X.shape[-1])
-        k = model.covar_module(Z, self._train_X).to_dense()  # N x n
-        mean = model.mean_module(Z) + (k @ self._alpha).squeeze(-1)
+        X = X.reshape(-1, X.shape[-1])
+        if self._matern is not None:
+            k, prior_var = self._matern52(X)
+        else:
+            # Normalize's transform, without its per-call module checks; Kernel.forward is
+            # the dense computation that Kernel.__call__ wraps lazily.
+            Z = (X - self._offset) / self._coefficient
+            k = self._kernel.forward(Z, self._train_X)
+            prior_var = self._kernel.forward(Z, Z, diag=True)
+        mean = self._prior_mean + k @ self._alpha
         v = torch.linalg.solve_triangular(self._L, k.transpose(-1, -2), upper=False)
-        prior_var = model.covar_module(Z, diag=True)
-        var = (prior_var - (v**2).sum(-2)).clamp_min(1e-10)
-        tf = model.outcome_transform
-        mean = mean * tf.stdvs.reshape(()) + tf.means.reshape(())
-        var = var * tf.stdvs.reshape(()) ** 2
+        var = (prior_var - (v * v).sum(-2)).clamp_min(1e-10)
+        mean = mean * self._y_std + self._y_mean
+        var = var * self._y_std**2
         return _Moments(mean.reshape(*shape, 1), var.reshape(*shape, 1))
+
+    def _matern52(self, X: Tensor) -> tuple[Tensor, Tensor]:
+        """``N x n`` cross-covariance and ``N`` prior variance of ScaleKernel(Matérn-5/2).
+
+        GPyTorch's formula, k(r) = s (1 + √5 r + 5/3 r²) exp(−√5 r) with r the
+        lengthscale-scaled distance, on inputs centred at the training mean as GPyTorch
+        centres them. GPyTorch re-reads the constrained hyperparameters and re-applies
+        the input transform on every call, which in a GA costs more than the arithmetic;
+        here the whole input map is one cached affine map (``tests/bo/test_surrogate.py``
+        checks that both agree).
+        """
+        scale, shift, outputscale, train = self._matern
+        r = torch.cdist(torch.addcmul(shift, X, scale), train)  # √5-scaled distance
+        k = (1.0 + r + r * r / 3.0) * torch.exp(-r) * outputscale
+        return k, outputscale.expand(X.shape[0])
 
 
 def supports_cached_moments(model: object) -> bool:

@@ -12,8 +12,9 @@ Evaluation order (the ``iteration`` column of ``history.csv``):
 
 The BO works in the unit cube of the varied DVs; ``history.csv`` holds their physical values
 and, in ``u_<DV>`` columns, the exact unit-cube points, which is what a resume feeds back.
-Because ``minimize`` seeds each batch from ``(seed, batch)`` alone and refits the GP from
-scratch, a resumed run's history equals an uninterrupted one's (timing columns aside).
+Because ``minimize`` seeds each batch from ``(seed, batch)`` alone and starts each GP fit
+from the hyperparameters the history records (``gp_*`` columns, written with ``repr``), a
+resumed run's history equals an uninterrupted one's (timing columns aside).
 """
 
 from __future__ import annotations
@@ -32,7 +33,13 @@ import pandas as pd
 import torch
 from tqdm.auto import tqdm
 
-from wm_bo.bo import EvaluationRecord, derive_seed, latin_hypercube, minimize
+from wm_bo.bo import (
+    EvaluationRecord,
+    GPHyperparameters,
+    derive_seed,
+    latin_hypercube,
+    minimize,
+)
 from wm_bo.design_space import DV_BY_NAME, DesignSpace
 from wm_bo.evaluators import Evaluator, make_evaluator
 from wm_bo.experiment.config import ExperimentConfig
@@ -150,6 +157,21 @@ class _History:
         self.store.append(row)
         self.rows.append(row)
         return row
+
+    def hyperparameters(self, phases: tuple[str, ...]) -> list[GPHyperparameters | None]:
+        """The GP hyperparameters recorded with each row of some phases (None: no GP).
+
+        ``history.csv`` holds them with ``repr``, so these are the very floats the run
+        warm-started its next fit from.
+        """
+        out: list[GPHyperparameters | None] = []
+        for r in (r for r in self.rows if r["phase"] in phases):
+            ls = tuple(float(r[f"gp_lengthscale_{n}"]) for n in self.space.names)
+            if all(math.isnan(v) for v in ls):
+                out.append(None)
+            else:
+                out.append(GPHyperparameters(ls, float(r["gp_outputscale"]), float(r["gp_noise"])))
+        return out
 
     def points(self, phases: tuple[str, ...]) -> tuple[torch.Tensor, torch.Tensor]:
         """Unit-cube points (``n x d``) and objectives (``n``, NaN if failed) of some phases."""
@@ -287,6 +309,7 @@ def _infill(
     bo = config.bo
     phases = ("standard", "initial", "infill") if bo.include_standard else ("initial", "infill")
     X_init, y_init = history.points(phases)
+    hyperparameters_init = history.hyperparameters(phases)
     n_init = bo.n_init + int(bo.include_standard)
     n_infill_done = sum(r["phase"] == "infill" for r in history.rows)
     pending: deque[Evaluation] = deque()
@@ -319,6 +342,7 @@ def _infill(
         callback=callback,
         X_init=X_init,
         y_init=y_init,
+        hyperparameters_init=hyperparameters_init,
         failure_policy=bo.failure_policy,
         optimizer=bo.optimizer,
     )
