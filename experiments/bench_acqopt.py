@@ -4,8 +4,8 @@ Cases: GPs (``fit_gp`` defaults) fitted to n = 20, 40, ..., 120 Latin-hypercube 
 Ackley or Levy (alternating with the replicate) in d = 5 and 9 dimensions on the unit cube,
 with the acquisitions EI and LB (A = 2). On each, three optimisers run side by side:
 
-- ``ga``: ``optimize_acqf_ga`` with the default (MATLAB) options, no polish;
-- ``ga+polish``: the same GA, then L-BFGS-B from its elite (``GAOptions(polish=True)``);
+- ``ga``: ``optimize_acqf_ga`` with MATLAB's options (``GAOptions(polish=False)``);
+- ``ga+polish``: the same GA, then L-BFGS-B from its elite (the default ``GAOptions()``);
 - ``lbfgsb``: ``optimize_acqf`` with 20 restarts from 1024 raw samples (L-BFGS-B).
 
 "Reached" is the share of the best improvement over a baseline that a method achieves,

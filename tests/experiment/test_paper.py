@@ -8,7 +8,7 @@ import pytest
 
 from wm_bo.design_space import SUBSETS
 from wm_bo.experiment.paper import FIGURES, FOLLOWUP, PAPER_RESULTS, STUDIES, reproduce
-from wm_bo.experiment.store import read_history
+from wm_bo.experiment.store import RunMismatchError, read_history
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -85,3 +85,16 @@ def test_rerun_reuses_finished_work(tiny_paper):
     reproduce(out, configs_dir=configs, workers=2, duration=2.0, progress=False)
     assert {p: p.stat().st_mtime_ns for p in out.glob("*/history.csv")} == before
     assert (out / "sweep" / "sweep.csv").stat().st_mtime_ns == sweep_before
+
+
+def test_rerun_with_other_settings_refuses_a_finished_case(tiny_paper, tmp_path):
+    out, _, configs = tiny_paper
+    changed = tmp_path / "configs"
+    changed.mkdir()
+    for path in configs.glob("*.toml"):
+        text = path.read_text()
+        if path.stem == "case1_5dv_ei":  # the first case study reproduce reaches
+            text = text.replace("polish = false", "polish = true")
+        (changed / path.name).write_text(text)
+    with pytest.raises(RunMismatchError, match="polish"):
+        reproduce(out, configs_dir=changed, workers=2, duration=2.0, progress=False)

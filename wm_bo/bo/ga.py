@@ -17,8 +17,14 @@ mutation_shrink       1.0                                  mutationgaussian Shri
 max_generations       100 * D                              MaxGenerations (100*nvars)
 max_stall_generations 50                                   MaxStallGenerations (50)
 function_tolerance    1e-6                                 FunctionTolerance (1e-6)
-polish                False                                HybridFcn ([])
+polish                True, L-BFGS-B from the final elite  HybridFcn ([]): differs
 ====================  ===================================  ================================
+
+The one departure from MATLAB's defaults is ``polish``. A population of 50 (D <= 5) does
+not refine a peak: in ``experiments/bench_acqopt.py`` the unpolished GA reached 99 % of the
+best acquisition value in 62 % of the 5-D cases, the polished one in all 48 cases, for
+about a tenth more time (``docs/bo.md``). ``GAOptions(polish=False)`` is MATLAB's ``ga``
+as the paper ran it.
 
 Selection is stochastic uniform (``selectionstochunif``) on rank-scaled fitness
 (``fitscalingrank``: expectation ∝ 1/sqrt(rank)); the selected parents are shuffled before
@@ -45,6 +51,7 @@ from typing import Any
 import torch
 from botorch.acquisition import AcquisitionFunction
 from botorch.acquisition.analytic import AnalyticAcquisitionFunction
+from botorch.exceptions.warnings import OptimizationWarning
 from botorch.generation.gen import gen_candidates_scipy
 from torch import Tensor
 
@@ -69,9 +76,10 @@ class GAOptions:
         max_stall_generations: Window of the stall test, generations.
         function_tolerance: Relative tolerance of the stall test.
         polish: Refine the final elite of each population with L-BFGS-B
-            (``gen_candidates_scipy``), like MATLAB's ``HybridFcn``; acquisition
-            optimisation only, and only for differentiable acquisitions (for one without
-            gradients the polish is skipped with a warning).
+            (``gen_candidates_scipy``), like MATLAB's ``HybridFcn`` (default True, where
+            MATLAB's is off; see the module docstring); acquisition optimisation only, and
+            only for differentiable acquisitions (for one without gradients the polish is
+            skipped with a warning).
 
     """
 
@@ -83,7 +91,7 @@ class GAOptions:
     max_generations: int | None = None
     max_stall_generations: int = 50
     function_tolerance: float = 1e-6
-    polish: bool = False
+    polish: bool = True
 
     def sizes(self, D: int) -> tuple[int, int, int]:
         """Population size, elite count and generation limit for ``D`` variables."""
@@ -266,9 +274,17 @@ def _acquisition_ga(
         k = max(elite, 1)
         starts = result.population[:, :k].reshape(n_runs * k, q, d)
         try:
-            polished, values = gen_candidates_scipy(
-                starts, acq_function, lower_bounds=bounds[0], upper_bounds=bounds[1]
-            )
+            # A line search that ends "ABNORMAL" leaves the point where it was; the result
+            # is compared with its start below, so that warning says nothing. BoTorch
+            # forces it to show, hence recording and passing on the others.
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                polished, values = gen_candidates_scipy(
+                    starts, acq_function, lower_bounds=bounds[0], upper_bounds=bounds[1]
+                )
+            for w in caught:
+                if not issubclass(w.category, OptimizationWarning):
+                    warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
         except RuntimeError as err:  # e.g. an acquisition without gradients
             warnings.warn(f"GA polish skipped ({err})", RuntimeWarning, stacklevel=3)
             return result.best_x.view(n_runs, q, d), result.best_fitness

@@ -198,10 +198,16 @@ class ExperimentConfig:
         return d
 
     def result_fields(self) -> dict[str, Any]:
-        """The settings a history depends on (everything but names and the evaluator)."""
+        """The settings a history depends on (everything but names and the evaluator).
+
+        GA and GP options are written out in full, defaults included, so that a run made
+        under other library defaults is not resumed (or reused) as if it were this one.
+        """
         d = self.to_dict()
         for key in ("name", "description", "evaluator"):
             d.pop(key)
+        d["bo"]["ga"] = dataclasses.asdict(GAOptions(**self.bo.ga))
+        d["bo"]["gp"] = dataclasses.asdict(GPOptions(**self.bo.gp))
         return d
 
 

@@ -23,11 +23,12 @@ from wm_bo.experiment.config import ExperimentConfig, load_config
 from wm_bo.experiment.runner import (
     BEST_TIMESERIES,
     STANDARD_TIMESERIES,
+    history_columns,
     package_versions,
     run_optimization,
 )
 from wm_bo.experiment.single import RESPONSE_PLOT, TIMESERIES, simulate_to_dir
-from wm_bo.experiment.store import HISTORY, SUMMARY, read_history, read_json
+from wm_bo.experiment.store import HISTORY, SUMMARY, RunStore, read_history, read_json
 from wm_bo.experiment.sweep import SWEEP_CSV, run_sweep, trend_directions
 from wm_bo.figures import (
     markdown_table,
@@ -164,6 +165,8 @@ def _case_study(config_path: Path, run_dir: Path, progress: bool) -> dict[str, A
 
 def _run_case(config: ExperimentConfig, run_dir: Path, progress: bool) -> dict[str, Any]:
     if (run_dir / SUMMARY).exists() and read_json(run_dir / SUMMARY).get("complete"):
+        # Reused only if made with these settings; otherwise RunMismatchError says which.
+        RunStore(run_dir, history_columns(config.space)).check(config.result_fields())
         return read_json(run_dir / SUMMARY)
     resume = (run_dir / HISTORY).exists()
     return run_optimization(config, run_dir, resume=resume, progress=progress)
