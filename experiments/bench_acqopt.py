@@ -2,14 +2,17 @@
 
 Cases: GPs (``fit_gp`` defaults) fitted to n = 20, 40, ..., 120 Latin-hypercube points of
 Ackley or Levy (alternating with the replicate) in d = 5 and 9 dimensions on the unit cube,
-with the acquisitions EI and LB (A = 2). On each, three optimisers run side by side:
+with the acquisitions EI and LB (A = 2). On each, four optimisers run side by side:
 
-- ``ga``: ``optimize_acqf_ga`` with MATLAB's options (``GAOptions(polish=False)``);
-- ``ga+polish``: the same GA, then L-BFGS-B from its elite (the default ``GAOptions()``);
+- ``ga``: ``optimize_acqf_ga`` with MATLAB's options (``GAOptions(polish=False)``, stall
+  window 50);
+- ``ga+polish50``: the same GA, then L-BFGS-B from its elite
+  (``GAOptions(polish=True, max_stall_generations=50)``);
+- ``ga+polish``: the default ``GAOptions()``: polished, stall window 20;
 - ``lbfgsb``: ``optimize_acqf`` with 20 restarts from 1024 raw samples (L-BFGS-B).
 
 "Reached" is the share of the best improvement over a baseline that a method achieves,
-(v - v_base) / (v_best - v_base), where v_best is the best value any of the three found and
+(v - v_base) / (v_best - v_base), where v_best is the best value any of the four found and
 v_base the median acquisition value of 1024 Sobol points (for EI, whose baseline is ~0,
 this is the plain ratio v / v_best; for LB, whose values change sign, the ratio would mean
 nothing). Goal (issue 3): the GA reaches >= 0.99 in >= 95 % of cases at <= 2x the time.
@@ -42,7 +45,7 @@ from wm_bo.bo import (
     optimize_acqf_ga,
 )
 
-METHODS = ("ga", "ga+polish", "lbfgsb")
+METHODS = ("ga", "ga+polish50", "ga+polish", "lbfgsb")
 
 
 def case_data(d: int, n: int, rep: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -60,7 +63,11 @@ def optimise(method: str, acq, bounds: torch.Tensor, seed: int) -> tuple[float, 
             torch.manual_seed(seed)
             _, value = optimize_acqf(acq, bounds, q=1, num_restarts=20, raw_samples=1024)
     else:
-        options = GAOptions(polish=method == "ga+polish")
+        options = {
+            "ga": GAOptions(polish=False),
+            "ga+polish50": GAOptions(polish=True, max_stall_generations=50),
+            "ga+polish": GAOptions(),
+        }[method]
         _, value = optimize_acqf_ga(acq, bounds, 1, options=options, seed=seed)
     return float(value), time.perf_counter() - start
 
@@ -107,7 +114,7 @@ def summary(rows: list[tuple], d: int | None) -> str:
     head = f"{'all d' if d is None else f'd = {d}'}: {n_cases} cases (n = 20..120, EI and LB)"
     out = [
         head,
-        f"  {'method':10s} {'>=99%':>7s} {'median reached':>15s} {'min':>7s} "
+        f"  {'method':12s} {'>=99%':>7s} {'median reached':>15s} {'min':>7s} "
         f"{'median s':>9s} {'median time / lbfgsb':>21s}",
     ]
     lb_time = {(r[0], r[1], r[2], r[3]): r[7] for r in sel if r[4] == "lbfgsb"}
@@ -117,7 +124,7 @@ def summary(rows: list[tuple], d: int | None) -> str:
         ratio = [r[7] / lb_time[(r[0], r[1], r[2], r[3])] for r in mine]
         share = sum(v >= 0.99 for v in reached) / len(reached)
         out.append(
-            f"  {m:10s} {share:7.0%} {statistics.median(reached):15.4f} {min(reached):7.3f} "
+            f"  {m:12s} {share:7.0%} {statistics.median(reached):15.4f} {min(reached):7.3f} "
             f"{statistics.median(r[7] for r in mine):9.3f} {statistics.median(ratio):21.2f}"
         )
     return "\n".join(out)

@@ -148,3 +148,10 @@ def test_polish_skips_an_acquisition_without_gradients(acqf):
             Detached(), bounds, 1, options=GAOptions(polish=True, max_generations=20), seed=0
         )
     assert X.shape == (1, 4) and torch.isfinite(value)
+
+
+def test_stall_window_defaults():
+    # MATLAB's 50 for the bare GA and an unpolished acquisition GA; 20 once L-BFGS-B polishes.
+    assert GAOptions().stall_window(polished=False) == 50
+    assert GAOptions().stall_window(polished=True) == 20
+    assert GAOptions(max_stall_generations=7).stall_window(polished=True) == 7

@@ -15,16 +15,19 @@ crossover_fraction    0.8, scattered crossover             CrossoverFraction, cr
 mutation_scale        1.0                                  mutationgaussian Scale (1)
 mutation_shrink       1.0                                  mutationgaussian Shrink (1)
 max_generations       100 * D                              MaxGenerations (100*nvars)
-max_stall_generations 50                                   MaxStallGenerations (50)
+max_stall_generations 50; 20 when polishing                MaxStallGenerations (50)
 function_tolerance    1e-6                                 FunctionTolerance (1e-6)
 polish                True, L-BFGS-B from the final elite  HybridFcn ([]): differs
 ====================  ===================================  ================================
 
-The one departure from MATLAB's defaults is ``polish``. A population of 50 (D <= 5) does
-not refine a peak: in ``experiments/bench_acqopt.py`` the unpolished GA reached 99 % of the
-best acquisition value in 62 % of the 5-D cases, the polished one in all 48 cases, for
-about a tenth more time (``docs/bo.md``). ``GAOptions(polish=False)`` is MATLAB's ``ga``
-as the paper ran it.
+The departure from MATLAB's defaults is ``polish``, and with it a shorter stall window. A
+population of 50 (D <= 5) does not refine a peak: in ``experiments/bench_acqopt.py`` the
+unpolished GA reached 99 % of the best acquisition value in 62 % of the 5-D cases, the
+polished one in all 48 cases. Once L-BFGS-B refines the result, the GA only has to find the
+right basin, and the last 30 of MATLAB's 50 stall generations refine what the polish refines
+anyway: with a window of 20 the polished GA still reached 99 % in all 48 cases, in half the
+time (``docs/bo.md``). ``GAOptions(polish=False)`` is MATLAB's ``ga`` as the paper ran it,
+stall window 50 included.
 
 Selection is stochastic uniform (``selectionstochunif``) on rank-scaled fitness
 (``fitscalingrank``: expectation ∝ 1/sqrt(rank)); the selected parents are shuffled before
@@ -45,7 +48,7 @@ import time
 import warnings
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from typing import Any
 
 import torch
@@ -56,6 +59,9 @@ from botorch.generation.gen import gen_candidates_scipy
 from torch import Tensor
 
 from wm_bo.bo.surrogate import CachedMoments, supports_cached_moments
+
+POLISHED_STALL_GENERATIONS = 20
+"""Default stall window when L-BFGS-B polishes the GA's result (``docs/bo.md`` section 7.1)."""
 
 
 @dataclass(frozen=True)
@@ -73,7 +79,9 @@ class GAOptions:
         mutation_scale: Initial mutation standard deviation as a fraction of the box width.
         mutation_shrink: How much of it is gone at the last generation (1: all of it).
         max_generations: Generation limit; default 100 * D.
-        max_stall_generations: Window of the stall test, generations.
+        max_stall_generations: Window of the stall test, generations; default 50
+            (MATLAB's), or 20 when the acquisition optimiser polishes (see the module
+            docstring). :func:`ga_maximize` never polishes, so its default is 50.
         function_tolerance: Relative tolerance of the stall test.
         polish: Refine the final elite of each population with L-BFGS-B
             (``gen_candidates_scipy``), like MATLAB's ``HybridFcn`` (default True, where
@@ -89,7 +97,7 @@ class GAOptions:
     mutation_scale: float = 1.0
     mutation_shrink: float = 1.0
     max_generations: int | None = None
-    max_stall_generations: int = 50
+    max_stall_generations: int | None = None
     function_tolerance: float = 1e-6
     polish: bool = True
 
@@ -100,6 +108,12 @@ class GAOptions:
         if not 0 <= elite < population:
             raise ValueError(f"elite_count must be in [0, {population}), got {elite}")
         return population, elite, self.max_generations or 100 * D
+
+    def stall_window(self, polished: bool) -> int:
+        """The stall window: the option if set, else 20 for a polished run, else 50."""
+        if self.max_stall_generations is not None:
+            return self.max_stall_generations
+        return POLISHED_STALL_GENERATIONS if polished else 50
 
     @classmethod
     def from_mapping(cls, options: Mapping[str, Any] | None) -> GAOptions:
@@ -207,7 +221,7 @@ def ga_maximize(
         fit = torch.cat([fit[:, :E], evaluate(children)], dim=1)
         pop, fit = ranked(pop, fit)
         best.append(fit[:, 0])
-        S = options.max_stall_generations
+        S = options.stall_window(polished=False)
         if generation >= S:
             gain = best[-1] - best[-1 - S]
             scale = best[-1].abs().clamp_min(1.0)
@@ -259,12 +273,13 @@ def _acquisition_ga(
             with torch.no_grad():
                 return acq_function(Z.view(-1, q, d))
 
+        stall = options.stall_window(polished=options.polish)
         result = ga_maximize(
             fitness,
             bounds.repeat(1, q),
             n_runs=n_runs,
             initial=None if initial is None else initial.reshape(n_runs, -1, q * d),
-            options=options,
+            options=replace(options, max_stall_generations=stall),
             generator=generator,
             timeout_sec=timeout_sec,
         )
