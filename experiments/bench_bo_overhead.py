@@ -6,8 +6,9 @@ its 120 evaluations) and runs ``--iters`` + 1 infill iterations; each record's
 ``fit_time_s`` and ``acq_time_s`` are what the loop measured. The first iteration's fit has
 no previous fit to warm-start from (as after a resume from points alone), so the medians
 are over the ``--iters`` after it, as in a running optimisation; the first is reported
-apart. Every GP prior and both of the paper's acquisitions, with the default GA and GP
-options. Goal (issue 3): below half of one washer evaluation (0.31 s of the 0.62 s in
+apart. Without a prior (``"none"``) every fit is cold, as ``GPOptions`` has it. Every GP
+prior and both of the paper's acquisitions, with the default GA and GP options. Goal
+(issue 3): below half of one washer evaluation (0.31 s of the 0.62 s in
 ``results/bench/simulation.txt``; the issue says about 0.5 s), so that runs stay
 simulation-bound.
 
@@ -69,7 +70,8 @@ def main() -> None:
             fh.write(f"{a},{p},{i},{fit:.4f},{acq:.4f},{fit + acq:.4f}\n")
     lines = [
         f"BO overhead per iteration, n = {args.n + 1}..{args.n + args.iters}, d = 9, "
-        f"default GA and GP options, medians of {args.iters} warm-started iterations",
+        f"default GA and GP options, medians of the {args.iters} iterations after the first "
+        f"(warm-started fits, cold for prior none)",
         f"  {'acq':4s} {'prior':11s} {'fit s':>7s} {'GA s':>7s} {'total s':>8s}"
         f"  {'first (cold) fit s':>18s}",
     ]

@@ -117,3 +117,11 @@ def test_warm_start_starts_from_the_given_hyperparameters():
 def test_gp_options_are_checked(field, value):
     with pytest.raises(ValueError, match=field):
         GPOptions(**{field: value})
+
+
+def test_warm_start_default_needs_a_prior():
+    # Without a prior a warm start stays in a degenerate likelihood mode (docs/bo.md 7.4).
+    assert GPOptions().warm_starts and GPOptions(prior="dim_scaled").warm_starts
+    assert not GPOptions(prior="none").warm_starts
+    assert GPOptions(prior="none", warm_start=True).warm_starts
+    assert not GPOptions(warm_start=False).warm_starts

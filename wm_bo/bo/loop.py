@@ -2,11 +2,11 @@
 
 Reproducibility: every random choice of infill batch ``j`` (GA, MC samples, GP-fit restarts,
 L-BFGS starts) is seeded from ``(seed, j)`` alone, and the GP fit starts either from its
-initial hyperparameters or (``GPOptions.warm_start``, the default) from the hyperparameters
-recorded with the previous batch, exactly the floats its records carry. A batch therefore
-depends only on the seed and the records before it, so a run resumed from its first ``k``
-records (points, values and hyperparameters: ``X_init``, ``y_init``, ``hyperparameters_init``)
-reproduces the rest exactly.
+initial hyperparameters or (``GPOptions.warm_start``, the default with a prior) from the
+hyperparameters recorded with the previous batch, exactly the floats its records carry. A
+batch therefore depends only on the seed and the records before it, so a run resumed from its
+first ``k`` records (points, values and hyperparameters: ``X_init``, ``y_init``,
+``hyperparameters_init``) reproduces the rest exactly.
 
 Failed evaluations: ``f`` returns a non-finite value (NaN or ±inf) for a point it could not
 evaluate. Such a point stays in the result (``y`` NaN-or-inf, ``best_so_far`` ignores it).
@@ -441,7 +441,7 @@ def minimize(
                 ga_options=ga_opts,
                 failure_policy=failure_policy,
                 optimizer=optimizer,
-                gp_start=_warm_start(result.history, start) if gp_opts.warm_start else None,
+                gp_start=_warm_start(result.history, start) if gp_opts.warm_starts else None,
             )
         X_new = proposal.X[offset:]
         y_new, seconds = _evaluate(f, X_new)

@@ -76,9 +76,15 @@ class GPOptions:
             hyperparameters of the previous batch's fit instead of the initial ones (the
             prior modes, or GPyTorch's defaults without priors), as Ax's
             ``warm_start_refitting`` does. Adding a point moves the optimum little, so the
-            fit takes a fraction of the iterations; it also keeps the model from jumping
-            between likelihood modes from one iteration to the next. Default True
-            (``experiments/bench_gp_warm_start.py``, ``docs/bo.md``).
+            fit takes a fraction of the iterations, and successive models tend to stay in
+            one mode of the likelihood instead of each fit choosing afresh. That is also
+            its risk: without a prior, the maximum likelihood at small n has degenerate
+            modes (all variance as noise; one short lengthscale and the rest ~1000), and a
+            warm start never leaves one (Hartmann-6, 20 + 40 evaluations: median regret
+            1.47 warm against 0.0039 cold). Default None: warm with a prior (``"gamma"``,
+            ``"dim_scaled"``: no detectable change in the regret BO reaches, a fifth of
+            the fit time; ``experiments/bench_gp_prior.py --compare warm_start``,
+            ``docs/bo.md``), cold without one (``"none"``). True or False forces it.
 
     """
 
@@ -86,7 +92,7 @@ class GPOptions:
     noise_floor: float = 1e-4
     max_iter: int | None = 100
     ftol: float | None = 1e-6
-    warm_start: bool = True
+    warm_start: bool | None = None
 
     def __post_init__(self) -> None:
         if self.prior not in ("none", "gamma", "dim_scaled"):
@@ -97,6 +103,11 @@ class GPOptions:
             raise ValueError(f"max_iter must be >= 1 or None, got {self.max_iter}")
         if self.ftol is not None and not self.ftol > 0:
             raise ValueError(f"ftol must be > 0 or None, got {self.ftol}")
+
+    @property
+    def warm_starts(self) -> bool:
+        """Whether fits warm-start: ``warm_start`` if set, else whenever there is a prior."""
+        return self.warm_start if self.warm_start is not None else self.prior != "none"
 
 
 @dataclass(frozen=True)
@@ -160,12 +171,10 @@ def _modules(d: int, options: GPOptions) -> tuple[ScaleKernel, GaussianLikelihoo
     elif options.prior == "gamma":
         covar = get_matern_kernel_with_gamma_prior(ard_num_dims=d)
         likelihood = get_gaussian_likelihood_with_gamma_prior()
-    elif options.prior == "dim_scaled":
+    else:  # "dim_scaled" (GPOptions checks the name)
         # BoTorch returns a bare kernel here; the outputscale stays, as in the paper's model.
         covar = ScaleKernel(get_covar_module_with_dim_scaled_prior(d, use_rbf_kernel=False))
         likelihood = get_gaussian_likelihood_with_lognormal_prior()
-    else:
-        raise ValueError(f"prior must be 'none', 'gamma' or 'dim_scaled', got {options.prior!r}")
     initial = max(options.noise_floor * 2, float(likelihood.noise.detach().flatten()[0]))
     likelihood.noise_covar.register_constraint(
         "raw_noise", GreaterThan(options.noise_floor, transform=None, initial_value=initial)

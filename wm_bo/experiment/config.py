@@ -206,8 +206,13 @@ class ExperimentConfig:
         d = self.to_dict()
         for key in ("name", "description", "evaluator"):
             d.pop(key)
-        d["bo"]["ga"] = dataclasses.asdict(GAOptions(**self.bo.ga))
-        d["bo"]["gp"] = dataclasses.asdict(GPOptions(**self.bo.gp))
+        ga, gp = GAOptions(**self.bo.ga), GPOptions(**self.bo.gp)
+        # Defaults that depend on other options are written as what the run does.
+        d["bo"]["ga"] = {
+            **dataclasses.asdict(ga),
+            "max_stall_generations": ga.stall_window(polished=ga.polish),
+        }
+        d["bo"]["gp"] = {**dataclasses.asdict(gp), "warm_start": gp.warm_starts}
         return d
 
 
