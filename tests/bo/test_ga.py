@@ -1,8 +1,9 @@
 import math
+import warnings
 
 import pytest
 import torch
-from botorch.acquisition import LogExpectedImprovement
+from botorch.acquisition import AcquisitionFunction, LogExpectedImprovement
 from botorch.optim import optimize_acqf
 from botorch.test_functions import Ackley, Rastrigin, Rosenbrock
 
@@ -155,3 +156,28 @@ def test_stall_window_defaults():
     assert GAOptions().stall_window(polished=False) == 50
     assert GAOptions().stall_window(polished=True) == 20
     assert GAOptions(max_stall_generations=7).stall_window(polished=True) == 7
+
+
+def test_polish_passes_on_other_warnings_once():
+    # The polish drops L-BFGS-B's "ABNORMAL" exits only; an acquisition's own warning is
+    # passed on, once per place as under Python's default filter, not once per GA call.
+    bounds = torch.tensor([[0.0, 0.0], [1.0, 1.0]], dtype=torch.float64)
+
+    class Noisy(AcquisitionFunction):
+        def forward(self, X):
+            if X.requires_grad:  # only during the polish
+                warnings.warn("from the acquisition", UserWarning, stacklevel=1)
+            return -((X - 0.3) ** 2).sum(dim=(-1, -2))
+
+    acq = Noisy(model=None)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        for seed in range(3):
+            optimize_acqf_ga(acq, bounds, 1, options=GAOptions(max_generations=5), seed=seed)
+    mine = [w for w in caught if "from the acquisition" in str(w.message)]
+    assert len(mine) == 1 and mine[0].category is UserWarning
+
+
+def test_stall_window_must_be_positive():
+    with pytest.raises(ValueError, match="max_stall_generations"):
+        GAOptions(max_stall_generations=0)

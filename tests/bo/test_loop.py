@@ -100,6 +100,10 @@ def test_same_seed_same_history_and_resume_reproduces_it():
     assert all(
         same_record(a, b) for a, b in zip(full.history[k:], resumed.history[k:], strict=True)
     )
+    with pytest.raises(ValueError, match="one entry per row"):
+        minimize(
+            fn, bounds, X_init=full.X[:k], y_init=full.y[:k], hyperparameters_init=[], **kwargs
+        )
     # Cold fits need no hyperparameters to resume exactly.
     cold = dict(kwargs, gp_options={"warm_start": False})
     full_cold = minimize(fn, bounds, **cold)

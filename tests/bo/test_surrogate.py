@@ -1,3 +1,5 @@
+import math
+
 import pytest
 import torch
 from botorch.models import SingleTaskGP
@@ -5,7 +7,15 @@ from botorch.models.transforms.input import Normalize
 from botorch.models.transforms.outcome import Standardize
 from gpytorch.kernels import MaternKernel, RBFKernel, ScaleKernel
 
-from wm_bo.bo import GPFitWarning, GPHyperparameters, GPOptions, fit_gp, latin_hypercube
+from wm_bo.bo import (
+    GPFitWarning,
+    GPHyperparameters,
+    GPOptions,
+    build_gp,
+    fit_gp,
+    latin_hypercube,
+    surrogate,
+)
 from wm_bo.bo.surrogate import CachedMoments, supports_cached_moments
 
 
@@ -109,10 +119,20 @@ def test_warm_start_starts_from_the_given_hyperparameters():
     assert again.hyperparameters == near.hyperparameters
     with pytest.raises(ValueError, match="lengthscales"):
         fit_gp(X, y, bounds, start=GPHyperparameters((1.0, 1.0), 1.0, 1e-3))
+    with pytest.raises(ValueError, match="noise"):
+        fit_gp(X, y, bounds, start=GPHyperparameters(start.lengthscales, 1.0, float("nan")))
+    # The start is set at full precision, not through float32.
+    exact = GPHyperparameters((0.123456789012345, 1.5, 2.25), 0.987654321098765, 0.01)
+    model = build_gp(X, y, bounds, GPOptions(prior="none"))
+    surrogate._set_hyperparameters(model, exact)
+    ls = model.covar_module.base_kernel.lengthscale.detach().flatten().tolist()
+    assert abs(ls[0] - 0.123456789012345) < 1e-15
+    assert abs(float(model.covar_module.outputscale) - 0.987654321098765) < 1e-15
 
 
 @pytest.mark.parametrize(
-    "field, value", [("prior", "rbf"), ("noise_floor", -1.0), ("max_iter", 0), ("ftol", 0.0)]
+    "field, value",
+    [("prior", "rbf"), ("noise_floor", -1.0), ("max_iter", 0), ("ftol", 0.0), ("ftol", math.inf)],
 )
 def test_gp_options_are_checked(field, value):
     with pytest.raises(ValueError, match=field):

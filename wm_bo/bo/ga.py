@@ -101,6 +101,12 @@ class GAOptions:
     function_tolerance: float = 1e-6
     polish: bool = True
 
+    def __post_init__(self) -> None:
+        if self.max_stall_generations is not None and self.max_stall_generations < 1:
+            raise ValueError(
+                f"max_stall_generations must be >= 1 or None, got {self.max_stall_generations}"
+            )
+
     def sizes(self, D: int) -> tuple[int, int, int]:
         """Population size, elite count and generation limit for ``D`` variables."""
         population = self.population_size or (50 if D <= 5 else 200)
@@ -288,21 +294,19 @@ def _acquisition_ga(
         _, elite, _ = options.sizes(q * d)
         k = max(elite, 1)
         starts = result.population[:, :k].reshape(n_runs * k, q, d)
+        caught: list[warnings.WarningMessage] = []
         try:
-            # A line search that ends "ABNORMAL" leaves the point where it was; the result
-            # is compared with its start below, so that warning says nothing. BoTorch
-            # forces it to show, hence recording and passing on the others.
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
                 polished, values = gen_candidates_scipy(
                     starts, acq_function, lower_bounds=bounds[0], upper_bounds=bounds[1]
                 )
-            for w in caught:
-                if not issubclass(w.category, OptimizationWarning):
-                    warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
         except RuntimeError as err:  # e.g. an acquisition without gradients
+            _pass_on_warnings(caught)
             warnings.warn(f"GA polish skipped ({err})", RuntimeWarning, stacklevel=3)
             return result.best_x.view(n_runs, q, d), result.best_fitness
+        # Outside the recording context: re-issued there, they would be recorded again.
+        _pass_on_warnings(caught)
         values = values.view(n_runs, k)
         # L-BFGS-B may end below its start on a non-smooth acquisition; keep the better.
         start_values = result.fitness[:, :k]
@@ -312,6 +316,29 @@ def _acquisition_ga(
         pick = values.argmax(dim=-1)
         candidates = polished.view(n_runs, k, q, d)[torch.arange(n_runs), pick]
         return candidates, values.max(dim=-1).values
+
+
+_PASSED_ON: set[tuple[str, type, str, int]] = set()
+"""The polish's warnings already passed on: each shows once per process and place, as under
+Python's default filter, instead of once per GA call. (A ``warn_explicit`` registry would not
+do: the recording context changes the filters, which clears any registry.)"""
+
+
+def _pass_on_warnings(caught: list[warnings.WarningMessage]) -> None:
+    """Re-issue the warnings recorded during a polish, except L-BFGS-B's "ABNORMAL" exits.
+
+    A line search that ends "ABNORMAL" leaves the point where it was, and the polished point
+    is compared with its start anyway, so that warning says nothing; BoTorch forces it to
+    show (its own ``simplefilter("always")``), hence recording instead of a filter. The
+    others keep their category, file and line, and the caller's filters apply to them.
+    """
+    for w in caught:
+        if issubclass(w.category, OptimizationWarning) and "ABNORMAL" in str(w.message):
+            continue
+        key = (str(w.message), w.category, w.filename, w.lineno)
+        if key not in _PASSED_ON:
+            _PASSED_ON.add(key)
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
 
 
 def gen_candidates_ga(

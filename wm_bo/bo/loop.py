@@ -399,7 +399,11 @@ def minimize(
             y_given = torch.as_tensor(y_init, dtype=torch.float64).reshape(-1)
             if y_given.numel() != X_init.shape[0]:
                 raise ValueError("y_init must have one value per row of X_init")
-            hyper = list(hyperparameters_init or [None] * X_init.shape[0])
+            hyper = (
+                [None] * X_init.shape[0]
+                if hyperparameters_init is None
+                else list(hyperparameters_init)
+            )
             if len(hyper) != X_init.shape[0]:
                 raise ValueError("hyperparameters_init must have one entry per row of X_init")
             record(

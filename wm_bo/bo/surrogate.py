@@ -97,12 +97,12 @@ class GPOptions:
     def __post_init__(self) -> None:
         if self.prior not in ("none", "gamma", "dim_scaled"):
             raise ValueError(f"prior must be 'none', 'gamma' or 'dim_scaled', got {self.prior!r}")
-        if not self.noise_floor >= 0:
-            raise ValueError(f"noise_floor must be >= 0, got {self.noise_floor}")
+        if not (math.isfinite(self.noise_floor) and self.noise_floor >= 0):
+            raise ValueError(f"noise_floor must be finite and >= 0, got {self.noise_floor}")
         if self.max_iter is not None and self.max_iter < 1:
             raise ValueError(f"max_iter must be >= 1 or None, got {self.max_iter}")
-        if self.ftol is not None and not self.ftol > 0:
-            raise ValueError(f"ftol must be > 0 or None, got {self.ftol}")
+        if self.ftol is not None and not (math.isfinite(self.ftol) and self.ftol > 0):
+            raise ValueError(f"ftol must be finite and > 0, or None, got {self.ftol}")
 
     @property
     def warm_starts(self) -> bool:
@@ -227,12 +227,16 @@ def _set_hyperparameters(model: SingleTaskGP, start: GPHyperparameters) -> None:
     values = {"lengthscales": start.lengthscales, "outputscale": start.outputscale}
     if not all(math.isfinite(v) and v > 0 for v in (*start.lengthscales, start.outputscale)):
         raise ValueError(f"start hyperparameters must be finite and > 0, got {values}")
+    if not (math.isfinite(start.noise) and start.noise >= 0):
+        raise ValueError(f"start noise must be finite and >= 0, got {start.noise}")
     like = kernel.base_kernel.lengthscale
-    kernel.base_kernel.lengthscale = torch.tensor(start.lengthscales).to(like).reshape(like.shape)
-    kernel.outputscale = torch.tensor(start.outputscale).to(like)
+    # Built in the model's dtype: the start is the recorded float64 values, not a rounding.
+    exact = {"dtype": like.dtype, "device": like.device}
+    kernel.base_kernel.lengthscale = torch.tensor(start.lengthscales, **exact).reshape(like.shape)
+    kernel.outputscale = torch.tensor(start.outputscale, **exact)
     # A noise below this model's floor (another GPOptions) is raised to the floor.
     floor = float(model.likelihood.noise_covar.raw_noise_constraint.lower_bound)
-    model.likelihood.noise = torch.tensor(max(float(start.noise), floor)).to(like)
+    model.likelihood.noise = torch.tensor(max(float(start.noise), floor), **exact)
 
 
 def fit_gp(
