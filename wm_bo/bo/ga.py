@@ -330,7 +330,8 @@ def _pass_on_warnings(caught: list[warnings.WarningMessage]) -> None:
     A line search that ends "ABNORMAL" leaves the point where it was, and the polished point
     is compared with its start anyway, so that warning says nothing; BoTorch forces it to
     show (its own ``simplefilter("always")``), hence recording instead of a filter. The
-    others keep their category, file and line, and the caller's filters apply to them.
+    others keep their category, file and line, and the caller's filters decide whether the
+    first of each is shown; repeats are dropped here whatever the filter (see ``_PASSED_ON``).
     """
     for w in caught:
         if issubclass(w.category, OptimizationWarning) and "ABNORMAL" in str(w.message):
