@@ -63,11 +63,12 @@ def plot_spin_profile(
     path: str | Path,
     params: WasherParameters = DEFAULT_PARAMETERS,
     w_rpm: Sequence[float] = (800.0, 1300.0, 1700.0),
+    duration_s: float = 120.0,
 ) -> Path:
-    """Fig 3: drum speed (rpm) against time (s) for a few target speeds W."""
+    """Fig 3: drum speed (rpm) against time (s, up to ``duration_s``) for a few target speeds W."""
     fig = Figure(figsize=(6.4, 3.6))
     ax = fig.add_subplot()
-    t = np.linspace(0.0, params.duration, 2401)
+    t = np.linspace(0.0, duration_s, 2401)
     for w in w_rpm:
         ax.plot(t, speed_rpm(t, w, params), label=f"W = {w:g} rpm")
     ax.set(xlabel="time (s)", ylabel="drum speed (rpm)", title="Spin profile (paper Fig 3)")

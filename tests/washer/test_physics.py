@@ -13,7 +13,7 @@ from wm_bo.washer.linear import linear_model, unbalance_response
 from wm_bo.washer.mass import composite
 from wm_bo.washer.model import SolverSettings, build_model
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS as P
-from wm_bo.washer.simulate import SimulationSettings, run_rollout, simulate
+from wm_bo.washer.simulate import run_rollout
 from wm_bo.washer.spin import RPM_TO_RAD_S
 
 CORNER = make_design(
@@ -122,32 +122,53 @@ def test_energy_is_conserved_without_damping():
     assert np.abs(np.array(totals) - e0).max() < 2e-4 * k0
 
 
-@pytest.mark.parametrize("design", [nominal_design(), CORNER, STIFF])
-def test_steady_response_matches_rotating_unbalance_estimate(design):
-    # Fast run-up (2 s to 200 rpm, then 400 rpm/s) and a hold at W; fit the synchronous
-    # component (at the drum speed) of the sensor's motion over the last 4 s.
-    params = P.with_(spin_knots=((0.0, 0.0), (2.0, 200.0)), ramp_rate_rpm_s=400.0, duration=12.0)
-    res = simulate(design, params, SimulationSettings(duration=12.0, output_interval=0.002))
-    assert res.status == "ok", res.reason
-    tail = res.timeseries[res.timeseries.time_s >= 8.0]
-    w, t = design["W"] * RPM_TO_RAD_S, tail.time_s.to_numpy()
-    # Synchronous terms plus the slowly decaying sway of the lowest mode and a drift.
-    f0 = linear_model(design, P).natural_frequencies_hz()[0]
-    basis = np.column_stack(
-        [
-            np.cos(w * t),
-            np.sin(w * t),
-            np.ones_like(t),
-            t,
-            np.cos(2 * np.pi * f0 * t),
-            np.sin(2 * np.pi * f0 * t),
-        ]
-    )
-    got = []
-    for col in ("x_mm", "y_mm", "z_mm"):
-        coef, *_ = np.linalg.lstsq(basis, tail[col].to_numpy(), rcond=None)
-        got.append(np.hypot(coef[0], coef[1]))
-    expected = np.abs(unbalance_response(design, P))
-    # 3 %: the linear model holds the unbalance's mass still (its turning m e^2 is 1-2 % of
-    # the rocking inertia) and is linear in mm-scale motions of 0.2 m long springs.
-    np.testing.assert_allclose(got, expected, rtol=0.03)
+def steady_amplitudes_mm(design, speed_rpm, duration=40.0, tail=10.0):
+    """MuJoCo's synchronous X, Y, Z amplitudes (mm) of the sensor at a constant drum speed.
+
+    The servo target ramps to the speed in 4 s and holds it; the synchronous component (plus
+    an offset and a drift) is fitted over the last ``tail`` s, when the start transient has
+    decayed (the slowest mode of these designs decays by e^-8 or more in 30 s: a longer run,
+    80 s, changes no amplitude by more than 0.05 %).
+    """
+    wm = build_model(design, P)
+    t = np.arange(int(round(duration / wm.model.opt.timestep))) * wm.model.opt.timestep
+    omega = speed_rpm * RPM_TO_RAD_S
+    sensordata, _ = run_rollout(wm, (np.clip(t / 4.0, 0.0, 1.0) * omega)[:, None])
+    disp = (sensordata[:, wm.sensor_slices["sensor_pos"]] - wm.sensor_start) * 1e3
+    keep = t >= duration - tail
+    tk = t[keep]
+    basis = np.column_stack([np.cos(omega * tk), np.sin(omega * tk), np.ones_like(tk), tk])
+    coef, *_ = np.linalg.lstsq(basis, disp[keep], rcond=None)
+    return np.hypot(coef[0], coef[1])
+
+
+@pytest.mark.parametrize("speed_rpm", [60.0, 100.0, 125.0, 150.0, 200.0, 800.0])
+@pytest.mark.parametrize(
+    "design", [nominal_design(), CORNER, STIFF], ids=["nominal", "corner", "stiff"]
+)
+def test_steady_response_matches_linear_model_with_both_forcings(design, speed_rpm):
+    got = steady_amplitudes_mm(design, speed_rpm)
+    total = np.abs(unbalance_response(design, P, speed_rpm=speed_rpm))
+    parts = [
+        np.abs(unbalance_response(design, P, speed_rpm=speed_rpm, forcing=(f,)))
+        for f in ("centrifugal", "gravity")
+    ]
+    # 3 % of each forcing's own response: the averaged linear model leaves out the parametric
+    # terms of the turning 1 kg (its m e^2 is 1-2 % of the rocking inertia) and is linear in
+    # mm-scale motions of 0.2 m springs. Where the two forcings partly cancel, those errors do
+    # not: the sum's tolerance grows by (|x_c| + |x_g|) / |x_c + x_g|, which the linear model
+    # itself computes (1.0-2.3 here).
+    tolerance = 0.03 * (parts[0] + parts[1]) / total
+    np.testing.assert_array_less(np.abs(got / total - 1.0), tolerance)
+
+
+def test_gravity_torque_sets_the_low_speed_response():
+    # Near the roll mode the unbalance's weight, lifted once per revolution by the drive, moves
+    # the front-top sensor more than its centrifugal force: a check that left it out (as the
+    # first version of the linear model did) misses MuJoCo by 40-60 % at 100-125 rpm.
+    design = nominal_design()
+    got = steady_amplitudes_mm(design, 100.0)[0]
+    centrifugal = np.abs(unbalance_response(design, P, speed_rpm=100.0, forcing=("centrifugal",)))
+    gravity = np.abs(unbalance_response(design, P, speed_rpm=100.0, forcing=("gravity",)))
+    assert gravity[0] > centrifugal[0]
+    assert abs(centrifugal[0] / got - 1.0) > 0.3

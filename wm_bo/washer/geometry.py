@@ -172,9 +172,17 @@ def spring_tub_end(params: WasherParameters, alpha_deg: float) -> np.ndarray:
     )
 
 
-def _damper_direction(beta_deg: float, gamma_deg: float) -> np.ndarray:
-    """Direction of a right damper from its floor end up to the tub (per unit rise in Y)."""
-    return np.array([-1.0 / np.tan(np.deg2rad(beta_deg)), 1.0, 1.0 / np.tan(np.deg2rad(gamma_deg))])
+def _damper_direction(beta_deg: float, gamma_deg: float, lean: str) -> np.ndarray:
+    """Direction of a right damper from its floor end up to the tub (per unit rise in Y).
+
+    ``lean="a_frame"`` is Eq 8 for damper A on the +X side: X_n = X_m - (Y_n - Y_m) cot(beta),
+    the tub end inboard of the floor end. ``"v"`` reads Eq 8 for a damper A on the machine's own
+    right (-X): mirrored to +X, the tub end lies outboard of its floor end.
+    """
+    inward = -1.0 if lean == "a_frame" else 1.0
+    return np.array(
+        [inward / np.tan(np.deg2rad(beta_deg)), 1.0, 1.0 / np.tan(np.deg2rad(gamma_deg))]
+    )
 
 
 def damper_ends(
@@ -200,25 +208,30 @@ def damper_ends(
         what: DV names for error messages.
 
     Returns:
-        ``(floor_end, tub_end)``, each shape ``3``.
+        ``(floor_end, tub_end)``, each shape ``3``. Under ``params.damper_lean = "v"`` the floor
+        end's X is mirrored about the nominal A-frame tub end's X, so the nominal tub end and
+        damper length stay and only the lean reverses.
 
     """
     x_m, y_m = floor_xy
-    nominal_floor = np.array([x_m, y_m, z_nominal])
     n0 = intersect_cylinder(
         params,
-        nominal_floor,
-        _damper_direction(beta_nominal, gamma_nominal),
+        np.array([x_m, y_m, z_nominal]),
+        _damper_direction(beta_nominal, gamma_nominal, "a_frame"),
         params.damper_radius,
         first=True,
         what=what,
     )
+    if params.damper_lean == "v":
+        # The same nominal tub end and damper length, leaning the other way: the floor end
+        # mirrored about the tub end's X.
+        x_m = 2.0 * n0[0] - x_m
     z_m = n0[2] - (n0[1] - y_m) / np.tan(np.deg2rad(gamma_deg))
     floor = np.array([x_m, y_m, z_m])
     tub = intersect_cylinder(
         params,
         floor,
-        _damper_direction(beta_deg, gamma_deg),
+        _damper_direction(beta_deg, gamma_deg, params.damper_lean),
         params.damper_radius,
         first=True,
         what=what,

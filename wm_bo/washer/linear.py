@@ -1,26 +1,39 @@
-"""An independent linear 6-DOF model of the suspended assembly, in numpy (no MuJoCo).
+"""An independent linear model of the suspended assembly, in numpy (no MuJoCo).
 
-The assembly (tub, drum and every part, rigidly joined) is one rigid body on the two springs and
-four dampers. Coordinates ``q = (u, phi)``: the displacement of the mass centre (m) and a small
-rotation vector about it (rad), both in global axes. The stiffness matrix is the Hessian of the
-springs' potential energy at the static equilibrium (so it contains the geometric stiffness of
-the preloaded springs); gravity adds none, because it acts at the mass centre. The model gives
-the natural frequencies and the steady response to the rotating unbalance (with the drum's
-gyroscopic coupling), which the tests set against the MuJoCo model and which the model card uses
-to place the suspension's resonances.
+At rest the assembly (tub, drum and every part, rigidly joined) is one rigid body on the two
+springs and four dampers. Coordinates ``q = (u, phi)``: the displacement of the mass centre (m)
+and a small rotation vector about it (rad), both in global axes. The stiffness matrix is the
+Hessian of the springs' potential energy at the static equilibrium (so it contains the geometric
+stiffness of the preloaded springs); gravity adds none, because it acts at the mass centre. This
+6-DOF model gives the natural frequencies.
+
+Spinning at a steady speed Omega it gains a 7th coordinate, the drum's angle relative to the tub
+``psi``, tied to the tub by the velocity servo (a rotational damper of gain ``kv`` in the
+perturbation), and the drum's gyroscopic coupling. Over a revolution the unbalance's mass sits,
+on average, on the axis as a ring of radius e, so that is where the spinning model puts it. Two
+forces drive it, both at Omega:
+
+- ``"centrifugal"``: m e Omega^2, rotating with the drum;
+- ``"gravity"``: the unbalance's weight m g at its turning place e u(t): a moment e u(t) x m g
+  about the axis point, which the servo must supply (m g e about the axis: the drive's reaction
+  torque on the tub) and the bearings carry (the rest).
+
+The tests set both models against MuJoCo; the model card uses them to place the resonances and
+to say which forcing sets the peak.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from wm_bo.washer.geometry import axis_direction, suspension_geometry, tub_point, up_direction
-from wm_bo.washer.mass import composite, mass_parts
-from wm_bo.washer.parameters import KGF, WasherParameters
+from wm_bo.washer.mass import MassPart, composite, mass_parts, ring_about_axis
+from wm_bo.washer.parameters import WasherParameters
 from wm_bo.washer.spin import RPM_TO_RAD_S
+from wm_bo.washer.springs import spring_rest_lengths, spring_stiffness
 
 MM = 1e-3
 
@@ -38,6 +51,9 @@ def _rotation(phi: np.ndarray) -> np.ndarray:
     return np.eye(3) + np.sin(angle) * k + (1.0 - np.cos(angle)) * k @ k
 
 
+FORCINGS: tuple[str, ...] = ("centrifugal", "gravity")
+
+
 @dataclass(frozen=True)
 class LinearModel:
     """Matrices of ``M q'' + (C + G) q' + K q = F`` about the static equilibrium.
@@ -49,6 +65,7 @@ class LinearModel:
         com: Mass centre (m).
         drum_polar_inertia: Moment of inertia of everything that spins, about the axis (kg*m^2).
         axis: Unit vector of the drum axis.
+        servo_gain: The drive's velocity gain kv (N*m*s/rad).
 
     """
 
@@ -58,11 +75,33 @@ class LinearModel:
     com: np.ndarray
     drum_polar_inertia: float
     axis: np.ndarray
+    servo_gain: float
 
     def natural_frequencies_hz(self) -> np.ndarray:
         """Undamped natural frequencies (Hz), ascending, shape ``6``."""
         eig = np.linalg.eigvals(np.linalg.solve(self.mass, self.stiffness))
         return np.sort(np.sqrt(np.abs(eig.real))) / (2.0 * np.pi)
+
+    def damped_modes(self) -> tuple[np.ndarray, np.ndarray]:
+        """Damped natural frequencies (Hz) and damping ratios of the 6-DOF model at rest.
+
+        Returns:
+            ``(frequency_hz, zeta)``, ascending in frequency; an overdamped pair shows as two
+            real roots with frequency 0 and ``zeta`` >= 1.
+
+        """
+        n = 6
+        state = np.zeros((2 * n, 2 * n))
+        state[:n, n:] = np.eye(n)
+        m_inv = np.linalg.inv(self.mass)
+        state[n:, :n] = -m_inv @ self.stiffness
+        state[n:, n:] = -m_inv @ self.damping
+        roots = np.linalg.eigvals(state)
+        roots = roots[roots.imag >= -1e-9]
+        wn = np.abs(roots)
+        zeta = -roots.real / np.maximum(wn, 1e-12)
+        order = np.argsort(np.abs(roots.imag))
+        return np.abs(roots.imag[order]) / (2.0 * np.pi), zeta[order]
 
     def gyroscopic(self, omega: float) -> np.ndarray:
         """Gyroscopic matrix ``G`` (``6 x 6``) for drum speed ``omega`` (rad/s about the axis).
@@ -74,42 +113,58 @@ class LinearModel:
         g[3:, 3:] = -self.drum_polar_inertia * omega * _skew(self.axis)
         return g
 
-    def point_response(
-        self, force: np.ndarray, force_point: np.ndarray, omega: float, point: np.ndarray
+    def spinning_response(
+        self,
+        omega: float,
+        load: np.ndarray,
+        drum_torque: complex,
+        point: np.ndarray,
     ) -> np.ndarray:
-        """Complex displacement amplitude (m) of ``point`` under a harmonic force.
+        """Complex displacement amplitude (m) of ``point`` under a harmonic load at ``omega``.
+
+        The 7-DOF system: the six rigid-body coordinates plus the drum's angle relative to the
+        tub, whose perturbation the velocity servo damps with its gain kv (the drum's polar
+        inertia rides on the tub's roll through that servo, not rigidly).
 
         Args:
-            force: Complex force amplitude, shape ``3`` (N): the force is Re(F e^{i omega t}).
-            force_point: Where it acts (m), shape ``3``.
-            omega: Forcing frequency = drum speed (rad/s).
+            omega: Drum speed = forcing frequency (rad/s).
+            load: Complex generalised force on the rigid-body coordinates, shape ``6`` (N, N*m).
+            drum_torque: Complex torque about the axis on the drum's own coordinate (N*m).
             point: The point whose displacement is returned (m), shape ``3``.
 
         Returns:
             Complex amplitude of the displacement, shape ``3``.
 
         """
-        load = np.concatenate([force, np.cross(force_point - self.com, force)])
-        dyn = (
-            self.stiffness
-            - omega**2 * self.mass
-            + 1j * omega * (self.damping + self.gyroscopic(omega))
+        j, a = self.drum_polar_inertia, self.axis
+        mass = np.zeros((7, 7))
+        mass[:6, :6] = self.mass
+        mass[3:6, 6] = mass[6, 3:6] = j * a  # T = T_rigid + J (a . w) psi' + J psi'^2 / 2
+        mass[6, 6] = j
+        stiff = np.zeros((7, 7))
+        stiff[:6, :6] = self.stiffness
+        damp = np.zeros((7, 7))
+        damp[:6, :6] = self.damping + self.gyroscopic(omega)
+        damp[6, 6] = self.servo_gain
+        q = np.linalg.solve(
+            stiff - omega**2 * mass + 1j * omega * damp, np.append(load, drum_torque)
         )
-        q = np.linalg.solve(dyn, load)
-        return q[:3] + np.cross(q[3:], point - self.com)
+        return q[:3] + np.cross(q[3:6], point - self.com)
 
 
-def linear_model(design: Mapping[str, float], params: WasherParameters) -> LinearModel:
-    """Build the linear model of a full nine-DV design from the model constants alone."""
-    parts = mass_parts(design["MD"], params)
+def _matrices(
+    design: Mapping[str, float], params: WasherParameters, parts: list[MassPart]
+) -> LinearModel:
+    """The linear model of a full nine-DV design with the given mass parts."""
     mass, com_mm, inertia = composite(parts)
     com = com_mm * MM
     geo = suspension_geometry(design, params)
     cabinet, tub_end = geo.spring_cabinet * MM, geo.spring_tub * MM
-    k = design["K"] * KGF * 1000.0
-    lengths = np.linalg.norm(cabinet - tub_end, axis=1)
-    cos_a = (cabinet[:, 1] - tub_end[:, 1]) / lengths
-    rest = lengths - mass * params.gravity / (2.0 * cos_a) / k
+    k = spring_stiffness(design)
+    # The rest lengths of the model actually built: the static equilibrium with the parts at
+    # rest (the unbalance hanging at the bottom).
+    at_rest, _, _ = composite(mass_parts(design["MD"], params))
+    rest = spring_rest_lengths(geo, at_rest, k, params)
 
     def spring_energy(q: np.ndarray) -> float:
         moved = com + q[:3] + (tub_end - com) @ _rotation(q[3:]).T
@@ -149,32 +204,73 @@ def linear_model(design: Mapping[str, float], params: WasherParameters) -> Linea
             r = p.com * MM - pc
             r_perp = r - (r @ a) * a
             polar += a @ p.inertia @ a + p.mass * (r_perp @ r_perp)
-    return LinearModel(mass_matrix, stiff, damp, com, polar, a)
+    return LinearModel(mass_matrix, stiff, damp, com, polar, a, params.servo_gain)
+
+
+def linear_model(design: Mapping[str, float], params: WasherParameters) -> LinearModel:
+    """The linear model at rest: every part where the start pose holds it."""
+    return _matrices(design, params, mass_parts(design["MD"], params))
+
+
+def spinning_parts(design: Mapping[str, float], params: WasherParameters) -> list[MassPart]:
+    """The mass parts averaged over a revolution: the unbalance as a ring on the axis."""
+    parts = mass_parts(design["MD"], params)
+    centre = tub_point(params, params.unbalance_axial, 0.0)
+    return [
+        ring_about_axis(p, centre, params.unbalance_radius, params) if p.name == "unbalance" else p
+        for p in parts
+    ]
 
 
 def unbalance_response(
-    design: Mapping[str, float], params: WasherParameters, point_mm: np.ndarray | None = None
+    design: Mapping[str, float],
+    params: WasherParameters,
+    point_mm: np.ndarray | None = None,
+    *,
+    speed_rpm: float | None = None,
+    forcing: Sequence[str] = FORCINGS,
 ) -> np.ndarray:
-    """Steady complex displacement amplitude (mm) of a point at constant drum speed W.
+    """Steady complex displacement amplitude (mm) of a point at a constant drum speed.
 
-    The unbalance m at radius e turns with the drum at Omega = W; it pulls on the assembly with
-    m e Omega^2, rotating, at its place on the axis. Starts at the bottom of the drum.
+    The unbalance starts at the bottom of the drum; every force is Re(F e^{i Omega t}).
 
     Args:
-        design: Full nine-DV design; W sets the speed.
+        design: Full nine-DV design.
         params: Model constants.
         point_mm: The point (mm); the front-top sensor by default.
+        speed_rpm: Drum speed (rpm); W of the design by default.
+        forcing: Which of :data:`FORCINGS` act (both by default); the response is linear, so
+            the parts add up to the whole.
 
     Returns:
         Complex amplitude, shape ``3`` (mm); ``abs(...)[0]`` is the X amplitude.
 
+    Raises:
+        ValueError: for an unknown forcing.
+
     """
-    lin = linear_model(design, params)
-    omega = design["W"] * RPM_TO_RAD_S
+    unknown = set(forcing) - set(FORCINGS)
+    if unknown:
+        raise ValueError(f"forcing {sorted(unknown)} is not known; allowed: {', '.join(FORCINGS)}")
+    lin = _matrices(design, params, spinning_parts(design, params))
+    omega = (design["W"] if speed_rpm is None else speed_rpm) * RPM_TO_RAD_S
     e1 = -up_direction(params)  # the unbalance starts at the bottom
-    e2 = np.cross(lin.axis, e1)
-    force = params.unbalance_mass * params.unbalance_radius * MM * omega**2 * (e1 - 1j * e2)
-    where = tub_point(params, params.drum_axial, 0.0) * MM
+    turning = e1 - 1j * np.cross(lin.axis, e1)  # its direction from the axis, e1 cos + e2 sin
+    m, e = params.unbalance_mass, params.unbalance_radius * MM
+    centre = tub_point(params, params.unbalance_axial, 0.0) * MM
+    load = np.zeros(6, dtype=complex)
+    drum_torque = 0.0j
+    if "centrifugal" in forcing:
+        force = m * e * omega**2 * turning
+        load[:3] += force
+        load[3:] += np.cross(centre - lin.com, force)
+    if "gravity" in forcing:
+        # The weight's line moves with the unbalance: its moment about the axis point turns at
+        # Omega. The whole moment acts on the tub's rotation (a rotation of the tub carries the
+        # drum with it); its part along the axis also acts on the drum's own angle.
+        moment = m * e * np.cross(turning, np.array([0.0, -params.gravity, 0.0]))
+        load[3:] += moment
+        drum_torque = complex(lin.axis @ moment)
     if point_mm is None:
         point_mm = tub_point(params, params.sensor_axial, params.sensor_radial)
-    return lin.point_response(force, where, omega, np.asarray(point_mm) * MM) / MM
+    return lin.spinning_response(omega, load, drum_torque, np.asarray(point_mm) * MM) / MM

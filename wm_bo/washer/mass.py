@@ -89,7 +89,7 @@ def _base_parts_without_tub(
             "unbalance",
             "drum",
             params.unbalance_mass,
-            params.drum_axial,
+            params.unbalance_axial,
             -params.unbalance_radius,
             "sphere",
             (params.unbalance_size,),
@@ -211,6 +211,29 @@ def mass_parts(rho_front: float, params: WasherParameters) -> list[MassPart]:
         )
         for name, body, mass, axial, radial, shape, size in rows
     ]
+
+
+def ring_about_axis(
+    part: MassPart, centre_mm: np.ndarray, radius_mm: float, params: WasherParameters
+) -> MassPart:
+    """``part`` smeared over a ring of ``radius_mm`` about the tub axis, centred at ``centre_mm``.
+
+    A lump turning with the drum spends equal time at every angle: averaged over a revolution
+    its mass sits on the axis, with a ring's inertia (m r^2 about the axis, m r^2 / 2 across it)
+    added to its own.
+    """
+    r2 = part.mass * (radius_mm / 1000.0) ** 2
+    frame = _frame(params)
+    ring = frame @ np.diag([r2 / 2.0, r2 / 2.0, r2]) @ frame.T
+    return MassPart(
+        name=part.name,
+        body=part.body,
+        mass=part.mass,
+        com=np.asarray(centre_mm, dtype=float),
+        inertia=part.inertia + ring,
+        shape=part.shape,
+        size=part.size,
+    )
 
 
 def composite(parts: list[MassPart]) -> tuple[float, np.ndarray, np.ndarray]:

@@ -9,13 +9,16 @@ with gravity along -Y. Bodies:
   the spin profile; it holds the unbalance (a jointless child body at the drum wall).
 
 Two springs (cabinet to tub top) and four dampers (floor to tub bottom) are spatial tendons, linear
-in length and in lengthening speed. Spring rest lengths put the start pose at static equilibrium.
+in length and in lengthening speed, the dampers with an optional Coulomb friction
+(``frictionloss``). Spring rest lengths put the start pose at static equilibrium. Each part has
+its own builder (:func:`add_tub`, :func:`add_drum`, :func:`add_spring`, :func:`add_damper`,
+:func:`add_drive`, :func:`add_sensors`); :func:`build_model` assembles them.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -29,7 +32,8 @@ from wm_bo.washer.geometry import (
     tub_point,
 )
 from wm_bo.washer.mass import MassPart, composite, mass_parts
-from wm_bo.washer.parameters import KGF, WasherParameters
+from wm_bo.washer.parameters import WasherParameters
+from wm_bo.washer.springs import spring_rest_lengths, spring_stiffness
 
 MM = 1e-3  # m per mm
 
@@ -72,7 +76,6 @@ class WasherModel:
 
     Attributes:
         model: The compiled ``mujoco.MjModel``.
-        spec: The ``MjSpec`` the model was built with.
         mjcf: The MJCF text ``model`` was compiled from (what ``wm-bo export`` writes).
         design: The nine-DV design it was built for.
         geometry: Attachment points (mm, paper frame).
@@ -80,13 +83,13 @@ class WasherModel:
         spring_stiffness: N/m, per spring.
         spring_rest_length: m, per spring (right, left).
         damper_coefficient: N*s/m, per damper.
+        damper_friction: Coulomb friction force (N), per damper.
         sensor_start: Start position of the front-top sensor (m).
-        sensor_slices: Name to slice of ``sensordata``.
+        sensor_slices: Sensor name to its slice of ``sensordata``, read from the compiled model.
 
     """
 
     model: mujoco.MjModel
-    spec: mujoco.MjSpec
     mjcf: str
     design: dict[str, float]
     geometry: SuspensionGeometry
@@ -94,23 +97,31 @@ class WasherModel:
     spring_stiffness: float
     spring_rest_length: np.ndarray
     damper_coefficient: float
+    damper_friction: float
     sensor_start: np.ndarray
-    sensor_slices: dict[str, slice] = field(default_factory=dict)
+    sensor_slices: dict[str, slice]
+
+
+def _inertial(body: mujoco.MjsBody, mass: float, inertia: np.ndarray | None = None) -> None:
+    """Explicit mass and inertia (kg, kg*m^2 about the body origin)."""
+    body.explicitinertial = True
+    body.ipos = [0.0, 0.0, 0.0]
+    # MuJoCo needs a positive definite inertia for a body with mass; a carrier body (its mass
+    # lives in its parts) or a massless rear counterweight (MD at its lower bound) gets a tiny
+    # floor instead.
+    if inertia is None or mass <= 0.0:
+        body.mass = 1e-9
+        body.fullinertia = [1e-12, 1e-12, 1e-12, 0.0, 0.0, 0.0]
+        return
+    body.mass = mass
+    i = inertia
+    body.fullinertia = [i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]]
 
 
 def _add_part_body(parent: mujoco.MjsBody, part: MassPart, origin_mm: np.ndarray) -> None:
-    """A jointless child body carrying one part's mass and inertia, plus a massless visual."""
+    """A jointless child body carrying one part's mass and inertia."""
     body = parent.add_body(name=part.name, pos=(part.com - origin_mm) * MM)
-    body.explicitinertial = True
-    body.mass = part.mass
-    body.ipos = [0.0, 0.0, 0.0]
-    i = part.inertia
-    # MuJoCo needs a positive definite inertia for a body with mass; a massless rear
-    # counterweight (MD at its lower bound) gets the compiler's tiny floor.
-    body.fullinertia = [i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]]
-    if part.mass <= 0.0:
-        body.mass = 1e-9
-        body.fullinertia = [1e-12, 1e-12, 1e-12, 0.0, 0.0, 0.0]
+    _inertial(body, part.mass, part.inertia)
 
 
 def _visual(body: mujoco.MjsBody, **kw: object) -> None:
@@ -120,6 +131,199 @@ def _visual(body: mujoco.MjsBody, **kw: object) -> None:
     g.mass = 0.0
     g.density = 0.0
     g.group = 1
+
+
+def _tilt_quat(params: WasherParameters) -> np.ndarray:
+    quat = np.zeros(4)
+    mujoco.mju_euler2Quat(quat, [-np.deg2rad(params.tilt_deg), 0, 0], "xyz")
+    return quat
+
+
+def _set_options(spec: mujoco.MjSpec, params: WasherParameters, solver: SolverSettings) -> None:
+    spec.modelname = "wm_bo_washer"
+    spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
+    # The part bodies carry no joints: fusing them into the tub and drum halves the body count
+    # (and ~12 % of the step cost) without changing the dynamics.
+    spec.compiler.fusestatic = True
+    spec.option.timestep = solver.timestep
+    spec.option.integrator = INTEGRATORS[solver.integrator]
+    spec.option.gravity = [0.0, -params.gravity, 0.0]
+    # No contacts in the model; an unstable step must show as NaN, not be silently reset.
+    spec.option.disableflags |= (
+        mujoco.mjtDisableBit.mjDSBL_CONTACT | mujoco.mjtDisableBit.mjDSBL_AUTORESET
+    )
+    spec.stat.extent = 1.5
+    spec.stat.center = [0.0, 0.05, 0.33]
+
+
+def add_tub(spec: mujoco.MjSpec, parts: list[MassPart], params: WasherParameters) -> mujoco.MjsBody:
+    """The free tub body at P_c, carrying the tub shell, motor and the three counterweights."""
+    origin = np.asarray(params.shaft_centre)
+    tub = spec.worldbody.add_body(name="tub", pos=origin * MM)
+    tub.add_freejoint(name="tub_free")
+    _inertial(tub, 0.0)  # the tub's mass lives in its part bodies
+    for part in parts:
+        if part.body == "tub":
+            _add_part_body(tub, part, origin)
+    _visual(
+        tub,
+        type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+        size=[params.tub_size[0] * MM, params.tub_size[1] / 2 * MM, 0],
+        pos=(tub_point(params, 270.0, 0.0) - origin) * MM,
+        quat=_tilt_quat(params),
+        rgba=[0.7, 0.7, 0.75, 0.35],
+    )
+    return tub
+
+
+def add_drum(
+    tub: mujoco.MjsBody, parts: list[MassPart], params: WasherParameters, *, hinge: bool
+) -> mujoco.MjsBody:
+    """The drum on a hinge along the tilted axis through P_c, with the unbalance."""
+    origin = np.asarray(params.shaft_centre)
+    drum = tub.add_body(name="drum", pos=[0.0, 0.0, 0.0])
+    _inertial(drum, 0.0)
+    if hinge:
+        drum.add_joint(
+            name="drum_hinge",
+            type=mujoco.mjtJoint.mjJNT_HINGE,
+            axis=axis_direction(params),
+            pos=[0, 0, 0],
+        )
+    for part in parts:
+        if part.body == "drum":
+            _add_part_body(drum, part, origin)
+    _visual(
+        drum,
+        type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+        size=[params.drum_size[0] * MM, params.drum_size[1] / 2 * MM, 0],
+        pos=(tub_point(params, params.drum_axial, 0.0) - origin) * MM,
+        quat=_tilt_quat(params),
+        rgba=[0.5, 0.55, 0.6, 0.5],
+    )
+    unb = next(p for p in parts if p.name == "unbalance")
+    _visual(
+        drum,
+        type=mujoco.mjtGeom.mjGEOM_SPHERE,
+        size=[params.unbalance_size * MM, 0, 0],
+        pos=(unb.com - origin) * MM,
+        rgba=[0.9, 0.2, 0.2, 1],
+    )
+    return drum
+
+
+def _add_link(
+    spec: mujoco.MjSpec,
+    name: str,
+    fixed_body: mujoco.MjsBody,
+    fixed_pos_m: np.ndarray,
+    moving_body: mujoco.MjsBody,
+    moving_pos_m: np.ndarray,
+    fixed_end: str,
+) -> mujoco.MjsTendon:
+    """A spatial tendon ``name`` from a site on ``fixed_body`` to one on ``moving_body``."""
+    fixed_body.add_site(name=f"{name}_{fixed_end}", pos=fixed_pos_m)
+    moving_body.add_site(name=f"{name}_tub", pos=moving_pos_m)
+    tendon = spec.add_tendon(name=name)
+    tendon.wrap_site(f"{name}_{fixed_end}")
+    tendon.wrap_site(f"{name}_tub")
+    return tendon
+
+
+def add_spring(
+    spec: mujoco.MjSpec,
+    name: str,
+    cabinet_m: np.ndarray,
+    tub: mujoco.MjsBody,
+    tub_end_m: np.ndarray,
+    stiffness: float,
+    rest_length: float,
+    damping: float = 0.0,
+) -> None:
+    """A linear spring (N/m, rest length m) from the cabinet (world) to a tub-local point."""
+    t = _add_link(spec, name, spec.worldbody, cabinet_m, tub, tub_end_m, "cabinet")
+    t.stiffness = [stiffness, 0.0, 0.0]
+    t.damping = [damping, 0.0, 0.0]
+    t.springlength = [rest_length, rest_length]
+    t.width = 0.012
+    t.rgba = [0.2, 0.6, 0.2, 1]
+
+
+def add_damper(
+    spec: mujoco.MjSpec,
+    name: str,
+    floor_m: np.ndarray,
+    body: mujoco.MjsBody,
+    body_end_m: np.ndarray,
+    coefficient: float,
+    friction: float = 0.0,
+) -> None:
+    """A damper from the floor (world) to a point of ``body`` (its local frame, m).
+
+    Args:
+        spec: The spec to add to.
+        name: Tendon name; its sites are ``<name>_floor`` and ``<name>_tub``.
+        floor_m: Floor end in world coordinates (m).
+        body: The moving body.
+        body_end_m: The moving end in ``body``'s frame (m).
+        coefficient: Viscous coefficient (N*s/m) along the damper.
+        friction: Coulomb friction force (N) along the damper (MuJoCo ``frictionloss``).
+
+    """
+    t = _add_link(spec, name, spec.worldbody, floor_m, body, body_end_m, "floor")
+    t.damping = [coefficient, 0.0, 0.0]
+    t.frictionloss = friction
+    t.width = 0.01
+    t.rgba = [0.2, 0.3, 0.8, 1]
+
+
+def add_drive(spec: mujoco.MjSpec, params: WasherParameters) -> None:
+    """A velocity servo on the drum hinge; its reaction torque acts on the tub, as a motor's."""
+    act = spec.add_actuator(
+        name="drum_servo", target="drum_hinge", trntype=mujoco.mjtTrn.mjTRN_JOINT
+    )
+    act.set_to_velocity(kv=params.servo_gain)
+
+
+def add_sensors(spec: mujoco.MjSpec, *, drum_speed: bool) -> None:
+    """The front-top sensor's position, each element's length/speed and moving end, drum speed."""
+    pos, site = mujoco.mjtSensor.mjSENS_FRAMEPOS, mujoco.mjtObj.mjOBJ_SITE
+    tendon = mujoco.mjtObj.mjOBJ_TENDON
+    spec.add_sensor(name="sensor_pos", type=pos, objtype=site, objname="front_top_sensor")
+    for name in SPRING_NAMES:
+        spec.add_sensor(
+            name=f"spring_{name}_length",
+            type=mujoco.mjtSensor.mjSENS_TENDONPOS,
+            objtype=tendon,
+            objname=f"spring_{name}",
+        )
+    for name in DAMPER_NAMES:
+        spec.add_sensor(
+            name=f"damper_{name}_speed",
+            type=mujoco.mjtSensor.mjSENS_TENDONVEL,
+            objtype=tendon,
+            objname=f"damper_{name}",
+        )
+    # Moving ends of every element, for the directions of the forces on cabinet and floor.
+    for name in [f"spring_{n}" for n in SPRING_NAMES] + [f"damper_{n}" for n in DAMPER_NAMES]:
+        spec.add_sensor(name=f"{name}_tub_pos", type=pos, objtype=site, objname=f"{name}_tub")
+    if drum_speed:
+        spec.add_sensor(
+            name="drum_speed",
+            type=mujoco.mjtSensor.mjSENS_JOINTVEL,
+            objtype=mujoco.mjtObj.mjOBJ_JOINT,
+            objname="drum_hinge",
+        )
+
+
+def sensor_slices(model: mujoco.MjModel) -> dict[str, slice]:
+    """Each sensor's slice of ``sensordata``, read from the compiled model."""
+    out = {}
+    for i in range(model.nsensor):
+        sensor = model.sensor(i)
+        start = int(sensor.adr[0])
+        out[sensor.name] = slice(start, start + int(sensor.dim[0]))
+    return out
 
 
 def build_model(
@@ -146,156 +350,42 @@ def build_model(
     design = dict(design)
     geo = suspension_geometry(design, params)
     parts = mass_parts(design["MD"], params)
-    mass_total, com_mm, _ = composite(parts)
+    mass_total, _, _ = composite(parts)
+    origin = np.asarray(params.shaft_centre)
 
     spec = mujoco.MjSpec()
-    spec.modelname = "wm_bo_washer"
-    spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
-    # The part bodies carry no joints: fusing them into the tub and drum halves the body count
-    # (and ~12 % of the step cost) without changing the dynamics.
-    spec.compiler.fusestatic = True
-    spec.option.timestep = solver.timestep
-    spec.option.integrator = INTEGRATORS[solver.integrator]
-    spec.option.gravity = [0.0, -params.gravity, 0.0]
-    # No contacts in the model; an unstable step must show as NaN, not be silently reset.
-    spec.option.disableflags |= (
-        mujoco.mjtDisableBit.mjDSBL_CONTACT | mujoco.mjtDisableBit.mjDSBL_AUTORESET
-    )
-    spec.stat.extent = 1.5
-    spec.stat.center = [0.0, 0.05, 0.33]
-
-    world = spec.worldbody
-    origin = np.asarray(params.shaft_centre)
-    tub = world.add_body(name="tub", pos=origin * MM)
-    tub.add_freejoint(name="tub_free")
-    tub.explicitinertial = True
-    tub.mass = 1e-9  # the tub's mass lives in its part bodies
-    tub.fullinertia = [1e-12, 1e-12, 1e-12, 0.0, 0.0, 0.0]
-    for part in parts:
-        if part.body == "tub":
-            _add_part_body(tub, part, origin)
-    a = axis_direction(params)
-    tilt_quat = np.zeros(4)
-    mujoco.mju_euler2Quat(tilt_quat, [-np.deg2rad(params.tilt_deg), 0, 0], "xyz")
-    r_tub = params.tub_size[0] * MM
-    _visual(
-        tub,
-        type=mujoco.mjtGeom.mjGEOM_CYLINDER,
-        size=[r_tub, 0.26, 0],
-        pos=(tub_point(params, 270.0, 0.0) - origin) * MM,
-        quat=tilt_quat,
-        rgba=[0.7, 0.7, 0.75, 0.35],
-    )
-
-    drum = tub.add_body(name="drum", pos=[0.0, 0.0, 0.0])
-    drum.explicitinertial = True
-    drum.mass = 1e-9
-    drum.fullinertia = [1e-12, 1e-12, 1e-12, 0.0, 0.0, 0.0]
-    if not lock_drum:
-        drum.add_joint(name="drum_hinge", type=mujoco.mjtJoint.mjJNT_HINGE, axis=a, pos=[0, 0, 0])
-    for part in parts:
-        if part.body == "drum":
-            _add_part_body(drum, part, origin)
-    _visual(
-        drum,
-        type=mujoco.mjtGeom.mjGEOM_CYLINDER,
-        size=[params.drum_size[0] * MM, params.drum_size[1] / 2 * MM, 0],
-        pos=(tub_point(params, params.drum_axial, 0.0) - origin) * MM,
-        quat=tilt_quat,
-        rgba=[0.5, 0.55, 0.6, 0.5],
-    )
-    unb = next(p for p in parts if p.name == "unbalance")
-    _visual(
-        drum,
-        type=mujoco.mjtGeom.mjGEOM_SPHERE,
-        size=[params.unbalance_size * MM, 0, 0],
-        pos=(unb.com - origin) * MM,
-        rgba=[0.9, 0.2, 0.2, 1],
-    )
-
-    # Attachment sites: fixed ends on the world, moving ends on the tub.
-    k = design["K"] * KGF * 1000.0  # kgf/mm -> N/m
-    c = design["C"] * params.damping_factor
-    # Static equilibrium: the springs lie in the plane Z = Z_mc through the mass centre, so
-    # equal tensions T with 2 T cos(alpha) = M g balance gravity with no moment.
-    lengths = np.linalg.norm(geo.spring_cabinet - geo.spring_tub, axis=1) * MM
-    vertical = (geo.spring_cabinet[:, 1] - geo.spring_tub[:, 1]) * MM / lengths
-    tension = mass_total * params.gravity / (2.0 * vertical)
-    rest = lengths - tension / k
+    _set_options(spec, params, solver)
+    tub = add_tub(spec, parts, params)
+    add_drum(tub, parts, params, hinge=not lock_drum)
+    k = spring_stiffness(design)
+    rest = spring_rest_lengths(geo, mass_total, k, params)
     for s, name in enumerate(SPRING_NAMES):
-        world.add_site(name=f"spring_{name}_cabinet", pos=geo.spring_cabinet[s] * MM)
-        tub.add_site(name=f"spring_{name}_tub", pos=(geo.spring_tub[s] - origin) * MM)
-        t = spec.add_tendon(name=f"spring_{name}")
-        t.stiffness = [k, 0.0, 0.0]
-        t.damping = [params.spring_damping, 0.0, 0.0]
-        t.springlength = [rest[s], rest[s]]
-        t.wrap_site(f"spring_{name}_cabinet")
-        t.wrap_site(f"spring_{name}_tub")
-        t.width = 0.012
-        t.rgba = [0.2, 0.6, 0.2, 1]
+        add_spring(
+            spec,
+            f"spring_{name}",
+            geo.spring_cabinet[s] * MM,
+            tub,
+            (geo.spring_tub[s] - origin) * MM,
+            k,
+            rest[s],
+            params.spring_damping,
+        )
+    c = design["C"] * params.damping_factor
     for d, name in enumerate(DAMPER_NAMES):
-        world.add_site(name=f"damper_{name}_floor", pos=geo.damper_floor[d] * MM)
-        tub.add_site(name=f"damper_{name}_tub", pos=(geo.damper_tub[d] - origin) * MM)
-        t = spec.add_tendon(name=f"damper_{name}")
-        t.damping = [c, 0.0, 0.0]
-        t.wrap_site(f"damper_{name}_floor")
-        t.wrap_site(f"damper_{name}_tub")
-        t.width = 0.01
-        t.rgba = [0.2, 0.3, 0.8, 1]
+        add_damper(
+            spec,
+            f"damper_{name}",
+            geo.damper_floor[d] * MM,
+            tub,
+            (geo.damper_tub[d] - origin) * MM,
+            c,
+            params.damper_friction_n,
+        )
     sensor_mm = tub_point(params, params.sensor_axial, params.sensor_radial)
     tub.add_site(name="front_top_sensor", pos=(sensor_mm - origin) * MM, size=[0.012, 0, 0])
-
-    slices: dict[str, slice] = {}
-
-    def sensor(name: str, stype: int, objtype: int, objname: str, dim: int) -> None:
-        start = sum(sl.stop - sl.start for sl in slices.values())
-        spec.add_sensor(name=name, type=stype, objtype=objtype, objname=objname)
-        slices[name] = slice(start, start + dim)
-
-    sensor(
-        "sensor_pos",
-        mujoco.mjtSensor.mjSENS_FRAMEPOS,
-        mujoco.mjtObj.mjOBJ_SITE,
-        "front_top_sensor",
-        3,
-    )
-    for name in SPRING_NAMES:
-        sensor(
-            f"spring_{name}_length",
-            mujoco.mjtSensor.mjSENS_TENDONPOS,
-            mujoco.mjtObj.mjOBJ_TENDON,
-            f"spring_{name}",
-            1,
-        )
-    for name in DAMPER_NAMES:
-        sensor(
-            f"damper_{name}_speed",
-            mujoco.mjtSensor.mjSENS_TENDONVEL,
-            mujoco.mjtObj.mjOBJ_TENDON,
-            f"damper_{name}",
-            1,
-        )
-    # Moving ends of every element, for the directions of the forces on cabinet and floor.
-    for name in [f"spring_{n}" for n in SPRING_NAMES] + [f"damper_{n}" for n in DAMPER_NAMES]:
-        sensor(
-            f"{name}_tub_pos",
-            mujoco.mjtSensor.mjSENS_FRAMEPOS,
-            mujoco.mjtObj.mjOBJ_SITE,
-            f"{name}_tub",
-            3,
-        )
     if not lock_drum:
-        act = spec.add_actuator(
-            name="drum_servo", target="drum_hinge", trntype=mujoco.mjtTrn.mjTRN_JOINT
-        )
-        act.set_to_velocity(kv=params.servo_gain)
-        sensor(
-            "drum_speed",
-            mujoco.mjtSensor.mjSENS_JOINTVEL,
-            mujoco.mjtObj.mjOBJ_JOINT,
-            "drum_hinge",
-            1,
-        )
+        add_drive(spec, params)
+    add_sensors(spec, drum_speed=not lock_drum)
 
     spec.compile()
     # Simulate the MJCF text itself, not the spec: ``to_xml`` prints numbers to about six
@@ -307,10 +397,8 @@ def build_model(
     model = mujoco.MjModel.from_xml_string(mjcf)
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
-    sensor_start = data.site("front_top_sensor").xpos.copy()
     return WasherModel(
         model=model,
-        spec=spec,
         mjcf=mjcf,
         design=design,
         geometry=geo,
@@ -318,6 +406,7 @@ def build_model(
         spring_stiffness=k,
         spring_rest_length=rest,
         damper_coefficient=c,
-        sensor_start=sensor_start,
-        sensor_slices=slices,
+        damper_friction=params.damper_friction_n,
+        sensor_start=data.site("front_top_sensor").xpos.copy(),
+        sensor_slices=sensor_slices(model),
     )

@@ -10,38 +10,20 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
+from wm_bo.design_space import DV_BY_NAME
+
 KGF = 9.80665  # N per kgf (standard gravity), for Table 1's kgf units
 
 DAMPING_UNITS: dict[str, float] = {
-    # Adams View's default unit system is mm, kg, N, s, so a "damping" typed into it is N*s/mm.
+    # A plausibility reading (docs/model.md "Damping units"): damping ratios 0.1-0.8.
     "N.s/mm": 1000.0,
     # Table 1's printed unit, read literally.
     "kgf.s/mm": KGF * 1000.0,
 }
-
-
-@dataclass(frozen=True)
-class Part:
-    """A rigid part of the suspended assembly, as a homogeneous box or thin cylindrical shell.
-
-    Attributes:
-        name: Part name (also the MuJoCo body name).
-        mass: Mass in kg (for the counterweights it follows from the density DV instead).
-        axial: Position of the part's mass centre along the tub axis from the shaft mass centre
-            P_c, in mm (positive to the front).
-        radial: Offset of the mass centre from the axis, in mm, in the tilted vertical plane
-            (positive up).
-        shape: ``"shell"`` (thin cylindrical shell about the axis) or ``"box"``.
-        size: Shell: (radius, length) in mm. Box: full edge lengths (lateral, radial, axial) mm.
-
-    """
-
-    name: str
-    mass: float
-    axial: float
-    radial: float
-    shape: str
-    size: tuple[float, ...]
+DAMPER_LEANS: tuple[str, ...] = ("a_frame", "v")
+SPIN_PROFILES: tuple[str, ...] = ("fixed_duration", "fixed_rate")
+# Named axial places of the unbalance (mm from P_c along the axis): the drum spans 80-520 mm.
+UNBALANCE_PLACES: dict[str, float] = {"rear": 100.0, "middle": 300.0, "front": 500.0}
 
 
 @dataclass(frozen=True)
@@ -58,13 +40,9 @@ class WasherParameters:
     z_mc: float = 334.562675  # paper: Z of the tub-drum assembly's mass centre (mm)
     spring_radius: float = 329.27  # paper: radius of the springs' tub ends about the axis (mm)
     damper_radius: float = 349.8107  # paper: radius of the dampers' upper ends (mm)
-    md_lower: float = 4.07e-6  # paper: Table 1 bounds of DV MD (kg/mm^3)
-    md_nominal: float = 4.50e-6
-    md_upper: float = 9.37e-6
     md_upper_extra_mass: float = (
         10.0  # paper: at MD's upper bound a front balancer is 10 kg heavier
     )
-    duration: float = 120.0  # paper: length of one spin-up simulation (s)
 
     # --- our choices (docs/model.md) ----------------------------------------------------------
     # Parts of the assembly without the three counterweights (the paper's M_N, Z_mcN). The tub
@@ -79,6 +57,7 @@ class WasherParameters:
     drum_axial: float = 300.0  # drum mass centre from P_c along the axis (mm)
     unbalance_mass: float = 1.0  # kg
     unbalance_radius: float = 250.0  # mm from the axis, at the drum wall
+    unbalance_axial: float = 300.0  # mm from P_c along the axis: mid-drum (UNBALANCE_PLACES)
     unbalance_size: float = 60.0  # radius of the lump, drawn and for its own inertia (mm)
     # Counterweights: front-up, front-down (density = DV MD) and rear (density from Eq 5).
     cw_front_axial: float = 510.0
@@ -97,6 +76,12 @@ class WasherParameters:
     front_damper_z_nominal: float = 530.0  # Z_m at the nominal side angle (mm)
     rear_damper_z_nominal: float = 125.0  # Z_f at the nominal side angle (mm)
     damping_unit: str = "N.s/mm"  # reading of Table 1's damping (DAMPING_UNITS)
+    # Which way the dampers lean (DAMPER_LEANS): "a_frame", the tub ends inboard of the floor
+    # ends, is Eq 8 with damper A on the +X side (the viewer's right).
+    damper_lean: str = "a_frame"
+    # Coulomb friction of each damper (N), as MuJoCo tendon frictionloss; 0 is the paper's
+    # viscous "simple damper".
+    damper_friction_n: float = 0.0
     # Parasitic damping of each spring (coil and hook friction, the door bellows' share), N*s/m.
     spring_damping: float = 0.0
 
@@ -104,12 +89,37 @@ class WasherParameters:
     sensor_axial: float = 530.0
     sensor_radial: float = 330.0
 
-    # Spin profile (monotone, fixed ramp rate; docs/model.md "Spin profile").
+    # Spin profile (wm_bo/washer/spin.py, docs/model.md "Spin profile"): the distribution
+    # phase's knots (time s, speed rpm), then a ramp to W of one of SPIN_PROFILES.
+    spin_profile: str = "fixed_duration"
+    distribution_phase: bool = True
     spin_knots: tuple[tuple[float, float], ...] = ((0.0, 0.0), (10.0, 95.0), (30.0, 110.0))
-    ramp_rate_rpm_s: float = 22.75  # after the last knot, up to W; 1700 rpm is reached at 99.9 s
+    ramp_end_s: float = 100.0  # "fixed_duration": W is reached at this time, whatever W
+    ramp_rate_rpm_s: float = 22.75  # "fixed_rate": the slope up to W (1700 rpm at 99.9 s)
     servo_gain: float = 200.0  # velocity servo gain kv (N*m*s/rad)
 
     gravity: float = 9.81  # m/s^2
+
+    def __post_init__(self) -> None:
+        for name, value, allowed in (
+            ("damping_unit", self.damping_unit, DAMPING_UNITS),
+            ("damper_lean", self.damper_lean, DAMPER_LEANS),
+            ("spin_profile", self.spin_profile, SPIN_PROFILES),
+        ):
+            if value not in allowed:
+                raise ValueError(f"{name} {value!r} is not known; allowed: {', '.join(allowed)}")
+        for name in ("unbalance_mass", "unbalance_radius", "damper_friction_n", "spring_damping"):
+            if not getattr(self, name) >= 0.0:
+                raise ValueError(f"{name}={getattr(self, name)!r} must be a number >= 0")
+        for name in ("ramp_rate_rpm_s", "servo_gain"):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"{name}={getattr(self, name)!r} must be a number > 0")
+        last_knot_s = self.spin_knots[-1][0] if self.distribution_phase else 0.0
+        if not self.ramp_end_s > last_knot_s:
+            raise ValueError(
+                f"ramp_end_s={self.ramp_end_s!r} must be after the distribution phase's end "
+                f"({last_knot_s:g} s)"
+            )
 
     def with_(self, **changes: object) -> WasherParameters:
         """A copy with some fields replaced."""
@@ -118,13 +128,22 @@ class WasherParameters:
     @property
     def damping_factor(self) -> float:
         """Multiplier from DV C's number to N*s/m under :attr:`damping_unit`."""
-        try:
-            return DAMPING_UNITS[self.damping_unit]
-        except KeyError:
-            raise ValueError(
-                f"damping_unit {self.damping_unit!r} is not known; allowed: "
-                f"{', '.join(DAMPING_UNITS)}"
-            ) from None
+        return DAMPING_UNITS[self.damping_unit]
+
+    @property
+    def md_lower(self) -> float:
+        """DV MD's lower bound (kg/mm^3), where Eq 5 gives the rear counterweight no mass."""
+        return DV_BY_NAME["MD"].lower
+
+    @property
+    def md_nominal(self) -> float:
+        """DV MD's nominal value (kg/mm^3)."""
+        return DV_BY_NAME["MD"].nominal
+
+    @property
+    def md_upper(self) -> float:
+        """DV MD's upper bound (kg/mm^3)."""
+        return DV_BY_NAME["MD"].upper
 
     @property
     def cw_front_volume(self) -> float:

@@ -36,9 +36,12 @@ class SimulationSettings:
     Attributes:
         duration: Simulated time (s); the paper's runs are 120 s.
         solver: Integrator and timestep.
-        max_displacement_mm: A sensor displacement beyond this (mm) fails the run: the tub of a
-            real machine would have struck its cabinet, and the model, which has no contact
-            with the cabinet, is no longer a model of the machine (``docs/model.md``).
+        max_displacement_mm: A sensor displacement beyond this (mm) in any direction fails the
+            run: the tub of a real machine would have struck its cabinet's top, and the model,
+            which has no contact with the cabinet, is no longer a model of the machine
+            (``docs/model.md``, "Simulation, outputs and failures").
+        max_lateral_mm: The same for the lateral (X) displacement: the gap between the tub's
+            side and the cabinet's wall is narrower than the one above it.
         speed_tolerance: Largest allowed relative error of the drum speed against the profile
             at the end of the run; beyond it the servo lost the drum and the run fails.
         output_interval: Sampling interval (s) of the returned time series; metrics always use
@@ -49,6 +52,7 @@ class SimulationSettings:
     duration: float = 120.0
     solver: SolverSettings = field(default_factory=SolverSettings)
     max_displacement_mm: float = 50.0
+    max_lateral_mm: float = 23.0
     speed_tolerance: float = 0.02
     output_interval: float = 0.01
 
@@ -130,7 +134,7 @@ def _failure(
     sensordata: np.ndarray,
     data: mujoco.MjData,
     disp_mm: np.ndarray,
-    speed: np.ndarray | None,
+    speed: np.ndarray,
     target: np.ndarray,
     settings: SimulationSettings,
 ) -> str:
@@ -149,10 +153,15 @@ def _failure(
             f"collision: sensor displacement {peak:.0f} mm exceeds the "
             f"{settings.max_displacement_mm:g} mm the tub has before it strikes the cabinet"
         )
-    if speed is not None:
-        err = abs(speed[-1] - target[-1]) / max(abs(target[-1]), 1e-9)
-        if err > settings.speed_tolerance:
-            return f"servo: final drum speed off its target by {100 * err:.1f} %"
+    lateral = np.abs(disp_mm[:, 0]).max()
+    if lateral > settings.max_lateral_mm:
+        return (
+            f"collision: lateral sensor displacement {lateral:.0f} mm exceeds the "
+            f"{settings.max_lateral_mm:g} mm gap between the tub and the cabinet's side"
+        )
+    err = abs(speed[-1] - target[-1]) / max(abs(target[-1]), 1e-9)
+    if err > settings.speed_tolerance:
+        return f"servo: final drum speed off its target by {100 * err:.1f} %"
     return ""
 
 
@@ -166,7 +175,9 @@ def element_forces(wm: WasherModel, sensordata: np.ndarray) -> dict[str, np.ndar
 
     A spring in tension pulls its cabinet end towards the tub; a damper being lengthened pulls
     its floor end towards the tub. Forces follow from the recorded lengths, lengthening speeds
-    and moving-end positions, with the constants the model was built with.
+    and moving-end positions, with the constants the model was built with. A damper's Coulomb
+    friction is taken at its full value F sign(v) whenever the damper moves: exact while it
+    slides, an upper bound in the brief sticking spells.
     """
     sl = wm.sensor_slices
     out: dict[str, np.ndarray] = {}
@@ -180,9 +191,9 @@ def element_forces(wm: WasherModel, sensordata: np.ndarray) -> dict[str, np.ndar
         tub_end = sensordata[:, sl[f"damper_{name}_tub_pos"]]
         unit = tub_end - wm.geometry.damper_floor[d] * 1e-3
         unit /= _row_norm(unit)[:, None]
-        out[f"damper_{name}"] = (
-            wm.damper_coefficient * sensordata[:, sl[f"damper_{name}_speed"]] * unit
-        )
+        speed = sensordata[:, sl[f"damper_{name}_speed"]]
+        force = wm.damper_coefficient * speed + wm.damper_friction * np.sign(speed)
+        out[f"damper_{name}"] = force * unit
     return out
 
 

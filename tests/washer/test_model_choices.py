@@ -1,0 +1,179 @@
+"""The model's open choices: spin profiles, damper lean, friction dampers, unbalance place.
+
+Each variant is checked against an independent calculation: the profile against its defining
+times and slopes, the V lean against Eqs 8/10/13, friction against the energy a Coulomb force
+dissipates per cycle, the unbalance place against Eq 5's mass centre.
+"""
+
+import mujoco
+import numpy as np
+import pytest
+
+from wm_bo.design_space import DV_BY_NAME, make_design, nominal_design
+from wm_bo.washer import geometry as geo
+from wm_bo.washer.mass import composite, mass_parts
+from wm_bo.washer.model import SolverSettings, add_damper
+from wm_bo.washer.parameters import DEFAULT_PARAMETERS as P
+from wm_bo.washer.parameters import UNBALANCE_PLACES, WasherParameters
+from wm_bo.washer.simulate import SimulationSettings, simulate
+from wm_bo.washer.spin import ramp_end_time, speed_rpm
+
+W_LEVELS = (800.0, 1300.0, 1700.0)
+
+
+@pytest.mark.parametrize("w", W_LEVELS)
+def test_fixed_duration_profile_reaches_w_at_the_fixed_time_with_zero_slope(w):
+    t = np.linspace(0.0, 120.0, 120001)
+    v = speed_rpm(t, w, P)
+    assert np.all(np.diff(v) >= -1e-12)  # monotone
+    assert v[t >= P.ramp_end_s].min() == pytest.approx(w)
+    assert v[t < P.ramp_end_s - 1.0].max() < w
+    # Adams STEP: zero slope where it leaves the distribution phase and where it reaches W.
+    dt = t[1] - t[0]
+    slope = np.gradient(v, dt)
+    t0 = P.spin_knots[-1][0]
+    assert abs(slope[np.searchsorted(t, t0 + 0.01)]) < 0.01 * (w - 110.0) / (P.ramp_end_s - t0)
+    assert abs(slope[np.searchsorted(t, P.ramp_end_s - 0.01)]) < 0.01 * w / P.ramp_end_s
+    # Until the distribution phase ends, every W has the same history.
+    assert np.array_equal(v[t <= t0], speed_rpm(t[t <= t0], 800.0, P))
+
+
+def test_fixed_duration_crosses_the_resonances_faster_for_a_higher_w():
+    t = np.array([40.0])
+    assert np.all(np.diff([speed_rpm(t, w, P)[0] for w in W_LEVELS]) > 0)
+
+
+def test_fixed_rate_profile_is_the_same_below_w_for_every_w():
+    params = P.with_(spin_profile="fixed_rate")
+    t = np.linspace(0.0, 120.0, 12001)
+    low = speed_rpm(t, 800.0, params)
+    high = speed_rpm(t, 1700.0, params)
+    below = low < 800.0
+    np.testing.assert_allclose(low[below], high[below], rtol=1e-12)
+    assert ramp_end_time(1700.0, params) == pytest.approx(30.0 + (1700 - 110) / 22.75)
+
+
+def test_profile_without_distribution_phase_starts_its_ramp_at_rest():
+    params = P.with_(distribution_phase=False)
+    t = np.linspace(0.0, 120.0, 1201)
+    v = speed_rpm(t, 1300.0, params)
+    assert v[0] == 0.0 and v[t >= params.ramp_end_s].min() == pytest.approx(1300.0)
+    assert np.all(np.diff(v) >= 0)
+    # No dwell: no stretch of 10 s at 90-110 rpm.
+    assert ((v > 90) & (v < 110)).sum() * (t[1] - t[0]) < 10.0
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "words"),
+    [
+        ("spin_profile", "linear", ["spin_profile", "fixed_duration", "fixed_rate"]),
+        ("damper_lean", "x", ["damper_lean", "a_frame", "v"]),
+        ("damping_unit", "Ns/m", ["damping_unit", "N.s/mm"]),
+        ("damper_friction_n", -1.0, ["damper_friction_n", ">= 0"]),
+        ("ramp_end_s", 20.0, ["ramp_end_s", "30"]),
+    ],
+)
+def test_bad_model_choice_names_the_field_and_what_is_allowed(field, value, words):
+    with pytest.raises(ValueError) as err:
+        WasherParameters(**{field: value})
+    for word in words:
+        assert word in str(err.value)
+
+
+def random_designs(n, seed=1):
+    rng = np.random.default_rng(seed)
+    return [
+        make_design({k: rng.uniform(dv.lower, dv.upper) for k, dv in DV_BY_NAME.items()})
+        for _ in range(n)
+    ] + [nominal_design()]
+
+
+@pytest.mark.parametrize("design", random_designs(10))
+def test_v_lean_satisfies_eq8_mirrored_and_keeps_the_angles(design):
+    params = P.with_(damper_lean="v")
+    g = geo.suspension_geometry(design, params)
+    for d, (beta, gamma) in enumerate(
+        [(design["FA"], design["DFR"])] * 2 + [(design["RA"], design["DRR"])] * 2
+    ):
+        m, n = g.damper_floor[d], g.damper_tub[d]
+        side = 1.0 if m[0] > 0 else -1.0
+        cot_b, cot_g = 1 / np.tan(np.deg2rad(beta)), 1 / np.tan(np.deg2rad(gamma))
+        # Eq 8 with damper A on the machine's own right (-X), mirrored to +X: tub end outboard.
+        assert abs(n[0] - (m[0] + side * (n[1] - m[1]) * cot_b)) < 1e-9
+        assert abs(n[0]) > abs(m[0])
+        assert abs((n[2] - m[2]) - (n[1] - m[1]) * cot_g) < 1e-9  # Eq 10's plane
+        assert abs(geo.cylinder_residual(params, n, params.damper_radius)) < 1e-6  # Eq 13
+        assert geo.damper_front_angle(m, n) == pytest.approx(beta, abs=1e-9)
+        assert geo.damper_side_angle(m, n) == pytest.approx(gamma, abs=1e-9)
+
+
+def _friction_rig(friction_n, coefficient, amplitude_m=0.015, freq_hz=3.0, cycles=6):
+    """One damper built by the washer's own ``add_damper``, driven harmonically along its line.
+
+    Returns the energy the drive put in over the last cycle (J) and the damper speeds (m/s)
+    and positions (m) over that cycle, sampled every step.
+    """
+    solver = SolverSettings()
+    spec = mujoco.MjSpec()
+    spec.option.timestep = solver.timestep
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_RK4
+    spec.option.gravity = [0.0, 0.0, 0.0]
+    body = spec.worldbody.add_body(name="tub")
+    body.add_joint(name="slide", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 1, 0])
+    body.explicitinertial = True
+    body.mass = 10.0
+    body.fullinertia = [1e-2, 1e-2, 1e-2, 0, 0, 0]
+    add_damper(spec, "damper", np.array([0.0, -0.25, 0.0]), body, np.zeros(3), coefficient,
+               friction_n)  # fmt: skip
+    drive = spec.add_actuator(name="drive", target="slide", trntype=mujoco.mjtTrn.mjTRN_JOINT)
+    drive.set_to_velocity(kv=5000.0)  # stiff tracking: 2 ms against a 333 ms period
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    omega = 2 * np.pi * freq_hz
+    per_cycle = int(round(1.0 / freq_hz / model.opt.timestep))
+    data.qvel[0] = amplitude_m * omega
+    work, speeds, places = 0.0, [], []
+    for k in range(cycles * per_cycle):
+        data.ctrl[0] = amplitude_m * omega * np.cos(omega * k * model.opt.timestep)
+        mujoco.mj_step(model, data)
+        if k >= (cycles - 1) * per_cycle:
+            work += data.actuator_force[0] * data.qvel[0] * model.opt.timestep
+            speeds.append(data.qvel[0])
+            places.append(data.qpos[0])
+    return work, np.array(speeds), np.array(places), model.opt.timestep
+
+
+@pytest.mark.parametrize(("friction_n", "coefficient"), [(100.0, 0.0), (50.0, 0.0), (100.0, 500.0)])
+def test_friction_damper_dissipates_coulomb_energy_per_cycle(friction_n, coefficient):
+    work, v, y, dt = _friction_rig(friction_n, coefficient)
+    # Over a closed cycle the drive's work is what the damper dissipated (the body's kinetic
+    # energy is periodic). Coulomb + viscous dissipate F * integral|v| + c * integral v^2,
+    # for a harmonic motion of amplitude X: 4 F X + pi c omega X^2.
+    exact = friction_n * np.abs(v).sum() * dt + coefficient * (v * v).sum() * dt
+    x = (y.max() - y.min()) / 2.0
+    harmonic = 4 * friction_n * x + np.pi * coefficient * 2 * np.pi * 3.0 * x * x
+    # 2 %: MuJoCo's frictionloss is a soft constraint that lets the damper creep near v = 0
+    # (measured 0.5-0.9 % less than ideal Coulomb at this timestep).
+    assert work == pytest.approx(exact, rel=0.02)
+    assert work == pytest.approx(harmonic, rel=0.02)
+
+
+def test_friction_dampers_run_in_the_washer_and_damp_the_peak():
+    settings = SimulationSettings(duration=40.0)
+    viscous = simulate({"C": 0.4}, P, settings, timeseries=False)
+    both = simulate({"C": 0.4}, P.with_(damper_friction_n=100.0), settings, timeseries=False)
+    assert viscous.status == both.status == "ok", (viscous.reason, both.reason)
+    assert both.objective_mm < viscous.objective_mm
+    # The reported peak damper force carries the friction: at least F whenever it moves.
+    assert both.metrics["peak_damper_A_force_N"] >= 100.0
+
+
+@pytest.mark.parametrize("place", list(UNBALANCE_PLACES))
+def test_unbalance_place_moves_the_lump_and_keeps_eq5_mass_centre(place):
+    params = P.with_(unbalance_axial=UNBALANCE_PLACES[place])
+    parts = mass_parts(P.md_nominal, params)
+    unb = next(p for p in parts if p.name == "unbalance")
+    expected = geo.tub_point(params, UNBALANCE_PLACES[place], -params.unbalance_radius)
+    np.testing.assert_allclose(unb.com, expected, atol=1e-9)
+    _, com, _ = composite(parts)
+    assert com[2] == pytest.approx(P.z_mc, abs=1e-9)
