@@ -159,6 +159,22 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_variants(args: argparse.Namespace) -> int:
+    from wm_bo.experiment.variants import run_variants
+
+    report = run_variants(
+        args.out,
+        variants=args.variant,
+        configs_dir=args.configs,
+        workers=args.workers,
+        duration=args.duration,
+        budget=(args.n_init, args.n_iter),
+        progress=not args.quiet,
+    )
+    print(f"wrote {report}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``wm-bo`` argument parser."""
     parser = _Parser(prog="wm-bo", description=__doc__.splitlines()[0])
@@ -231,6 +247,24 @@ def build_parser() -> argparse.ArgumentParser:
         "studies use their configs)",
     )
     p.set_defaults(func=_cmd_reproduce)
+
+    p = command(
+        "variants",
+        "the Fig 9 sweep and a short 5-DV optimisation under each model variant: REPORT.md",
+    )
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument(
+        "--variant",
+        action="append",
+        metavar="NAME",
+        help="run only this variant (repeatable; default: all of wm_bo.experiment.variants)",
+    )
+    p.add_argument("--configs", default=None, metavar="DIR", help="folder with case1_5dv_ei.toml")
+    p.add_argument("--workers", type=_count, default=0, metavar="N", help="default 0: every core")
+    p.add_argument("--duration", type=_duration, metavar="S", help="simulated time (default 120)")
+    p.add_argument("--n-init", type=_count, default=20, metavar="N", help="LHS points (20)")
+    p.add_argument("--n-iter", type=_count, default=30, metavar="N", help="EI infills (30)")
+    p.set_defaults(func=_cmd_variants)
     return parser
 
 

@@ -17,9 +17,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from wm_bo.design_space import DV_BY_NAME, DesignSpace
+from wm_bo.design_space import DV_BY_NAME, DesignSpace, make_design
 from wm_bo.evaluators import make_evaluator
 from wm_bo.experiment.config import ExperimentConfig, load_config
+from wm_bo.experiment.mechanism import mechanism_table, mechanism_text, peak_speed
 from wm_bo.experiment.runner import (
     BEST_TIMESERIES,
     STANDARD_TIMESERIES,
@@ -41,6 +42,7 @@ from wm_bo.figures import (
     plot_sweep,
     write_table,
 )
+from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
 from wm_bo.washer.simulate import SimulationSettings
 
 # Case studies: (case, acquisition label) per paper table, in the paper's order.
@@ -66,32 +68,6 @@ PAPER_RESULTS: dict[str, dict[str, float]] = {
                      "F_X": 2.5468, "IN": 26},
 }  # fmt: skip
 BOUND_TOLERANCE = 0.01  # a DV within 1 % of its range from a bound "ends at the bound"
-
-# Physical reasons for the Fig 9 directions that differ from the paper's, keyed by (DV, our
-# direction) so that a reason is printed only for the result it explains. The numbers are the
-# linear model's damped modes (experiments/sweep_modes.py, results/sweep_modes.txt); the model
-# card (docs/model.md, "Parametric analysis") gives the full argument.
-TREND_REASONS: dict[tuple[str, str], str] = {
-    ("W", "flat"): (
-        "the spin profile ramps at a fixed rate, so the speed history below W, and with it "
-        "the resonance passage that sets the peak, is the same for every W; above ~4x the "
-        "highest mode the steady response sits on the mass line (4.88, 4.86, 4.85 mm at 800, "
-        "1300, 1700 rpm). A W effect needs a profile that changes with W, which the paper "
-        "does not give"
-    ),
-    ("K", "falls"): (
-        "stiffer springs move the lightly damped 115-140 rpm mode away from the 95-110 rpm "
-        "distribution dwell (114 -> 121 rpm from K = 0.65 to 1.75)"
-    ),
-    ("A", "grows"): (
-        "springs inclined further from the vertical lower that mode from 140 rpm (5 deg) "
-        "to 115 rpm (18 deg), onto the end of the dwell"
-    ),
-    ("FA", "falls"): (
-        "a larger front angle turns the front dampers towards that mode's motion; its "
-        "damping ratio rises from 0.11 to 0.16"
-    ),
-}
 
 
 def default_configs_dir() -> Path:
@@ -274,9 +250,9 @@ def write_report(
         markdown_table(trend_directions(sweep), "DV"),
         f"{int(trend_directions(sweep)['agree'].sum())} of {sweep['dv'].nunique()} directions "
         "agree with the paper's. Where they differ (the model's constants were not tuned to "
-        'match; docs/model.md, "Parametric analysis", has the argument):',
+        "match; `wm-bo variants` shows which directions depend on the model's open choices):",
         "",
-        *_trend_reasons(trend_directions(sweep)),
+        *_trend_reasons(trend_directions(sweep), standard, DEFAULT_PARAMETERS),
         "",
     ]
     for study, runs in STUDIES.items():
@@ -365,16 +341,30 @@ def write_report(
     return path
 
 
-def _trend_reasons(trends: pd.DataFrame) -> list[str]:
-    """One bullet per DV whose direction differs from the paper's."""
-    lines = []
+def _trend_reasons(
+    trends: pd.DataFrame, standard: Mapping[str, Any], params: WasherParameters
+) -> list[str]:
+    """One bullet per DV whose direction differs from the paper's, with its mechanism.
+
+    The mechanism is the linear model's account of what moves between the DV's bounds at the
+    drum speed of the standard design's peak (:mod:`wm_bo.experiment.mechanism`).
+    """
+    if standard["status"] != "ok":
+        return ["- the standard design failed; no mechanism to compute"]
+    speed = peak_speed(standard["metrics"], make_design()["W"], params)
+    mech = mechanism_table(params, speed)
+    lines = [
+        f"The standard design peaks at {speed:.0f} rpm; at that speed, from each DV's lower to "
+        "its upper bound (the rest nominal):",
+        "",
+    ]
     for name, row in trends.iterrows():
-        if row["agree"]:
-            continue
-        reason = TREND_REASONS.get((str(name), row["direction"]))
-        text = reason or "no reason recorded for this result; see docs/model.md"
-        lines.append(f"- {name} {row['direction']} (paper: {row['paper']}): {text}.")
-    return lines or ["- none"]
+        if not row["agree"]:
+            lines.append(
+                f"- {name} {row['direction']} (paper: {row['paper']}): "
+                f"{mechanism_text(str(name), mech.loc[name])}."
+            )
+    return lines if len(lines) > 2 else ["- none"]
 
 
 def _bound_consistency(

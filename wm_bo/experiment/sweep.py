@@ -102,9 +102,10 @@ def trend_directions(sweep: pd.DataFrame) -> pd.DataFrame:
     """Each DV's effect on max |X| in a sweep, beside the paper's reading of Fig 9.
 
     Returns:
-        Indexed by DV: ``direction`` ("grows"/"falls"/"flat", the sign of the least-squares
-        slope over the levels), ``monotone``, ``change_mm`` (value at level 1 minus level 0), the
-        ``paper`` direction and whether they ``agree``.
+        Indexed by DV: ``direction`` ("grows"/"falls"/"flat": the sign of the least-squares
+        slope over the levels that ran; "failed" with fewer than two), ``monotone``,
+        ``change_mm`` (value at level 1 minus level 0), the ``paper`` direction and whether
+        they ``agree``.
 
     """
     out = {}
@@ -118,7 +119,12 @@ def trend_directions(sweep: pd.DataFrame) -> pd.DataFrame:
         scale = np.abs(y[ok]).max() if ok.any() else 0.0
         steps = np.diff(y[ok])
         steps[np.abs(steps) <= 1e-9 * scale] = 0.0
-        direction = "flat" if abs(slope) <= 1e-9 * scale else "grows" if slope > 0 else "falls"
+        if ok.sum() < 2:
+            direction = "failed"  # too few runs that did not fail to show a direction
+        elif abs(slope) <= 1e-9 * scale:
+            direction = "flat"
+        else:
+            direction = "grows" if slope > 0 else "falls"
         out[name] = {
             "direction": direction,
             "monotone": bool((steps >= 0).all() or (steps <= 0).all()),

@@ -1,0 +1,46 @@
+"""`wm-bo variants` end to end on two variants with short runs and a tiny budget."""
+
+import pandas as pd
+import pytest
+
+from wm_bo.cli import main
+from wm_bo.design_space import nominal_design
+from wm_bo.experiment.mechanism import mechanism
+from wm_bo.washer.parameters import DEFAULT_PARAMETERS
+
+
+def test_variants_command_writes_tables_and_a_report_of_its_own_numbers(tmp_path, capsys):
+    out = tmp_path / "variants"
+    args = ["variants", "--out", str(out), "--duration", "25", "--workers", "2"]
+    args += ["--n-init", "3", "--n-iter", "1", "--variant", "default", "--variant", "friction"]
+    assert main([*args, "--quiet"]) == 0
+    table = pd.read_csv(out / "variants.csv", index_col=0)
+    directions = pd.read_csv(out / "directions.csv")
+    mech = pd.read_csv(out / "mechanism.csv", index_col=0)
+    assert list(table.index) == ["default", "friction"]
+    assert set(directions["variant"]) == {"default", "friction"}
+    assert len(directions) == 18 and len(mech) == 18
+    # Friction damps the standard design's peak; both optimisations ran their budget.
+    assert table.loc["friction", "standard_peak_mm"] < table.loc["default", "standard_peak_mm"]
+    for name in table.index:
+        history = pd.read_csv(out / name / "optimum" / "history.csv")
+        assert len(history) == 1 + 3 + 1
+    # The report quotes the run's own numbers: the mechanism row recomputed here matches.
+    speed = table.loc["default", "peak_speed_rpm"]
+    again = mechanism(nominal_design(), DEFAULT_PARAMETERS, speed)
+    assert again["steady_x_mm"] == pytest.approx(
+        table.loc["default", "standard_steady_x_mm"], rel=1e-9
+    )
+    report = (out / "REPORT.md").read_text()
+    assert f"{table.loc['default', 'standard_peak_mm']:.4f}" in report
+    row = mech[mech["variant"] == "default"].loc["K"]
+    assert f"{row['mode_rpm_lo']:.0f} -> {row['mode_rpm_hi']:.0f} rpm" in report
+    # A rerun reuses every finished sweep and optimisation.
+    assert main([*args, "--quiet"]) == 0
+    pd.testing.assert_frame_equal(pd.read_csv(out / "variants.csv", index_col=0), table)
+
+
+def test_unknown_variant_is_a_one_line_error(tmp_path, capsys):
+    assert main(["variants", "--out", str(tmp_path), "--variant", "bogus"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and "bogus" in err and "fixed_rate" in err

@@ -1,0 +1,250 @@
+"""Which of the paper's conclusions survive the model's open choices.
+
+For each model variant (a set of :class:`~wm_bo.washer.parameters.WasherParameters` overrides:
+spin profile, unbalance place, friction dampers, damper lean, damping unit) the command runs the
+Fig 9 sweep, the standard design, and a short 5-DV optimisation, then tabulates each DV's
+direction against the paper's, the standard peak, the optimum's bounds against the paper's
+finding (W and K at the lower bound, MD and C at the upper), and the mechanism behind each
+direction: the linear model's critical mode and forcing at each DV's bounds, computed in the
+same run. Every number in ``REPORT.md`` comes from this run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from wm_bo.design_space import DV_BY_NAME, DV_NAMES, make_design
+from wm_bo.evaluators import make_evaluator
+from wm_bo.experiment.config import ExperimentConfig, load_config
+from wm_bo.experiment.mechanism import mechanism, mechanism_table, mechanism_text, peak_speed
+from wm_bo.experiment.paper import _run_case, code_version, default_configs_dir
+from wm_bo.experiment.sweep import SWEEP_CSV, run_sweep, trend_directions
+from wm_bo.figures import markdown_table
+from wm_bo.washer.parameters import DEFAULT_PARAMETERS
+from wm_bo.washer.simulate import SimulationSettings, simulate
+
+# name -> (what it changes, WasherParameters overrides). "default" is the model the results use.
+VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
+    "default": ("the default model", {}),
+    "fixed_rate": ("spin profile: fixed ramp rate (22.75 rpm/s)", {"spin_profile": "fixed_rate"}),
+    "no_distribution": (
+        "spin profile: fixed duration, no distribution phase",
+        {"distribution_phase": False},
+    ),
+    "unbalance_front": ("unbalance at the drum's front (500 mm)", {"unbalance_axial": 500.0}),
+    "unbalance_rear": ("unbalance at the drum's rear (100 mm)", {"unbalance_axial": 100.0}),
+    "friction": ("dampers with 100 N Coulomb friction besides C", {"damper_friction_n": 100.0}),
+    "v_lean": ("dampers lean as a V", {"damper_lean": "v"}),
+    "kgf_damping": ("damping read literally as kgf.s/mm", {"damping_unit": "kgf.s/mm"}),
+}
+# The paper's optimum bounds in both case studies (its "findings" 4 and 5).
+PAPER_BOUNDS: dict[str, str] = {"W": "lower", "K": "lower", "MD": "upper", "C": "upper"}
+BOUND_TOLERANCE = 0.01  # within 1 % of the range from a bound counts as "at the bound"
+
+
+def bound_of(name: str, value: float) -> str:
+    """``"lower"``, ``"upper"`` or ``"inside"`` for a DV value."""
+    u = DV_BY_NAME[name].to_unit(value)
+    if u <= BOUND_TOLERANCE:
+        return "lower"
+    if u >= 1.0 - BOUND_TOLERANCE:
+        return "upper"
+    return "inside"
+
+
+def variant_config(base: ExperimentConfig, name: str, n_init: int, n_iter: int) -> ExperimentConfig:
+    """A short 5-DV EI run of ``base`` under variant ``name``'s model."""
+    return dataclasses.replace(
+        base,
+        name=f"variant_{name}",
+        description=f"5-DV EI under the model variant '{name}' ({VARIANTS[name][0]})",
+        model={**base.model, **VARIANTS[name][1]},
+        bo=dataclasses.replace(base.bo, n_init=n_init, n_iter=n_iter),
+    )
+
+
+def _run_one(
+    name: str,
+    out: Path,
+    base: ExperimentConfig,
+    settings: SimulationSettings,
+    workers: int,
+    budget: tuple[int, int],
+    progress: bool,
+) -> dict[str, Any]:
+    """Sweep, standard design, mechanism table and short optimisation of one variant."""
+    params = DEFAULT_PARAMETERS.with_(**VARIANTS[name][1])
+    folder = out / name
+    if (folder / "sweep" / SWEEP_CSV).exists():
+        sweep = pd.read_csv(folder / "sweep" / SWEEP_CSV)
+    else:
+        with make_evaluator("process", workers) as evaluator:
+            sweep = run_sweep(
+                folder / "sweep",
+                settings=settings,
+                params=params,
+                evaluator=evaluator,
+                progress=progress,
+            )
+    standard = simulate(None, params, settings, timeseries=False)
+    trends = trend_directions(sweep)
+    row: dict[str, Any] = {
+        "variant": name,
+        "changes": VARIANTS[name][0],
+        "standard_status": standard.status,
+        "standard_peak_mm": standard.objective_mm,
+        "agree": int(trends["agree"].sum()),
+        "failed_sweep_runs": int((sweep["status"] != "ok").sum()),
+    }
+    mech = pd.DataFrame()
+    if standard.status == "ok":
+        w = make_design()["W"]
+        row["peak_time_s"] = standard.metrics["time_of_max_x_s"]
+        row["peak_speed_rpm"] = peak_speed(standard.metrics, w, params)
+        mech = mechanism_table(params, row["peak_speed_rpm"])
+        at_peak = mechanism(make_design(), params, row["peak_speed_rpm"])
+        row.update({f"standard_{k}": v for k, v in at_peak.items()})
+    else:
+        row["standard_reason"] = standard.reason
+    summary = _run_case(variant_config(base, name, *budget), folder / "optimum", progress)
+    best = summary.get("best") or {}
+    design = best.get("design", {})
+    row["optimum_mm"] = best.get("objective_mm", np.nan)
+    for dv in base.dvs:
+        row[f"opt_{dv}"] = bound_of(dv, design[dv]) if dv in design else ""
+    row["paper_bounds_kept"] = int(
+        sum(row.get(f"opt_{dv}") == side for dv, side in PAPER_BOUNDS.items())
+    )
+    trends = trends.assign(variant=name)
+    return {"row": row, "trends": trends, "mechanism": mech.assign(variant=name)}
+
+
+def run_variants(
+    out_dir: str | Path,
+    *,
+    variants: list[str] | None = None,
+    configs_dir: str | Path | None = None,
+    workers: int = 0,
+    duration: float | None = None,
+    budget: tuple[int, int] = (20, 30),
+    progress: bool = True,
+) -> Path:
+    """Run every variant and write its tables and ``REPORT.md``; finished parts are reused.
+
+    Writes ``variants.csv``, ``directions.csv`` and ``mechanism.csv`` beside the report.
+
+    Args:
+        out_dir: Output folder (one sub-folder per variant).
+        variants: Names from :data:`VARIANTS` (all by default).
+        configs_dir: Where ``case1_5dv_ei.toml`` is (the repository's ``configs/`` by default).
+        workers: Worker processes for the sweeps and the LHS (0: every core).
+        duration: Simulated time (s); the paper's 120 s by default.
+        budget: ``(n_init, n_iter)`` of each variant's 5-DV EI run.
+        progress: Show progress bars.
+
+    Returns:
+        The path of ``REPORT.md``.
+
+    Raises:
+        ValueError: for an unknown variant name.
+
+    """
+    names = variants or list(VARIANTS)
+    unknown = [n for n in names if n not in VARIANTS]
+    if unknown:
+        raise ValueError(f"variant {unknown[0]!r} is not known; allowed: {', '.join(VARIANTS)}")
+    start, version = time.perf_counter(), code_version()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    configs = Path(configs_dir) if configs_dir else default_configs_dir()
+    base = load_config(configs / "case1_5dv_ei.toml")
+    sim = dict(base.simulation.values)
+    if duration is not None:
+        sim["duration"] = duration
+    base = dataclasses.replace(base, simulation=dataclasses.replace(base.simulation, values=sim))
+    settings = base.simulation.settings()
+    results = [_run_one(n, out, base, settings, workers, budget, progress) for n in names]
+    table = pd.DataFrame([r["row"] for r in results]).set_index("variant")
+    directions = pd.concat([r["trends"] for r in results])
+    mech = pd.concat([r["mechanism"] for r in results])
+    table.to_csv(out / "variants.csv")
+    directions.rename_axis("dv").to_csv(out / "directions.csv")
+    mech.rename_axis("dv").to_csv(out / "mechanism.csv")
+    return write_variants_report(
+        out, table, directions, mech, base, budget, settings.duration,
+        time.perf_counter() - start, version,
+    )  # fmt: skip
+
+
+def write_variants_report(
+    out: Path,
+    table: pd.DataFrame,
+    directions: pd.DataFrame,
+    mech: pd.DataFrame,
+    base: ExperimentConfig,
+    budget: tuple[int, int],
+    duration: float,
+    wall_time_s: float,
+    version: str,
+) -> Path:
+    """``REPORT.md``: the variants' directions, peaks, optimum bounds and mechanisms."""
+    wide = directions.reset_index().pivot(index="variant", columns="index", values="direction")
+    wide = wide.reindex(index=table.index, columns=list(DV_NAMES))
+    paper = directions.groupby(level=0)["paper"].first().reindex(DV_NAMES)
+    wide.loc["paper"] = paper
+    paper_bounds = ", ".join(f"{k} {v}" for k, v in PAPER_BOUNDS.items())
+    cols = ["changes", "standard_peak_mm", "peak_speed_rpm", "agree", "optimum_mm"]
+    cols += [f"opt_{dv}" for dv in base.dvs] + ["paper_bounds_kept"]
+    lines = [
+        "# Model variants: which of the paper's conclusions survive the open choices",
+        "",
+        f"Command: `wm-bo variants --out {out}`; commit `{version}`; wall time "
+        f"{wall_time_s / 60:.1f} min; {duration:g} s runs. Per variant: the Fig 9 sweep (each "
+        "DV at 0, .25, .5, .75, 1, the rest nominal), the standard design, and a 5-DV EI run "
+        f"of {budget[0]} + {budget[1]} evaluations (seed {base.seed}).",
+        "",
+        "## Directions of max |X| along each DV (paper: the text after its Fig 9)",
+        "",
+        markdown_table(wide.fillna(""), "variant"),
+        "## Standard peak, agreement and the short optimisation's bounds",
+        "",
+        "`agree`: directions (of 9) that match the paper's. `opt_*`: where the 5-DV optimum "
+        f"puts each DV; the paper's finding is {paper_bounds} (`paper_bounds_kept` of 4).",
+        "",
+        markdown_table(table[[c for c in cols if c in table]], "variant"),
+        "## Where each direction comes from (linear model, at the standard peak's speed)",
+        "",
+        "For each variant whose standard design runs, every DV at its lower -> upper bound: the "
+        "damped mode nearest the drum speed of the standard design's peak, its damping ratio, "
+        "the steady X amplitude there, and the weight's share of the forcing (the drive lifts "
+        "the unbalance once per revolution). Friction is not in the linear model.",
+        "",
+    ]
+    for name, g in mech.groupby("variant", sort=False):
+        speed = table.loc[name, "peak_speed_rpm"]
+        lines += [f"### {name} (peak at {speed:.0f} rpm)", ""]
+        for dv, row in g.iterrows():
+            d = directions[(directions["variant"] == name)].loc[dv]
+            flag = "" if d["agree"] else f" **differs from the paper ({d['paper']})**"
+            lines.append(f"- {d['direction']}{flag}. {mechanism_text(str(dv), row)}.")
+        lines.append("")
+    flips = []
+    for dv in DV_NAMES:
+        seen = set(wide.loc[table.index, dv].dropna())
+        if len(seen) > 1:
+            flips.append(f"{dv} ({', '.join(sorted(seen))})")
+    lines += [
+        "## What depends on an open choice",
+        "",
+        f"Directions that change between variants: {', '.join(flips) or 'none'}.",
+        "",
+    ]
+    path = out / "REPORT.md"
+    path.write_text("\n".join(lines))
+    return path
