@@ -39,6 +39,8 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     ),
     "unbalance_front": ("unbalance at the drum's front (500 mm)", {"unbalance_axial": 500.0}),
     "unbalance_rear": ("unbalance at the drum's rear (100 mm)", {"unbalance_axial": 100.0}),
+    "unbalance_light": ("a 0.5 kg unbalance", {"unbalance_mass": 0.5}),
+    "unbalance_heavy": ("a 2 kg unbalance", {"unbalance_mass": 2.0}),
     "friction": ("dampers with 100 N Coulomb friction besides C", {"damper_friction_n": 100.0}),
     "v_lean": ("dampers lean as a V", {"damper_lean": "v"}),
     "kgf_damping": ("damping read literally as kgf.s/mm", {"damping_unit": "kgf.s/mm"}),
@@ -46,6 +48,9 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
 # The paper's optimum bounds in both case studies (its "findings" 4 and 5).
 PAPER_BOUNDS: dict[str, str] = {"W": "lower", "K": "lower", "MD": "upper", "C": "upper"}
 BOUND_TOLERANCE = 0.01  # within 1 % of the range from a bound counts as "at the bound"
+# The sweeps and the standard run show directions beyond the cabinet's clearance too (a variant
+# whose tub would strike the cabinet still has directions); each such run is counted.
+UNBOUNDED_MM = 1000.0
 
 
 def bound_of(name: str, value: float) -> str:
@@ -81,25 +86,40 @@ def _run_one(
     """Sweep, standard design, mechanism table and short optimisation of one variant."""
     params = DEFAULT_PARAMETERS.with_(**VARIANTS[name][1])
     folder = out / name
+    unbounded = dataclasses.replace(
+        settings, max_displacement_mm=UNBOUNDED_MM, max_lateral_mm=UNBOUNDED_MM
+    )
     if (folder / "sweep" / SWEEP_CSV).exists():
         sweep = pd.read_csv(folder / "sweep" / SWEEP_CSV)
     else:
         with make_evaluator("process", workers) as evaluator:
             sweep = run_sweep(
                 folder / "sweep",
-                settings=settings,
+                settings=unbounded,
                 params=params,
                 evaluator=evaluator,
                 progress=progress,
             )
-    standard = simulate(None, params, settings, timeseries=False)
+    standard = simulate(None, params, unbounded, timeseries=False)
     trends = trend_directions(sweep)
+    beyond = (sweep["objective_mm"] > settings.max_lateral_mm) | (
+        sweep[["max_abs_y_mm", "max_abs_z_mm"]].max(axis=1) > settings.max_displacement_mm
+    )
     row: dict[str, Any] = {
         "variant": name,
         "changes": VARIANTS[name][0],
         "standard_status": standard.status,
         "standard_peak_mm": standard.objective_mm,
+        "standard_collides": bool(
+            standard.status == "ok"
+            and (
+                standard.objective_mm > settings.max_lateral_mm
+                or max(standard.metrics["max_abs_y_mm"], standard.metrics["max_abs_z_mm"])
+                > settings.max_displacement_mm
+            )
+        ),
         "agree": int(trends["agree"].sum()),
+        "sweep_runs_beyond_clearance": int(beyond.sum()),
         "failed_sweep_runs": int((sweep["status"] != "ok").sum()),
     }
     mech = pd.DataFrame()
@@ -199,7 +219,8 @@ def write_variants_report(
     paper = directions.groupby(level=0)["paper"].first().reindex(DV_NAMES)
     wide.loc["paper"] = paper
     paper_bounds = ", ".join(f"{k} {v}" for k, v in PAPER_BOUNDS.items())
-    cols = ["changes", "standard_peak_mm", "peak_speed_rpm", "agree", "optimum_mm"]
+    cols = ["changes", "standard_peak_mm", "standard_collides", "peak_speed_rpm", "agree"]
+    cols += ["sweep_runs_beyond_clearance", "optimum_mm"]
     cols += [f"opt_{dv}" for dv in base.dvs] + ["paper_bounds_kept"]
     lines = [
         "# Model variants: which of the paper's conclusions survive the open choices",
@@ -207,7 +228,10 @@ def write_variants_report(
         f"Command: `wm-bo variants --out {out}`; commit `{version}`; wall time "
         f"{wall_time_s / 60:.1f} min; {duration:g} s runs. Per variant: the Fig 9 sweep (each "
         "DV at 0, .25, .5, .75, 1, the rest nominal), the standard design, and a 5-DV EI run "
-        f"of {budget[0]} + {budget[1]} evaluations (seed {base.seed}).",
+        f"of {budget[0]} + {budget[1]} evaluations (seed {base.seed}). The sweeps and the "
+        "standard run record peaks beyond the cabinet's clearance too, so that every variant "
+        "has directions (`standard_collides`, `sweep_runs_beyond_clearance` count them); the "
+        "optimisations keep the clearance, so a design that would strike the cabinet fails.",
         "",
         "## Directions of max |X| along each DV (paper: the text after its Fig 9)",
         "",
