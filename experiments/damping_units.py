@@ -1,6 +1,6 @@
 """Evidence for the reading of Table 1's damping unit (DESIGN.md's trap; docs/model.md).
 
-For both readings (N*s/mm, Adams' default unit system; kgf*s/mm, Table 1 read literally) and
+For both readings (N*s/mm, the plausibility reading; kgf*s/mm, Table 1 read literally) and
 C at its nominal 0.5 and upper bound 1.5: modal damping ratios of the suspension (from the
 independent linear model), the standard run's max |dX| and the dampers' peak force.
 
@@ -18,17 +18,10 @@ from wm_bo.washer.simulate import simulate
 
 
 def modal_damping(design, params) -> tuple[list[str], int]:
-    """Underdamped modes as "f Hz / zeta" strings, and the number of overdamped real roots."""
-    lin = linear_model(design, params)
-    n = 6
-    state = np.zeros((2 * n, 2 * n))
-    state[:n, n:] = np.eye(n)
-    state[n:, :n] = -np.linalg.solve(lin.mass, lin.stiffness)
-    state[n:, n:] = -np.linalg.solve(lin.mass, lin.damping)
-    s = np.linalg.eigvals(state)
-    pairs = sorted((abs(r), -r.real / abs(r)) for r in s if r.imag > 1e-9)
-    modes = [f"{w / (2 * np.pi):.2f} Hz/{z:.2f}" for w, z in pairs]
-    return modes, int(np.sum(np.abs(s.imag) <= 1e-9))
+    """Underdamped modes as "f Hz / zeta" strings, and the number of overdamped roots."""
+    freq_hz, zeta = linear_model(design, params).damped_modes()
+    modes = [f"{f:.2f} Hz/{z:.2f}" for f, z in zip(freq_hz, zeta, strict=True) if f > 0]
+    return modes, int(np.sum(freq_hz == 0))
 
 
 def main() -> None:

@@ -44,3 +44,21 @@ def test_unknown_variant_is_a_one_line_error(tmp_path, capsys):
     assert main(["variants", "--out", str(tmp_path), "--variant", "bogus"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: ") and "bogus" in err and "fixed_rate" in err
+
+
+def test_constant_sensitivity_perturbs_every_open_constant_both_ways():
+    from wm_bo.experiment.sensitivity import OPEN_CONSTANTS, constant_sensitivity
+    from wm_bo.washer.simulate import SimulationSettings
+
+    table = constant_sensitivity(DEFAULT_PARAMETERS, SimulationSettings(duration=6.0))
+    labels = {c.split("[")[0] for c in table["constant"].iloc[1:]}
+    assert labels == set(OPEN_CONSTANTS)
+    base = table.iloc[0]["peak_mm"]
+    ok = table[table["status"] == "ok"].iloc[1:]
+    # Every perturbed run is a real, different simulation (none reuses the baseline).
+    assert len(ok) >= len(table) - 3
+    assert (ok["peak_mm"] != base).sum() >= len(ok) - 2
+    # The elasticity is the ratio of the two relative changes it is built from.
+    row = ok[ok["constant"] == "unbalance_mass"].iloc[0]
+    rel = (row["perturbed"] - row["value"]) / row["value"]
+    assert row["elasticity"] == pytest.approx((row["peak_mm"] / base - 1) / rel)

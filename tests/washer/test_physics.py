@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 from wm_bo.design_space import make_design, nominal_design
+from wm_bo.washer import steady
 from wm_bo.washer.linear import linear_model, unbalance_response
 from wm_bo.washer.mass import composite
 from wm_bo.washer.model import SolverSettings, build_model
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS as P
 from wm_bo.washer.simulate import run_rollout
-from wm_bo.washer.spin import RPM_TO_RAD_S
 
 CORNER = make_design(
     {
@@ -122,24 +122,8 @@ def test_energy_is_conserved_without_damping():
     assert np.abs(np.array(totals) - e0).max() < 2e-4 * k0
 
 
-def steady_amplitudes_mm(design, speed_rpm, duration=40.0, tail=10.0):
-    """MuJoCo's synchronous X, Y, Z amplitudes (mm) of the sensor at a constant drum speed.
-
-    The servo target ramps to the speed in 4 s and holds it; the synchronous component (plus
-    an offset and a drift) is fitted over the last ``tail`` s, when the start transient has
-    decayed (the slowest mode of these designs decays by e^-8 or more in 30 s: a longer run,
-    80 s, changes no amplitude by more than 0.05 %).
-    """
-    wm = build_model(design, P)
-    t = np.arange(int(round(duration / wm.model.opt.timestep))) * wm.model.opt.timestep
-    omega = speed_rpm * RPM_TO_RAD_S
-    sensordata, _ = run_rollout(wm, (np.clip(t / 4.0, 0.0, 1.0) * omega)[:, None])
-    disp = (sensordata[:, wm.sensor_slices["sensor_pos"]] - wm.sensor_start) * 1e3
-    keep = t >= duration - tail
-    tk = t[keep]
-    basis = np.column_stack([np.cos(omega * tk), np.sin(omega * tk), np.ones_like(tk), tk])
-    coef, *_ = np.linalg.lstsq(basis, disp[keep], rcond=None)
-    return np.hypot(coef[0], coef[1])
+def steady_amplitudes_mm(design, speed_rpm):
+    return steady.steady_amplitudes_mm(design, P, speed_rpm)
 
 
 @pytest.mark.parametrize("speed_rpm", [60.0, 100.0, 125.0, 150.0, 200.0, 800.0])

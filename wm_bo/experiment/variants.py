@@ -24,6 +24,7 @@ from wm_bo.evaluators import make_evaluator
 from wm_bo.experiment.config import ExperimentConfig, load_config
 from wm_bo.experiment.mechanism import mechanism, mechanism_table, mechanism_text, peak_speed
 from wm_bo.experiment.paper import _run_case, code_version, default_configs_dir
+from wm_bo.experiment.sensitivity import constant_sensitivity, unbounded
 from wm_bo.experiment.sweep import SWEEP_CSV, run_sweep, trend_directions
 from wm_bo.figures import markdown_table
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS
@@ -86,21 +87,19 @@ def _run_one(
     """Sweep, standard design, mechanism table and short optimisation of one variant."""
     params = DEFAULT_PARAMETERS.with_(**VARIANTS[name][1])
     folder = out / name
-    unbounded = dataclasses.replace(
-        settings, max_displacement_mm=UNBOUNDED_MM, max_lateral_mm=UNBOUNDED_MM
-    )
+    unbounded_settings = unbounded(settings, UNBOUNDED_MM)
     if (folder / "sweep" / SWEEP_CSV).exists():
         sweep = pd.read_csv(folder / "sweep" / SWEEP_CSV)
     else:
         with make_evaluator("process", workers) as evaluator:
             sweep = run_sweep(
                 folder / "sweep",
-                settings=unbounded,
+                settings=unbounded_settings,
                 params=params,
                 evaluator=evaluator,
                 progress=progress,
             )
-    standard = simulate(None, params, unbounded, timeseries=False)
+    standard = simulate(None, params, unbounded_settings, timeseries=False)
     trends = trend_directions(sweep)
     beyond = (sweep["objective_mm"] > settings.max_lateral_mm) | (
         sweep[["max_abs_y_mm", "max_abs_z_mm"]].max(axis=1) > settings.max_displacement_mm
@@ -196,8 +195,14 @@ def run_variants(
     table.to_csv(out / "variants.csv")
     directions.rename_axis("dv").to_csv(out / "directions.csv")
     mech.rename_axis("dv").to_csv(out / "mechanism.csv")
+    if (out / "sensitivity.csv").exists():
+        sens = pd.read_csv(out / "sensitivity.csv")
+    else:
+        with make_evaluator("process", workers) as evaluator:
+            sens = constant_sensitivity(DEFAULT_PARAMETERS, settings, evaluator)
+        sens.to_csv(out / "sensitivity.csv", index=False)
     return write_variants_report(
-        out, table, directions, mech, base, budget, settings.duration,
+        out, table, directions, mech, sens, base, budget, settings.duration,
         time.perf_counter() - start, version,
     )  # fmt: skip
 
@@ -207,6 +212,7 @@ def write_variants_report(
     table: pd.DataFrame,
     directions: pd.DataFrame,
     mech: pd.DataFrame,
+    sens: pd.DataFrame,
     base: ExperimentConfig,
     budget: tuple[int, int],
     duration: float,
@@ -268,6 +274,17 @@ def write_variants_report(
         "",
         f"Directions that change between variants: {', '.join(flips) or 'none'}.",
         "",
+    ]
+    ranked = sens.iloc[1:].assign(size=lambda d: d["change_pct"].abs())
+    ranked = ranked.sort_values("size", ascending=False).drop(columns="size")
+    lines += [
+        "## The open constants: the standard peak under -10 % and +10 % of each",
+        "",
+        f"Default model, standard design: {sens.iloc[0]['peak_mm']:.4f} mm. Each of our "
+        "constants (docs/model.md) changed alone, largest effect first; `elasticity` is the "
+        "peak's relative change over the constant's.",
+        "",
+        markdown_table(ranked.set_index("constant").drop(columns="reason"), "constant"),
     ]
     path = out / "REPORT.md"
     path.write_text("\n".join(lines))
