@@ -33,6 +33,7 @@ from matplotlib.ticker import MaxNLocator
 
 from wm_bo.design_space import DV_BY_NAME, DesignSpace
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
+from wm_bo.washer.simulate import SimulationSettings
 from wm_bo.washer.spin import speed_rpm
 
 STANDARD_COLOR = "tab:red"
@@ -63,12 +64,15 @@ def plot_spin_profile(
     path: str | Path,
     params: WasherParameters = DEFAULT_PARAMETERS,
     w_rpm: Sequence[float] = (800.0, 1300.0, 1700.0),
-    duration_s: float = 120.0,
+    duration_s: float | None = None,
 ) -> Path:
-    """Fig 3: drum speed (rpm) against time (s, up to ``duration_s``) for a few target speeds W."""
+    """Fig 3: drum speed (rpm) against time (s) for a few target speeds W.
+
+    The time axis runs to ``duration_s``, by default a simulation's (the paper's 120 s).
+    """
     fig = Figure(figsize=(6.4, 3.6))
     ax = fig.add_subplot()
-    t = np.linspace(0.0, duration_s, 2401)
+    t = np.linspace(0.0, duration_s or SimulationSettings().duration, 2401)
     for w in w_rpm:
         ax.plot(t, speed_rpm(t, w, params), label=f"W = {w:g} rpm")
     ax.set(xlabel="time (s)", ylabel="drum speed (rpm)", title="Spin profile (paper Fig 3)")

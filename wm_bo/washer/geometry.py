@@ -22,7 +22,10 @@ cylinder of Eq 13, and the tests check each point against those equations.
   Z_m = Z_n0 - (Y_n0 - Y_m) cot gamma. The tub end is then the lower intersection (Eq 14's "-"
   root) of the line from m at (beta, gamma) with the cylinder; at nominal beta it is the nominal
   tub end for every gamma, and its recomputed angles equal the DVs for every design. The rear
-  dampers C (right) and D (left) follow with beta_2, gamma_2; B and D mirror A and C.
+  dampers C (right) and D (left) follow with beta_2, gamma_2; B and D mirror A and C. That is
+  the default lean, an A-frame (``params.damper_lean = "a_frame"``); ``"v"`` reads Eq 8 for a
+  damper A on the machine's own right and leans the dampers the other way
+  (:func:`damper_ends`).
 """
 
 from __future__ import annotations
