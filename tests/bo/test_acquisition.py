@@ -12,6 +12,7 @@ from scipy.stats import norm
 
 from wm_bo.bo import (
     AcquisitionContext,
+    acquisition,
     available_acquisitions,
     build_acquisition,
     fit_gp,
@@ -97,7 +98,16 @@ def test_q_above_one_dispatches_to_batch_acquisitions(context):
         assert build_acquisition("qlogei", batch)(X).shape == (1,)
 
 
-def test_registry():
+@pytest.fixture
+def registry():
+    """The registry as it is; what a test registers is gone after it."""
+    before = dict(acquisition._REGISTRY)
+    yield
+    acquisition._REGISTRY.clear()
+    acquisition._REGISTRY.update(before)
+
+
+def test_registry(registry):
     assert {"lb", "ei", "logei", "qlb", "qei", "qlogei"} <= set(available_acquisitions())
 
     @register_acquisition("test_mean")
@@ -105,6 +115,22 @@ def test_registry():
         return UpperConfidenceBound(context.model, beta=0.0, maximize=False)
 
     assert get_acquisition("test_mean") is mean_only
+    assert register_acquisition("test_mean", mean_only) is mean_only  # the same: no conflict
     assert get_acquisition("wm_bo.bo.acquisition:lower_bound") is get_acquisition("lb")
     with pytest.raises(KeyError, match="unknown acquisition"):
         get_acquisition("no_such_acquisition")
+
+
+def test_a_taken_name_needs_replace(registry):
+    lb = get_acquisition("lb")
+
+    def other(context):
+        return UpperConfidenceBound(context.model, beta=1.0, maximize=False)
+
+    with pytest.raises(ValueError, match="'lb' is already registered; pass replace=True"):
+        register_acquisition("lb", other)
+    with pytest.raises(ValueError, match="already registered"):
+        register_acquisition("ei")(other)
+    assert get_acquisition("lb") is lb
+    assert register_acquisition("lb", other, replace=True) is other
+    assert get_acquisition("lb") is other

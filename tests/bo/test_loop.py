@@ -198,3 +198,35 @@ def test_exclude_policy_with_lbfgsb_and_batches():
         )
         assert result.X.shape == (8, 2)
         assert all(math.isfinite(r.acq_value) for r in result.history[6:])
+
+
+DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
+
+
+@pytest.mark.parametrize("device", DEVICES)
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_result_has_the_dtype_and_device_of_bounds(dtype, device):
+    fn = Branin().to(torch.float64)
+    bounds = fn.bounds.to(dtype=dtype, device=device)
+    seen = []
+
+    def f(X):
+        seen.append((X.dtype, X.device.type))
+        return fn(X.to(torch.float64))  # float64 values: the result holds them as `dtype`
+
+    kwargs = dict(n_init=5, n_iter=3, q=2, acquisition="qlogei", seed=2)
+    result = minimize(f, bounds, **kwargs)
+    assert set(seen) == {(dtype, device)}
+    for t in (result.X, result.y, *(r.x for r in result.history)):
+        assert t.dtype == dtype and t.device.type == device
+    assert ((result.X >= bounds[0]) & (result.X <= bounds[1])).all()
+    assert [r.y for r in result.history] == result.y.tolist()
+    assert [r.best_so_far for r in result.history][-1] == result.best_y
+    assert all(r.fit_ok and math.isfinite(r.acq_value) for r in result.history[5:])
+    # What the result holds is all the loop knew: a resume from it is exact.
+    k = 6
+    hyper = [recorded_hyperparameters(r) for r in result.history[:k]]
+    resumed = minimize(
+        f, bounds, X_init=result.X[:k], y_init=result.y[:k], hyperparameters_init=hyper, **kwargs
+    )
+    assert torch.equal(resumed.X, result.X) and torch.equal(resumed.y, result.y)

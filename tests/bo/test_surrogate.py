@@ -101,6 +101,30 @@ def test_cached_moments_of_another_kernel_equal_the_posterior():
     assert torch.allclose(got.variance, exact.variance, rtol=1e-8, atol=1e-12)
 
 
+def test_cached_moments_stand_in_for_the_whole_posterior():
+    # What an acquisition may read besides mean and variance is the model's posterior too.
+    X, y, bounds = data(n=25, d=2)
+    model = fit_gp(X, y, bounds).model
+    fast = CachedMoments(model)
+    assert fast.num_outputs == 1 and fast.batch_shape == model.batch_shape  # the model's
+    one = latin_hypercube(30, bounds, seed=6).unsqueeze(1)  # 30 x 1 x 2
+    three = latin_hypercube(12, bounds, seed=7).reshape(4, 3, 2)  # q = 3
+    u = torch.tensor([0.1, 0.5, 0.9], dtype=torch.float64)
+    with torch.no_grad():
+        for Z in (one, three):
+            exact, got = model.posterior(Z), fast.posterior(Z)
+            assert got.mean.shape == exact.mean.shape == (*Z.shape[:-1], 1)
+            assert torch.allclose(got.variance, exact.variance, rtol=1e-8, atol=1e-12)
+            covariance = got.distribution.covariance_matrix
+            assert torch.allclose(covariance, exact.distribution.covariance_matrix, atol=1e-10)
+            assert torch.allclose(got.quantile(u), exact.quantile(u), rtol=1e-7)
+            assert got.rsample(torch.Size([5])).shape == exact.rsample(torch.Size([5])).shape
+        # Arguments it does not compute itself go to the model.
+        noisy = fast.posterior(one, observation_noise=True)
+        assert torch.allclose(noisy.variance, model.posterior(one, observation_noise=True).variance)
+        assert (noisy.variance > fast.posterior(one).variance).all()
+
+
 def test_warm_start_starts_from_the_given_hyperparameters():
     X, y, bounds = data(n=30, d=3)
     cold = fit_gp(X, y, bounds, GPOptions(prior="none"))

@@ -76,30 +76,44 @@ _REGISTRY: dict[str, AcquisitionFactory] = {}
 
 
 @overload
-def register_acquisition(name: str) -> Callable[[AcquisitionFactory], AcquisitionFactory]: ...
+def register_acquisition(
+    name: str, *, replace: bool = False
+) -> Callable[[AcquisitionFactory], AcquisitionFactory]: ...
 
 
 @overload
-def register_acquisition(name: str, factory: AcquisitionFactory) -> AcquisitionFactory: ...
+def register_acquisition(
+    name: str, factory: AcquisitionFactory, *, replace: bool = False
+) -> AcquisitionFactory: ...
 
 
 def register_acquisition(
-    name: str, factory: AcquisitionFactory | None = None
+    name: str, factory: AcquisitionFactory | None = None, *, replace: bool = False
 ) -> AcquisitionFactory | Callable[[AcquisitionFactory], AcquisitionFactory]:
     """Register an acquisition factory under a name, as a decorator or a plain call.
 
     Args:
-        name: The name configs and ``minimize(acquisition=...)`` use. Re-registering a
-            name replaces the earlier factory.
+        name: The name configs and ``minimize(acquisition=...)`` use.
         factory: ``factory(context, **options) -> AcquisitionFunction``; omitted when used
             as ``@register_acquisition("name")``.
+        replace: Allow replacing a factory already registered under ``name`` (a built-in
+            one included). Without it, a name that is taken is an error, so that two
+            modules choosing the same name cannot silently change each other's runs.
 
     Returns:
         The factory (so the decorator leaves the function usable), or the decorator.
 
+    Raises:
+        ValueError: If ``name`` is taken by another factory and ``replace`` is False.
+
     """
 
     def add(fn: AcquisitionFactory) -> AcquisitionFactory:
+        # Registering the very same factory twice changes nothing, so it is no conflict.
+        if name in _REGISTRY and _REGISTRY[name] is not fn and not replace:
+            raise ValueError(
+                f"acquisition {name!r} is already registered; pass replace=True to replace it"
+            )
         _REGISTRY[name] = fn
         return fn
 

@@ -243,7 +243,10 @@ def _fast_moments(acq_function: AcquisitionFunction, q: int) -> Iterator[None]:
     """Evaluate an analytic acquisition on a ``SingleTaskGP`` through ``CachedMoments``.
 
     Same values to rounding, several times faster per generation; the model is restored on
-    exit. Anything else is left as it is.
+    exit. ``CachedMoments`` stands in for the whole model (what it does not compute itself
+    it takes from the model), so this holds for any analytic acquisition:
+    ``tests/bo/test_analytic_acquisitions.py`` runs every one in BoTorch. Anything else
+    (q > 1, Monte-Carlo acquisitions, other models) is left as it is.
     """
     model = getattr(acq_function, "model", None)
     fast = (

@@ -180,14 +180,15 @@ def training_data(X: Tensor, y: Tensor, policy: FailurePolicy = "worst") -> tupl
     raise ValueError(f"failure_policy must be 'worst' or 'exclude', got {policy!r}")
 
 
-def _evaluate(f: Callable[[Tensor], Any], X: Tensor) -> tuple[Tensor, float]:
+def _evaluate(f: Callable[[Tensor], Any], X: Tensor, dtype: torch.dtype) -> tuple[Tensor, float]:
+    """``f`` at ``X`` (float64), called in ``dtype``; values as ``dtype`` holds them, float64."""
     start = time.perf_counter()
-    values = f(X.clone())
+    values = f(X.to(dtype=dtype, copy=True))
     seconds = time.perf_counter() - start
-    y = torch.as_tensor(values, dtype=X.dtype).detach().cpu().reshape(-1)
+    y = torch.as_tensor(values, dtype=X.dtype, device=X.device).detach().reshape(-1)
     if y.numel() != X.shape[0]:
         raise ValueError(f"f returned {y.numel()} values for {X.shape[0]} points")
-    return y, seconds
+    return y.to(dtype).to(X.dtype), seconds
 
 
 def _options(cls: type, options: Any) -> Any:
@@ -251,7 +252,10 @@ def _propose(
         generator = torch.Generator().manual_seed(iteration_seed)
         unit = torch.rand(n, bounds.shape[-1], generator=generator, dtype=bounds.dtype)
         return _Proposal(
-            bounds[0] + (bounds[1] - bounds[0]) * unit, torch.full((n,), math.nan), None, 0.0
+            bounds[0] + (bounds[1] - bounds[0]) * unit.to(bounds.device),
+            torch.full((n,), math.nan, dtype=bounds.dtype, device=bounds.device),
+            None,
+            0.0,
         )
     fit = fit_gp(train_X, train_y, bounds, gp_options, seed=iteration_seed, start=gp_start)
     context = AcquisitionContext(
@@ -278,7 +282,8 @@ def _propose(
         )
     elif callable(optimizer):
         candidates, _ = optimizer(acq, bounds, n, seed=iteration_seed)
-        candidates = torch.as_tensor(candidates, dtype=bounds.dtype).reshape(n, -1)
+        candidates = torch.as_tensor(candidates, dtype=bounds.dtype, device=bounds.device)
+        candidates = candidates.reshape(n, -1)
         candidates = candidates.clamp(bounds[0], bounds[1])
     else:
         raise ValueError(f"optimizer must be 'ga', 'lbfgsb' or a callable, got {optimizer!r}")
@@ -314,10 +319,15 @@ def minimize(
     evaluations exist (given ones included).
 
     Args:
-        f: Objective. Takes an ``n x d`` float64 tensor of points inside ``bounds`` (units
-            of the box) and returns ``n`` values (tensor, array or list); non-finite for a
-            failed evaluation. Called once for the initial design, then once per batch.
-        bounds: ``2 x d`` lower and upper bounds.
+        f: Objective. Takes an ``n x d`` tensor of points inside ``bounds`` (units of the
+            box, dtype and device of ``bounds``) and returns ``n`` values (tensor, array or
+            list); non-finite for a failed evaluation. Called once for the initial design,
+            then once per batch.
+        bounds: ``2 x d`` lower and upper bounds. Its dtype (float64 unless it is a
+            floating-point tensor) and device are those of the points ``f`` gets and of
+            the result; the GP and the acquisition work in float64 on its device, on the
+            points and values as that dtype holds them (so a float32 run resumes exactly
+            from its float32 result).
         n_init: Size of the initial design.
         n_iter: Number of infill evaluations (points, not batches).
         acquisition: A registered name (``"ei"``, ``"logei"``, ``"lb"``, ``"qei"``,
@@ -347,10 +357,17 @@ def minimize(
             returning ``q x d`` points (clamped to ``bounds``); see ``docs/extending.md``.
 
     Returns:
-        The evaluations and their history.
+        The evaluations and their history, in the dtype and on the device of ``bounds``.
 
     """
-    bounds = torch.as_tensor(bounds, dtype=torch.float64)
+    bounds = torch.as_tensor(bounds)
+    dtype = bounds.dtype if bounds.is_floating_point() else torch.float64
+    bounds = bounds.to(torch.float64)
+
+    def held(t: Tensor) -> Tensor:
+        """Float64 values as ``dtype`` holds them (no change for float64)."""
+        return t.to(dtype).to(torch.float64)
+
     if bounds.ndim != 2 or bounds.shape[0] != 2 or not (bounds[1] > bounds[0]).all():
         raise ValueError("bounds must be a 2 x d tensor with upper > lower in every column")
     if n_init < 0 or n_iter < 0 or q < 1 or seed < 0:
@@ -374,7 +391,7 @@ def minimize(
                 index=result.X.shape[0] - 1,
                 iteration=iteration,
                 phase=phase,
-                x=X[i],
+                x=X[i].to(dtype),
                 y=float(y[i]),
                 best_so_far=result.best_y,
                 **{k: v[i] if isinstance(v, list) else v for k, v in fields.items()},
@@ -387,16 +404,18 @@ def minimize(
                     stop = True
 
     if X_init is not None:
-        X_init = torch.as_tensor(X_init, dtype=torch.float64).reshape(-1, bounds.shape[-1])
+        X_init = torch.as_tensor(X_init, dtype=torch.float64, device=bounds.device)
+        X_init = held(X_init.reshape(-1, bounds.shape[-1]))
         if ((X_init < bounds[0]) | (X_init > bounds[1])).any():
             raise ValueError("X_init has points outside bounds")
         if y_init is None:
             if hyperparameters_init is not None:
                 raise ValueError("hyperparameters_init needs y_init (evaluated points)")
-            y_new, seconds = _evaluate(f, X_init)
+            y_new, seconds = _evaluate(f, X_init, dtype)
             record(X_init, y_new, "initial", 0, eval_time_s=seconds)
         else:
-            y_given = torch.as_tensor(y_init, dtype=torch.float64).reshape(-1)
+            y_given = torch.as_tensor(y_init, dtype=torch.float64, device=bounds.device)
+            y_given = held(y_given.reshape(-1))
             if y_given.numel() != X_init.shape[0]:
                 raise ValueError("y_init must have one value per row of X_init")
             hyper = (
@@ -417,8 +436,8 @@ def minimize(
             )
     n_done = result.X.shape[0]
     if n_done < n_init and not stop:
-        design = latin_hypercube(n_init, bounds, seed=derive_seed(seed, 0))[n_done:]
-        y_new, seconds = _evaluate(f, design)
+        design = held(latin_hypercube(n_init, bounds, seed=derive_seed(seed, 0))[n_done:])
+        y_new, seconds = _evaluate(f, design, dtype)
         record(design, y_new, "initial", 0, eval_time_s=seconds)
 
     total = n_init + n_iter
@@ -447,8 +466,8 @@ def minimize(
                 optimizer=optimizer,
                 gp_start=_warm_start(result.history, start) if gp_opts.warm_starts else None,
             )
-        X_new = proposal.X[offset:]
-        y_new, seconds = _evaluate(f, X_new)
+        X_new = held(proposal.X[offset:])
+        y_new, seconds = _evaluate(f, X_new, dtype)
         fit = proposal.fit
         record(
             X_new,
@@ -465,4 +484,4 @@ def minimize(
             acq_time_s=proposal.acq_time_s,
             eval_time_s=seconds,
         )
-    return result
+    return BOResult(X=result.X.to(dtype), y=result.y.to(dtype), history=result.history)

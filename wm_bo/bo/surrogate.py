@@ -17,10 +17,13 @@ from __future__ import annotations
 import math
 import time
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Literal
+from functools import cached_property, partial
+from typing import Any, Literal
 
 import torch
+from botorch.acquisition.objective import PosteriorTransform
 from botorch.fit import fit_gpytorch_mll
 from botorch.models import SingleTaskGP
 from botorch.models.transforms.input import Normalize
@@ -31,11 +34,14 @@ from botorch.models.utils.gpytorch_modules import (
     get_gaussian_likelihood_with_lognormal_prior,
     get_matern_kernel_with_gamma_prior,
 )
+from botorch.posteriors import GPyTorchPosterior, Posterior
 from gpytorch.constraints import GreaterThan
+from gpytorch.distributions import MultivariateNormal
 from gpytorch.kernels import MaternKernel, ScaleKernel
 from gpytorch.likelihoods import GaussianLikelihood
 from gpytorch.means import ConstantMean
 from gpytorch.mlls import ExactMarginalLogLikelihood
+from linear_operator.operators import DiagLinearOperator
 from linear_operator.utils.cholesky import psd_safe_cholesky
 from torch import Tensor
 
@@ -300,12 +306,39 @@ def fit_gp(
     return FittedGP(model=model, ok=ok, fit_time_s=time.perf_counter() - started)
 
 
-@dataclass(frozen=True)
-class _Moments:
-    """The part of a posterior that analytic acquisitions read."""
+class _Moments(GPyTorchPosterior):
+    """A ``GPyTorchPosterior`` whose mean and variance are computed directly.
 
-    mean: Tensor
-    variance: Tensor
+    ``mean`` and ``variance`` (what analytic acquisitions read, through ``_mean_and_sigma``
+    or directly) are the marginal moments at each point. The distribution, and with it
+    everything else a ``GPyTorchPosterior`` offers (``rsample``, ``quantile``, ...), is
+    built on first use, exactly: for one point per batch (``q = 1``) the normal with these
+    moments, otherwise the model's own.
+    """
+
+    def __init__(self, mean: Tensor, variance: Tensor, make: Callable[[], MultivariateNormal]):
+        # Not GPyTorchPosterior.__init__: it needs the distribution this class defers.
+        self._mean = mean
+        self._variance = variance
+        self._make = make
+        self._device = mean.device
+        self._dtype = mean.dtype
+        self._is_mt = False
+
+    @cached_property
+    def distribution(self) -> MultivariateNormal:  # type: ignore[override]
+        """The posterior distribution over the ``q`` points, built on first use."""
+        return self._make()
+
+    @property
+    def mean(self) -> Tensor:
+        """``... x q x 1`` posterior mean, units of the objective."""
+        return self._mean
+
+    @property
+    def variance(self) -> Tensor:
+        """``... x q x 1`` marginal posterior variance, units of the objective squared."""
+        return self._variance
 
 
 class CachedMoments(torch.nn.Module):
@@ -317,9 +350,11 @@ class CachedMoments(torch.nn.Module):
     computed once and ``b`` points cost one ``b x n`` cross-covariance: several times faster,
     the same values to rounding. Differentiable, so it also serves gradient-based polishing.
 
-    Only what ``AnalyticAcquisitionFunction._mean_and_sigma`` reads is provided (``mean``,
-    ``variance``), for ``... x 1 x d`` inputs, without a posterior transform or observation
-    noise; :func:`supports_cached_moments` says whether a model qualifies.
+    A stand-in for the model, complete as far as acquisitions can tell: ``posterior(X)``
+    computes the mean and variance directly and builds anything else a posterior offers
+    only when it is read (``_Moments``); a call it does not compute itself (observation
+    noise, a posterior transform, output indices, other options) and every other attribute
+    go to the wrapped model. :func:`supports_cached_moments` says whether a model qualifies.
     """
 
     def __init__(self, model: SingleTaskGP):
@@ -329,9 +364,11 @@ class CachedMoments(torch.nn.Module):
         # Everything that does not depend on the test points is read once: in a GA, the
         # per-call overhead of GPyTorch's modules (constraint transforms, lazy kernel
         # tensors, the input transform's device checks) costs more than the arithmetic.
-        # The kernel is kept out of the submodules on purpose: BoTorch's analytic acquisitions
-        # call ``self.to(X)`` on every evaluation, which walks every registered submodule
-        # (a whole ``SingleTaskGP`` costs ~0.5 ms a call, a third of a GA generation).
+        # The model and its kernel are kept out of the submodules on purpose: BoTorch's
+        # analytic acquisitions call ``self.to(X)`` on every evaluation, which walks every
+        # registered submodule (a whole ``SingleTaskGP`` costs ~0.5 ms a call, a third of a
+        # GA generation).
+        object.__setattr__(self, "_model", model)
         object.__setattr__(self, "_kernel", model.covar_module)
         with torch.no_grad():
             K = self._kernel(train_X).to_dense()
@@ -367,26 +404,64 @@ class CachedMoments(torch.nn.Module):
                 self._matern = (scale, shift, outputscale, (train_X - center) * factor)
         self._train_X = train_X
 
-    def posterior(self, X: Tensor, posterior_transform: object = None) -> _Moments:
-        """Moments at ``... x 1 x d`` points, in the units of the objective."""
-        if posterior_transform is not None:
-            raise NotImplementedError("CachedMoments does not take a posterior transform")
+    def __getattr__(self, name: str) -> Any:
+        # nn.Module's lookup first (parameters, buffers, submodules), then the model's.
+        try:
+            return super().__getattr__(name)
+        except AttributeError:
+            if name.startswith("__"):
+                raise
+            return getattr(object.__getattribute__(self, "_model"), name)
+
+    def posterior(
+        self,
+        X: Tensor,
+        output_indices: list[int] | None = None,
+        observation_noise: bool | Tensor = False,
+        posterior_transform: PosteriorTransform | None = None,
+        **kwargs: Any,
+    ) -> Posterior:
+        """The posterior at ``... x q x d`` points, as ``SingleTaskGP.posterior`` gives it.
+
+        Mean and variance are computed here, in the units of the objective; any other
+        argument than ``X`` hands the call to the model.
+        """
+        if (
+            output_indices not in (None, [0])
+            or observation_noise is not False
+            or posterior_transform is not None
+            or kwargs
+        ):
+            return self._model.posterior(
+                X,
+                output_indices=output_indices,
+                observation_noise=observation_noise,
+                posterior_transform=posterior_transform,
+                **kwargs,
+            )
         shape = X.shape[:-1]
-        X = X.reshape(-1, X.shape[-1])
+        flat = X.reshape(-1, X.shape[-1])
         if self._matern is not None:
-            k, prior_var = self._matern52(X)
+            k, prior_var = self._matern52(flat)
         else:
             # Normalize's transform, without its per-call module checks; Kernel.forward is
             # the dense computation that Kernel.__call__ wraps lazily.
-            Z = (X - self._offset) / self._coefficient
+            Z = (flat - self._offset) / self._coefficient
             k = self._kernel.forward(Z, self._train_X)
             prior_var = self._kernel.forward(Z, Z, diag=True)
         mean = self._prior_mean + k @ self._alpha
         v = torch.linalg.solve_triangular(self._L, k.transpose(-1, -2), upper=False)
         var = (prior_var - (v * v).sum(-2)).clamp_min(1e-10)
-        mean = mean * self._y_std + self._y_mean
-        var = var * self._y_std**2
-        return _Moments(mean.reshape(*shape, 1), var.reshape(*shape, 1))
+        mean = (mean * self._y_std + self._y_mean).reshape(*shape, 1)
+        var = (var * self._y_std**2).reshape(*shape, 1)
+        return _Moments(mean, var, partial(self._distribution, X, mean, var))
+
+    def _distribution(self, X: Tensor, mean: Tensor, variance: Tensor) -> MultivariateNormal:
+        """The exact posterior distribution: for one point per batch, a normal of its moments."""
+        if X.shape[-2] == 1:
+            return MultivariateNormal(mean.squeeze(-1), DiagLinearOperator(variance.squeeze(-1)))
+        # Several points: their covariance, which the moments do not carry.
+        return self._model.posterior(X).distribution
 
     def _matern52(self, X: Tensor) -> tuple[Tensor, Tensor]:
         """``N x n`` cross-covariance and ``N`` prior variance of ScaleKernel(Matérn-5/2).
