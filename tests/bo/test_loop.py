@@ -230,3 +230,27 @@ def test_result_has_the_dtype_and_device_of_bounds(dtype, device):
         f, bounds, X_init=result.X[:k], y_init=result.y[:k], hyperparameters_init=hyper, **kwargs
     )
     assert torch.equal(resumed.X, result.X) and torch.equal(resumed.y, result.y)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"failure_policy": "skip"}, "failure_policy must be 'worst' or 'exclude'"),
+        ({"optimizer": "adam"}, "optimizer must be 'ga', 'lbfgsb' or a callable"),
+        ({"q": 0}, "q >= 1"),
+        ({"X_init": torch.tensor([[20.0, 0.0]])}, "outside bounds"),
+        ({"X_init": torch.zeros(2, 2), "y_init": torch.zeros(3)}, "one value per row"),
+        ({"X_init": torch.zeros(1, 2), "hyperparameters_init": [None]}, "needs y_init"),
+    ],
+)
+def test_bad_arguments_fail_before_anything_is_evaluated(kwargs, match):
+    fn, bounds = branin()
+    calls = []
+
+    def f(X):
+        calls.append(X)
+        return fn(X)
+
+    with pytest.raises(ValueError, match=match):
+        minimize(f, bounds, n_init=3, n_iter=2, **{"seed": 0, **kwargs})
+    assert calls == []

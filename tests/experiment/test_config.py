@@ -76,6 +76,7 @@ def test_defaults():
         ("bo.ga.population", 50, ["bo.ga.population", "population_size"]),
         ("bo.gp.prior", "flat", ["bo.gp.prior", "dim_scaled"]),
         ("bo.failure_policy", "skip", ["bo.failure_policy", "worst", "exclude"]),
+        ("bo.optimizer", "adam", ["bo.optimizer", "'ga'", "'lbfgsb'"]),
         ("design.dvs", ["K", "Q"], ["design", "'Q'", "allowed"]),
         ("design.dvs", "7dv", ["design", "5dv"]),
         ("design.fixed", {"W": 5000.0}, ["design", "W", "800"]),

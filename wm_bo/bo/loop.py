@@ -18,6 +18,11 @@ labels (+1 failed, −1 succeeded) on all points, and the acquisition is set to
 ``INFEASIBLE_VALUE`` (−1e12) wherever that GP's mean is above 0, i.e. where a failure is
 predicted more likely than not (MATLAB ``bayesopt``'s error model, used as a hard constraint
 so that it works for acquisitions of any sign).
+
+Structure: :func:`minimize` checks its arguments once (:class:`MinimizeInputs`), then runs the
+loop (``_run``): the given points and the initial design (``_start``), then one infill batch
+at a time (``_infill``: fit, propose, evaluate), each evaluation appended by a ``_Recorder``
+that also calls the callback.
 """
 
 from __future__ import annotations
@@ -27,7 +32,8 @@ import time
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from functools import cached_property
+from typing import Any, Literal, get_args
 
 import numpy as np
 import torch
@@ -45,7 +51,9 @@ FailurePolicy = Literal["worst", "exclude"]
 AcqOptimizer = Callable[..., tuple[Tensor, Tensor]]
 """``optimizer(acq_function, bounds, q, *, seed) -> (q x d candidates, values)``, the
 signature of :func:`~wm_bo.bo.ga.optimize_acqf_ga` (and of ``optimize_acqf`` up to ``seed``)."""
-Optimizer = Literal["ga", "lbfgsb"] | AcqOptimizer
+OptimizerName = Literal["ga", "lbfgsb"]
+"""The built-in acquisition optimisers, by name."""
+Optimizer = OptimizerName | AcqOptimizer
 Callback = Callable[["EvaluationRecord"], bool | None]
 
 INFEASIBLE_VALUE = -1e12
@@ -199,6 +207,183 @@ def _options(cls: type, options: Any) -> Any:
     raise TypeError(f"expected {cls.__name__}, a mapping or None, got {type(options).__name__}")
 
 
+def _held(t: Tensor, dtype: torch.dtype) -> Tensor:
+    """Float64 values as ``dtype`` holds them (no change for float64)."""
+    return t.to(dtype).to(torch.float64)
+
+
+@dataclass(frozen=True)
+class MinimizeInputs:
+    """The arguments of :func:`minimize`, checked, with the forms the loop uses.
+
+    Modelled on BoTorch's ``OptimizeAcqfInputs``: the fields are :func:`minimize`'s
+    arguments as given (see there), checked on construction, so that the loop checks
+    nothing; the properties are their converted forms.
+
+    Raises:
+        ValueError: On construction, if the bounds are not a ``2 x d`` box with upper >
+            lower, a count or the seed is out of range, ``X_init`` leaves the box,
+            ``y_init`` or ``hyperparameters_init`` do not have one entry per row of
+            ``X_init``, ``hyperparameters_init`` comes without ``y_init``, or
+            ``failure_policy`` or ``optimizer`` is not known.
+        TypeError: On construction, if the GA or GP options are neither options, a mapping
+            nor None.
+
+    """
+
+    f: Callable[[Tensor], Any]
+    bounds: Tensor
+    n_init: int
+    n_iter: int
+    acquisition: str | AcquisitionFactory = "ei"
+    q: int = 1
+    seed: int = 0
+    acq_options: dict[str, Any] | None = None
+    ga_options: GAOptions | Mapping[str, Any] | None = None
+    gp_options: GPOptions | Mapping[str, Any] | None = None
+    callback: Callback | None = None
+    X_init: Tensor | None = None
+    y_init: Tensor | None = None
+    hyperparameters_init: Sequence[GPHyperparameters | None] | None = None
+    failure_policy: FailurePolicy = "worst"
+    optimizer: Optimizer = "ga"
+
+    def __post_init__(self) -> None:
+        box = self.box
+        if box.ndim != 2 or box.shape[0] != 2 or not (box[1] > box[0]).all():
+            raise ValueError("bounds must be a 2 x d tensor with upper > lower in every column")
+        if self.n_init < 0 or self.n_iter < 0 or self.q < 1 or self.seed < 0:
+            raise ValueError("n_init and n_iter must be >= 0, q >= 1 and seed >= 0")
+        if self.failure_policy not in get_args(FailurePolicy):
+            raise ValueError(
+                f"failure_policy must be 'worst' or 'exclude', got {self.failure_policy!r}"
+            )
+        if not (callable(self.optimizer) or self.optimizer in get_args(OptimizerName)):
+            raise ValueError(
+                f"optimizer must be 'ga', 'lbfgsb' or a callable, got {self.optimizer!r}"
+            )
+        _ = self.ga, self.gp  # converted now, so that bad options fail here
+        X = self.X_given
+        if X is None:
+            return
+        if ((X < box[0]) | (X > box[1])).any():
+            raise ValueError("X_init has points outside bounds")
+        if self.y_init is None:
+            if self.hyperparameters_init is not None:
+                raise ValueError("hyperparameters_init needs y_init (evaluated points)")
+            return
+        if self.y_given is None or self.y_given.numel() != X.shape[0]:
+            raise ValueError("y_init must have one value per row of X_init")
+        if len(self.hyper_given) != X.shape[0]:
+            raise ValueError("hyperparameters_init must have one entry per row of X_init")
+
+    @cached_property
+    def dtype(self) -> torch.dtype:
+        """Dtype of the points ``f`` gets and of the result: the bounds', float64 if integer."""
+        given = torch.as_tensor(self.bounds)
+        return given.dtype if given.is_floating_point() else torch.float64
+
+    @cached_property
+    def box(self) -> Tensor:
+        """``2 x d`` bounds in float64, on their device (the GP's and the GA's box)."""
+        return torch.as_tensor(self.bounds).to(torch.float64)
+
+    @cached_property
+    def ga(self) -> GAOptions:
+        """The GA options as ``GAOptions``."""
+        return _options(GAOptions, self.ga_options)
+
+    @cached_property
+    def gp(self) -> GPOptions:
+        """The GP options as ``GPOptions``."""
+        return _options(GPOptions, self.gp_options)
+
+    @cached_property
+    def acq_name(self) -> str:
+        """The name the history records for the acquisition."""
+        acq = self.acquisition
+        return acq if isinstance(acq, str) else getattr(acq, "__name__", type(acq).__name__)
+
+    @cached_property
+    def X_given(self) -> Tensor | None:
+        """``k x d`` float64 ``X_init`` as ``dtype`` holds it, on the box's device."""
+        if self.X_init is None:
+            return None
+        X = torch.as_tensor(self.X_init, dtype=torch.float64, device=self.box.device)
+        return _held(X.reshape(-1, self.box.shape[-1]), self.dtype)
+
+    @cached_property
+    def y_given(self) -> Tensor | None:
+        """``k`` float64 ``y_init`` as ``dtype`` holds it; None: ``X_init`` is evaluated."""
+        if self.X_init is None or self.y_init is None:
+            return None
+        y = torch.as_tensor(self.y_init, dtype=torch.float64, device=self.box.device)
+        return _held(y.reshape(-1), self.dtype)
+
+    @cached_property
+    def hyper_given(self) -> list[GPHyperparameters | None]:
+        """Per given point its recorded hyperparameters (all None if none were given)."""
+        if self.hyperparameters_init is not None:
+            return list(self.hyperparameters_init)
+        return [None] * (0 if self.X_given is None else self.X_given.shape[0])
+
+
+class _Recorder:
+    """The run so far: appends each evaluation as a record, calls the callback, holds a stop.
+
+    Points and values are kept in float64 as the result's dtype holds them; the result is
+    converted to that dtype once, at the end.
+    """
+
+    def __init__(self, bounds: Tensor, dtype: torch.dtype, callback: Callback | None):
+        self.run = BOResult(X=bounds.new_zeros(0, bounds.shape[-1]), y=bounds.new_zeros(0))
+        self.dtype = dtype
+        self.callback = callback
+        self.stop = False
+
+    @property
+    def count(self) -> int:
+        """Number of evaluations recorded."""
+        return self.run.X.shape[0]
+
+    def record(self, X: Tensor, y: Tensor, phase: Phase, iteration: int, **fields: Any) -> None:
+        """Append ``X`` (``m x d``) and ``y`` (``m``) as ``m`` records.
+
+        Args:
+            X: The evaluated points.
+            y: Their values.
+            phase: The records' phase.
+            iteration: The records' iteration.
+            **fields: Other ``EvaluationRecord`` fields; a list gives one value per point,
+                anything else is the same on every record.
+
+        """
+        run = self.run
+        for i in range(X.shape[0]):
+            run.X = torch.cat([run.X, X[i : i + 1]])
+            run.y = torch.cat([run.y, y[i : i + 1]])
+            rec = EvaluationRecord(
+                index=run.X.shape[0] - 1,
+                iteration=iteration,
+                phase=phase,
+                x=X[i].to(self.dtype),
+                y=float(y[i]),
+                best_so_far=run.best_y,
+                **{k: v[i] if isinstance(v, list) else v for k, v in fields.items()},
+            )
+            run.history.append(rec)
+            if self.callback is not None:
+                try:
+                    self.stop = self.callback(rec) is False or self.stop
+                except StopIteration:
+                    self.stop = True
+
+    def result(self) -> BOResult:
+        """The run in the result's dtype."""
+        run = self.run
+        return BOResult(X=run.X.to(self.dtype), y=run.y.to(self.dtype), history=run.history)
+
+
 class _PredictedFeasible(AcquisitionFunction):
     """An acquisition set to ``INFEASIBLE_VALUE`` where a failure GP predicts failure."""
 
@@ -227,27 +412,25 @@ class _Proposal:
     acq_time_s: float
 
 
+# _propose's warning points at the caller of minimize: minimize -> _run -> _infill -> _propose.
+_CALLER_OF_MINIMIZE = 5
+
+
 def _propose(
+    inputs: MinimizeInputs,
     X: Tensor,
     y: Tensor,
-    bounds: Tensor,
     n: int,
-    *,
     iteration_seed: int,
-    acquisition: str | AcquisitionFactory,
-    acq_options: dict[str, Any] | None,
-    q: int,
-    gp_options: GPOptions,
-    ga_options: GAOptions,
-    failure_policy: FailurePolicy,
-    optimizer: Optimizer,
     gp_start: GPHyperparameters | None,
 ) -> _Proposal:
-    """Fit the GP to the data and pick ``n`` new points (one infill batch)."""
-    train_X, train_y = training_data(X, y, failure_policy)
+    """Fit the GP to the data ``X``, ``y`` and pick ``n`` new points (one infill batch)."""
+    bounds = inputs.box
+    train_X, train_y = training_data(X, y, inputs.failure_policy)
     if train_y.numel() < 2 or train_y.unique().numel() < 2:
         warnings.warn(
-            "fewer than two distinct finite values: proposing random points", stacklevel=3
+            "fewer than two distinct finite values: proposing random points",
+            stacklevel=_CALLER_OF_MINIMIZE,
         )
         generator = torch.Generator().manual_seed(iteration_seed)
         unit = torch.rand(n, bounds.shape[-1], generator=generator, dtype=bounds.dtype)
@@ -257,6 +440,7 @@ def _propose(
             None,
             0.0,
         )
+    gp_options = inputs.gp
     fit = fit_gp(train_X, train_y, bounds, gp_options, seed=iteration_seed, start=gp_start)
     context = AcquisitionContext(
         model=fit.model,
@@ -264,33 +448,108 @@ def _propose(
         train_y=train_y,
         best_f=float(y[torch.isfinite(y)].min()),
         bounds=bounds,
-        q=q,
+        q=inputs.q,
         seed=iteration_seed,
     )
-    acq = build_acquisition(acquisition, context, acq_options)
+    acq = build_acquisition(inputs.acquisition, context, inputs.acq_options)
     failed = ~torch.isfinite(y)
-    if failure_policy == "exclude" and failed.any():
+    if inputs.failure_policy == "exclude" and failed.any():
         labels = failed.to(X.dtype) * 2 - 1
         failure_fit = fit_gp(X, labels, bounds, gp_options, seed=iteration_seed)
         acq = _PredictedFeasible(acq, CachedMoments(failure_fit.model))
     start = time.perf_counter()
-    if optimizer == "ga":
-        candidates, _ = optimize_acqf_ga(acq, bounds, n, options=ga_options, seed=iteration_seed)
-    elif optimizer == "lbfgsb":
-        candidates, _ = optimize_acqf(
-            acq, bounds, n, num_restarts=20, raw_samples=1024, sequential=n > 1
-        )
-    elif callable(optimizer):
-        candidates, _ = optimizer(acq, bounds, n, seed=iteration_seed)
-        candidates = torch.as_tensor(candidates, dtype=bounds.dtype, device=bounds.device)
-        candidates = candidates.reshape(n, -1)
-        candidates = candidates.clamp(bounds[0], bounds[1])
-    else:
-        raise ValueError(f"optimizer must be 'ga', 'lbfgsb' or a callable, got {optimizer!r}")
+    candidates = _maximize(inputs, acq, n, iteration_seed)
     acq_time = time.perf_counter() - start
     with torch.no_grad():
         values = acq(candidates.unsqueeze(-2)).reshape(-1)
     return _Proposal(candidates.detach(), values, fit, acq_time)
+
+
+def _maximize(
+    inputs: MinimizeInputs, acq: AcquisitionFunction, n: int, iteration_seed: int
+) -> Tensor:
+    """``n x d`` points that maximise ``acq`` jointly, found by ``inputs.optimizer``."""
+    bounds, optimizer = inputs.box, inputs.optimizer
+    if optimizer == "ga":
+        X, _ = optimize_acqf_ga(acq, bounds, n, options=inputs.ga, seed=iteration_seed)
+        return X
+    if optimizer == "lbfgsb":
+        X, _ = optimize_acqf(acq, bounds, n, num_restarts=20, raw_samples=1024, sequential=n > 1)
+        return X
+    X, _ = optimizer(acq, bounds, n, seed=iteration_seed)  # a callable (checked on input)
+    X = torch.as_tensor(X, dtype=bounds.dtype, device=bounds.device)
+    return X.reshape(n, -1).clamp(bounds[0], bounds[1])
+
+
+def _start(inputs: MinimizeInputs, recorder: _Recorder) -> None:
+    """Record the given points (or evaluate the user's design), then the rest of the LHS."""
+    X, y = inputs.X_given, inputs.y_given
+    if X is not None and y is None:
+        y, seconds = _evaluate(inputs.f, X, inputs.dtype)
+        recorder.record(X, y, "initial", 0, eval_time_s=seconds)
+    elif X is not None and y is not None:
+        hyper = inputs.hyper_given
+        recorder.record(
+            X,
+            y,
+            "given",
+            0,
+            lengthscales=[None if h is None else tuple(h.lengthscales) for h in hyper],
+            outputscale=[math.nan if h is None else h.outputscale for h in hyper],
+            noise=[math.nan if h is None else h.noise for h in hyper],
+        )
+    n_done = recorder.count
+    if n_done < inputs.n_init and not recorder.stop:
+        design = latin_hypercube(inputs.n_init, inputs.box, seed=derive_seed(inputs.seed, 0))
+        design = _held(design[n_done:], inputs.dtype)
+        y, seconds = _evaluate(inputs.f, design, inputs.dtype)
+        recorder.record(design, y, "initial", 0, eval_time_s=seconds)
+
+
+def _infill(inputs: MinimizeInputs, recorder: _Recorder) -> None:
+    """Propose, evaluate and record the next infill batch (or the rest of a resumed one)."""
+    total = inputs.n_init + inputs.n_iter
+    n_done = recorder.count
+    batch, offset = divmod(max(n_done - inputs.n_init, 0), inputs.q)
+    # A batch starts where the previous one ended; a resume inside a batch recomputes it
+    # from the same data and seed and evaluates only its missing points.
+    start = n_done - offset
+    n = min(inputs.q, total - start)
+    iteration_seed = derive_seed(inputs.seed, 1, batch)
+    warm = inputs.gp.warm_starts
+    gp_start = _warm_start(recorder.run.history, start) if warm else None
+    with torch.random.fork_rng():
+        torch.manual_seed(iteration_seed)
+        proposal = _propose(
+            inputs, recorder.run.X[:start], recorder.run.y[:start], n, iteration_seed, gp_start
+        )
+    X_new = _held(proposal.X[offset:], inputs.dtype)
+    y_new, seconds = _evaluate(inputs.f, X_new, inputs.dtype)
+    fit = proposal.fit
+    recorder.record(
+        X_new,
+        y_new,
+        "infill",
+        batch + 1,
+        acquisition=inputs.acq_name,
+        acq_value=proposal.acq_values[offset:].tolist(),
+        lengthscales=None if fit is None else fit.lengthscales,
+        outputscale=math.nan if fit is None else fit.outputscale,
+        noise=math.nan if fit is None else fit.noise,
+        fit_ok=None if fit is None else fit.ok,
+        fit_time_s=0.0 if fit is None else fit.fit_time_s,
+        acq_time_s=proposal.acq_time_s,
+        eval_time_s=seconds,
+    )
+
+
+def _run(inputs: MinimizeInputs) -> BOResult:
+    """The BO loop on checked inputs: the start, then infill batches until the budget."""
+    recorder = _Recorder(inputs.box, inputs.dtype, inputs.callback)
+    _start(inputs, recorder)
+    while not recorder.stop and recorder.count < inputs.n_init + inputs.n_iter:
+        _infill(inputs, recorder)
+    return recorder.result()
 
 
 def minimize(
@@ -359,129 +618,27 @@ def minimize(
     Returns:
         The evaluations and their history, in the dtype and on the device of ``bounds``.
 
+    Raises:
+        ValueError: For inconsistent arguments (see :class:`MinimizeInputs`), before
+            anything is evaluated.
+
     """
-    bounds = torch.as_tensor(bounds)
-    dtype = bounds.dtype if bounds.is_floating_point() else torch.float64
-    bounds = bounds.to(torch.float64)
-
-    def held(t: Tensor) -> Tensor:
-        """Float64 values as ``dtype`` holds them (no change for float64)."""
-        return t.to(dtype).to(torch.float64)
-
-    if bounds.ndim != 2 or bounds.shape[0] != 2 or not (bounds[1] > bounds[0]).all():
-        raise ValueError("bounds must be a 2 x d tensor with upper > lower in every column")
-    if n_init < 0 or n_iter < 0 or q < 1 or seed < 0:
-        raise ValueError("n_init and n_iter must be >= 0, q >= 1 and seed >= 0")
-    gp_opts = _options(GPOptions, gp_options)
-    ga_opts = _options(GAOptions, ga_options)
-    acq_name = (
-        acquisition
-        if isinstance(acquisition, str)
-        else getattr(acquisition, "__name__", type(acquisition).__name__)
+    inputs = MinimizeInputs(
+        f,
+        bounds,
+        n_init=n_init,
+        n_iter=n_iter,
+        acquisition=acquisition,
+        q=q,
+        seed=seed,
+        acq_options=acq_options,
+        ga_options=ga_options,
+        gp_options=gp_options,
+        callback=callback,
+        X_init=X_init,
+        y_init=y_init,
+        hyperparameters_init=hyperparameters_init,
+        failure_policy=failure_policy,
+        optimizer=optimizer,
     )
-    result = BOResult(X=bounds.new_zeros(0, bounds.shape[-1]), y=bounds.new_zeros(0))
-    stop = False
-
-    def record(X: Tensor, y: Tensor, phase: Phase, iteration: int, **fields: Any) -> None:
-        nonlocal stop
-        for i in range(X.shape[0]):
-            result.X = torch.cat([result.X, X[i : i + 1]])
-            result.y = torch.cat([result.y, y[i : i + 1]])
-            rec = EvaluationRecord(
-                index=result.X.shape[0] - 1,
-                iteration=iteration,
-                phase=phase,
-                x=X[i].to(dtype),
-                y=float(y[i]),
-                best_so_far=result.best_y,
-                **{k: v[i] if isinstance(v, list) else v for k, v in fields.items()},
-            )
-            result.history.append(rec)
-            if callback is not None:
-                try:
-                    stop = callback(rec) is False or stop
-                except StopIteration:
-                    stop = True
-
-    if X_init is not None:
-        X_init = torch.as_tensor(X_init, dtype=torch.float64, device=bounds.device)
-        X_init = held(X_init.reshape(-1, bounds.shape[-1]))
-        if ((X_init < bounds[0]) | (X_init > bounds[1])).any():
-            raise ValueError("X_init has points outside bounds")
-        if y_init is None:
-            if hyperparameters_init is not None:
-                raise ValueError("hyperparameters_init needs y_init (evaluated points)")
-            y_new, seconds = _evaluate(f, X_init, dtype)
-            record(X_init, y_new, "initial", 0, eval_time_s=seconds)
-        else:
-            y_given = torch.as_tensor(y_init, dtype=torch.float64, device=bounds.device)
-            y_given = held(y_given.reshape(-1))
-            if y_given.numel() != X_init.shape[0]:
-                raise ValueError("y_init must have one value per row of X_init")
-            hyper = (
-                [None] * X_init.shape[0]
-                if hyperparameters_init is None
-                else list(hyperparameters_init)
-            )
-            if len(hyper) != X_init.shape[0]:
-                raise ValueError("hyperparameters_init must have one entry per row of X_init")
-            record(
-                X_init,
-                y_given,
-                "given",
-                0,
-                lengthscales=[None if h is None else tuple(h.lengthscales) for h in hyper],
-                outputscale=[math.nan if h is None else h.outputscale for h in hyper],
-                noise=[math.nan if h is None else h.noise for h in hyper],
-            )
-    n_done = result.X.shape[0]
-    if n_done < n_init and not stop:
-        design = held(latin_hypercube(n_init, bounds, seed=derive_seed(seed, 0))[n_done:])
-        y_new, seconds = _evaluate(f, design, dtype)
-        record(design, y_new, "initial", 0, eval_time_s=seconds)
-
-    total = n_init + n_iter
-    while not stop and result.X.shape[0] < total:
-        n_done = result.X.shape[0]
-        batch, offset = divmod(max(n_done - n_init, 0), q)
-        # A batch starts where the previous one ended; a resume inside a batch recomputes it
-        # from the same data and seed and evaluates only its missing points.
-        start = n_done - offset
-        n = min(q, total - start)
-        iteration_seed = derive_seed(seed, 1, batch)
-        with torch.random.fork_rng():
-            torch.manual_seed(iteration_seed)
-            proposal = _propose(
-                result.X[:start],
-                result.y[:start],
-                bounds,
-                n,
-                iteration_seed=iteration_seed,
-                acquisition=acquisition,
-                acq_options=acq_options,
-                q=q,
-                gp_options=gp_opts,
-                ga_options=ga_opts,
-                failure_policy=failure_policy,
-                optimizer=optimizer,
-                gp_start=_warm_start(result.history, start) if gp_opts.warm_starts else None,
-            )
-        X_new = held(proposal.X[offset:])
-        y_new, seconds = _evaluate(f, X_new, dtype)
-        fit = proposal.fit
-        record(
-            X_new,
-            y_new,
-            "infill",
-            batch + 1,
-            acquisition=acq_name,
-            acq_value=proposal.acq_values[offset:].tolist(),
-            lengthscales=None if fit is None else fit.lengthscales,
-            outputscale=math.nan if fit is None else fit.outputscale,
-            noise=math.nan if fit is None else fit.noise,
-            fit_ok=None if fit is None else fit.ok,
-            fit_time_s=0.0 if fit is None else fit.fit_time_s,
-            acq_time_s=proposal.acq_time_s,
-            eval_time_s=seconds,
-        )
-    return BOResult(X=result.X.to(dtype), y=result.y.to(dtype), history=result.history)
+    return _run(inputs)

@@ -61,6 +61,7 @@ else:  # Python 3.10: the same parser, from PyPI
     import tomli as tomllib
 
 from wm_bo.bo import GAOptions, GPOptions, available_acquisitions, get_acquisition
+from wm_bo.bo.loop import FailurePolicy, OptimizerName
 from wm_bo.design_space import DesignError, DesignSpace
 from wm_bo.evaluators import EVALUATOR_KINDS
 from wm_bo.washer.model import INTEGRATORS, SolverSettings
@@ -81,8 +82,8 @@ class BOConfig:
     acquisition: str = "ei"
     q: int = 1
     include_standard: bool = False
-    failure_policy: str = "worst"
-    optimizer: str = "ga"
+    failure_policy: FailurePolicy = "worst"
+    optimizer: OptimizerName = "ga"
     acquisition_options: dict[str, Any] = field(default_factory=dict)
     ga: dict[str, Any] = field(default_factory=dict)
     gp: dict[str, Any] = field(default_factory=dict)
@@ -348,8 +349,6 @@ def config_from_dict(raw: Mapping[str, Any]) -> ExperimentConfig:
             acquisition,
             [*available_acquisitions(), "or 'package.module:attribute'"],
         )
-    _one_of("bo.failure_policy", bo.get("failure_policy", "worst"), ("worst", "exclude"))
-    _one_of("bo.optimizer", bo.get("optimizer", "ga"), ("ga", "lbfgsb"))
     bo["acquisition_options"] = _typed_table(
         bo.get("acquisition_options", {}),
         _acquisition_hints(acquisition),
