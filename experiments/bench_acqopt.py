@@ -15,7 +15,9 @@ with the acquisitions EI and LB (A = 2). On each, four optimisers run side by si
 (v - v_base) / (v_best - v_base), where v_best is the best value any of the four found and
 v_base the median acquisition value of 1024 Sobol points (for EI, whose baseline is ~0,
 this is the plain ratio v / v_best; for LB, whose values change sign, the ratio would mean
-nothing). Goal (issue 3): the GA reaches >= 0.99 in >= 95 % of cases at <= 2x the time.
+nothing). Goal: the GA, as the default acquisition optimiser, loses nothing that matters
+against BoTorch's own: it reaches >= 0.99 in >= 95 % of cases at no more than 2x the median
+time of ``lbfgsb``.
 
     .venv/bin/python experiments/bench_acqopt.py [--reps 2] [--out results/bench]
 

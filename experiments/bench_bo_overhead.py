@@ -7,10 +7,10 @@ its 120 evaluations) and runs ``--iters`` + 1 infill iterations; each record's
 no previous fit to warm-start from (as after a resume from points alone), so the medians
 are over the ``--iters`` after it, as in a running optimisation; the first is reported
 apart. Without a prior (``"none"``) every fit is cold, as ``GPOptions`` has it. Every GP
-prior and both of the paper's acquisitions, with the default GA and GP options. Goal
-(issue 3): below half of one washer evaluation (0.31 s of the 0.62 s in
-``results/bench/simulation.txt``; the issue says about 0.5 s), so that runs stay
-simulation-bound.
+prior and both of the paper's acquisitions, with the default GA and GP options. Goal: an
+iteration's overhead below half the cost of one washer evaluation, so that a run's time is
+set by its simulations, not by the optimiser (0.31 s of the 0.62 s that
+``experiments/bench_simulation.py`` measured, ``results/bench/simulation.txt``).
 
     .venv/bin/python experiments/bench_bo_overhead.py [--iters 10] [--out results/bench]
 

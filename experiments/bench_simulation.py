@@ -1,4 +1,8 @@
-"""Benchmark of one washer evaluation (issue 2, item 8). Medians, measured side by side.
+"""Benchmark of one washer evaluation. Medians, measured side by side.
+
+Goals: our code adds at most 10 % to a bare rollout (ratio <= 1.1); a 120 s evaluation at
+the converged setting of ``experiments/convergence_study.py`` costs at most 1 s on one core;
+2 workers give at least 1.8x the throughput of one. Measured:
 
 - wall time of a full 120 s ``simulate`` call (model build + rollout + metrics) and steps/s;
 - its ratio to a bare ``mujoco.rollout`` of the same compiled model and control sequence;

@@ -1,4 +1,8 @@
-"""Integrator and timestep convergence study for the 120 s spin-up (issue 2, item 5).
+"""Integrator and timestep convergence study for the 120 s spin-up.
+
+Goal: choose the integrator and timestep by evidence, not habit: the cheapest setting whose
+objective is within 0.5 % of the half-timestep result on at least 20 designs, the box's
+corners among them (``docs/model.md`` gives the result and the choice).
 
 For each integrator and timestep, every design's objective (max |dX|, mm) is compared with the
 same integrator at half the timestep; a setting converges when all designs agree within 0.5 %.

@@ -21,13 +21,13 @@ polish                True, L-BFGS-B from the final elite  HybridFcn ([]): diffe
 ====================  ===================================  ================================
 
 The departure from MATLAB's defaults is ``polish``, and with it a shorter stall window. A
-population of 50 (D <= 5) does not refine a peak: in ``experiments/bench_acqopt.py`` the
-unpolished GA reached 99 % of the best acquisition value in 62 % of the 5-D cases, the
-polished one in all 48 cases. Once L-BFGS-B refines the result, the GA only has to find the
-right basin, and the last 30 of MATLAB's 50 stall generations refine what the polish refines
-anyway: with a window of 20 the polished GA still reached 99 % in all 48 cases, in half the
-time (``docs/bo.md``). ``GAOptions(polish=False)`` is MATLAB's ``ga`` as the paper ran it,
-stall window 50 included.
+population of 50 (D <= 5) does not refine a peak, and L-BFGS-B from the final elite does.
+Once it refines the result, the GA only has to find the right basin, and the last 30 of
+MATLAB's 50 stall generations refine what the polish refines anyway, so a window of 20
+reaches the same acquisition values in less time. The figures, and the command that
+measures them (``experiments/bench_acqopt.py``), are in ``docs/bo.md``, sections 4 and 7.1.
+``GAOptions(polish=False)`` is MATLAB's ``ga`` as the paper ran it, stall window 50
+included.
 
 Selection is stochastic uniform (``selectionstochunif``) on rank-scaled fitness
 (``fitscalingrank``: expectation ∝ 1/sqrt(rank)); the selected parents are shuffled before

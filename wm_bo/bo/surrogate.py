@@ -62,22 +62,21 @@ class GPOptions:
             lengthscales, Gamma(2, 0.15) on the outputscale, Gamma(1.1, 0.05) on the noise.
             ``"dim_scaled"``: BoTorch's default since 0.12, LogNormal(√2 + ln(d)/2, √3) on the
             lengthscales and LogNormal(-4, 1) on the noise (Hvarfner et al. 2024); the
-            outputscale has no prior. Default ``"gamma"``: in
-            ``experiments/bench_gp_prior.py`` it has the lowest median regret on all three
-            problems and the best mean rank (see ``docs/bo.md``).
+            outputscale has no prior. Default ``"gamma"``, the prior that BO did best with
+            in ``experiments/bench_gp_prior.py`` (figures: ``docs/bo.md``, section 7.3).
         noise_floor: Lower bound of the learned noise variance, in standardised output
             units (see the module docstring).
         max_iter: Iteration limit of the L-BFGS-B hyperparameter fit (scipy's default is
             15000). The log likelihood is flat along inert dimensions, where the fit can
             creep for hundreds of iterations without changing the model; 100 iterations
-            reach the same marginal likelihood to ~1e-5 at n = 120, d = 9 in a fraction
-            of the time (``experiments/bench_bo_overhead.py``). None: no limit.
+            reach the same marginal likelihood in a fraction of the time (figures:
+            ``docs/bo.md``, sections 2 and 7.2). None: no limit.
         ftol: L-BFGS-B's tolerance on the relative reduction of the loss (the negative
             marginal log likelihood per observation) from one iteration to the next,
             scipy's ``ftol``. Its default, 2.2e-9, polishes hyperparameters far beyond what
-            the acquisition can tell apart: at n = 121..140, d = 9, 1e-6 ends warm-started
-            fits after a median 16 iterations instead of 38 with a total log likelihood
-            within 0.01 nats of the full fit's (``docs/bo.md``). None: scipy's default.
+            the acquisition can tell apart; 1e-6 ends warm-started fits in far fewer
+            iterations at practically the same likelihood (figures: ``docs/bo.md``,
+            section 2). None: scipy's default.
         warm_start: In :func:`~wm_bo.bo.minimize`, start each infill fit from the
             hyperparameters of the previous batch's fit instead of the initial ones (the
             prior modes, or GPyTorch's defaults without priors), as Ax's
@@ -85,12 +84,12 @@ class GPOptions:
             fit takes a fraction of the iterations, and successive models tend to stay in
             one mode of the likelihood instead of each fit choosing afresh. That is also
             its risk: without a prior, the maximum likelihood at small n has degenerate
-            modes (all variance as noise; one short lengthscale and the rest ~1000), and a
-            warm start never leaves one (Hartmann-6, 20 + 40 evaluations: median regret
-            1.47 warm against 0.0039 cold). Default None: warm with a prior (``"gamma"``,
-            ``"dim_scaled"``: no detectable change in the regret BO reaches, a fifth of
-            the fit time; ``experiments/bench_gp_prior.py --compare warm_start``,
-            ``docs/bo.md``), cold without one (``"none"``). True or False forces it.
+            modes (all variance as noise; one short lengthscale and the rest in the
+            hundreds), and a warm start never leaves one (``docs/bo.md``, section 2).
+            Default None: warm with a prior (``"gamma"``, ``"dim_scaled"``: no detectable
+            change in the regret BO reaches, at a fraction of the fit time; figures and
+            command: ``docs/bo.md``, section 7.4), cold without one (``"none"``). True or
+            False forces it.
 
     """
 
@@ -366,8 +365,8 @@ class CachedMoments(torch.nn.Module):
         # tensors, the input transform's device checks) costs more than the arithmetic.
         # The model and its kernel are kept out of the submodules on purpose: BoTorch's
         # analytic acquisitions call ``self.to(X)`` on every evaluation, which walks every
-        # registered submodule (a whole ``SingleTaskGP`` costs ~0.5 ms a call, a third of a
-        # GA generation).
+        # registered submodule: for a whole ``SingleTaskGP`` that cost more than the
+        # arithmetic of a GA generation (``docs/bo.md``, section 2).
         object.__setattr__(self, "_model", model)
         object.__setattr__(self, "_kernel", model.covar_module)
         with torch.no_grad():
