@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -135,29 +136,14 @@ def test_mismatched_resume_exits_2(smoke_cli, tmp_path):
 def test_bad_input_exits_2_with_one_error_line(args, words, tmp_path, capsys):
     (tmp_path / "bad.toml").write_text(SMOKE.read_text().replace("n_iter = 3", "n_iter = -3"))
     argv = [a.replace("{tmp}", str(tmp_path)) for a in args]
-    with pytest.raises(SystemExit) if _is_usage_error(argv) else _no_raise():
+    # A usage error leaves through argparse's SystemExit, a bad value through main's return.
+    try:
         status = main(argv)
-        assert status == 2
+    except SystemExit as exit_:
+        status = exit_.code
+    assert status == 2
     err = capsys.readouterr().err
     assert_one_line_error(err, *words)
-
-
-def _is_usage_error(argv):
-    return (
-        not argv
-        or argv[0] == "nonsense"
-        or "--duration" in argv
-        or "--seed" in argv
-        or ("--workers" in argv)
-    )
-
-
-class _no_raise:
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        return False
 
 
 def test_bad_input_through_the_console_script(tmp_path):
@@ -224,9 +210,12 @@ def test_sweep_command(tmp_path):
 
 def test_help_lists_every_command():
     run = wm_bo("--help")
+    assert run.returncode == 0, run.stderr
+    listed = re.findall(r"^    (\w+)", run.stdout, flags=re.M)  # one command a line
     for command in ("simulate", "export", "sweep", "optimize", "figures", "reproduce"):
-        assert command in run.stdout
-    assert os.environ.get("NO_SUCH") is None
+        assert command in listed, run.stdout
+        sub = wm_bo(command, "--help")
+        assert sub.returncode == 0 and sub.stdout.startswith("usage: wm-bo " + command), sub
 
 
 def _children(pid):

@@ -120,11 +120,12 @@ def test_ga_maximises_every_analytic_acquisition(problem, cls):
         acq = cls(**arguments(cls, model, X, y))
     # The fast path gives what the model gives, wherever the GA would use it.
     Z = latin_hypercube(256, bounds, seed=8).unsqueeze(1)
+    own = acq.model  # the GP, or for the noisy EIs the GP of their fantasies
     with torch.no_grad():
         exact = acq(Z)
         with _fast_moments(acq, q=1):
             fast = acq(Z)
-    assert acq.model is model or cls.__name__ in KNOWN_NOISE  # restored (NEI: its fantasies)
+    assert acq.model is own  # restored
     assert torch.allclose(fast, exact, rtol=1e-8, atol=1e-10), cls.__name__
     # The GA's point is at least as good as the best of a dense sample of the box, up to
     # 0.1 % of the acquisition's range over that sample.

@@ -26,6 +26,7 @@ def test_process_pool_gives_the_serial_values():
     serial = WasherObjective(SPACE, settings=SHORT, evaluator=SerialEvaluator())(U)
     with ProcessEvaluator(workers=2) as pool:
         parallel = WasherObjective(SPACE, settings=SHORT, evaluator=pool)(U)
+    assert np.isfinite(serial).all()  # NaN == NaN here would let failures pass as equal
     np.testing.assert_array_equal(serial, parallel)
 
 

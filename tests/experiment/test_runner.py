@@ -1,4 +1,5 @@
 import dataclasses
+import json
 import math
 
 import numpy as np
@@ -128,11 +129,11 @@ def test_failed_evaluations_are_recorded(smoke_config, tmp_path):
     assert (h["status"] == "failed").all() and h["reason"].str.contains("mm").all()
     assert h["objective_mm"].isna().all() and h["best_so_far_mm"].isna().all()
     assert summary["best"] is None and summary["n_failed"] == 3
-    assert (
-        math.isnan(summary["standard"]["objective_mm"])
-        if summary["standard"]["objective_mm"] is not None
-        else True
-    )
+    # The standard design failed too: NaN in the returned summary, null in summary.json.
+    assert math.isnan(summary["standard"]["objective_mm"])
+    on_disk = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert on_disk["best"] is None and on_disk["n_failed"] == 3
+    assert on_disk["standard"]["objective_mm"] is None
 
 
 USER_ACQUISITION = '''
