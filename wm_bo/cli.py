@@ -13,10 +13,29 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from wm_bo import __version__
 from wm_bo.design_space import DV_BY_NAME, DesignError
 from wm_bo.washer.simulate import SimulationSettings
 
 MAX_DURATION_S = 3600.0
+
+DESCRIPTION = """\
+Design a front-loading washing machine's suspension by simulation. wm-bo simulates the
+machine's 120 s spin-up in MuJoCo for any setting of its nine design variables (spin speed,
+springs, dampers, counterweight; Table 1 of the paper) and finds the setting with the least
+vibration (the smallest peak X displacement of the tub's front-top sensor) by Bayesian
+optimisation (a Gaussian process and a genetic algorithm, as in the paper). Each command
+writes its results to a folder you name: CSV, JSON and figures."""
+
+EXAMPLES = """\
+examples:
+  wm-bo simulate --set K=0.8 --out runs/one        one design, its response and plot
+  wm-bo sweep --out runs/sweep                     each design variable in turn
+  wm-bo optimize configs/smoke.toml --out runs/s   a case study (add --resume after a stop)
+  wm-bo reproduce --out results/paper              the paper's results, with REPORT.md
+
+'wm-bo COMMAND --help' describes each command. The paper's case-study configs (and
+smoke.toml) ship with the package: 'reproduce' finds them without a checkout."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -161,7 +180,13 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``wm-bo`` argument parser."""
-    parser = _Parser(prog="wm-bo", description=__doc__.splitlines()[0])
+    parser = _Parser(
+        prog="wm-bo",
+        description=DESCRIPTION,
+        epilog=EXAMPLES,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--version", action="version", version=f"wm-bo {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     def command(name: str, help: str) -> argparse.ArgumentParser:

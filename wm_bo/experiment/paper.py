@@ -11,6 +11,7 @@ import shutil
 import subprocess
 import time
 from collections.abc import Mapping
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -95,8 +96,12 @@ TREND_REASONS: dict[tuple[str, str], str] = {
 
 
 def default_configs_dir() -> Path:
-    """The repository's ``configs/`` folder."""
-    return Path(__file__).resolve().parents[2] / "configs"
+    """The paper's configs as the package ships them (``wm_bo/configs``).
+
+    In a checkout ``wm_bo/configs`` links to the repository's ``configs/``; a wheel carries
+    the files, so ``reproduce`` works from a non-editable install too.
+    """
+    return Path(str(resources.files("wm_bo") / "configs"))
 
 
 # --- one folder's figures ----------------------------------------------------------------------
