@@ -193,7 +193,7 @@ def ga_maximize(
     n_mut = P - E - n_xover
     n_parents = 2 * n_xover + n_mut
     lower, span = bounds[0], bounds[1] - bounds[0]
-    kw = {"dtype": bounds.dtype, "device": bounds.device, "generator": generator}
+    kw: dict[str, Any] = {"dtype": bounds.dtype, "device": bounds.device, "generator": generator}
 
     def evaluate(X: Tensor) -> Tensor:
         values = fitness(X.reshape(-1, D)).reshape(X.shape[:-1])
@@ -249,18 +249,20 @@ def _fast_moments(acq_function: AcquisitionFunction, q: int) -> Iterator[None]:
     (q > 1, Monte-Carlo acquisitions, other models) is left as it is.
     """
     model = getattr(acq_function, "model", None)
-    fast = (
+    if not (
         q == 1
         and isinstance(acq_function, AnalyticAcquisitionFunction)
         and supports_cached_moments(model)
-    )
-    if fast:
-        acq_function.model = CachedMoments(model)
+    ):
+        yield
+        return
+    # A stand-in, not a ``Model`` subclass: Model's own properties would shadow what
+    # CachedMoments takes from the model it wraps.
+    acq_function.model = CachedMoments(model)  # type: ignore[assignment]
     try:
         yield
     finally:
-        if fast:
-            acq_function.model = model
+        acq_function.model = model
 
 
 def _acquisition_ga(
@@ -447,20 +449,31 @@ def optimize_acqf_ga(
     """
     options = options or GAOptions()
     generator = torch.Generator(device=bounds.device).manual_seed(seed)
-    run = dict(
-        n_runs=1, initial=None, options=options, generator=generator, timeout_sec=timeout_sec
-    )
-    if q == 1 or not sequential:
-        X, value = _acquisition_ga(acq_function, bounds, q, **run)
+
+    def run(q: int) -> tuple[Tensor, Tensor]:
+        """One GA over ``q`` points jointly: ``q x d`` candidates and their value."""
+        X, value = _acquisition_ga(
+            acq_function,
+            bounds,
+            q,
+            n_runs=1,
+            initial=None,
+            options=options,
+            generator=generator,
+            timeout_sec=timeout_sec,
+        )
         return X[0], value[0]
+
+    if q == 1 or not sequential:
+        return run(q)
     base_pending = acq_function.X_pending
     chosen: list[Tensor] = []
     values: list[Tensor] = []
     try:
         for _ in range(q):
-            X, value = _acquisition_ga(acq_function, bounds, 1, **run)
-            chosen.append(X[0])
-            values.append(value[0])
+            X, value = run(1)
+            chosen.append(X)
+            values.append(value)
             pending = torch.cat(chosen, dim=0)
             if base_pending is not None:
                 pending = torch.cat([base_pending, pending], dim=-2)

@@ -392,15 +392,16 @@ class _PredictedFeasible(AcquisitionFunction):
         self.base = base
         self.failure_model = failure_model
 
+    # BoTorch declares X_pending a plain attribute; here it is the wrapped acquisition's.
     @property
-    def X_pending(self) -> Tensor | None:  # noqa: D102 - the wrapped acquisition's
+    def X_pending(self) -> Tensor | None:  # type: ignore[override]  # noqa: D102
         return getattr(self.base, "X_pending", None)
 
     def set_X_pending(self, X_pending: Tensor | None = None) -> None:  # noqa: D102
         self.base.set_X_pending(X_pending)
 
     def forward(self, X: Tensor) -> Tensor:  # noqa: D102 - ``b x q x d`` -> ``b``
-        label = self.failure_model.posterior(X).mean  # b x q x 1, > 0: failure more likely
+        label, _ = self.failure_model.moments(X)  # b x q x 1, > 0: failure more likely
         return self.base(X).masked_fill((label > 0).flatten(-2).any(-1), INFEASIBLE_VALUE)
 
 

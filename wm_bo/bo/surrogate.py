@@ -20,7 +20,7 @@ import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property, partial
-from typing import Any, Literal
+from typing import Any, Literal, TypeGuard
 
 import torch
 from botorch.acquisition.objective import PosteriorTransform
@@ -286,7 +286,9 @@ def fit_gp(
             # fit_gpytorch_mll retries and then raises; its per-attempt warnings are noise.
             warnings.simplefilter("ignore")
             mll = ExactMarginalLogLikelihood(model.likelihood, model)
-            limit = {} if options.max_iter is None else {"maxiter": options.max_iter}
+            limit: dict[str, float] = {}
+            if options.max_iter is not None:
+                limit["maxiter"] = options.max_iter
             if options.ftol is not None:
                 limit["ftol"] = options.ftol
             fit_gpytorch_mll(mll, optimizer_kwargs={"options": limit})
@@ -369,23 +371,26 @@ class CachedMoments(torch.nn.Module):
         # arithmetic of a GA generation (``docs/bo.md``, section 2).
         object.__setattr__(self, "_model", model)
         object.__setattr__(self, "_kernel", model.covar_module)
+        # Typed as Any: GPyTorch has no types, and torch types a submodule as Tensor | Module.
+        mean_module: Any = model.mean_module
+        tf: Any = model.input_transform
+        outcome: Any = model.outcome_transform
+        base: Any = getattr(self._kernel, "base_kernel", None)
         with torch.no_grad():
             K = self._kernel(train_X).to_dense()
             K = K + model.likelihood.noise.reshape(-1) * torch.eye(
                 K.shape[-1], dtype=K.dtype, device=K.device
             )
             self._L = psd_safe_cholesky(K)
-            self._prior_mean = model.mean_module.constant.detach().reshape(())
+            self._prior_mean = mean_module.constant.detach().reshape(())
             self._alpha = torch.cholesky_solve(
                 (y - self._prior_mean).unsqueeze(-1), self._L
             ).squeeze(-1)
-            tf = model.input_transform
             self._offset = tf.offset.detach().clone()
             self._coefficient = tf.coefficient.detach().clone()
-            self._y_mean = model.outcome_transform.means.detach().reshape(()).clone()
-            self._y_std = model.outcome_transform.stdvs.detach().reshape(()).clone()
+            self._y_mean = outcome.means.detach().reshape(()).clone()
+            self._y_std = outcome.stdvs.detach().reshape(()).clone()
             self._matern: tuple[Tensor, Tensor, Tensor, Tensor] | None = None
-            base = getattr(self._kernel, "base_kernel", None)
             if (
                 type(self._kernel) is ScaleKernel
                 and type(base) is MaternKernel
@@ -438,10 +443,20 @@ class CachedMoments(torch.nn.Module):
                 posterior_transform=posterior_transform,
                 **kwargs,
             )
+        mean, var = self.moments(X)
+        return _Moments(mean, var, partial(self._distribution, X, mean, var))
+
+    def moments(self, X: Tensor) -> tuple[Tensor, Tensor]:
+        """Posterior mean and marginal variance at ``... x q x d`` points.
+
+        Returns:
+            ``... x q x 1`` means and variances, in the units of the objective.
+
+        """
         shape = X.shape[:-1]
         flat = X.reshape(-1, X.shape[-1])
         if self._matern is not None:
-            k, prior_var = self._matern52(flat)
+            k, prior_var = _matern52(flat, *self._matern)
         else:
             # Normalize's transform, without its per-call module checks; Kernel.forward is
             # the dense computation that Kernel.__call__ wraps lazily.
@@ -453,7 +468,7 @@ class CachedMoments(torch.nn.Module):
         var = (prior_var - (v * v).sum(-2)).clamp_min(1e-10)
         mean = (mean * self._y_std + self._y_mean).reshape(*shape, 1)
         var = (var * self._y_std**2).reshape(*shape, 1)
-        return _Moments(mean, var, partial(self._distribution, X, mean, var))
+        return mean, var
 
     def _distribution(self, X: Tensor, mean: Tensor, variance: Tensor) -> MultivariateNormal:
         """The exact posterior distribution: for one point per batch, a normal of its moments."""
@@ -462,23 +477,26 @@ class CachedMoments(torch.nn.Module):
         # Several points: their covariance, which the moments do not carry.
         return self._model.posterior(X).distribution
 
-    def _matern52(self, X: Tensor) -> tuple[Tensor, Tensor]:
-        """``N x n`` cross-covariance and ``N`` prior variance of ScaleKernel(Matérn-5/2).
 
-        GPyTorch's formula, k(r) = s (1 + √5 r + 5/3 r²) exp(−√5 r) with r the
-        lengthscale-scaled distance, on inputs centred at the training mean as GPyTorch
-        centres them. GPyTorch re-reads the constrained hyperparameters and re-applies
-        the input transform on every call, which in a GA costs more than the arithmetic;
-        here the whole input map is one cached affine map (``tests/bo/test_surrogate.py``
-        checks that both agree).
-        """
-        scale, shift, outputscale, train = self._matern
-        r = torch.cdist(torch.addcmul(shift, X, scale), train)  # √5-scaled distance
-        k = (1.0 + r + r * r / 3.0) * torch.exp(-r) * outputscale
-        return k, outputscale.expand(X.shape[0])
+def _matern52(
+    X: Tensor, scale: Tensor, shift: Tensor, outputscale: Tensor, train: Tensor
+) -> tuple[Tensor, Tensor]:
+    """``N x n`` cross-covariance and ``N`` prior variance of ScaleKernel(Matérn-5/2).
+
+    GPyTorch's formula, k(r) = s (1 + √5 r + 5/3 r²) exp(−√5 r) with r the
+    lengthscale-scaled distance, on inputs centred at the training mean as GPyTorch centres
+    them. GPyTorch re-reads the constrained hyperparameters and re-applies the input
+    transform on every call, which in a GA costs more than the arithmetic; here the whole
+    input map is one cached affine map, ``X * scale + shift`` (``CachedMoments``;
+    ``tests/bo/test_surrogate.py`` checks that both agree). ``train`` is the training
+    inputs under the same map, ``outputscale`` the kernel's.
+    """
+    r = torch.cdist(torch.addcmul(shift, X, scale), train)  # √5-scaled distance
+    k = (1.0 + r + r * r / 3.0) * torch.exp(-r) * outputscale
+    return k, outputscale.expand(X.shape[0])
 
 
-def supports_cached_moments(model: object) -> bool:
+def supports_cached_moments(model: object) -> TypeGuard[SingleTaskGP]:
     """True for a single-output ``SingleTaskGP`` as :func:`build_gp` makes it, in eval mode."""
     return (
         type(model) is SingleTaskGP
