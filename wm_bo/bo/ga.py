@@ -21,13 +21,13 @@ polish                True, L-BFGS-B from the final elite  HybridFcn ([]): diffe
 ====================  ===================================  ================================
 
 The departure from MATLAB's defaults is ``polish``, and with it a shorter stall window. A
-population of 50 (D <= 5) does not refine a peak: in ``experiments/bench_acqopt.py`` the
-unpolished GA reached 99 % of the best acquisition value in 62 % of the 5-D cases, the
-polished one in all 48 cases. Once L-BFGS-B refines the result, the GA only has to find the
-right basin, and the last 30 of MATLAB's 50 stall generations refine what the polish refines
-anyway: with a window of 20 the polished GA still reached 99 % in all 48 cases, in half the
-time (``docs/bo.md``). ``GAOptions(polish=False)`` is MATLAB's ``ga`` as the paper ran it,
-stall window 50 included.
+population of 50 (D <= 5) does not refine a peak, and L-BFGS-B from the final elite does.
+Once it refines the result, the GA only has to find the right basin, and the last 30 of
+MATLAB's 50 stall generations refine what the polish refines anyway, so a window of 20
+reaches the same acquisition values in less time. The figures, and the command that
+measures them (``experiments/bench_acqopt.py``), are in ``docs/bo.md``, sections 4 and 7.1.
+``GAOptions(polish=False)`` is MATLAB's ``ga`` as the paper ran it, stall window 50
+included.
 
 Selection is stochastic uniform (``selectionstochunif``) on rank-scaled fitness
 (``fitscalingrank``: expectation ∝ 1/sqrt(rank)); the selected parents are shuffled before
@@ -193,7 +193,7 @@ def ga_maximize(
     n_mut = P - E - n_xover
     n_parents = 2 * n_xover + n_mut
     lower, span = bounds[0], bounds[1] - bounds[0]
-    kw = {"dtype": bounds.dtype, "device": bounds.device, "generator": generator}
+    kw: dict[str, Any] = {"dtype": bounds.dtype, "device": bounds.device, "generator": generator}
 
     def evaluate(X: Tensor) -> Tensor:
         values = fitness(X.reshape(-1, D)).reshape(X.shape[:-1])
@@ -243,21 +243,26 @@ def _fast_moments(acq_function: AcquisitionFunction, q: int) -> Iterator[None]:
     """Evaluate an analytic acquisition on a ``SingleTaskGP`` through ``CachedMoments``.
 
     Same values to rounding, several times faster per generation; the model is restored on
-    exit. Anything else is left as it is.
+    exit. ``CachedMoments`` stands in for the whole model (what it does not compute itself
+    it takes from the model), so this holds for any analytic acquisition:
+    ``tests/bo/test_analytic_acquisitions.py`` runs every one in BoTorch. Anything else
+    (q > 1, Monte-Carlo acquisitions, other models) is left as it is.
     """
     model = getattr(acq_function, "model", None)
-    fast = (
+    if not (
         q == 1
         and isinstance(acq_function, AnalyticAcquisitionFunction)
         and supports_cached_moments(model)
-    )
-    if fast:
-        acq_function.model = CachedMoments(model)
+    ):
+        yield
+        return
+    # A stand-in, not a ``Model`` subclass: Model's own properties would shadow what
+    # CachedMoments takes from the model it wraps.
+    acq_function.model = CachedMoments(model)  # type: ignore[assignment]
     try:
         yield
     finally:
-        if fast:
-            acq_function.model = model
+        acq_function.model = model
 
 
 def _acquisition_ga(
@@ -444,20 +449,31 @@ def optimize_acqf_ga(
     """
     options = options or GAOptions()
     generator = torch.Generator(device=bounds.device).manual_seed(seed)
-    run = dict(
-        n_runs=1, initial=None, options=options, generator=generator, timeout_sec=timeout_sec
-    )
-    if q == 1 or not sequential:
-        X, value = _acquisition_ga(acq_function, bounds, q, **run)
+
+    def run(q: int) -> tuple[Tensor, Tensor]:
+        """One GA over ``q`` points jointly: ``q x d`` candidates and their value."""
+        X, value = _acquisition_ga(
+            acq_function,
+            bounds,
+            q,
+            n_runs=1,
+            initial=None,
+            options=options,
+            generator=generator,
+            timeout_sec=timeout_sec,
+        )
         return X[0], value[0]
+
+    if q == 1 or not sequential:
+        return run(q)
     base_pending = acq_function.X_pending
     chosen: list[Tensor] = []
     values: list[Tensor] = []
     try:
         for _ in range(q):
-            X, value = _acquisition_ga(acq_function, bounds, 1, **run)
-            chosen.append(X[0])
-            values.append(value[0])
+            X, value = run(1)
+            chosen.append(X)
+            values.append(value)
             pending = torch.cat(chosen, dim=0)
             if base_pending is not None:
                 pending = torch.cat([base_pending, pending], dim=-2)

@@ -17,10 +17,13 @@ from __future__ import annotations
 import math
 import time
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Literal
+from functools import cached_property, partial
+from typing import Any, Literal, TypeGuard
 
 import torch
+from botorch.acquisition.objective import PosteriorTransform
 from botorch.fit import fit_gpytorch_mll
 from botorch.models import SingleTaskGP
 from botorch.models.transforms.input import Normalize
@@ -31,11 +34,14 @@ from botorch.models.utils.gpytorch_modules import (
     get_gaussian_likelihood_with_lognormal_prior,
     get_matern_kernel_with_gamma_prior,
 )
+from botorch.posteriors import GPyTorchPosterior, Posterior
 from gpytorch.constraints import GreaterThan
+from gpytorch.distributions import MultivariateNormal
 from gpytorch.kernels import MaternKernel, ScaleKernel
 from gpytorch.likelihoods import GaussianLikelihood
 from gpytorch.means import ConstantMean
 from gpytorch.mlls import ExactMarginalLogLikelihood
+from linear_operator.operators import DiagLinearOperator
 from linear_operator.utils.cholesky import psd_safe_cholesky
 from torch import Tensor
 
@@ -56,22 +62,21 @@ class GPOptions:
             lengthscales, Gamma(2, 0.15) on the outputscale, Gamma(1.1, 0.05) on the noise.
             ``"dim_scaled"``: BoTorch's default since 0.12, LogNormal(√2 + ln(d)/2, √3) on the
             lengthscales and LogNormal(-4, 1) on the noise (Hvarfner et al. 2024); the
-            outputscale has no prior. Default ``"gamma"``: in
-            ``experiments/bench_gp_prior.py`` it has the lowest median regret on all three
-            problems and the best mean rank (see ``docs/bo.md``).
+            outputscale has no prior. Default ``"gamma"``, the prior that BO did best with
+            in ``experiments/bench_gp_prior.py`` (figures: ``docs/bo.md``, section 7.3).
         noise_floor: Lower bound of the learned noise variance, in standardised output
             units (see the module docstring).
         max_iter: Iteration limit of the L-BFGS-B hyperparameter fit (scipy's default is
             15000). The log likelihood is flat along inert dimensions, where the fit can
             creep for hundreds of iterations without changing the model; 100 iterations
-            reach the same marginal likelihood to ~1e-5 at n = 120, d = 9 in a fraction
-            of the time (``experiments/bench_bo_overhead.py``). None: no limit.
+            reach the same marginal likelihood in a fraction of the time (figures:
+            ``docs/bo.md``, sections 2 and 7.2). None: no limit.
         ftol: L-BFGS-B's tolerance on the relative reduction of the loss (the negative
             marginal log likelihood per observation) from one iteration to the next,
             scipy's ``ftol``. Its default, 2.2e-9, polishes hyperparameters far beyond what
-            the acquisition can tell apart: at n = 121..140, d = 9, 1e-6 ends warm-started
-            fits after a median 16 iterations instead of 38 with a total log likelihood
-            within 0.01 nats of the full fit's (``docs/bo.md``). None: scipy's default.
+            the acquisition can tell apart; 1e-6 ends warm-started fits in far fewer
+            iterations at practically the same likelihood (figures: ``docs/bo.md``,
+            section 2). None: scipy's default.
         warm_start: In :func:`~wm_bo.bo.minimize`, start each infill fit from the
             hyperparameters of the previous batch's fit instead of the initial ones (the
             prior modes, or GPyTorch's defaults without priors), as Ax's
@@ -79,12 +84,12 @@ class GPOptions:
             fit takes a fraction of the iterations, and successive models tend to stay in
             one mode of the likelihood instead of each fit choosing afresh. That is also
             its risk: without a prior, the maximum likelihood at small n has degenerate
-            modes (all variance as noise; one short lengthscale and the rest ~1000), and a
-            warm start never leaves one (Hartmann-6, 20 + 40 evaluations: median regret
-            1.47 warm against 0.0039 cold). Default None: warm with a prior (``"gamma"``,
-            ``"dim_scaled"``: no detectable change in the regret BO reaches, a fifth of
-            the fit time; ``experiments/bench_gp_prior.py --compare warm_start``,
-            ``docs/bo.md``), cold without one (``"none"``). True or False forces it.
+            modes (all variance as noise; one short lengthscale and the rest in the
+            hundreds), and a warm start never leaves one (``docs/bo.md``, section 2).
+            Default None: warm with a prior (``"gamma"``, ``"dim_scaled"``: no detectable
+            change in the regret BO reaches, at a fraction of the fit time; figures and
+            command: ``docs/bo.md``, section 7.4), cold without one (``"none"``). True or
+            False forces it.
 
     """
 
@@ -281,7 +286,9 @@ def fit_gp(
             # fit_gpytorch_mll retries and then raises; its per-attempt warnings are noise.
             warnings.simplefilter("ignore")
             mll = ExactMarginalLogLikelihood(model.likelihood, model)
-            limit = {} if options.max_iter is None else {"maxiter": options.max_iter}
+            limit: dict[str, float] = {}
+            if options.max_iter is not None:
+                limit["maxiter"] = options.max_iter
             if options.ftol is not None:
                 limit["ftol"] = options.ftol
             fit_gpytorch_mll(mll, optimizer_kwargs={"options": limit})
@@ -300,12 +307,39 @@ def fit_gp(
     return FittedGP(model=model, ok=ok, fit_time_s=time.perf_counter() - started)
 
 
-@dataclass(frozen=True)
-class _Moments:
-    """The part of a posterior that analytic acquisitions read."""
+class _Moments(GPyTorchPosterior):
+    """A ``GPyTorchPosterior`` whose mean and variance are computed directly.
 
-    mean: Tensor
-    variance: Tensor
+    ``mean`` and ``variance`` (what analytic acquisitions read, through ``_mean_and_sigma``
+    or directly) are the marginal moments at each point. The distribution, and with it
+    everything else a ``GPyTorchPosterior`` offers (``rsample``, ``quantile``, ...), is
+    built on first use, exactly: for one point per batch (``q = 1``) the normal with these
+    moments, otherwise the model's own.
+    """
+
+    def __init__(self, mean: Tensor, variance: Tensor, make: Callable[[], MultivariateNormal]):
+        # Not GPyTorchPosterior.__init__: it needs the distribution this class defers.
+        self._mean = mean
+        self._variance = variance
+        self._make = make
+        self._device = mean.device
+        self._dtype = mean.dtype
+        self._is_mt = False
+
+    @cached_property
+    def distribution(self) -> MultivariateNormal:  # type: ignore[override]
+        """The posterior distribution over the ``q`` points, built on first use."""
+        return self._make()
+
+    @property
+    def mean(self) -> Tensor:
+        """``... x q x 1`` posterior mean, units of the objective."""
+        return self._mean
+
+    @property
+    def variance(self) -> Tensor:
+        """``... x q x 1`` marginal posterior variance, units of the objective squared."""
+        return self._variance
 
 
 class CachedMoments(torch.nn.Module):
@@ -317,9 +351,11 @@ class CachedMoments(torch.nn.Module):
     computed once and ``b`` points cost one ``b x n`` cross-covariance: several times faster,
     the same values to rounding. Differentiable, so it also serves gradient-based polishing.
 
-    Only what ``AnalyticAcquisitionFunction._mean_and_sigma`` reads is provided (``mean``,
-    ``variance``), for ``... x 1 x d`` inputs, without a posterior transform or observation
-    noise; :func:`supports_cached_moments` says whether a model qualifies.
+    A stand-in for the model, complete as far as acquisitions can tell: ``posterior(X)``
+    computes the mean and variance directly and builds anything else a posterior offers
+    only when it is read (``_Moments``); a call it does not compute itself (observation
+    noise, a posterior transform, output indices, other options) and every other attribute
+    go to the wrapped model. :func:`supports_cached_moments` says whether a model qualifies.
     """
 
     def __init__(self, model: SingleTaskGP):
@@ -329,27 +365,32 @@ class CachedMoments(torch.nn.Module):
         # Everything that does not depend on the test points is read once: in a GA, the
         # per-call overhead of GPyTorch's modules (constraint transforms, lazy kernel
         # tensors, the input transform's device checks) costs more than the arithmetic.
-        # The kernel is kept out of the submodules on purpose: BoTorch's analytic acquisitions
-        # call ``self.to(X)`` on every evaluation, which walks every registered submodule
-        # (a whole ``SingleTaskGP`` costs ~0.5 ms a call, a third of a GA generation).
+        # The model and its kernel are kept out of the submodules on purpose: BoTorch's
+        # analytic acquisitions call ``self.to(X)`` on every evaluation, which walks every
+        # registered submodule: for a whole ``SingleTaskGP`` that cost more than the
+        # arithmetic of a GA generation (``docs/bo.md``, section 2).
+        object.__setattr__(self, "_model", model)
         object.__setattr__(self, "_kernel", model.covar_module)
+        # Typed as Any: GPyTorch has no types, and torch types a submodule as Tensor | Module.
+        mean_module: Any = model.mean_module
+        tf: Any = model.input_transform
+        outcome: Any = model.outcome_transform
+        base: Any = getattr(self._kernel, "base_kernel", None)
         with torch.no_grad():
             K = self._kernel(train_X).to_dense()
             K = K + model.likelihood.noise.reshape(-1) * torch.eye(
                 K.shape[-1], dtype=K.dtype, device=K.device
             )
             self._L = psd_safe_cholesky(K)
-            self._prior_mean = model.mean_module.constant.detach().reshape(())
+            self._prior_mean = mean_module.constant.detach().reshape(())
             self._alpha = torch.cholesky_solve(
                 (y - self._prior_mean).unsqueeze(-1), self._L
             ).squeeze(-1)
-            tf = model.input_transform
             self._offset = tf.offset.detach().clone()
             self._coefficient = tf.coefficient.detach().clone()
-            self._y_mean = model.outcome_transform.means.detach().reshape(()).clone()
-            self._y_std = model.outcome_transform.stdvs.detach().reshape(()).clone()
+            self._y_mean = outcome.means.detach().reshape(()).clone()
+            self._y_std = outcome.stdvs.detach().reshape(()).clone()
             self._matern: tuple[Tensor, Tensor, Tensor, Tensor] | None = None
-            base = getattr(self._kernel, "base_kernel", None)
             if (
                 type(self._kernel) is ScaleKernel
                 and type(base) is MaternKernel
@@ -367,44 +408,95 @@ class CachedMoments(torch.nn.Module):
                 self._matern = (scale, shift, outputscale, (train_X - center) * factor)
         self._train_X = train_X
 
-    def posterior(self, X: Tensor, posterior_transform: object = None) -> _Moments:
-        """Moments at ``... x 1 x d`` points, in the units of the objective."""
-        if posterior_transform is not None:
-            raise NotImplementedError("CachedMoments does not take a posterior transform")
+    def __getattr__(self, name: str) -> Any:
+        # nn.Module's lookup first (parameters, buffers, submodules), then the model's.
+        try:
+            return super().__getattr__(name)
+        except AttributeError:
+            if name.startswith("__"):
+                raise
+            return getattr(object.__getattribute__(self, "_model"), name)
+
+    def posterior(
+        self,
+        X: Tensor,
+        output_indices: list[int] | None = None,
+        observation_noise: bool | Tensor = False,
+        posterior_transform: PosteriorTransform | None = None,
+        **kwargs: Any,
+    ) -> Posterior:
+        """The posterior at ``... x q x d`` points, as ``SingleTaskGP.posterior`` gives it.
+
+        Mean and variance are computed here, in the units of the objective; any other
+        argument than ``X`` hands the call to the model.
+        """
+        if (
+            output_indices not in (None, [0])
+            or observation_noise is not False
+            or posterior_transform is not None
+            or kwargs
+        ):
+            return self._model.posterior(
+                X,
+                output_indices=output_indices,
+                observation_noise=observation_noise,
+                posterior_transform=posterior_transform,
+                **kwargs,
+            )
+        mean, var = self.moments(X)
+        return _Moments(mean, var, partial(self._distribution, X, mean, var))
+
+    def moments(self, X: Tensor) -> tuple[Tensor, Tensor]:
+        """Posterior mean and marginal variance at ``... x q x d`` points.
+
+        Returns:
+            ``... x q x 1`` means and variances, in the units of the objective.
+
+        """
         shape = X.shape[:-1]
-        X = X.reshape(-1, X.shape[-1])
+        flat = X.reshape(-1, X.shape[-1])
         if self._matern is not None:
-            k, prior_var = self._matern52(X)
+            k, prior_var = _matern52(flat, *self._matern)
         else:
             # Normalize's transform, without its per-call module checks; Kernel.forward is
             # the dense computation that Kernel.__call__ wraps lazily.
-            Z = (X - self._offset) / self._coefficient
+            Z = (flat - self._offset) / self._coefficient
             k = self._kernel.forward(Z, self._train_X)
             prior_var = self._kernel.forward(Z, Z, diag=True)
         mean = self._prior_mean + k @ self._alpha
         v = torch.linalg.solve_triangular(self._L, k.transpose(-1, -2), upper=False)
         var = (prior_var - (v * v).sum(-2)).clamp_min(1e-10)
-        mean = mean * self._y_std + self._y_mean
-        var = var * self._y_std**2
-        return _Moments(mean.reshape(*shape, 1), var.reshape(*shape, 1))
+        mean = (mean * self._y_std + self._y_mean).reshape(*shape, 1)
+        var = (var * self._y_std**2).reshape(*shape, 1)
+        return mean, var
 
-    def _matern52(self, X: Tensor) -> tuple[Tensor, Tensor]:
-        """``N x n`` cross-covariance and ``N`` prior variance of ScaleKernel(Matérn-5/2).
-
-        GPyTorch's formula, k(r) = s (1 + √5 r + 5/3 r²) exp(−√5 r) with r the
-        lengthscale-scaled distance, on inputs centred at the training mean as GPyTorch
-        centres them. GPyTorch re-reads the constrained hyperparameters and re-applies
-        the input transform on every call, which in a GA costs more than the arithmetic;
-        here the whole input map is one cached affine map (``tests/bo/test_surrogate.py``
-        checks that both agree).
-        """
-        scale, shift, outputscale, train = self._matern
-        r = torch.cdist(torch.addcmul(shift, X, scale), train)  # √5-scaled distance
-        k = (1.0 + r + r * r / 3.0) * torch.exp(-r) * outputscale
-        return k, outputscale.expand(X.shape[0])
+    def _distribution(self, X: Tensor, mean: Tensor, variance: Tensor) -> MultivariateNormal:
+        """The exact posterior distribution: for one point per batch, a normal of its moments."""
+        if X.shape[-2] == 1:
+            return MultivariateNormal(mean.squeeze(-1), DiagLinearOperator(variance.squeeze(-1)))
+        # Several points: their covariance, which the moments do not carry.
+        return self._model.posterior(X).distribution
 
 
-def supports_cached_moments(model: object) -> bool:
+def _matern52(
+    X: Tensor, scale: Tensor, shift: Tensor, outputscale: Tensor, train: Tensor
+) -> tuple[Tensor, Tensor]:
+    """``N x n`` cross-covariance and ``N`` prior variance of ScaleKernel(Matérn-5/2).
+
+    GPyTorch's formula, k(r) = s (1 + √5 r + 5/3 r²) exp(−√5 r) with r the
+    lengthscale-scaled distance, on inputs centred at the training mean as GPyTorch centres
+    them. GPyTorch re-reads the constrained hyperparameters and re-applies the input
+    transform on every call, which in a GA costs more than the arithmetic; here the whole
+    input map is one cached affine map, ``X * scale + shift`` (``CachedMoments``;
+    ``tests/bo/test_surrogate.py`` checks that both agree). ``train`` is the training
+    inputs under the same map, ``outputscale`` the kernel's.
+    """
+    r = torch.cdist(torch.addcmul(shift, X, scale), train)  # √5-scaled distance
+    k = (1.0 + r + r * r / 3.0) * torch.exp(-r) * outputscale
+    return k, outputscale.expand(X.shape[0])
+
+
+def supports_cached_moments(model: object) -> TypeGuard[SingleTaskGP]:
     """True for a single-output ``SingleTaskGP`` as :func:`build_gp` makes it, in eval mode."""
     return (
         type(model) is SingleTaskGP

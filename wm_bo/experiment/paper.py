@@ -11,6 +11,7 @@ import shutil
 import subprocess
 import time
 from collections.abc import Mapping
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -71,8 +72,12 @@ BOUND_TOLERANCE = 0.01  # a DV within 1 % of its range from a bound "ends at the
 
 
 def default_configs_dir() -> Path:
-    """The repository's ``configs/`` folder."""
-    return Path(__file__).resolve().parents[2] / "configs"
+    """The paper's configs as the package ships them (``wm_bo/configs``).
+
+    In a checkout ``wm_bo/configs`` links to the repository's ``configs/``; a wheel carries
+    the files, so ``reproduce`` works from a non-editable install too.
+    """
+    return Path(str(resources.files("wm_bo") / "configs"))
 
 
 # --- one folder's figures ----------------------------------------------------------------------
