@@ -367,7 +367,7 @@ def _trend_reasons(
         if not row["agree"]:
             lines.append(
                 f"- {name} {row['direction']} (paper: {row['paper']}): "
-                f"{mechanism_text(str(name), mech.loc[name])}."
+                f"{mechanism_text(str(name), mech.loc[str(name)])}."
             )
     return lines if len(lines) > 2 else ["- none"]
 
@@ -381,7 +381,7 @@ def _bound_consistency(
         if end == "none":
             continue
         name, side = end.split()
-        direction = trends.loc[name, "direction"] if name in trends.index else ""
+        direction = str(trends.loc[name, "direction"]) if name in trends.index else ""
         if direction == "flat":
             why = "it has no effect in Fig 9, so where it ends is arbitrary"
         elif (side, direction) in (("upper", "falls"), ("lower", "grows")):

@@ -55,9 +55,11 @@ def perturbations(params: WasherParameters) -> list[tuple[str, float, float, Was
     out = []
     for name in OPEN_CONSTANTS:
         value = getattr(params, name)
-        components = [(name, None, float(value))] if np.isscalar(value) else [
-            (f"{name}[{i}]", i, float(v)) for i, v in enumerate(value)
-        ]  # fmt: skip
+        components: list[tuple[str, int | None, float]] = (
+            [(name, None, float(value))]
+            if isinstance(value, int | float)
+            else [(f"{name}[{i}]", i, float(v)) for i, v in enumerate(value)]
+        )
         for label, index, base in components:
             steps = (
                 (ABSOLUTE_STEPS[name],)

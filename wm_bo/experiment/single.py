@@ -49,11 +49,14 @@ def simulate_to_dir(
         "timestep_s": settings.solver.timestep,
         "integrator": settings.solver.integrator,
         "damping_unit": params.damping_unit,
+        "spin_profile": params.spin_profile,
     }
     write_json(out / SUMMARY, summary)
-    result.timeseries.to_csv(out / TIMESERIES, index=False)
+    series = result.timeseries
+    assert series is not None  # simulate() was asked for it
+    series.to_csv(out / TIMESERIES, index=False)
     title = f"{result.status}: max |X| = {result.objective_mm:.4f} mm"
-    plot_response(result.timeseries, out / RESPONSE_PLOT, title)
+    plot_response(series, out / RESPONSE_PLOT, title)
     return result
 
 

@@ -109,7 +109,8 @@ def trend_directions(sweep: pd.DataFrame) -> pd.DataFrame:
 
     """
     out = {}
-    for name, g in sweep.groupby("dv", sort=False):
+    for key, g in sweep.groupby("dv", sort=False):
+        name = str(key)
         g = g.sort_values("level")
         y = g["objective_mm"].to_numpy(float)
         ok = np.isfinite(y)

@@ -256,8 +256,9 @@ def write_variants_report(
         "the unbalance once per revolution). Friction is not in the linear model.",
         "",
     ]
-    for name, g in mech.groupby("variant", sort=False):
-        speed = table.loc[name, "peak_speed_rpm"]
+    for key, g in mech.groupby("variant", sort=False):
+        name = str(key)
+        speed = float(table["peak_speed_rpm"][name])
         lines += [f"### {name} (peak at {speed:.0f} rpm)", ""]
         for dv, row in g.iterrows():
             d = directions[(directions["variant"] == name)].loc[dv]

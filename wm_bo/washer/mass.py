@@ -241,8 +241,8 @@ def composite(parts: list[MassPart]) -> tuple[float, np.ndarray, np.ndarray]:
 
     Uses the parallel-axis theorem; independent of MuJoCo, which composes the same parts itself.
     """
-    mass = sum(p.mass for p in parts)
-    com = sum(p.mass * p.com for p in parts) / mass
+    mass = float(sum(p.mass for p in parts))
+    com = np.sum([p.mass * p.com for p in parts], axis=0) / mass
     inertia = np.zeros((3, 3))
     for p in parts:
         r = (p.com - com) / 1000.0

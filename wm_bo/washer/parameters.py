@@ -9,6 +9,7 @@ masses in kg, times in s. The MuJoCo model converts to SI.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Any
 
 from wm_bo.design_space import DV_BY_NAME
 
@@ -121,7 +122,7 @@ class WasherParameters:
                 f"({last_knot_s:g} s)"
             )
 
-    def with_(self, **changes: object) -> WasherParameters:
+    def with_(self, **changes: Any) -> WasherParameters:
         """A copy with some fields replaced."""
         return replace(self, **changes)
 

@@ -204,8 +204,8 @@ def _metrics(wm: WasherModel, sensordata: np.ndarray, disp_mm: np.ndarray) -> di
     metrics["max_abs_disp_mm"] = float(_row_norm(disp_mm).max())
     for name, f in forces.items():
         metrics[f"peak_{name}_force_N"] = float(_row_norm(f).max())
-    cabinet = sum(forces[f"spring_{n}"] for n in SPRING_NAMES)
-    floor = sum(forces[f"damper_{n}"] for n in DAMPER_NAMES)
+    cabinet = np.sum([forces[f"spring_{n}"] for n in SPRING_NAMES], axis=0)
+    floor = np.sum([forces[f"damper_{n}"] for n in DAMPER_NAMES], axis=0)
     # The static part of the cabinet load is the machine's weight; what shakes the cabinet is
     # the dynamic part.
     metrics["peak_cabinet_dynamic_force_N"] = float(_row_norm(cabinet - cabinet[0]).max())
