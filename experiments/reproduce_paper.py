@@ -6,7 +6,7 @@ case studies (``configs/case*.toml``), a follow-up on the damper angles
 (:func:`~wm_bo.experiment.paper.followup_config`), then the figures, Tables 2 and 3 and
 ``REPORT.md``. With ``--only`` it runs the named case studies one by one with
 :func:`~wm_bo.experiment.runner.run_optimization` and
-:func:`~wm_bo.experiment.paper.figures_for_dir`: the pieces to recombine for your own
+:func:`~wm_bo.experiment.run_figures.figures_for_dir`: the pieces to recombine for your own
 experiment. Everything is restartable: rerun the same command after an interruption and
 finished parts are reused, an interrupted case study is resumed.
 
@@ -21,13 +21,8 @@ import time
 from pathlib import Path
 
 from wm_bo.experiment.config import load_config
-from wm_bo.experiment.paper import (
-    STUDIES,
-    default_configs_dir,
-    figures_for_dir,
-    iteration_text,
-    reproduce,
-)
+from wm_bo.experiment.paper import STUDIES, default_configs_dir, reproduce
+from wm_bo.experiment.run_figures import figures_for_dir, iteration_text
 from wm_bo.experiment.runner import run_optimization
 from wm_bo.experiment.store import HISTORY
 

@@ -137,7 +137,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 def _cmd_optimize(args: argparse.Namespace) -> int:
     from wm_bo.experiment.config import load_config
-    from wm_bo.experiment.paper import figures_for_dir, iteration_text
+    from wm_bo.experiment.run_figures import figures_for_dir, iteration_text
     from wm_bo.experiment.runner import run_optimization
 
     config = load_config(args.config).with_seed(args.seed)
@@ -156,7 +156,7 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
 
 
 def _cmd_figures(args: argparse.Namespace) -> int:
-    from wm_bo.experiment.paper import figures_for_dir
+    from wm_bo.experiment.run_figures import figures_for_dir
 
     for run_dir in args.run_dirs:
         for path in figures_for_dir(run_dir):

@@ -18,10 +18,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from wm_bo.design_space import DV_BY_NAME, DesignSpace, make_design
+from wm_bo.design_space import DV_BY_NAME, make_design
 from wm_bo.evaluators import make_evaluator
 from wm_bo.experiment.config import ExperimentConfig, load_config
 from wm_bo.experiment.mechanism import mechanism_table, mechanism_text, peak_speed
+from wm_bo.experiment.run_figures import figures_for_dir, iteration_text, run_space
 from wm_bo.experiment.runner import (
     BEST_TIMESERIES,
     STANDARD_TIMESERIES,
@@ -29,7 +30,7 @@ from wm_bo.experiment.runner import (
     package_versions,
     run_optimization,
 )
-from wm_bo.experiment.single import RESPONSE_PLOT, TIMESERIES, simulate_to_dir
+from wm_bo.experiment.single import RESPONSE_PLOT, simulate_to_dir
 from wm_bo.experiment.store import HISTORY, SUMMARY, RunStore, read_history, read_json
 from wm_bo.experiment.sweep import SWEEP_CSV, run_sweep, trend_directions
 from wm_bo.figures import (
@@ -37,10 +38,8 @@ from wm_bo.figures import (
     optimum_table,
     plot_convergence,
     plot_dv_traces,
-    plot_response,
     plot_spin_profile,
     plot_standard_vs_optimum,
-    plot_sweep,
     write_table,
 )
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
@@ -78,62 +77,6 @@ def default_configs_dir() -> Path:
     the files, so ``reproduce`` works from a non-editable install too.
     """
     return Path(str(resources.files("wm_bo") / "configs"))
-
-
-# --- one folder's figures ----------------------------------------------------------------------
-
-
-def _run_space(summary: Mapping[str, Any]) -> DesignSpace:
-    config = summary["config"]
-    return DesignSpace.from_names(config["dvs"], config.get("fixed"))
-
-
-def figures_for_dir(run_dir: str | Path) -> list[Path]:
-    """Draw the figures a folder written by ``optimize``, ``sweep`` or ``simulate`` supports.
-
-    - a case study (``history.csv``): ``figures/convergence.png``, ``figures/dv_traces.png``,
-      ``figures/standard_vs_optimum.png`` (complete runs) and ``figures/optimum.{csv,md}``;
-    - a sweep (``sweep.csv``): ``sweep.png`` and ``trends.{csv,md}``;
-    - a simulation (``timeseries.csv``): ``response.png``.
-
-    Raises:
-        FileNotFoundError: if the folder holds none of these.
-
-    """
-    run_dir = Path(run_dir)
-    if (run_dir / HISTORY).exists():
-        summary = read_json(run_dir / SUMMARY)
-        history = read_history(run_dir / HISTORY)
-        space = _run_space(summary)
-        name = summary["name"]
-        out = run_dir / "figures"
-        paths = [
-            plot_convergence({name: history}, out / "convergence.png"),
-            plot_dv_traces(history, space, out / "dv_traces.png", name),
-        ]
-        if (run_dir / BEST_TIMESERIES).exists():
-            paths.append(
-                plot_standard_vs_optimum(
-                    pd.read_csv(run_dir / STANDARD_TIMESERIES),
-                    {name: pd.read_csv(run_dir / BEST_TIMESERIES)},
-                    out / "standard_vs_optimum.png",
-                )
-            )
-        if summary.get("best"):
-            paths += write_table(optimum_table({name: summary}, space.names), out / "optimum")
-        return paths
-    if (run_dir / SWEEP_CSV).exists():
-        sweep = pd.read_csv(run_dir / SWEEP_CSV)
-        return [
-            plot_sweep(sweep, run_dir / "sweep.png"),
-            *write_table(trend_directions(sweep), run_dir / "trends", "dv"),
-        ]
-    if (run_dir / TIMESERIES).exists():
-        return [plot_response(pd.read_csv(run_dir / TIMESERIES), run_dir / RESPONSE_PLOT)]
-    raise FileNotFoundError(
-        f"{run_dir}: no {HISTORY}, {SWEEP_CSV} or {TIMESERIES}; allowed: a folder written by "
-        "wm-bo optimize, sweep or simulate"
-    )
 
 
 # --- the whole paper -------------------------------------------------------------------------
@@ -229,8 +172,29 @@ def write_report(
     case_times: Mapping[str, float],
     version: str | None = None,
 ) -> Path:
-    """Write ``REPORT.md``: our results beside the paper's."""
+    """Write ``REPORT.md``: our results beside the paper's, every number from this run."""
+    trends = trend_directions(sweep)
     lines = [
+        *_report_header(out_dir, wall_time_s, case_times, version),
+        *_report_model(DEFAULT_PARAMETERS),
+        *_report_standard_and_sweep(standard, sweep, trends),
+    ]
+    for study, runs in STUDIES.items():
+        lines += _report_table(out_dir, study, runs, summaries, trends)
+    lines += ["## Comparisons", ""]
+    lines += _report_dimensions(summaries)
+    lines += _report_followup(summaries)
+    lines += _report_acquisitions(summaries)
+    lines += _REPORT_FOOTER
+    path = out_dir / "REPORT.md"
+    path.write_text("\n".join(lines))
+    return path
+
+
+def _report_header(
+    out_dir: Path, wall_time_s: float, case_times: Mapping[str, float], version: str | None
+) -> list[str]:
+    return [
         "# wm-bo: the paper reproduced",
         "",
         f"Command: `wm-bo reproduce --out {out_dir}`; commit `{version or code_version()}`; "
@@ -240,6 +204,32 @@ def write_report(
         "",
         "Versions: " + ", ".join(f"{k} {v}" for k, v in package_versions().items()) + ".",
         "",
+    ]
+
+
+def _report_model(params: WasherParameters) -> list[str]:
+    """The model's open choices in force (docs/model.md says why each is the default)."""
+    if params.spin_profile == "fixed_duration":
+        ramp = f"W reached at {params.ramp_end_s:g} s along Adams' STEP, whatever W"
+    else:
+        ramp = f"a fixed ramp rate of {params.ramp_rate_rpm_s:g} rpm/s"
+    phase = "after the distribution phase" if params.distribution_phase else "from rest"
+    return [
+        "## Model",
+        "",
+        f"Spin profile `{params.spin_profile}` ({ramp}, {phase}); damping read as "
+        f"{params.damping_unit} per Table 1 unit; dampers `{params.damper_lean}`, Coulomb "
+        f"friction {params.damper_friction_n:g} N; unbalance {params.unbalance_mass:g} kg at "
+        f"{params.unbalance_radius:g} mm, {params.unbalance_axial:g} mm along the axis. "
+        "`wm-bo variants` shows which results below each of these choices changes.",
+        "",
+    ]
+
+
+def _report_standard_and_sweep(
+    standard: Mapping[str, Any], sweep: pd.DataFrame, trends: pd.DataFrame
+) -> list[str]:
+    return [
         "## Standard design (Fig 8)",
         "",
         f"max |X| = {standard['objective_mm']:.4f} mm, max |Y| = "
@@ -252,33 +242,41 @@ def write_report(
         "",
         "Direction of each DV's effect on max |X| (least-squares slope over the five levels):",
         "",
-        markdown_table(trend_directions(sweep), "DV"),
-        f"{int(trend_directions(sweep)['agree'].sum())} of {sweep['dv'].nunique()} directions "
+        markdown_table(trends, "DV"),
+        f"{int(trends['agree'].sum())} of {sweep['dv'].nunique()} directions "
         "agree with the paper's. Where they differ (the model's constants were not tuned to "
         "match; `wm-bo variants` shows which directions depend on the model's open choices):",
         "",
-        *_trend_reasons(trend_directions(sweep), standard, DEFAULT_PARAMETERS),
+        *_trend_reasons(trends, standard, DEFAULT_PARAMETERS),
         "",
     ]
-    for study, runs in STUDIES.items():
-        table = TABLES[study]
-        lines += [
-            f"## Table {table.removeprefix('table')} ({study}: {', '.join(runs.values())})",
-            "",
-        ]
-        lines += [markdown_table(pd.read_csv(out_dir / "tables" / f"{table}.csv", index_col=0)), ""]
-        for label, case in runs.items():
-            best = summaries[case]["best"]
-            dvs = list(summaries[case]["config"]["dvs"])
-            lines.append(
-                f"- {label}: ours {best['objective_mm']:.4f} mm at "
-                f"{iteration_text(best)} (paper {PAPER_RESULTS[case]['F_X']:.4f} mm at "
-                f"iteration {PAPER_RESULTS[case]['IN']}); at a bound: ours "
-                f"{_at_bounds(best['design'], dvs)}; paper {_at_bounds(_paper_design(case), dvs)}."
-            )
-            lines += _bound_consistency(best["design"], dvs, trend_directions(sweep))
-        lines.append("")
-    lines += ["## Comparisons", ""]
+
+
+def _report_table(
+    out_dir: Path,
+    study: str,
+    runs: Mapping[str, str],
+    summaries: Mapping[str, Mapping[str, Any]],
+    trends: pd.DataFrame,
+) -> list[str]:
+    table = TABLES[study]
+    lines = [f"## Table {table.removeprefix('table')} ({study}: {', '.join(runs.values())})", ""]
+    lines += [markdown_table(pd.read_csv(out_dir / "tables" / f"{table}.csv", index_col=0)), ""]
+    for label, case in runs.items():
+        best = summaries[case]["best"]
+        dvs = list(summaries[case]["config"]["dvs"])
+        lines.append(
+            f"- {label}: ours {best['objective_mm']:.4f} mm at "
+            f"{iteration_text(best)} (paper {PAPER_RESULTS[case]['F_X']:.4f} mm at "
+            f"iteration {PAPER_RESULTS[case]['IN']}); at a bound: ours "
+            f"{_at_bounds(best['design'], dvs)}; paper {_at_bounds(_paper_design(case), dvs)}."
+        )
+        lines += _bound_consistency(best["design"], dvs, trends)
+    return [*lines, ""]
+
+
+def _report_dimensions(summaries: Mapping[str, Mapping[str, Any]]) -> list[str]:
+    lines = []
     for label in ("LB", "EI"):
         c1 = summaries[STUDIES["case1"][label]]["best"]["objective_mm"]
         c2 = summaries[STUDIES["case2"][label]]["best"]["objective_mm"]
@@ -296,23 +294,32 @@ def write_report(
                 f"finding it in {bo2['n_init']} + {bo2['n_iter']} evaluations is the search's "
                 "shortfall in 9 dimensions with one seed, not a property of the model."
             )
+    return lines
+
+
+def _report_followup(summaries: Mapping[str, Mapping[str, Any]]) -> list[str]:
     follow = summaries.get(FOLLOWUP)
-    if follow and follow.get("best"):
-        fb, cfg = follow["best"], follow["config"]
-        c1 = min(summaries[c]["best"]["objective_mm"] for c in STUDIES["case1"].values())
-        angles = ", ".join(f"{k} = {fb['design'][k]:.2f}" for k in DAMPER_ANGLES)
-        verdict = (
-            "so in our model the damper angles do improve on the best 5-DV design"
-            if fb["objective_mm"] < c1
-            else "so in our model the damper angles add nothing to the best 5-DV design"
-        )
-        lines.append(
-            f"- Follow-up (`{FOLLOWUP}/`): the four damper angles optimised with the other "
-            f"five DVs fixed at the best case-1 optimum ({cfg['bo']['n_init']} + "
-            f"{cfg['bo']['n_iter']} EI evaluations) reach {fb['objective_mm']:.4f} mm against "
-            f"{c1:.4f} mm ({angles}; at a bound: {_at_bounds(fb['design'], list(cfg['dvs']))})"
-            f", {verdict}."
-        )
+    if not (follow and follow.get("best")):
+        return []
+    fb, cfg = follow["best"], follow["config"]
+    c1 = min(summaries[c]["best"]["objective_mm"] for c in STUDIES["case1"].values())
+    angles = ", ".join(f"{k} = {fb['design'][k]:.2f}" for k in DAMPER_ANGLES)
+    verdict = (
+        "so in our model the damper angles do improve on the best 5-DV design"
+        if fb["objective_mm"] < c1
+        else "so in our model the damper angles add nothing to the best 5-DV design"
+    )
+    return [
+        f"- Follow-up (`{FOLLOWUP}/`): the four damper angles optimised with the other "
+        f"five DVs fixed at the best case-1 optimum ({cfg['bo']['n_init']} + "
+        f"{cfg['bo']['n_iter']} EI evaluations) reach {fb['objective_mm']:.4f} mm against "
+        f"{c1:.4f} mm ({angles}; at a bound: {_at_bounds(fb['design'], list(cfg['dvs']))})"
+        f", {verdict}."
+    ]
+
+
+def _report_acquisitions(summaries: Mapping[str, Mapping[str, Any]]) -> list[str]:
+    lines = []
     for study, runs in STUDIES.items():
         lb, ei = (summaries[runs[k]]["best"] for k in ("LB", "EI"))
         p_lb, p_ei = (PAPER_RESULTS[runs[k]] for k in ("LB", "EI"))
@@ -329,21 +336,21 @@ def write_report(
             f"  The two differ by {100 * gap:.2f} %, from one seed each: which acquisition is "
             "better is a question for repeated seeds (the paper's runs are single too)."
         )
-    lines += [
-        "",
-        "Iteration numbers follow the paper: 0 is the standard design and k the k-th infill "
-        "after the LHS; an optimum found in the LHS itself is named so. DFR and DRR are "
-        "optimised as side angles (Table 1) and reported both as angles and as the dampers' "
-        "floor-end Z (Table 3's form).",
-        "",
-        "Each case-study folder holds `history.csv` (every evaluation, in order), "
-        "`summary.json` and `figures/`; the 120 s time series behind Figs 8, 11 and 15 "
-        "(`*timeseries.csv`, 1 MB each) are rewritten by the command and not kept in git.",
-        "",
-    ]
-    path = out_dir / "REPORT.md"
-    path.write_text("\n".join(lines))
-    return path
+    return lines
+
+
+_REPORT_FOOTER = [
+    "",
+    "Iteration numbers follow the paper: 0 is the standard design and k the k-th infill "
+    "after the LHS; an optimum found in the LHS itself is named so. DFR and DRR are "
+    "optimised as side angles (Table 1) and reported both as angles and as the dampers' "
+    "floor-end Z (Table 3's form).",
+    "",
+    "Each case-study folder holds `history.csv` (every evaluation, in order), "
+    "`summary.json` and `figures/`; the 120 s time series behind Figs 8, 11 and 15 "
+    "(`*timeseries.csv`, 1 MB each) are rewritten by the command and not kept in git.",
+    "",
+]
 
 
 def _trend_reasons(
@@ -393,13 +400,6 @@ def _bound_consistency(
             )
         lines.append(f"  - {name} at its {side} bound: {why}.")
     return lines
-
-
-def iteration_text(best: Mapping[str, Any]) -> str:
-    """Where a run's best row lies, in the paper's numbering (0 = standard, k = k-th infill)."""
-    if best["phase"] == "infill":
-        return f"iteration {best['infill_iteration']}"
-    return f"{best['phase']} point (evaluation {best['iteration']})"
 
 
 def reproduce(
@@ -478,7 +478,7 @@ def reproduce(
             figs / f"fig{vs}_standard_vs_optimum_{study}.png",
         )
         for number, (label, case) in zip(traces, runs.items(), strict=True):
-            space = _run_space(summaries[case])
+            space = run_space(summaries[case])
             plot_dv_traces(
                 histories[label],
                 space,
@@ -487,7 +487,7 @@ def reproduce(
             )
         ours = optimum_table(
             {label: summaries[c] for label, c in runs.items()},
-            _run_space(summaries[runs["LB"]]).names,
+            run_space(summaries[runs["LB"]]).names,
         )
         for label, case in runs.items():
             ours[f"paper {label}"] = pd.Series(

@@ -1,0 +1,89 @@
+"""The figures and tables of one run folder (``optimize``, ``sweep`` or ``simulate``).
+
+Kept apart from the paper's reproduction, so that ``wm-bo optimize`` and ``wm-bo figures`` draw
+a folder without loading it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from wm_bo.design_space import DesignSpace
+from wm_bo.experiment.runner import BEST_TIMESERIES, STANDARD_TIMESERIES
+from wm_bo.experiment.single import RESPONSE_PLOT, TIMESERIES
+from wm_bo.experiment.store import HISTORY, SUMMARY, read_history, read_json
+from wm_bo.experiment.sweep import SWEEP_CSV, trend_directions
+from wm_bo.figures import (
+    optimum_table,
+    plot_convergence,
+    plot_dv_traces,
+    plot_response,
+    plot_standard_vs_optimum,
+    plot_sweep,
+    write_table,
+)
+
+
+def run_space(summary: Mapping[str, Any]) -> DesignSpace:
+    """The design space a run's ``summary.json`` was made over."""
+    config = summary["config"]
+    return DesignSpace.from_names(config["dvs"], config.get("fixed"))
+
+
+def figures_for_dir(run_dir: str | Path) -> list[Path]:
+    """Draw the figures a folder written by ``optimize``, ``sweep`` or ``simulate`` supports.
+
+    - a case study (``history.csv``): ``figures/convergence.png``, ``figures/dv_traces.png``,
+      ``figures/standard_vs_optimum.png`` (complete runs) and ``figures/optimum.{csv,md}``;
+    - a sweep (``sweep.csv``): ``sweep.png`` and ``trends.{csv,md}``;
+    - a simulation (``timeseries.csv``): ``response.png``.
+
+    Raises:
+        FileNotFoundError: if the folder holds none of these.
+
+    """
+    run_dir = Path(run_dir)
+    if (run_dir / HISTORY).exists():
+        summary = read_json(run_dir / SUMMARY)
+        history = read_history(run_dir / HISTORY)
+        space = run_space(summary)
+        name = summary["name"]
+        out = run_dir / "figures"
+        paths = [
+            plot_convergence({name: history}, out / "convergence.png"),
+            plot_dv_traces(history, space, out / "dv_traces.png", name),
+        ]
+        if (run_dir / BEST_TIMESERIES).exists():
+            paths.append(
+                plot_standard_vs_optimum(
+                    pd.read_csv(run_dir / STANDARD_TIMESERIES),
+                    {name: pd.read_csv(run_dir / BEST_TIMESERIES)},
+                    out / "standard_vs_optimum.png",
+                )
+            )
+        if summary.get("best"):
+            paths += write_table(optimum_table({name: summary}, space.names), out / "optimum")
+        return paths
+    if (run_dir / SWEEP_CSV).exists():
+        sweep = pd.read_csv(run_dir / SWEEP_CSV)
+        return [
+            plot_sweep(sweep, run_dir / "sweep.png"),
+            *write_table(trend_directions(sweep), run_dir / "trends", "dv"),
+        ]
+    if (run_dir / TIMESERIES).exists():
+        return [plot_response(pd.read_csv(run_dir / TIMESERIES), run_dir / RESPONSE_PLOT)]
+    raise FileNotFoundError(
+        f"{run_dir}: no {HISTORY}, {SWEEP_CSV} or {TIMESERIES}; allowed: a folder written by "
+        "wm-bo optimize, sweep or simulate"
+    )
+
+
+def iteration_text(best: Mapping[str, Any]) -> str:
+    """Where a run's best row lies, in the paper's numbering (0 = standard, k = k-th infill)."""
+    if best["phase"] == "infill":
+        return f"iteration {best['infill_iteration']}"
+    return f"{best['phase']} point (evaluation {best['iteration']})"
