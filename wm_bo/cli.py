@@ -102,9 +102,11 @@ def _settings(duration: float | None) -> SimulationSettings:
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
+    from wm_bo.experiment.run_figures import figures_for_dir
     from wm_bo.experiment.single import simulate_to_dir
 
     result = simulate_to_dir(parse_sets(args.set), args.out, settings=_settings(args.duration))
+    figures_for_dir(args.out)
     if result.status != "ok":
         print(f"simulation failed: {result.reason} (written to {args.out})", file=sys.stderr)
         return 1
@@ -121,6 +123,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from wm_bo.evaluators import make_evaluator
+    from wm_bo.experiment.run_figures import figures_for_dir
     from wm_bo.experiment.sweep import run_sweep, trend_directions
 
     with make_evaluator("process", args.workers) as evaluator:
@@ -130,6 +133,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             evaluator=evaluator,
             progress=not args.quiet,
         )
+    figures_for_dir(args.out)
     print(trend_directions(sweep).to_string())
     print(f"wrote {Path(args.out) / 'sweep.csv'}")
     return 0

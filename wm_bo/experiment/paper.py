@@ -438,6 +438,7 @@ def reproduce(
     t = time.perf_counter()
     settings = SimulationSettings() if duration is None else SimulationSettings(duration=duration)
     standard = simulate_to_dir(None, out / "standard", settings=settings)
+    figures_for_dir(out / "standard")
     shutil.copy(out / "standard" / RESPONSE_PLOT, figs / "fig08_standard_response.png")
     plot_spin_profile(figs / "fig03_spin_profile.png")
     if (out / "sweep" / SWEEP_CSV).exists():

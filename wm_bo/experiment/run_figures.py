@@ -16,7 +16,7 @@ from wm_bo.design_space import DesignSpace
 from wm_bo.experiment.runner import BEST_TIMESERIES, STANDARD_TIMESERIES
 from wm_bo.experiment.single import RESPONSE_PLOT, TIMESERIES
 from wm_bo.experiment.store import HISTORY, SUMMARY, read_history, read_json
-from wm_bo.experiment.sweep import SWEEP_CSV, trend_directions
+from wm_bo.experiment.sweep import SWEEP_CSV, SWEEP_PLOT, trend_directions
 from wm_bo.figures import (
     optimum_table,
     plot_convergence,
@@ -71,11 +71,19 @@ def figures_for_dir(run_dir: str | Path) -> list[Path]:
     if (run_dir / SWEEP_CSV).exists():
         sweep = pd.read_csv(run_dir / SWEEP_CSV)
         return [
-            plot_sweep(sweep, run_dir / "sweep.png"),
+            plot_sweep(sweep, run_dir / SWEEP_PLOT),
             *write_table(trend_directions(sweep), run_dir / "trends", "dv"),
         ]
     if (run_dir / TIMESERIES).exists():
-        return [plot_response(pd.read_csv(run_dir / TIMESERIES), run_dir / RESPONSE_PLOT)]
+        title = ""
+        if (run_dir / SUMMARY).exists():
+            result = read_json(run_dir / SUMMARY)
+            peak = result.get("objective_mm")
+            title = f"{result.get('status')}: max |X| = " + (
+                f"{peak:.4f} mm" if peak is not None else "n/a"
+            )
+        series = pd.read_csv(run_dir / TIMESERIES)
+        return [plot_response(series, run_dir / RESPONSE_PLOT, title)]
     raise FileNotFoundError(
         f"{run_dir}: no {HISTORY}, {SWEEP_CSV} or {TIMESERIES}; allowed: a folder written by "
         "wm-bo optimize, sweep or simulate"

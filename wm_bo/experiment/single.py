@@ -1,4 +1,8 @@
-"""One design: simulate it into a folder (summary, time series, Fig 8 plot) or export its MJCF."""
+"""One design: simulate it into a folder (summary, time series) or export its MJCF.
+
+The folder's plot (Fig 8) is drawn from those files by
+:func:`wm_bo.experiment.run_figures.figures_for_dir`.
+"""
 
 from __future__ import annotations
 
@@ -7,7 +11,6 @@ from pathlib import Path
 
 from wm_bo.design_space import make_design
 from wm_bo.experiment.store import write_json
-from wm_bo.figures import plot_response
 from wm_bo.washer.model import SolverSettings, build_model
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
 from wm_bo.washer.simulate import SimulationResult, SimulationSettings, simulate
@@ -24,7 +27,7 @@ def simulate_to_dir(
     settings: SimulationSettings | None = None,
     params: WasherParameters = DEFAULT_PARAMETERS,
 ) -> SimulationResult:
-    """Simulate a design and write ``summary.json``, ``timeseries.csv`` and ``response.png``.
+    """Simulate a design and write ``summary.json`` and ``timeseries.csv``.
 
     Args:
         values: DV name to value (Table 1 units); missing DVs are nominal.
@@ -55,8 +58,6 @@ def simulate_to_dir(
     series = result.timeseries
     assert series is not None  # simulate() was asked for it
     series.to_csv(out / TIMESERIES, index=False)
-    title = f"{result.status}: max |X| = {result.objective_mm:.4f} mm"
-    plot_response(series, out / RESPONSE_PLOT, title)
     return result
 
 

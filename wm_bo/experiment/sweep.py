@@ -16,7 +16,6 @@ from tqdm.auto import tqdm
 
 from wm_bo.design_space import DV_BY_NAME, DV_NAMES, make_design
 from wm_bo.evaluators import Evaluator, SerialEvaluator
-from wm_bo.figures import plot_sweep
 from wm_bo.objective import evaluate_design
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
 from wm_bo.washer.simulate import SimulationSettings
@@ -54,7 +53,7 @@ def run_sweep(
     levels: Sequence[float] = LEVELS,
     progress: bool = True,
 ) -> pd.DataFrame:
-    """Run the sweep and write ``sweep.csv`` and ``sweep.png`` (Fig 9).
+    """Run the sweep and write ``sweep.csv`` (``figures_for_dir`` draws Fig 9 from it).
 
     Returns:
         One row per simulation: ``dv, level, value, objective_mm, status, reason``, the
@@ -94,7 +93,6 @@ def run_sweep(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     sweep.to_csv(out / SWEEP_CSV, index=False)
-    plot_sweep(sweep, out / SWEEP_PLOT)
     return sweep
 
 

@@ -24,6 +24,7 @@ from wm_bo.evaluators import make_evaluator
 from wm_bo.experiment.config import ExperimentConfig, load_config
 from wm_bo.experiment.mechanism import mechanism, mechanism_table, mechanism_text, peak_speed
 from wm_bo.experiment.paper import _run_case, code_version, default_configs_dir
+from wm_bo.experiment.run_figures import figures_for_dir
 from wm_bo.experiment.sensitivity import constant_sensitivity, unbounded
 from wm_bo.experiment.sweep import SWEEP_CSV, run_sweep, trend_directions
 from wm_bo.figures import markdown_table
@@ -99,6 +100,7 @@ def _run_one(
                 evaluator=evaluator,
                 progress=progress,
             )
+        figures_for_dir(folder / "sweep")
     standard = simulate(None, params, unbounded_settings, timeseries=False)
     trends = trend_directions(sweep)
     beyond = (sweep["objective_mm"] > settings.max_lateral_mm) | (
