@@ -1,8 +1,10 @@
 """The ``wm-bo`` command: parses arguments and calls the library; no logic of its own.
 
-Bad input (a DV name or value, a config, a run folder that does not match, a missing file) is
-exit status 2 with one line on stderr that starts with ``error:``; this is the only place
-where those errors are caught.
+Bad input (a DV name or value, a config, a run folder that does not match, a missing file), a
+:class:`~wm_bo.errors.UserInputError`, is exit status 2 with one line on stderr that starts
+with ``error:``; a run its environment stopped (:class:`~wm_bo.errors.RunStoppedError`) is exit
+status 1 with one such line. This is the only place where those errors are caught; any other
+exception is a bug and shows its traceback (exit status 1).
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from wm_bo.design_space import DV_BY_NAME, DesignError
+from wm_bo.errors import MissingFileError, RunStoppedError, UserInputError
 from wm_bo.washer.simulate import SimulationSettings
 
 MAX_DURATION_S = 3600.0
@@ -140,7 +143,12 @@ def _cmd_figures(args: argparse.Namespace) -> int:
     from wm_bo.experiment.paper import figures_for_dir
 
     for run_dir in args.run_dirs:
-        for path in figures_for_dir(run_dir):
+        try:
+            paths = figures_for_dir(run_dir)
+        except FileNotFoundError as err:
+            # figures_for_dir's documented answer to a folder that holds no run.
+            raise MissingFileError(str(err)) from err
+        for path in paths:
             print(path)
     return 0
 
@@ -241,17 +249,23 @@ def _exit_on_sigterm(signum: int, _frame: object) -> None:
     raise SystemExit(128 + signum)
 
 
+def _print_error(err: BaseException) -> None:
+    message = " ".join(str(err).split()) or type(err).__name__
+    print(f"error: {message}", file=sys.stderr)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``wm-bo`` command; returns the exit status."""
     args = build_parser().parse_args(argv)
     previous = signal.signal(signal.SIGTERM, _exit_on_sigterm)
     try:
         return args.func(args)
-    except (ValueError, OSError, ImportError) as err:
-        # DesignError, ConfigError and RunMismatchError are ValueErrors.
-        message = " ".join(str(err).split()) or type(err).__name__
-        print(f"error: {message}", file=sys.stderr)
+    except UserInputError as err:
+        _print_error(err)
         return 2
+    except RunStoppedError as err:
+        _print_error(err)
+        return 1
     finally:
         signal.signal(signal.SIGTERM, previous)
 

@@ -11,8 +11,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from wm_bo.errors import UserInputError
 
-class DesignError(ValueError):
+
+class DesignError(UserInputError):
     """A design or DV selection that is not allowed; the message names the field."""
 
 

@@ -110,7 +110,8 @@ class DaskEvaluator(_Closing):
         workers: Workers of the local cluster (ignored with an address); 0 for all cores.
 
     Raises:
-        ImportError: if ``dask.distributed`` is not installed, with the command that adds it.
+        MissingExtraError: if ``dask.distributed`` is not installed, with the command that
+            adds it.
 
     """
 

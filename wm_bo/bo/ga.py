@@ -64,6 +64,10 @@ POLISHED_STALL_GENERATIONS = 20
 """Default stall window when L-BFGS-B polishes the GA's result (``docs/bo.md`` section 7.1)."""
 
 
+def _none_or(value: Any, ok: Callable[[Any], bool]) -> bool:
+    return value is None or bool(ok(value))
+
+
 @dataclass(frozen=True)
 class GAOptions:
     """Options of the genetic algorithm; ``None`` means MATLAB's size-dependent default.
@@ -102,10 +106,26 @@ class GAOptions:
     polish: bool = True
 
     def __post_init__(self) -> None:
-        if self.max_stall_generations is not None and self.max_stall_generations < 1:
-            raise ValueError(
-                f"max_stall_generations must be >= 1 or None, got {self.max_stall_generations}"
-            )
+        # Checked here, not when the GA runs, so that a config is refused as it is loaded.
+        checks = (
+            ("population_size", _none_or(self.population_size, lambda v: v >= 2), ">= 2 or None"),
+            ("elite_count", _none_or(self.elite_count, lambda v: v >= 0), ">= 0 or None"),
+            ("crossover_fraction", 0.0 <= self.crossover_fraction <= 1.0, "in [0, 1]"),
+            ("mutation_scale", 0.0 <= self.mutation_scale < math.inf, "finite and >= 0"),
+            ("mutation_shrink", 0.0 <= self.mutation_shrink <= 1.0, "in [0, 1]"),
+            ("max_generations", _none_or(self.max_generations, lambda v: v >= 1), ">= 1 or None"),
+            (
+                "max_stall_generations",
+                _none_or(self.max_stall_generations, lambda v: v >= 1),
+                ">= 1 or None",
+            ),
+            ("function_tolerance", 0.0 <= self.function_tolerance < math.inf, "finite and >= 0"),
+        )
+        for name, ok, allowed in checks:
+            if not ok:
+                raise ValueError(f"{name} must be {allowed}, got {getattr(self, name)!r}")
+        if self.population_size is not None:
+            self.sizes(1)  # an explicit elite_count must leave room for children
 
     def sizes(self, D: int) -> tuple[int, int, int]:
         """Population size, elite count and generation limit for ``D`` variables."""

@@ -61,14 +61,15 @@ else:  # Python 3.10: the same parser, from PyPI
     import tomli as tomllib
 
 from wm_bo.bo import GAOptions, GPOptions, available_acquisitions, get_acquisition
-from wm_bo.design_space import DesignError, DesignSpace
+from wm_bo.design_space import DV_BY_NAME, DesignError, DesignSpace
+from wm_bo.errors import UserInputError
 from wm_bo.evaluators import EVALUATOR_KINDS
-from wm_bo.washer.model import INTEGRATORS, SolverSettings
+from wm_bo.washer.model import INTEGRATORS, SolverSettings, build_model
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
 from wm_bo.washer.simulate import SimulationSettings
 
 
-class ConfigError(ValueError):
+class ConfigError(UserInputError):
     """An invalid config; the message names the file, the key and what is allowed."""
 
 
@@ -358,7 +359,9 @@ def config_from_dict(raw: Mapping[str, Any]) -> ExperimentConfig:
     for key, cls in (("ga", GAOptions), ("gp", GPOptions)):
         bo[key] = _typed_table(bo.get(key, {}), _hints(cls), f"bo.{key}")
         try:
-            cls(**bo[key])
+            options = cls(**bo[key])
+            if isinstance(options, GAOptions):
+                options.sizes(space.dim)  # the elite must fit the population the GA will use
         except (ValueError, TypeError) as err:
             raise ConfigError(f"bo.{key}: {err}") from None
 
@@ -380,10 +383,22 @@ def config_from_dict(raw: Mapping[str, Any]) -> ExperimentConfig:
         raise ConfigError(f"simulation: {err}") from None
 
     model = _typed_table(raw.get("model", {}), _scalar_param_hints(), "model")
+    for key, value in model.items():
+        if isinstance(value, float):
+            _range(f"model.{key}", value, True, "a finite number")
     try:
-        _ = DEFAULT_PARAMETERS.with_(**model).damping_factor
-    except ValueError as err:
-        raise ConfigError(f"model: {err}") from None
+        params = DEFAULT_PARAMETERS.with_(**model)
+        _ = params.damping_factor
+        # The standard design's model must compile (MuJoCo refuses, e.g., a body's mass it
+        # cannot invert), or the run would stop at its first simulation.
+        standard = space.design([DV_BY_NAME[n].nominal for n in space.names])
+        build_model(standard, params, sim_cfg.settings().solver)
+    except (ValueError, ArithmeticError) as err:
+        message = " ".join(str(err).split()) or type(err).__name__
+        raise ConfigError(
+            f"model: {', '.join(model)} give no model that can be built ({message}); allowed: "
+            "values near those of docs/model.md"
+        ) from None
 
     ev = _typed_table(raw.get("evaluator", {}), _hints(EvaluatorConfig), "evaluator")
     ev_cfg = EvaluatorConfig(**ev)

@@ -18,12 +18,14 @@ from typing import Any
 
 import pandas as pd
 
+from wm_bo.errors import MissingFileError, UserInputError
+
 HISTORY = "history.csv"
 SUMMARY = "summary.json"
 RUN_CONFIG = "config.json"
 
 
-class RunMismatchError(ValueError):
+class RunMismatchError(UserInputError):
     """A run folder that does not belong to the config it is resumed (or reused) with."""
 
 
@@ -54,11 +56,11 @@ def write_json(path: Path, obj: Any) -> None:
 
 
 def read_json(path: Path) -> Any:
-    """Read a JSON file; a missing file is a :class:`FileNotFoundError` naming it."""
+    """Read a JSON file; a missing file is a :class:`MissingFileError` naming it."""
     try:
         return json.loads(Path(path).read_text())
     except FileNotFoundError:
-        raise FileNotFoundError(f"{path} does not exist") from None
+        raise MissingFileError(f"{path} does not exist") from None
 
 
 TEXT_COLUMNS = ("phase", "acquisition", "status", "reason")
@@ -117,11 +119,11 @@ class RunStore:
 
         Raises:
             RunMismatchError: naming the settings that differ.
-            FileNotFoundError: if the folder holds no run to resume.
+            MissingFileError: if the folder holds no run to resume.
 
         """
         if not self.history_path.exists():
-            raise FileNotFoundError(f"--resume: {self.history_path} does not exist")
+            raise MissingFileError(f"--resume: {self.history_path} does not exist")
         stored = json_ready(read_json(self.root / RUN_CONFIG))
         current = json_ready(dict(run_config))
         diff = [
