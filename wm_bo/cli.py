@@ -12,11 +12,13 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TextIO
 
 from wm_bo.design_space import DV_BY_NAME, DesignError
-from wm_bo.errors import MissingFileError, RunStoppedError, UserInputError
+from wm_bo.errors import FaultWarning, MissingFileError, RunStoppedError, UserInputError
 from wm_bo.washer.simulate import SimulationSettings
 
 MAX_DURATION_S = 3600.0
@@ -242,11 +244,34 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _exit_on_sigterm(signum: int, _frame: object) -> None:
+def _exit_on_signal(signum: int, _frame: object) -> None:
     # Python's default for SIGTERM ends the process without unwinding, which leaves the
-    # process pool's workers behind, idle, for ever. Raising SystemExit runs the evaluators'
-    # ``close`` (their ``with`` blocks); every finished history row is already on disk.
+    # process pool's workers behind, idle, for ever; its default for SIGINT (Ctrl-C) raises
+    # KeyboardInterrupt wherever the main thread is, a traceback for the user. Raising
+    # SystemExit runs the evaluators' ``close`` (their ``with`` blocks, which stop the
+    # workers); every finished history row is already on disk, so ``--resume`` continues.
     raise SystemExit(128 + signum)
+
+
+_SIGNALS = (signal.SIGTERM, signal.SIGINT)
+
+
+def _show_warning(
+    message: Warning | str,
+    category: type[Warning],
+    filename: str,
+    lineno: int,
+    file: TextIO | None = None,
+    line: str | None = None,
+) -> None:
+    """Faults a run survived as one ``warning:`` line; other warnings as Python shows them."""
+    if issubclass(category, FaultWarning):
+        print(f"warning: {' '.join(str(message).split())}", file=sys.stderr)
+    else:
+        _python_showwarning(message, category, filename, lineno, file, line)
+
+
+_python_showwarning = warnings.showwarning
 
 
 def _print_error(err: BaseException) -> None:
@@ -257,9 +282,18 @@ def _print_error(err: BaseException) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``wm-bo`` command; returns the exit status."""
     args = build_parser().parse_args(argv)
-    previous = signal.signal(signal.SIGTERM, _exit_on_sigterm)
+    previous = {s: signal.signal(s, _exit_on_signal) for s in _SIGNALS}
     try:
-        return args.func(args)
+        with warnings.catch_warnings():
+            warnings.simplefilter("always", FaultWarning)
+            warnings.showwarning = _show_warning
+            out = getattr(args, "out", None)
+            if out is not None:
+                from wm_bo.experiment.store import writable_folder
+
+                # Before any simulation runs: a folder that cannot be written is bad input.
+                writable_folder(Path(out).parent if args.command == "export" else out)
+            return args.func(args)
     except UserInputError as err:
         _print_error(err)
         return 2
@@ -267,7 +301,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         _print_error(err)
         return 1
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
 
 
 if __name__ == "__main__":

@@ -4,20 +4,59 @@ An evaluator maps a picklable function over items and yields the results *in inp
 they become available, so a caller can record each one as soon as it and all before it are
 done (``history.csv`` is written in that order). Every evaluator is a context manager that
 releases its workers on exit.
+
+Faults, for the process pool and Dask (the serial evaluator runs in the caller's process: its
+death is the run's, which ``--resume`` continues, and it cannot stop a simulation that hangs):
+
+- A worker that dies mid-evaluation (killed, out of memory, a crash in native code) costs that
+  evaluation only. It is retried on a fresh worker up to ``retries`` times; after that the
+  caller's ``failed(item, reason, elapsed_s)`` gives its result (the objective records a
+  failed evaluation with the reason), and the other items go on.
+- An evaluation running longer than ``timeout_s`` is stopped by killing its worker, and
+  ``failed`` records it with a reason starting ``timeout``. It is not retried: a simulation
+  that hangs once hangs again.
+- At most ``workers`` items are in flight at once. The timeout counts from the moment an item
+  starts on a worker, not from its submission: the process pool's workers are running when
+  it submits; Dask's scheduler says when it gives a task to a worker.
+- A Dask scheduler that goes away stops the run with :class:`~wm_bo.errors.RunStoppedError`;
+  what finished is already recorded.
+
+Each retry and each timeout is reported as a :class:`~wm_bo.errors.FaultWarning`.
 """
 
 from __future__ import annotations
 
+import logging
 import multiprocessing
 import os
+import signal
+import time
+import warnings
+from collections import deque
 from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor
+from concurrent.futures import wait as wait_futures
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Protocol, TypeVar
+
+from wm_bo.errors import FaultWarning, MissingExtraError, RunStoppedError, UserInputError
 
 T = TypeVar("T")
 R = TypeVar("R")
 
 EVALUATOR_KINDS: tuple[str, ...] = ("serial", "process", "dask")
+DEFAULT_RETRIES = 1
+POLL_S = 0.5
+"""Longest wait (s) before the driver looks at the clock (timeouts) and the scheduler again."""
+CONNECT_TIMEOUT_S = 10.0
+"""How long (s) a Dask client tries to reach a scheduler before the address counts as wrong."""
+
+Failed = Callable[[Any, str, float], Any]
+"""``failed(item, reason, elapsed_s)``: the result that stands for an item lost to a fault."""
+
+
+class EvaluationLostError(RunStoppedError):
+    """An item lost to a fault (worker death past the retries, a timeout) with no ``failed``."""
 
 
 class Evaluator(Protocol):
@@ -25,7 +64,9 @@ class Evaluator(Protocol):
 
     workers: int
 
-    def imap(self, fn: Callable[[T], R], items: Iterable[T]) -> Iterator[R]:
+    def imap(
+        self, fn: Callable[[T], R], items: Iterable[T], failed: Failed | None = None
+    ) -> Iterator[R]:
         """Apply ``fn`` to every item; yield the results in input order."""
         ...
 
@@ -56,8 +97,10 @@ class SerialEvaluator(_Closing):
 
     workers = 1
 
-    def imap(self, fn: Callable[[T], R], items: Iterable[T]) -> Iterator[R]:
-        """Apply ``fn`` to every item lazily, in order."""
+    def imap(
+        self, fn: Callable[[T], R], items: Iterable[T], failed: Failed | None = None
+    ) -> Iterator[R]:
+        """Apply ``fn`` to every item lazily, in order (``failed`` is never needed)."""
         return map(fn, items)
 
 
@@ -69,88 +112,438 @@ def available_cores() -> int:
         return os.cpu_count() or 1
 
 
-class ProcessEvaluator(_Closing):
-    """A pool of worker processes on this machine.
+class _Backend(Protocol):
+    """Workers as the fault-tolerant driver sees them; a handle is one submitted item."""
 
-    Workers are started with ``spawn``: the parent may hold torch's thread pools, which a
-    ``fork`` would copy in an unusable state. The pool starts lazily on the first ``imap`` and
-    is reused until :meth:`close`, so its start-up (about a second per worker) is paid once.
+    def capacity(self) -> int:
+        """How many items may be in flight now."""
+        ...
+
+    def submit(self, fn: Callable[[Any], Any], item: Any) -> Any:
+        """Start ``fn(item)`` on an idle worker; return its handle."""
+        ...
+
+    def wait(self, handles: list[Any], timeout_s: float) -> list[Any]:
+        """The handles that finished (or failed) within ``timeout_s``."""
+        ...
+
+    def collect(self, handle: Any) -> tuple[bool, Any]:
+        """``(True, result)``, or ``(False, why the worker was lost)``.
+
+        An exception that ``fn`` itself raised is re-raised: it is a bug, not a fault.
+        """
+        ...
+
+    def stop(self, handle: Any) -> None:
+        """Stop the evaluation of ``handle`` by killing its worker."""
+        ...
+
+    def running_since(self, handles: list[Any]) -> dict[Any, float]:
+        """``time.monotonic()`` at which each handle that has started on a worker started."""
+        ...
+
+    def check(self) -> None:
+        """Raise :class:`RunStoppedError` if the workers can no longer be reached."""
+        ...
+
+
+def _drive(
+    backend: _Backend,
+    fn: Callable[[T], R],
+    items: Iterable[T],
+    retries: int,
+    timeout_s: float | None,
+    failed: Failed | None,
+) -> Iterator[R]:
+    """Run ``fn`` over ``items`` on ``backend``, surviving faults; yield results in order."""
+    todo = list(items)
+    queue = deque(range(len(todo)))
+    attempts = [0] * len(todo)
+    finished: dict[int, Any] = {}
+    running: dict[Any, tuple[int, float]] = {}  # handle: (item, time submitted)
+
+    def lose(i: int, reason: str, elapsed_s: float) -> None:
+        if failed is None:
+            raise EvaluationLostError(f"item {i} of the batch was lost: {reason}")
+        finished[i] = failed(todo[i], reason, elapsed_s)
+
+    try:
+        for nxt in range(len(todo)):
+            while nxt not in finished:
+                while queue and len(running) < backend.capacity():
+                    i = queue.popleft()
+                    attempts[i] += 1
+                    running[backend.submit(fn, todo[i])] = (i, time.monotonic())
+                since = backend.running_since(list(running)) if timeout_s is not None else {}
+                wait_s = POLL_S
+                if since:
+                    first = min(since.values())
+                    wait_s = min(wait_s, max(0.0, first + timeout_s - time.monotonic()))
+                for handle in backend.wait(list(running), wait_s):
+                    i, t0 = running.pop(handle)
+                    ok, value = backend.collect(handle)
+                    if ok:
+                        finished[i] = value
+                    elif attempts[i] <= retries:
+                        warnings.warn(
+                            f"evaluation {i + 1} of a batch of {len(todo)}: {value}; retrying it "
+                            f"on a fresh worker (retry {attempts[i]} of {retries})",
+                            FaultWarning,
+                            stacklevel=2,
+                        )
+                        queue.appendleft(i)
+                    else:
+                        tries = f"{attempts[i]} attempt{'s' * (attempts[i] > 1)}"
+                        lose(i, f"worker lost: {value} ({tries})", time.monotonic() - t0)
+                backend.check()
+                now = time.monotonic()
+                for handle, t0 in since.items():
+                    if handle in running and now - t0 > timeout_s:
+                        i, _ = running.pop(handle)
+                        backend.stop(handle)
+                        warnings.warn(
+                            f"evaluation {i + 1} of a batch of {len(todo)} ran past "
+                            f"evaluator.timeout_s = {timeout_s:g} s; its worker was stopped",
+                            FaultWarning,
+                            stacklevel=2,
+                        )
+                        lose(i, f"timeout: still running after {timeout_s:g} s", now - t0)
+            yield finished.pop(nxt)
+    finally:
+        # An abandoned or interrupted batch leaves no simulation running.
+        for handle in running:
+            backend.stop(handle)
+
+
+def _ignore_sigint() -> None:
+    # Ctrl-C reaches the whole process group: the parent stops the run (and these workers);
+    # a worker's own KeyboardInterrupt would only print a traceback per worker.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+class _PoolWorker:
+    """One worker process, as a one-process pool: its death or its kill touches one item."""
+
+    def __init__(self) -> None:
+        # spawn: the parent may hold torch's thread pools, which a fork would copy broken.
+        self.pool = ProcessPoolExecutor(
+            max_workers=1,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_ignore_sigint,
+        )
+        self._pid = self.pool.submit(os.getpid)
+
+    @property
+    def pid(self) -> int:
+        """The worker's process id (waits for it to start)."""
+        return self._pid.result()
+
+    def kill(self) -> None:
+        """Kill the process (whatever it is doing) and release the pool."""
+        try:
+            os.kill(self.pid, signal.SIGKILL)
+        except (ProcessLookupError, BrokenProcessPool):
+            pass
+        self.pool.shutdown(wait=True, cancel_futures=True)
+
+
+class ProcessEvaluator(_Closing):
+    """A pool of worker processes on this machine that survives the death of a worker.
+
+    Each worker is a one-process ``ProcessPoolExecutor`` (started with ``spawn``), so that a
+    worker that dies or is killed (:meth:`imap`'s timeout) breaks only its own item; the pool
+    replaces it with a fresh one. Workers start on the first ``imap`` and are reused until
+    :meth:`close`, so their start-up (about a second each, in parallel) is paid once.
 
     Args:
         workers: Number of processes; ``None`` or 0 for every available core.
+        retries: How many times an item whose worker died is retried on a fresh worker.
+        timeout_s: Stop an evaluation running longer than this (s); ``None``: no limit.
 
     """
 
-    def __init__(self, workers: int | None = None) -> None:
+    def __init__(
+        self,
+        workers: int | None = None,
+        *,
+        retries: int = DEFAULT_RETRIES,
+        timeout_s: float | None = None,
+    ) -> None:
         if workers is not None and workers < 0:
-            raise ValueError(f"workers={workers} is out of range; allowed: 0 (all cores) or more")
-        self.workers = workers or available_cores()
-        self._pool: ProcessPoolExecutor | None = None
-
-    def imap(self, fn: Callable[[T], R], items: Iterable[T]) -> Iterator[R]:
-        """Submit every item at once; yield the results in input order."""
-        if self._pool is None:
-            self._pool = ProcessPoolExecutor(
-                max_workers=self.workers, mp_context=multiprocessing.get_context("spawn")
+            raise UserInputError(
+                f"workers={workers} is out of range; allowed: 0 (all cores) or more"
             )
-        return self._pool.map(fn, items)
+        self.workers = workers or available_cores()
+        self.retries = retries
+        self.timeout_s = timeout_s
+        self._idle: list[_PoolWorker] = []
+        self._busy: dict[Future[Any], _PoolWorker] = {}
+        self._since: dict[Future[Any], float] = {}
+
+    # --- the driver's backend ---
+
+    def capacity(self) -> int:
+        """How many items may be in flight: one per worker."""
+        return self.workers
+
+    def submit(self, fn: Callable[[Any], Any], item: Any) -> Future[Any]:
+        """Start ``fn(item)`` on an idle worker (a fresh one if none is idle)."""
+        if not self._idle:
+            # Start every missing worker at once: their start-ups overlap.
+            missing = self.workers - len(self._busy)
+            self._idle = [_PoolWorker() for _ in range(max(1, missing))]
+        worker = self._idle.pop()
+        try:
+            future = worker.pool.submit(fn, item)
+        except BrokenProcessPool:  # it died while idle
+            worker.kill()
+            worker = _PoolWorker()
+            future = worker.pool.submit(fn, item)
+        self._busy[future] = worker
+        self._since[future] = time.monotonic()  # the worker is up: it starts at once
+        return future
+
+    def wait(self, handles: list[Future[Any]], timeout_s: float) -> list[Future[Any]]:
+        """The futures done within ``timeout_s``."""
+        return list(wait_futures(handles, timeout_s, return_when=FIRST_COMPLETED).done)
+
+    def collect(self, handle: Future[Any]) -> tuple[bool, Any]:
+        """The result, or why the worker was lost (it is then replaced)."""
+        worker = self._busy.pop(handle)
+        self._since.pop(handle, None)
+        err = handle.exception()
+        if isinstance(err, BrokenProcessPool):
+            pid = worker.pid
+            worker.kill()
+            return False, f"worker process {pid} died"
+        self._idle.append(worker)
+        return True, handle.result()
+
+    def stop(self, handle: Future[Any]) -> None:
+        """Kill the worker of ``handle``; a fresh one replaces it on the next submit."""
+        worker = self._busy.pop(handle, None)
+        self._since.pop(handle, None)
+        if worker is not None:
+            worker.kill()
+
+    def running_since(self, handles: list[Future[Any]]) -> dict[Future[Any], float]:
+        """When each item was handed to its (running) worker."""
+        return {h: self._since[h] for h in handles if h in self._since}
+
+    def check(self) -> None:
+        """Local processes: nothing to lose contact with."""
+
+    # --- the evaluator ---
+
+    def imap(
+        self, fn: Callable[[T], R], items: Iterable[T], failed: Failed | None = None
+    ) -> Iterator[R]:
+        """Apply ``fn`` to every item, surviving faults; yield the results in input order.
+
+        Args:
+            fn: A picklable function of one item.
+            items: The items.
+            failed: ``failed(item, reason, elapsed_s)``, the result of an item lost to a
+                worker's death (after the retries) or to the timeout; ``None`` raises
+                :class:`EvaluationLostError` instead.
+
+        """
+        return _drive(self, fn, items, self.retries, self.timeout_s, failed)
+
+    def pids(self) -> list[int]:
+        """Process ids of the workers started so far (busy and idle)."""
+        return [w.pid for w in [*self._idle, *self._busy.values()]]
 
     def close(self) -> None:
-        """Shut the pool down, cancelling work not yet started."""
-        if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
-            self._pool = None
+        """Stop the workers, killing any that is still evaluating."""
+        for worker in [*self._busy.values(), *self._idle]:
+            worker.kill()
+        self._busy.clear()
+        self._idle.clear()
 
 
 class DaskEvaluator(_Closing):
     """Evaluations on a Dask cluster (the optional ``dask`` extra).
 
+    Every worker needs this package and its dependencies installed (the same environment as
+    the client): tasks are ``wm_bo.objective.evaluate_design`` calls, pickled by reference.
+    A worker that dies is replaced by its nanny; the evaluation it held is retried by this
+    evaluator, up to ``retries`` times. A local cluster's scheduler is set up so that it does
+    not retry on its own (``distributed.scheduler.allowed-failures = 0``); start an external
+    scheduler the same way (the README's "Running on a cluster") for the same count.
+
     Args:
-        address: Scheduler address; empty for a ``LocalCluster`` on this machine.
+        address: Scheduler address (``tcp://host:port``); empty for a ``LocalCluster`` on
+            this machine.
         workers: Workers of the local cluster (ignored with an address); 0 for all cores.
+        retries: How many times an item whose worker died is retried.
+        timeout_s: Stop an evaluation running longer than this (s; its worker is restarted);
+            ``None``: no limit.
 
     Raises:
         MissingExtraError: if ``dask.distributed`` is not installed, with the command that
             adds it.
+        UserInputError: if no scheduler answers at ``address``.
 
     """
 
-    def __init__(self, address: str = "", workers: int | None = None) -> None:
+    def __init__(
+        self,
+        address: str = "",
+        workers: int | None = None,
+        *,
+        retries: int = DEFAULT_RETRIES,
+        timeout_s: float | None = None,
+    ) -> None:
         try:
+            import dask
             from dask.distributed import Client, LocalCluster
         except ImportError as err:
-            raise ImportError(
+            raise MissingExtraError(
                 "evaluator 'dask' needs the optional extra: pip install 'wm-bo[dask]'"
             ) from err
+        self.address = address
+        self.retries = retries
+        self.timeout_s = timeout_s
+        self._cluster = None
         if address:
-            self._cluster = None
-            self._client = Client(address)
+            try:
+                self._client = Client(address, timeout=CONNECT_TIMEOUT_S)
+            except (OSError, TimeoutError) as err:
+                raise UserInputError(
+                    f"evaluator.address = {address!r}: no Dask scheduler answers there "
+                    f"within {CONNECT_TIMEOUT_S:g} s ({err}); allowed: the address of a "
+                    "running scheduler, e.g. tcp://host:8786"
+                ) from None
         else:
-            n = workers or available_cores()
-            self._cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True)
+            settings = {
+                "distributed.scheduler.allowed-failures": 0,
+                # One task per worker thread: a worker that dies takes no queued task with it.
+                "distributed.scheduler.worker-saturation": 1.0,
+            }
+            with dask.config.set(settings):
+                self._cluster = LocalCluster(
+                    n_workers=workers or available_cores(),
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=None,
+                    # The faults it logs are reported once, as FaultWarnings, by imap.
+                    silence_logs=logging.CRITICAL,
+                )
             self._client = Client(self._cluster)
-        self.workers = max(1, len(self._client.scheduler_info().get("workers", {})))
+            address = self._cluster.scheduler_address
+        self.address = address
+        self.workers = max(1, sum(self._client.nthreads().values()))
+        self._capacity = (self.workers, time.monotonic())
+        self._since: dict[str, float] = {}  # task key: when first seen on a worker
 
-    def imap(self, fn: Callable[[T], R], items: Iterable[T]) -> Iterator[R]:
-        """Submit every item to the cluster; yield the results in input order."""
+    # --- the driver's backend ---
+
+    def capacity(self) -> int:
+        """Worker threads the scheduler knows now (looked up at most every POLL_S)."""
+        n, when = self._capacity
+        if time.monotonic() - when > POLL_S:
+            self.check()
+            n = max(1, sum(self._client.nthreads().values()))
+            self._capacity = (n, time.monotonic())
+        return n
+
+    def submit(self, fn: Callable[[Any], Any], item: Any) -> Any:
+        """Submit one task."""
         # pure=False: two equal designs are still two evaluations (and two history rows).
-        futures = self._client.map(fn, list(items), pure=False)
-        return (f.result() for f in futures)
+        return self._client.submit(fn, item, pure=False)
+
+    def wait(self, handles: list[Any], timeout_s: float) -> list[Any]:
+        """The futures done within ``timeout_s``."""
+        from dask.distributed import wait
+
+        try:
+            wait(handles, timeout=max(timeout_s, 0.01), return_when="FIRST_COMPLETED")
+        except TimeoutError:
+            pass
+        return [h for h in handles if h.done()]
+
+    def collect(self, handle: Any) -> tuple[bool, Any]:
+        """The result, or why the worker was lost."""
+        from dask.distributed import KilledWorker
+
+        if handle.status == "error":
+            err = handle.exception()
+            if isinstance(err, KilledWorker):
+                self._since.pop(handle.key, None)
+                return False, "its Dask worker died"
+        elif handle.status != "finished":  # cancelled, lost: the scheduler went away
+            self.check()
+            return False, f"the scheduler dropped the task ({handle.status})"
+        self._since.pop(handle.key, None)
+        return True, handle.result()
+
+    def running_since(self, handles: list[Any]) -> dict[Any, float]:
+        """When the scheduler was first seen to have each task on a worker."""
+        now = time.monotonic()
+        try:
+            processing = {k for keys in self._client.processing().values() for k in keys}
+        except OSError:
+            processing = set()
+        for h in handles:
+            if h.key in processing:
+                self._since.setdefault(h.key, now)
+        return {h: self._since[h.key] for h in handles if h.key in self._since}
+
+    def stop(self, handle: Any) -> None:
+        """Cancel the task and restart the worker that runs it (its nanny starts a new one)."""
+        self._since.pop(handle.key, None)
+        try:
+            where = [w for w, keys in self._client.processing().items() if handle.key in keys]
+            self._client.cancel(handle)
+            if where:
+                self._client.restart_workers(where, raise_for_error=False)
+        except OSError:  # the scheduler went away meanwhile: check() will say so
+            pass
+
+    def check(self) -> None:
+        """Raise :class:`RunStoppedError` if the client lost its scheduler."""
+        if self._client.status != "running":
+            raise RunStoppedError(
+                f"lost the Dask scheduler at {self.address} (client {self._client.status}); "
+                "every finished evaluation is recorded: start the scheduler and workers "
+                "again and rerun with --resume"
+            )
+
+    # --- the evaluator ---
+
+    def imap(
+        self, fn: Callable[[T], R], items: Iterable[T], failed: Failed | None = None
+    ) -> Iterator[R]:
+        """Submit the items to the cluster, surviving faults; yield the results in input order.
+
+        Args: as :meth:`ProcessEvaluator.imap`.
+        """
+        return _drive(self, fn, items, self.retries, self.timeout_s, failed)
 
     def close(self) -> None:
         """Close the client and the local cluster, if any."""
-        self._client.close()
+        self._client.close(timeout=CONNECT_TIMEOUT_S)
         if self._cluster is not None:
             self._cluster.close()
 
 
-def make_evaluator(kind: str = "process", workers: int | None = None, address: str = "") -> Any:
+def make_evaluator(
+    kind: str = "process",
+    workers: int | None = None,
+    address: str = "",
+    *,
+    retries: int = DEFAULT_RETRIES,
+    timeout_s: float | None = None,
+) -> Any:
     """Build an evaluator by name.
 
     Args:
         kind: ``"serial"``, ``"process"`` (local pool) or ``"dask"``.
         workers: Worker count for ``"process"`` and a local Dask cluster; 0/None for all cores.
         address: Dask scheduler address (``"dask"`` only).
+        retries: Retries of an item whose worker died (``"process"``, ``"dask"``).
+        timeout_s: Time limit of one evaluation (s; ``"process"``, ``"dask"``); None: none.
 
     Returns:
         An :class:`Evaluator`.
@@ -159,7 +552,7 @@ def make_evaluator(kind: str = "process", workers: int | None = None, address: s
     if kind == "serial":
         return SerialEvaluator()
     if kind == "process":
-        return ProcessEvaluator(workers)
+        return ProcessEvaluator(workers, retries=retries, timeout_s=timeout_s)
     if kind == "dask":
-        return DaskEvaluator(address, workers)
-    raise ValueError(f"evaluator {kind!r} is not known; allowed: {', '.join(EVALUATOR_KINDS)}")
+        return DaskEvaluator(address, workers, retries=retries, timeout_s=timeout_s)
+    raise UserInputError(f"evaluator {kind!r} is not known; allowed: {', '.join(EVALUATOR_KINDS)}")

@@ -6,6 +6,10 @@ bounds whose suspension geometry has no real solution (:class:`DesignError` rais
 model is built) both come back with ``status="failed"``, their reason and a NaN objective.
 The GP then sees the stand-in that :func:`wm_bo.bo.minimize`'s ``failure_policy`` chooses for
 non-finite values (``"worst"``: the largest finite value so far; ``"exclude"``: left out).
+
+A design whose worker died past the evaluator's retries, or whose simulation ran past the
+evaluator's time limit, is a failed evaluation too (:func:`failed_evaluation`), with the
+reason (``worker lost: ...``, ``timeout: ...``).
 """
 
 from __future__ import annotations
@@ -21,6 +25,25 @@ from wm_bo.design_space import DesignError, DesignSpace
 from wm_bo.evaluators import Evaluator, SerialEvaluator
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
 from wm_bo.washer.simulate import SimulationSettings, simulate
+
+STEPS_PER_S_FLOOR = 50_000.0
+"""A pessimistic simulation speed (RK4 steps per second of wall time) for the default time
+limit: half of what one core of the reference machine does (``results/bench/simulation.txt``:
+98 k steps/s, a 120 s run in 0.6 s)."""
+TIMEOUT_FACTOR = 20.0
+"""The default time limit is this many times the pessimistic cost of one simulation..."""
+TIMEOUT_MIN_S = 60.0
+"""... and never less than this (s): start-up, a loaded machine, a slow cluster node."""
+
+
+def default_timeout_s(settings: SimulationSettings) -> float:
+    """The default ``evaluator.timeout_s`` for simulations with these settings (s).
+
+    ``max(60 s, 20 x steps / 50 000 steps/s)``: a 120 s run at 2 ms (60 000 steps, 0.6 s on
+    the reference machine) may take 60 s, forty times its measured cost wherever that is
+    above the floor.
+    """
+    return max(TIMEOUT_MIN_S, TIMEOUT_FACTOR * settings.nstep / STEPS_PER_S_FLOOR)
 
 
 @dataclass(frozen=True)
@@ -43,6 +66,11 @@ class Evaluation:
     objective_mm: float
     metrics: dict[str, float] = field(default_factory=dict)
     sim_time_s: float = 0.0
+
+
+def failed_evaluation(design: dict[str, float], reason: str, elapsed_s: float) -> Evaluation:
+    """The record of a design lost to a fault (worker death, timeout): failed, NaN."""
+    return Evaluation(dict(design), "failed", reason, math.nan, sim_time_s=elapsed_s)
 
 
 def evaluate_design(
@@ -94,7 +122,7 @@ class WasherObjective:
     def evaluate(self, U: np.ndarray) -> Iterator[Evaluation]:
         """Simulate ``n x d`` unit-cube points; yield the evaluations in order as they finish."""
         fn = partial(evaluate_design, params=self.params, settings=self.settings)
-        return self.evaluator.imap(fn, self.designs(U))
+        return self.evaluator.imap(fn, self.designs(U), failed=failed_evaluation)
 
     def __call__(self, U: np.ndarray) -> np.ndarray:
         """Objective values (mm) of ``n x d`` unit-cube points, NaN where a run failed."""

@@ -36,7 +36,15 @@ allowed. Layout (every table and key optional unless marked)::
     [evaluator]
     kind = "process"                 # "serial", "process" (local cores) or "dask"
     workers = 0                      # 0: every available core
-    address = ""                     # Dask scheduler ("" for a local cluster)
+    address = ""                     # Dask scheduler, "tcp://host:port" ("" for a local
+                                     # cluster); the CLI's --scheduler sets it and kind
+    retries = 1                      # retries of an evaluation whose worker died
+    timeout_s = 0.0                  # stop an evaluation past this (s); 0: automatic,
+                                     # wm_bo.objective.default_timeout_s (60 s for 120 s runs)
+
+The evaluator changes where simulations run, not what they give: it is not part of the
+settings a resumed run must match. ``retries`` and ``timeout_s`` apply to ``process`` and
+``dask`` (a ``serial`` run is its own worker).
 
 ``include_standard`` defaults to false: the paper's BO "starts with 20 training data obtained
 through the LHS", and the standard design appears only as iteration 0 of its traces.
@@ -47,6 +55,7 @@ from __future__ import annotations
 import dataclasses
 import inspect
 import math
+import re
 import sys
 import types
 import typing
@@ -139,11 +148,33 @@ class SimulationConfig:
 
 @dataclass(frozen=True)
 class EvaluatorConfig:
-    """Where the simulations run (does not change any result)."""
+    """Where the simulations run (does not change any result), and how faults are survived."""
 
     kind: str = "process"
     workers: int = 0
     address: str = ""
+    retries: int = 1
+    timeout_s: float = 0.0
+
+
+_ADDRESS = re.compile(r"((tcp|tls|ucx|ws|wss)://)?(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+)(:\d{1,5})?")
+
+
+def check_address(address: str, where: str = "evaluator.address") -> str:
+    """A Dask scheduler address, ``[tcp://]host[:port]``; ``where`` names it in errors.
+
+    Raises:
+        ConfigError: for anything else.
+
+    """
+    match = _ADDRESS.fullmatch(address)
+    port = match and match.group(4)
+    if not match or (port and not 0 < int(port[1:]) < 65536):
+        raise ConfigError(
+            f"{where} = {address!r} is not a scheduler address; allowed: tcp://host:port "
+            "(also tls://, ucx://, ws://, wss://)"
+        )
+    return address
 
 
 @dataclass(frozen=True)
@@ -182,6 +213,14 @@ class ExperimentConfig:
     def params(self) -> WasherParameters:
         """Model constants with the config's overrides."""
         return DEFAULT_PARAMETERS.with_(**self.model)
+
+    def with_scheduler(self, address: str | None) -> ExperimentConfig:
+        """A copy that runs on the Dask scheduler at ``address`` (``None`` keeps this one)."""
+        if address is None:
+            return self
+        check_address(address, "--scheduler")
+        ev = dataclasses.replace(self.evaluator, kind="dask", address=address)
+        return dataclasses.replace(self, evaluator=ev)
 
     def with_seed(self, seed: int | None) -> ExperimentConfig:
         """A copy with another seed (``None`` keeps this one)."""
@@ -404,6 +443,16 @@ def config_from_dict(raw: Mapping[str, Any]) -> ExperimentConfig:
     ev_cfg = EvaluatorConfig(**ev)
     _one_of("evaluator.kind", ev_cfg.kind, EVALUATOR_KINDS)
     _range("evaluator.workers", ev_cfg.workers, ev_cfg.workers >= 0, "an integer >= 0 (0: all)")
+    retries, timeout_s = ev_cfg.retries, ev_cfg.timeout_s
+    _range("evaluator.retries", retries, 0 <= retries <= 100, "an integer in [0, 100]")
+    _range("evaluator.timeout_s", timeout_s, timeout_s >= 0, "seconds >= 0 (0: automatic)")
+    if ev_cfg.address:
+        check_address(ev_cfg.address)
+        if ev_cfg.kind != "dask":
+            raise ConfigError(
+                f"evaluator.address is set but evaluator.kind = {ev_cfg.kind!r}; allowed: "
+                "kind = 'dask' with an address, or no address"
+            )
 
     return ExperimentConfig(
         name=raw["name"],

@@ -43,8 +43,8 @@ from wm_bo.bo import (
 from wm_bo.design_space import DV_BY_NAME, DesignSpace
 from wm_bo.evaluators import Evaluator, make_evaluator
 from wm_bo.experiment.config import ExperimentConfig
-from wm_bo.experiment.store import RunMismatchError, RunStore
-from wm_bo.objective import Evaluation, WasherObjective
+from wm_bo.experiment.store import RunMismatchError, RunStore, writable_folder
+from wm_bo.objective import Evaluation, WasherObjective, default_timeout_s
 from wm_bo.washer.simulate import simulate
 
 TIMING_COLUMNS = ("sim_time_s", "fit_time_s", "acq_time_s")
@@ -188,6 +188,7 @@ class _History:
 def _open_store(
     config: ExperimentConfig, out_dir: Path, resume: bool
 ) -> tuple[RunStore, pd.DataFrame]:
+    writable_folder(out_dir)
     store = RunStore(out_dir, history_columns(config.space))
     run_config = config.result_fields()
     if resume:
@@ -238,6 +239,7 @@ def run_optimization(
 
     Raises:
         RunMismatchError: ``out_dir`` holds another run, or a resumed one that does not match.
+        OutputFolderError: ``out_dir`` cannot be written (raised before any simulation).
 
     """
     out_dir = Path(out_dir)
@@ -256,7 +258,13 @@ def run_optimization(
     own_evaluator = evaluator is None
     if evaluator is None:
         ev = config.evaluator
-        evaluator = make_evaluator(ev.kind, ev.workers, ev.address)
+        evaluator = make_evaluator(
+            ev.kind,
+            ev.workers,
+            ev.address,
+            retries=ev.retries,
+            timeout_s=ev.timeout_s or default_timeout_s(config.simulation.settings()),
+        )
     objective = WasherObjective(space, config.params, config.simulation.settings(), evaluator)
     start = time.perf_counter()
     bar = tqdm(

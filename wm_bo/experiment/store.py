@@ -1,8 +1,12 @@
 """A run's folder on disk: ``history.csv`` written row by row, JSON files written atomically.
 
 Each history row is appended, flushed and fsync'ed as soon as its evaluation completes, so a
-run that is killed loses at most the evaluations in flight. Floats are written with ``repr``
-and read back with ``float``: a resumed run sees bit-identical data.
+run that is killed loses at most the evaluations in flight. Power lost mid-write can leave a
+torn last row (cut short, or padded with NUL bytes by the file system): :meth:`RunStore.load`
+drops it with a :class:`~wm_bo.errors.FaultWarning`, and the resumed run redoes that
+evaluation. JSON files are written to a temporary file, fsync'ed and renamed over the target.
+Floats are written with ``repr`` and read back with ``float``: a resumed run sees
+bit-identical data.
 """
 
 from __future__ import annotations
@@ -12,13 +16,15 @@ import io
 import json
 import math
 import os
+import tempfile
+import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
 
-from wm_bo.errors import MissingFileError, UserInputError
+from wm_bo.errors import FaultWarning, MissingFileError, UserInputError
 
 HISTORY = "history.csv"
 SUMMARY = "summary.json"
@@ -29,11 +35,41 @@ class RunMismatchError(UserInputError):
     """A run folder that does not belong to the config it is resumed (or reused) with."""
 
 
+class OutputFolderError(UserInputError):
+    """An output folder that cannot be created or written."""
+
+
+def writable_folder(path: str | Path, option: str = "--out") -> Path:
+    """Create ``path`` if needed and check that a file can be written in it.
+
+    Called before any simulation runs, so that a run does not find out at its first row.
+
+    Raises:
+        OutputFolderError: naming the folder, the option it came from and the OS's reason.
+
+    """
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=path):
+            pass
+    except OSError as err:
+        reason = err.strerror or type(err).__name__
+        raise OutputFolderError(
+            f"{option} {path} cannot be written ({reason}); allowed: a folder this user can "
+            "create and write"
+        ) from None
+    return path
+
+
 def _cell(value: Any) -> Any:
     if value is None:
         return ""
     if isinstance(value, float):
         return repr(value)
+    if isinstance(value, str):
+        # One physical line per row, so that a torn row is always the file's last line.
+        return " ".join(value.split())
     return value
 
 
@@ -51,7 +87,10 @@ def json_ready(obj: Any) -> Any:
 def write_json(path: Path, obj: Any) -> None:
     """Write JSON atomically (a temporary file renamed over the target)."""
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(json_ready(obj), indent=2) + "\n")
+    with open(tmp, "w") as fh:
+        fh.write(json.dumps(json_ready(obj), indent=2) + "\n")
+        fh.flush()
+        os.fsync(fh.fileno())
     os.replace(tmp, path)
 
 
@@ -78,13 +117,29 @@ def read_history(source: str | Path | io.TextIOBase) -> pd.DataFrame:
         header = next(reader, [])
         rows = list(reader)
 
-    def parse(col: str, cell: str) -> Any:
-        if col in TEXT_COLUMNS:
-            return cell
-        return int(cell) if col in INT_COLUMNS else float(cell or "nan")
-
-    data = {c: [parse(c, row[i]) for row in rows] for i, c in enumerate(header)}
+    data = {c: [_parse(c, row[i]) for row in rows] for i, c in enumerate(header)}
     return pd.DataFrame(data, columns=header)
+
+
+def _parse(col: str, cell: str) -> Any:
+    if col in TEXT_COLUMNS:
+        return cell
+    return int(cell) if col in INT_COLUMNS else float(cell or "nan")
+
+
+def _whole_row(line: str, header: Sequence[str]) -> bool:
+    """Whether one line of a history is a complete row: ended, all cells there and readable."""
+    if not line.endswith("\n") or "\0" in line:
+        return False
+    row = next(csv.reader([line]), [])
+    if len(row) != len(header):
+        return False
+    try:
+        for col, cell in zip(header, row, strict=True):
+            _parse(col, cell)
+    except ValueError:
+        return False
+    return True
 
 
 class RunStore:
@@ -145,12 +200,35 @@ class RunStore:
             )
 
     def load(self) -> pd.DataFrame:
-        """The rows written so far; a last line cut off mid-write is dropped from the file."""
-        text = self.history_path.read_text()
-        if text and not text.endswith("\n"):
-            text = text[: text.rfind("\n") + 1]
-            self.history_path.write_text(text)
-        return read_history(io.StringIO(text))
+        """The rows written so far.
+
+        A torn last row (power lost mid-write: cut short, or NUL bytes where its end should
+        be) is dropped from the file with a :class:`~wm_bo.errors.FaultWarning`; the run then
+        redoes that evaluation.
+
+        Raises:
+            RunMismatchError: if a row before the last one is not a complete row.
+
+        """
+        text = self.history_path.read_text(errors="replace")
+        lines = text.splitlines(keepends=True)
+        header = next(csv.reader(lines[:1]), [])
+        if len(lines) > 1 and not _whole_row(lines[-1], header):
+            warnings.warn(
+                f"{self.history_path}: the last row ({len(lines) - 1}) is torn (the run "
+                "stopped while writing it); it is dropped and that evaluation is redone",
+                FaultWarning,
+                stacklevel=2,
+            )
+            lines.pop()
+            self.history_path.write_text("".join(lines))
+        for number, line in enumerate(lines[1:], start=1):
+            if not _whole_row(line, header):
+                raise RunMismatchError(
+                    f"--resume: {self.history_path} row {number} is not a complete row; "
+                    "allowed: a history written by wm-bo (only its last row may be torn)"
+                )
+        return read_history(io.StringIO("".join(lines)))
 
     def append(self, row: Mapping[str, Any]) -> None:
         """Append one row (missing columns empty) and force it to disk."""

@@ -1,0 +1,197 @@
+"""Faults survived, with real processes: a killed or hung worker, Ctrl-C, power lost mid-write,
+an output folder that cannot be written.
+
+The tests start ``wm-bo optimize`` as a process, find its pool's worker processes in /proc and
+SIGKILL or SIGSTOP one while it computes (its CPU time grows): a real death and a real hang,
+with no hook in the code under test. Each run's history is compared with a serial run of the
+same config and seed.
+"""
+
+import os
+import signal
+from pathlib import Path
+
+import pandas as pd
+import procs
+import pytest
+
+from wm_bo.experiment.config import load_config
+from wm_bo.experiment.runner import run_optimization
+from wm_bo.experiment.store import read_history
+
+REPO = Path(__file__).resolve().parents[1]
+SMOKE = REPO / "configs" / "smoke.toml"
+N_ROWS = 1 + 4 + 2
+
+pytestmark = procs.linux_only
+
+
+def fault_config(path, kind="process", **evaluator):
+    """The smoke study with 100 s runs (about 0.5 s each) and 2 infills, on ``kind``."""
+    table = {"kind": kind, "workers": 2, **evaluator}
+    text = (
+        SMOKE.read_text()
+        .replace("n_iter = 3", "n_iter = 2")
+        .replace("duration = 20.0", "duration = 100.0")
+        .replace('[evaluator]\nkind = "serial"', "[evaluator]\n" + _toml(table))
+    )
+    path.write_text(text)
+    return path
+
+
+def _toml(table):
+    return "".join(f"{k} = {v!r}\n".replace("'", '"') for k, v in table.items())
+
+
+@pytest.fixture(scope="module")
+def reference_run(tmp_path_factory):
+    """The same study, serial and uninterrupted: its folder."""
+    tmp = tmp_path_factory.mktemp("reference")
+    out = tmp / "run"
+    run_optimization(load_config(fault_config(tmp / "c.toml", "serial")), out, progress=False)
+    assert procs.rows(out) == N_ROWS
+    return out
+
+
+@pytest.fixture(scope="module")
+def reference(reference_run):
+    """Its history, timing columns aside."""
+    return procs.history(reference_run)
+
+
+def test_a_killed_worker_is_retried_and_the_history_is_unchanged(reference, tmp_path):
+    out = tmp_path / "run"
+    args = ["optimize", fault_config(tmp_path / "c.toml"), "--out", out, "--quiet"]
+    victim, status, err, _ = procs.hit_a_worker(out, args, signal.SIGKILL)
+    assert status == 0, err
+    assert f"worker process {victim} died; retrying it on a fresh worker" in err, err
+    assert "Traceback" not in err
+    pd.testing.assert_frame_equal(procs.history(out), reference)
+
+
+def test_a_worker_killed_past_its_retries_is_a_failed_evaluation(reference, tmp_path):
+    out = tmp_path / "run"
+    args = ["optimize", fault_config(tmp_path / "c.toml", retries=0), "--out", out, "--quiet"]
+    victim, status, err, _ = procs.hit_a_worker(out, args, signal.SIGKILL)
+    assert status == 0, err
+    h = read_history(out / "history.csv")
+    assert len(h) == N_ROWS, "the run went on after the lost evaluation"
+    failed = h[h["status"] != "ok"]
+    assert len(failed) == 1, h[["status", "reason"]]
+    lost = failed.index[0]
+    assert failed["reason"].iloc[0] == f"worker lost: worker process {victim} died (1 attempt)"
+    assert pd.isna(failed["objective_mm"].iloc[0])
+    # Everything before the lost evaluation is what the fault-free run has.
+    got = procs.history(out).iloc[:lost]
+    pd.testing.assert_frame_equal(got, reference.iloc[:lost])
+
+
+def test_a_hung_simulation_is_stopped_and_recorded_as_timeout(tmp_path):
+    out = tmp_path / "run"
+    args = ["optimize", fault_config(tmp_path / "c.toml", timeout_s=8.0), "--out", out, "--quiet"]
+    # SIGSTOP: a real hang, the process is there and does nothing.
+    victim, status, err, survived = procs.hit_a_worker(out, args, signal.SIGSTOP)
+    assert status == 0, err
+    assert "ran past evaluator.timeout_s = 8 s; its worker was stopped" in err, err
+    h = read_history(out / "history.csv")
+    assert len(h) == N_ROWS
+    timed_out = h[h["reason"].str.startswith("timeout")]
+    assert len(timed_out) == 1 and (timed_out["status"] == "failed").all(), h["reason"]
+    assert timed_out["reason"].iloc[0] == "timeout: still running after 8 s"
+    assert timed_out["sim_time_s"].iloc[0] >= 8.0
+    assert (h.drop(index=timed_out.index)["status"] == "ok").all()
+    assert not survived, "the hung worker was left behind"
+
+
+def _partial_copy(reference_out, out, n_rows):
+    """A run folder as the reference run left it after ``n_rows`` rows."""
+    out.mkdir()
+    (out / "config.json").write_text((reference_out / "config.json").read_text())
+    lines = (reference_out / "history.csv").read_text().splitlines(keepends=True)
+    (out / "history.csv").write_text("".join(lines[: 1 + n_rows]))
+    return out / "history.csv"
+
+
+def test_ctrl_c_stops_cleanly_and_the_run_resumes(reference, tmp_path):
+    # SIGTERM takes the same path (tests/test_cli.py stops a sweep with it).
+    sig = signal.SIGINT
+    out = tmp_path / "run"
+    config = fault_config(tmp_path / "c.toml")
+    # A session of its own, so that the signal reaches the whole process group, as Ctrl-C in
+    # a terminal does: the workers get it too.
+    proc = procs.start("optimize", config, "--out", out, "--quiet", start_new_session=True)
+    procs.wait_rows(proc, out, 2)
+    assert procs.busy_worker([proc.pid]) is not None, "no worker was computing"
+    workers = procs.workers(proc.pid)
+    os.killpg(proc.pid, sig)
+    status, _, err = procs.finish(proc, timeout_s=60)
+    assert status == 128 + sig, err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+    assert procs.wait_gone(workers) == [], "workers outlived the run"
+    done = procs.rows(out)
+    assert 2 <= done < N_ROWS
+    text = (out / "history.csv").read_text()
+    assert text.endswith("\n"), "a row was left half-written"
+    status, _, err = procs.finish(procs.start("optimize", config, "--out", out, "--resume"))
+    assert status == 0, err
+    pd.testing.assert_frame_equal(procs.history(out), reference)
+
+
+@pytest.mark.parametrize("tear", ["cut", "nul"])
+def test_a_torn_last_row_is_dropped_with_a_warning_and_redone(
+    reference_run, reference, tmp_path, tear
+):
+    out = tmp_path / "run"
+    config = fault_config(tmp_path / "c.toml", "serial")
+    path = _partial_copy(reference_run, out, 5)
+    text = path.read_text()
+    last = text.rstrip("\n").rfind("\n") + 1
+    cut = last + (len(text) - last) // 2
+    # Power lost mid-write: the row is cut short, or (ext4 after a crash) its tail reads as
+    # NUL bytes; either way the file's last line is not a row.
+    torn = text[:cut] if tear == "cut" else text[:cut] + "\0" * (len(text) - cut)
+    path.write_text(torn)
+    status, _, err = procs.finish(procs.start("optimize", config, "--out", out, "--resume"))
+    assert status == 0, err
+    warnings = [line for line in err.splitlines() if line.startswith("warning: ")]
+    assert len(warnings) == 1 and "the last row (5) is torn" in warnings[0], err
+    pd.testing.assert_frame_equal(procs.history(out), reference)
+
+
+def test_a_torn_row_before_the_last_is_refused(reference_run, tmp_path):
+    out = tmp_path / "run"
+    config = fault_config(tmp_path / "c.toml", "serial")
+    path = _partial_copy(reference_run, out, 3)
+    lines = path.read_text().splitlines(keepends=True)
+    lines[1] = lines[1][:20] + "\n"
+    path.write_text("".join(lines))
+    status, _, err = procs.finish(procs.start("optimize", config, "--out", out, "--resume"))
+    assert status == 2
+    assert err.strip().splitlines() == [err.strip()] and "row 1 is not a complete row" in err
+
+
+@pytest.mark.parametrize("command", ["optimize", "simulate", "sweep", "export"])
+def test_an_output_folder_that_cannot_be_written_is_exit_2_before_any_simulation(tmp_path, command):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    out = blocker / "run"
+    args = {
+        "optimize": ["optimize", SMOKE, "--out", out],
+        "simulate": ["simulate", "--out", out],
+        "sweep": ["sweep", "--out", out],
+        "export": ["export", "--out", out / "m.xml"],
+    }[command]
+    status, stdout, err = procs.finish(procs.start(*args))
+    assert status == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: --out "), err
+    assert "cannot be written (Not a directory)" in lines[0]
+    assert stdout == ""
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root may write a read-only folder")
+def test_a_read_only_output_folder_is_exit_2(tmp_path):
+    folder = tmp_path / "ro"
+    folder.mkdir(mode=0o500)
+    status, _, err = procs.finish(procs.start("optimize", SMOKE, "--out", folder / "run"))
+    assert status == 2 and "cannot be written (Permission denied)" in err
