@@ -112,11 +112,14 @@ def _partial_copy(reference_out, out, n_rows):
     return out / "history.csv"
 
 
-def test_ctrl_c_stops_cleanly_and_the_run_resumes(reference, tmp_path):
+@pytest.mark.parametrize("kind", ["process", "dask"])
+def test_ctrl_c_stops_cleanly_and_the_run_resumes(reference, tmp_path, kind):
     # SIGTERM takes the same path (tests/test_cli.py stops a sweep with it).
+    if kind == "dask":
+        pytest.importorskip("distributed")
     sig = signal.SIGINT
     out = tmp_path / "run"
-    config = fault_config(tmp_path / "c.toml")
+    config = fault_config(tmp_path / "c.toml", kind)
     # A session of its own, so that the signal reaches the whole process group, as Ctrl-C in
     # a terminal does: the workers get it too.
     proc = procs.start("optimize", config, "--out", out, "--quiet", start_new_session=True)

@@ -126,7 +126,7 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
     from wm_bo.experiment.paper import figures_for_dir, iteration_text
     from wm_bo.experiment.runner import run_optimization
 
-    config = load_config(args.config).with_seed(args.seed)
+    config = load_config(args.config).with_seed(args.seed).with_scheduler(args.scheduler)
     summary = run_optimization(config, args.out, resume=args.resume, progress=not args.quiet)
     best = summary["best"]
     if best is None:
@@ -211,6 +211,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--resume",
         action="store_true",
         help="continue the run in DIR without re-running finished evaluations",
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run the simulations on the Dask cluster whose scheduler is at ADDRESS "
+        "(tcp://host:port); sets evaluator.kind = 'dask' and evaluator.address",
     )
     p.set_defaults(func=_cmd_optimize)
 

@@ -142,6 +142,10 @@ class _Backend(Protocol):
         """``time.monotonic()`` at which each handle that has started on a worker started."""
         ...
 
+    def abandon(self, handles: list[Any]) -> None:
+        """Drop items whose results are no longer wanted (an interrupted or closed batch)."""
+        ...
+
     def check(self) -> None:
         """Raise :class:`RunStoppedError` if the workers can no longer be reached."""
         ...
@@ -210,9 +214,9 @@ def _drive(
                         lose(i, f"timeout: still running after {timeout_s:g} s", now - t0)
             yield finished.pop(nxt)
     finally:
-        # An abandoned or interrupted batch leaves no simulation running.
-        for handle in running:
-            backend.stop(handle)
+        # An interrupted batch (Ctrl-C, an error, a caller that stopped early) leaves no
+        # simulation behind.
+        backend.abandon(list(running))
 
 
 def _ignore_sigint() -> None:
@@ -330,6 +334,11 @@ class ProcessEvaluator(_Closing):
         """When each item was handed to its (running) worker."""
         return {h: self._since[h] for h in handles if h in self._since}
 
+    def abandon(self, handles: list[Future[Any]]) -> None:
+        """Kill the workers of ``handles``: a running call cannot be cancelled otherwise."""
+        for handle in handles:
+            self.stop(handle)
+
     def check(self) -> None:
         """Local processes: nothing to lose contact with."""
 
@@ -406,12 +415,17 @@ class DaskEvaluator(_Closing):
         self.retries = retries
         self.timeout_s = timeout_s
         self._cluster = None
+        # The faults the client logs (a lost scheduler, with tracebacks) reach the user once,
+        # as imap's FaultWarnings and RunStoppedError.
+        self._client_log = logging.getLogger("distributed.client")
+        self._client_log_level = self._client_log.level
+        self._client_log.setLevel(logging.CRITICAL)
         if address:
             try:
                 self._client = Client(address, timeout=CONNECT_TIMEOUT_S)
             except (OSError, TimeoutError) as err:
                 raise UserInputError(
-                    f"evaluator.address = {address!r}: no Dask scheduler answers there "
+                    f"no Dask scheduler answers at {address} (evaluator.address, --scheduler) "
                     f"within {CONNECT_TIMEOUT_S:g} s ({err}); allowed: the address of a "
                     "running scheduler, e.g. tcp://host:8786"
                 ) from None
@@ -429,6 +443,7 @@ class DaskEvaluator(_Closing):
                     dashboard_address=None,
                     # The faults it logs are reported once, as FaultWarnings, by imap.
                     silence_logs=logging.CRITICAL,
+                    preload=[__name__],  # dask_setup below, in every worker
                 )
             self._client = Client(self._cluster)
             address = self._cluster.scheduler_address
@@ -455,11 +470,13 @@ class DaskEvaluator(_Closing):
 
     def wait(self, handles: list[Any], timeout_s: float) -> list[Any]:
         """The futures done within ``timeout_s``."""
-        from dask.distributed import wait
+        from distributed.client import FuturesCancelledError, wait
 
         try:
             wait(handles, timeout=max(timeout_s, 0.01), return_when="FIRST_COMPLETED")
         except TimeoutError:
+            pass
+        except FuturesCancelledError:  # e.g. the scheduler went away: collect() says so
             pass
         return [h for h in handles if h.done()]
 
@@ -498,8 +515,15 @@ class DaskEvaluator(_Closing):
             self._client.cancel(handle)
             if where:
                 self._client.restart_workers(where, raise_for_error=False)
-        except OSError:  # the scheduler went away meanwhile: check() will say so
+        except (OSError, KeyError):
+            # The scheduler went away (check() says so), or the worker did (a KeyError
+            # inside restart_workers): either way it no longer runs the task.
             pass
+
+    def abandon(self, handles: list[Any]) -> None:
+        """Cancel the tasks (a worker finishes a task it has started; the result is dropped)."""
+        if handles and self._client.status == "running":
+            self._client.cancel(handles)
 
     def check(self) -> None:
         """Raise :class:`RunStoppedError` if the client lost its scheduler."""
@@ -526,6 +550,16 @@ class DaskEvaluator(_Closing):
         self._client.close(timeout=CONNECT_TIMEOUT_S)
         if self._cluster is not None:
             self._cluster.close()
+        self._client_log.setLevel(self._client_log_level)
+
+
+def dask_setup(worker: object) -> None:
+    """Dask preload hook: a local cluster's workers leave Ctrl-C to the run, as the pool's do.
+
+    They share the terminal's process group, so Ctrl-C reaches them too; the run then closes
+    the cluster. A worker that handled it itself would print a traceback and be restarted.
+    """
+    _ignore_sigint()
 
 
 def make_evaluator(

@@ -1,0 +1,175 @@
+"""Dask for real: a LocalCluster, and a scheduler plus two workers started as separate
+processes (``dask scheduler``, ``dask worker``) on the loopback interface, reached through
+``--scheduler``. Same config and seed, same history as serial and the process pool; a worker
+killed mid-evaluation is retried; a scheduler that goes away is a clear error, and
+``--resume`` afterwards loses nothing.
+"""
+
+import os
+import signal
+import subprocess
+import time
+
+import pandas as pd
+import procs
+import pytest
+from test_faults import N_ROWS, fault_config
+
+from wm_bo.experiment.config import load_config
+from wm_bo.experiment.runner import run_optimization
+from wm_bo.experiment.store import read_history
+
+distributed = pytest.importorskip("distributed")
+pytestmark = procs.linux_only
+
+# The scheduler settings the README's "Running on a cluster" gives: evaluator.retries is the
+# only retry count, and a worker holds no queued task that its death would take along.
+SCHEDULER_ENV = {
+    "DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES": "0",
+    "DASK_DISTRIBUTED__SCHEDULER__WORKER_SATURATION": "1.0",
+}
+
+
+class Cluster:
+    """``dask scheduler`` and ``n`` ``dask worker`` processes on 127.0.0.1."""
+
+    def __init__(self, n_workers=2):
+        self.port = procs.free_port()
+        self.address = f"tcp://127.0.0.1:{self.port}"
+        env = {**os.environ, **SCHEDULER_ENV}
+        quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL, "env": env}
+        self.scheduler = subprocess.Popen(
+            [procs.DASK, "scheduler", "--host", "127.0.0.1", "--port", str(self.port)]
+            + ["--no-dashboard", "--no-show"],
+            **quiet,
+        )
+        self.workers = [
+            subprocess.Popen(
+                [procs.DASK, "worker", self.address, "--nthreads", "1", "--nworkers", "1"]
+                + ["--host", "127.0.0.1", "--no-dashboard"],
+                **quiet,
+            )
+            for _ in range(n_workers)
+        ]
+        with distributed.Client(self.address, timeout=60) as client:
+            client.wait_for_workers(n_workers, timeout=120)
+
+    @property
+    def nanny_pids(self):
+        return [w.pid for w in self.workers]
+
+    def close(self):
+        for proc in [*self.workers, self.scheduler]:
+            procs.stop(proc)
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    c = Cluster()
+    yield c
+    c.close()
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("reference")
+    out = tmp / "run"
+    run_optimization(load_config(fault_config(tmp / "c.toml", "serial")), out, progress=False)
+    return procs.history(out)
+
+
+@pytest.mark.parametrize("kind", ["process", "dask"])
+def test_same_history_on_every_evaluator(reference, tmp_path, kind):
+    """Serial (the reference), the process pool and a Dask LocalCluster of 2 workers."""
+    config = load_config(fault_config(tmp_path / "c.toml", kind))
+    run_optimization(config, tmp_path / "run", progress=False)
+    pd.testing.assert_frame_equal(procs.history(tmp_path / "run"), reference)
+
+
+def test_a_separate_scheduler_and_workers_through_scheduler_option(cluster, reference, tmp_path):
+    out = tmp_path / "run"
+    config = fault_config(tmp_path / "c.toml")  # kind = process: --scheduler overrides it
+    run = subprocess.run(
+        [procs.WM_BO, "optimize", config, "--out", out, "--scheduler", cluster.address],
+        capture_output=True,
+        text=True,
+    )
+    assert run.returncode == 0, run.stderr
+    pd.testing.assert_frame_equal(procs.history(out), reference)
+    summary = (out / "summary.json").read_text()
+    assert f'"address": "{cluster.address}"' in summary and '"kind": "dask"' in summary
+
+
+def test_a_killed_dask_worker_is_retried_and_the_history_is_unchanged(cluster, reference, tmp_path):
+    out = tmp_path / "run"
+    args = ["optimize", fault_config(tmp_path / "c.toml"), "--out", out, "--quiet"]
+    args += ["--scheduler", cluster.address]
+    # The worker processes are the children of the `dask worker` processes (their nannies).
+    victim, status, err, _ = procs.hit_a_worker(
+        out, args, signal.SIGKILL, parents=cluster.nanny_pids
+    )
+    assert status == 0, err
+    assert "its Dask worker died; retrying it on a fresh worker (retry 1 of 1)" in err, err
+    pd.testing.assert_frame_equal(procs.history(out), reference)
+    with distributed.Client(cluster.address, timeout=30) as client:
+        client.wait_for_workers(2, timeout=60)  # the nanny replaced it
+
+
+def test_a_hung_dask_worker_is_stopped_and_recorded_as_timeout(cluster, tmp_path):
+    out = tmp_path / "run"
+    config = fault_config(tmp_path / "c.toml", timeout_s=8.0)
+    args = ["optimize", config, "--out", out, "--quiet", "--scheduler", cluster.address]
+    victim, status, err, survived = procs.hit_a_worker(
+        out, args, signal.SIGSTOP, parents=cluster.nanny_pids
+    )
+    assert status == 0, err
+    h = read_history(out / "history.csv")
+    assert len(h) == N_ROWS
+    assert h["reason"].str.startswith("timeout").sum() == 1, h["reason"]
+    assert not survived, "the hung worker was left behind"
+    with distributed.Client(cluster.address, timeout=30) as client:
+        client.wait_for_workers(2, timeout=60)  # its nanny replaced it
+
+
+def test_a_lost_scheduler_is_a_clear_error_and_resume_loses_nothing(reference, tmp_path):
+    lost = Cluster(n_workers=1)
+    out = tmp_path / "run"
+    config = fault_config(tmp_path / "c.toml")
+    try:
+        proc = procs.start("optimize", config, "--out", out, "--quiet", "--scheduler", lost.address)
+        procs.wait_rows(proc, out, 2)
+        lost.scheduler.kill()
+        t0 = time.monotonic()
+        status, _, err = procs.finish(proc, timeout_s=120)
+        stopped_after_s = time.monotonic() - t0
+    finally:
+        lost.close()
+    assert status == 1, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: lost the Dask scheduler at"), err
+    assert "--resume" in lines[0]
+    assert stopped_after_s < 60
+    done = read_history(out / "history.csv")
+    assert 2 <= len(done) < N_ROWS
+    pd.testing.assert_frame_equal(procs.history(out), reference.iloc[: len(done)])
+    # Resumed on the config's own evaluator (the local process pool).
+    run = subprocess.run(
+        [procs.WM_BO, "optimize", config, "--out", out, "--resume", "--quiet"],
+        capture_output=True,
+        text=True,
+    )
+    assert run.returncode == 0, run.stderr
+    pd.testing.assert_frame_equal(procs.history(out), reference)
+
+
+def test_no_scheduler_at_the_address_is_exit_2(tmp_path):
+    address = f"tcp://127.0.0.1:{procs.free_port()}"
+    run = subprocess.run(
+        [procs.WM_BO, "optimize", fault_config(tmp_path / "c.toml"), "--out", tmp_path / "o"]
+        + ["--scheduler", address],
+        capture_output=True,
+        text=True,
+    )
+    assert run.returncode == 2
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"error: no Dask scheduler answers at {address}")
