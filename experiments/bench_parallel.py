@@ -1,0 +1,324 @@
+"""Scale-out, measured side by side in one run: throughput, Dask's overhead, batch BO in wall time.
+
+1. **Throughput.** ``--jobs`` evaluations of the standard design (``--duration`` s of spin-up)
+   through each evaluator, after a warm-up batch that starts the workers: serial, the process
+   pool on 1 and 2 workers, a Dask ``LocalCluster`` on 1 and 2 workers. Medians of
+   ``--repeats``; evaluations per minute and the ratio to serial. Goal: 2 workers give at
+   least 1.7x serial, for the pool and for Dask.
+2. **Dask's overhead per evaluation**: (wall time per evaluation on 1 Dask worker - the same
+   serial) / one serial evaluation, from the side-by-side runs of part 1; and, as a control,
+   the round trip of an empty task. Goal: under 5 % of one evaluation.
+3. **Best-so-far against wall time** for q = 1, 2, 4 on the 9-DV washer (``case2_9dv_ei``'s
+   acquisition, GA and GP settings; ``--n-init`` LHS points + ``--n-iter`` infills, the same
+   budget for every q), ``--seeds`` seeds each, on a process pool of ``--workers`` workers.
+   The time of each evaluation is when its result reached the run (an evaluator wrapper
+   stamps it). Printed: the median best-so-far over the seeds at fixed wall times. Goal: at
+   q = 4 on 2 workers, at least as good as q = 1 at a fixed wall time.
+4. **Projection to 8-64 workers**, from the costs measured in 1-3 (the model is in
+   :func:`project`): per evaluation, the simulation's wall time ``c`` and Dask's overhead
+   ``o``; per batch, the BO overhead ``b(q) = b0 + b1 q`` (GP fit + acquisition optimisation,
+   least squares over the measured q; acquisition optimisation grows with q). With ``W``
+   workers and ``q = W``, a batch takes ``b(W) + ceil(q / W) (c + o)``. Printed: evaluations
+   per minute, the BO overhead's share, and the first W at which the BO overhead, not the
+   simulations, sets the pace (``b(W) > c + o``).
+
+    .venv/bin/python experiments/bench_parallel.py [--out results/bench]
+
+Defaults (``--jobs 16 --repeats 3 --duration 120 --seeds 5 --n-init 20 --n-iter 40``): about
+30-45 min on an otherwise idle 2-core machine, most of it part 3's q > 1 batches (their
+acquisition optimisation). A quick look that the script runs (about 2 min):
+``--jobs 2 --repeats 1 --duration 5 --seeds 1 --n-init 4 --n-iter 4``.
+Writes ``parallel.txt`` (the report), ``parallel_throughput.csv`` and ``parallel_runs.csv``
+(one row per evaluation of part 3: q, seed, time, best so far).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import statistics
+import tempfile
+import time
+import warnings
+from collections.abc import Callable, Iterable, Iterator
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from botorch.exceptions.warnings import NumericsWarning
+
+from wm_bo.design_space import nominal_design
+from wm_bo.evaluators import Failed, make_evaluator
+from wm_bo.experiment.config import load_config
+from wm_bo.experiment.runner import run_optimization
+from wm_bo.objective import evaluate_design, failed_evaluation
+from wm_bo.washer.simulate import SimulationSettings
+
+REPO = Path(__file__).resolve().parents[1]
+CASE2 = REPO / "configs" / "case2_9dv_ei.toml"
+QS = (1, 2, 4)
+KINDS = (("serial", 1), ("process", 1), ("process", 2), ("dask", 1), ("dask", 2))
+
+
+# --- 1, 2: throughput and Dask's overhead ----------------------------------------------------
+
+
+def throughput_s(kind: str, workers: int, jobs: int, duration: float) -> float:
+    """Wall time (s) of ``jobs`` evaluations on a warm evaluator."""
+    fn = partial(evaluate_design, settings=SimulationSettings(duration=duration))
+    designs = [nominal_design()] * jobs
+    with make_evaluator(kind, workers) as ev:
+        list(ev.imap(fn, designs[:workers], failed_evaluation))  # start the workers
+        start = time.perf_counter()
+        results = list(ev.imap(fn, designs, failed_evaluation))
+        elapsed = time.perf_counter() - start
+    assert all(r.status == "ok" for r in results), [r.reason for r in results]
+    return elapsed
+
+
+def noop_round_trip_s(repeats: int = 50) -> float:
+    """Median round trip (s) of an empty task on a 1-worker Dask LocalCluster."""
+    from dask.distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=None) as cluster:
+        with Client(cluster) as client:
+            client.submit(int, 0, pure=False).result()
+            times = []
+            for i in range(repeats):
+                start = time.perf_counter()
+                client.submit(int, i, pure=False).result()
+                times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+# --- 3: batch BO against wall time -----------------------------------------------------------
+
+
+class TimedEvaluator:
+    """An evaluator that stamps each result with the time it reached the run (s from start).
+
+    The runner writes history rows in the order the evaluator yields them, so stamp ``i``
+    belongs to history row ``i``.
+    """
+
+    def __init__(self, inner: Any) -> None:
+        self.inner = inner
+        self.workers = inner.workers
+        self.start = time.perf_counter()
+        self.stamps: list[float] = []
+
+    def imap(
+        self, fn: Callable[[Any], Any], items: Iterable[Any], failed: Failed | None = None
+    ) -> Iterator[Any]:
+        for result in self.inner.imap(fn, items, failed):
+            self.stamps.append(time.perf_counter() - self.start)
+            yield result
+
+    def close(self) -> None:
+        self.inner.close()
+
+    def __enter__(self) -> TimedEvaluator:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def batch_runs(args: argparse.Namespace) -> pd.DataFrame:
+    """Every evaluation of every (q, seed) run: q, seed, t_s, best_so_far_mm, fit, acq time."""
+    base = load_config(CASE2)
+    bo = dataclasses.replace(
+        base.bo, n_init=args.n_init, n_iter=args.n_iter, optimizer=args.optimizer
+    )
+    sim = dataclasses.replace(
+        base.simulation, values={**base.simulation.values, "duration": args.duration}
+    )
+    frames = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for q in QS:
+            for seed in range(args.seeds):
+                config = dataclasses.replace(
+                    base, bo=dataclasses.replace(bo, q=q), simulation=sim, seed=seed
+                )
+                with TimedEvaluator(make_evaluator("process", args.workers)) as ev:
+                    out = Path(tmp) / f"q{q}_s{seed}"
+                    run_optimization(config, out, evaluator=ev, progress=False)
+                    h = pd.read_csv(out / "history.csv")
+                assert len(ev.stamps) == len(h)
+                frames.append(
+                    pd.DataFrame(
+                        {
+                            "q": q,
+                            "seed": seed,
+                            "phase": h["phase"],
+                            "t_s": ev.stamps,
+                            "best_so_far_mm": h["best_so_far_mm"],
+                            "sim_time_s": h["sim_time_s"],
+                            "fit_time_s": h["fit_time_s"],
+                            "acq_time_s": h["acq_time_s"],
+                        }
+                    )
+                )
+                print(f"  q = {q}, seed {seed}: {ev.stamps[-1]:.1f} s", flush=True)
+    return pd.concat(frames, ignore_index=True)
+
+
+def best_at(runs: pd.DataFrame, q: int, t: float) -> float:
+    """Median over seeds of the best-so-far at wall time ``t`` (NaN where none yet)."""
+    values = []
+    for _, run in runs[runs["q"] == q].groupby("seed"):
+        done = run[run["t_s"] <= t]["best_so_far_mm"]
+        values.append(done.iloc[-1] if len(done) else math.nan)
+    return float(np.median(values))
+
+
+def bo_overhead_per_batch(runs: pd.DataFrame) -> dict[int, float]:
+    """Median BO overhead (fit + acquisition, s) of one infill batch, for each q.
+
+    The loop records a batch's fit and acquisition time on each of its rows.
+    """
+    out = {}
+    infill = runs[runs["phase"] == "infill"]
+    for q, rows in infill.groupby("q"):
+        per_batch = rows.iloc[:: int(q)]
+        out[int(q)] = float((per_batch["fit_time_s"] + per_batch["acq_time_s"]).median())
+    return out
+
+
+# --- 4: the projection -----------------------------------------------------------------------
+
+
+def project(c: float, o: float, b: dict[int, float], workers: Iterable[int]) -> pd.DataFrame:
+    """Evaluations per minute with ``W`` workers and batches of ``q = W``.
+
+    Model: a batch of ``q`` costs the BO overhead ``b(q) = b0 + b1 q`` (GP fit and
+    acquisition optimisation, fitted by least squares to the measured q; the fit's growth with
+    the number of points is averaged over the run) plus ``ceil(q / W)`` rounds of one
+    evaluation ``c`` and its dispatch overhead ``o``. Batches do not overlap (the loop waits
+    for a batch before it fits), and the workers are assumed to be as fast as the measuring
+    machine's cores.
+    """
+    qs = np.array(sorted(b), dtype=float)
+    b1, b0 = np.polyfit(qs, [b[int(q)] for q in qs], 1) if len(qs) > 1 else (0.0, b[int(qs[0])])
+    rows = []
+    for W in workers:
+        q = W
+        overhead = b0 + b1 * q
+        batch = overhead + math.ceil(q / W) * (c + o)
+        rows.append(
+            {
+                "workers": W,
+                "q": q,
+                "bo_overhead_s": overhead,
+                "batch_s": batch,
+                "evals_per_min": 60 * q / batch,
+                "bo_share": overhead / batch,
+                "bo_sets_pace": overhead > c + o,
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--jobs", type=int, default=16)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--duration", type=float, default=120.0)
+    parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--n-init", type=int, default=20)
+    parser.add_argument("--n-iter", type=int, default=40)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument(
+        "--optimizer",
+        choices=("ga", "lbfgsb"),
+        default="ga",
+        help="acquisition optimiser of part 3 (case2_9dv_ei's is the GA)",
+    )
+    parser.add_argument("--out", type=Path, default=Path("results/bench"))
+    args = parser.parse_args()
+    # qEI (what "ei" is for q > 1) warns about its numerics on every batch; the config asks
+    # for it, as the paper's EI.
+    warnings.filterwarnings("ignore", category=NumericsWarning)
+    args.out.mkdir(parents=True, exist_ok=True)
+    lines: list[str] = []
+
+    def say(text: str = "") -> None:
+        print(text, flush=True)
+        lines.append(text)
+
+    say(
+        f"bench_parallel: --jobs {args.jobs} --repeats {args.repeats} --duration "
+        f"{args.duration:g} --seeds {args.seeds} --n-init {args.n_init} --n-iter {args.n_iter} "
+        f"--workers {args.workers} --optimizer {args.optimizer}"
+    )
+    # 1, 2: every repeat runs every evaluator, so that load changes hit all of them alike.
+    times: dict[tuple[str, int], list[float]] = {k: [] for k in KINDS}
+    for _ in range(args.repeats):
+        for kind, workers in KINDS:
+            times[(kind, workers)].append(throughput_s(kind, workers, args.jobs, args.duration))
+    med = {k: statistics.median(v) for k, v in times.items()}
+    serial = med[("serial", 1)]
+    per_eval = serial / args.jobs
+    say(
+        f"\n1. throughput, {args.jobs} evaluations of {args.duration:g} s, "
+        f"medians of {args.repeats}"
+    )
+    say(f"  {'evaluator':<10} {'workers':>7} {'evals/min':>10} {'x serial':>9}")
+    rows = []
+    for (kind, workers), t in med.items():
+        rate = 60 * args.jobs / t
+        say(f"  {kind:<10} {workers:>7} {rate:>10.1f} {serial / t:>9.2f}")
+        rows.append({"evaluator": kind, "workers": workers, "wall_s": t, "evals_per_min": rate})
+    pd.DataFrame(rows).to_csv(args.out / "parallel_throughput.csv", index=False)
+    o = (med[("dask", 1)] - serial) / args.jobs  # may come out below 0: noise
+    noop = noop_round_trip_s()
+    say(
+        f"\n2. Dask overhead per evaluation: {o * 1e3:.1f} ms = {100 * o / per_eval:.1f} % of one "
+        f"evaluation ({per_eval:.3f} s); empty-task round trip {noop * 1e3:.1f} ms"
+    )
+
+    say(
+        f"\n3. best-so-far (mm, median of {args.seeds} seeds) against wall time, 9 DVs, "
+        f"{args.workers} workers"
+    )
+    runs = batch_runs(args)
+    runs.to_csv(args.out / "parallel_runs.csv", index=False)
+    ends = runs.groupby(["q", "seed"])["t_s"].max()
+    t_end = float(ends.min())
+    say(f"  {'t (s)':>8} " + " ".join(f"{'q=' + str(q):>9}" for q in QS))
+    for frac in (0.25, 0.5, 0.75, 1.0):
+        t = frac * t_end
+        say(f"  {t:>8.1f} " + " ".join(f"{best_at(runs, q, t):>9.4f}" for q in QS))
+    say(
+        "  run wall time (s, median): "
+        + ", ".join(f"q={q}: {ends.loc[q].median():.1f}" for q in QS)
+    )
+    q1, q4 = best_at(runs, 1, t_end), best_at(runs, 4, t_end)
+    say(
+        f"  at t = {t_end:.1f} s: q=4 {q4:.4f} mm vs q=1 {q1:.4f} mm "
+        f"({'at least as good' if q4 <= q1 else 'worse'})"
+    )
+
+    b = bo_overhead_per_batch(runs)
+    c = float(runs["sim_time_s"].median())
+    say(
+        f"\n4. projection: c = {c:.3f} s per evaluation, o = {o * 1e3:.1f} ms, BO overhead per "
+        "batch " + ", ".join(f"b({q}) = {v:.3f} s" for q, v in b.items())
+    )
+    proj = project(c, o, b, (1, 2, 4, 8, 16, 32, 64))
+    say(proj.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+    paced = proj[proj["bo_sets_pace"]]
+    first = int(paced["workers"].iloc[0]) if len(paced) else None
+    say(
+        f"  the BO overhead sets the pace from {first} workers on"
+        if first
+        else "  the simulations set the pace up to 64 workers"
+    )
+    (args.out / "parallel.txt").write_text("\n".join(lines) + "\n")
+
+
+if __name__ == "__main__":
+    main()
