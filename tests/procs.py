@@ -12,6 +12,10 @@ import pytest
 
 from wm_bo.experiment.store import read_history
 
+REPO = Path(__file__).resolve().parents[1]
+SMOKE = REPO / "configs" / "smoke.toml"
+N_ROWS = 1 + 4 + 2
+"""Rows of a :func:`fault_config` run: the standard design, 4 LHS points, 2 infills."""
 WM_BO = str(Path(sys.executable).with_name("wm-bo"))
 DASK = str(Path(sys.executable).with_name("dask"))
 
@@ -153,3 +157,20 @@ def stop(proc, sig=signal.SIGTERM, timeout_s=30):
 
 def history(out, drop=("sim_time_s", "fit_time_s", "acq_time_s")):
     return read_history(Path(out) / "history.csv").drop(columns=list(drop))
+
+
+def fault_config(path, kind="process", **evaluator):
+    """The smoke study with 100 s runs (about 0.5 s each) and 2 infills, on ``kind``."""
+    table = {"kind": kind, "workers": 2, **evaluator}
+    text = (
+        SMOKE.read_text()
+        .replace("n_iter = 3", "n_iter = 2")
+        .replace("duration = 20.0", "duration = 100.0")
+        .replace('[evaluator]\nkind = "serial"', "[evaluator]\n" + _toml(table))
+    )
+    path.write_text(text)
+    return path
+
+
+def _toml(table):
+    return "".join(f"{k} = {v!r}\n".replace("'", '"') for k, v in table.items())

@@ -13,7 +13,7 @@ import time
 import pandas as pd
 import procs
 import pytest
-from test_faults import N_ROWS, fault_config
+from procs import N_ROWS, fault_config
 
 from wm_bo.experiment.config import load_config
 from wm_bo.experiment.runner import run_optimization
@@ -68,14 +68,6 @@ def cluster():
     c = Cluster()
     yield c
     c.close()
-
-
-@pytest.fixture(scope="module")
-def reference(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("reference")
-    out = tmp / "run"
-    run_optimization(load_config(fault_config(tmp / "c.toml", "serial")), out, progress=False)
-    return procs.history(out)
 
 
 @pytest.mark.parametrize("kind", ["process", "dask"])

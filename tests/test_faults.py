@@ -9,54 +9,15 @@ same config and seed.
 
 import os
 import signal
-from pathlib import Path
 
 import pandas as pd
 import procs
 import pytest
+from procs import N_ROWS, SMOKE, fault_config
 
-from wm_bo.experiment.config import load_config
-from wm_bo.experiment.runner import run_optimization
 from wm_bo.experiment.store import read_history
 
-REPO = Path(__file__).resolve().parents[1]
-SMOKE = REPO / "configs" / "smoke.toml"
-N_ROWS = 1 + 4 + 2
-
 pytestmark = procs.linux_only
-
-
-def fault_config(path, kind="process", **evaluator):
-    """The smoke study with 100 s runs (about 0.5 s each) and 2 infills, on ``kind``."""
-    table = {"kind": kind, "workers": 2, **evaluator}
-    text = (
-        SMOKE.read_text()
-        .replace("n_iter = 3", "n_iter = 2")
-        .replace("duration = 20.0", "duration = 100.0")
-        .replace('[evaluator]\nkind = "serial"', "[evaluator]\n" + _toml(table))
-    )
-    path.write_text(text)
-    return path
-
-
-def _toml(table):
-    return "".join(f"{k} = {v!r}\n".replace("'", '"') for k, v in table.items())
-
-
-@pytest.fixture(scope="module")
-def reference_run(tmp_path_factory):
-    """The same study, serial and uninterrupted: its folder."""
-    tmp = tmp_path_factory.mktemp("reference")
-    out = tmp / "run"
-    run_optimization(load_config(fault_config(tmp / "c.toml", "serial")), out, progress=False)
-    assert procs.rows(out) == N_ROWS
-    return out
-
-
-@pytest.fixture(scope="module")
-def reference(reference_run):
-    """Its history, timing columns aside."""
-    return procs.history(reference_run)
 
 
 def test_a_killed_worker_is_retried_and_the_history_is_unchanged(reference, tmp_path):
