@@ -12,6 +12,7 @@ bit-identical data.
 from __future__ import annotations
 
 import csv
+import errno
 import io
 import json
 import math
@@ -40,18 +41,24 @@ class OutputFolderError(UserInputError):
 
 
 def writable_folder(path: str | Path, option: str = "--out") -> Path:
-    """Create ``path`` if needed and check that a file can be written in it.
+    """Check that ``path`` is, or can be created as, a folder that files can be written in.
 
-    Called before any simulation runs, so that a run does not find out at its first row.
+    Called before any simulation runs, so that a run does not find out at its first row. A
+    folder that does not exist yet is not created: the check writes (and removes) a file in
+    the nearest folder that exists.
 
     Raises:
         OutputFolderError: naming the folder, the option it came from and the OS's reason.
 
     """
     path = Path(path)
+    existing = path.absolute()
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
     try:
-        path.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryFile(dir=path):
+        if not existing.is_dir():
+            raise NotADirectoryError(errno.ENOTDIR, os.strerror(errno.ENOTDIR), str(existing))
+        with tempfile.TemporaryFile(dir=existing):
             pass
     except OSError as err:
         reason = err.strerror or type(err).__name__
