@@ -293,15 +293,19 @@ class ProcessEvaluator(_Closing):
     def submit(self, fn: Callable[[Any], Any], item: Any) -> Future[Any]:
         """Start ``fn(item)`` on an idle worker (a fresh one if none is idle)."""
         if not self._idle:
-            # Start every missing worker at once: their start-ups overlap.
+            # Start every missing worker at once, so that their start-ups overlap, and wait
+            # for them: the timeout is to count the evaluation, not a worker's imports.
             missing = self.workers - len(self._busy)
             self._idle = [_PoolWorker() for _ in range(max(1, missing))]
+            for started in self._idle:
+                _ = started.pid
         worker = self._idle.pop()
         try:
             future = worker.pool.submit(fn, item)
         except BrokenProcessPool:  # it died while idle
             worker.kill()
             worker = _PoolWorker()
+            _ = worker.pid
             future = worker.pool.submit(fn, item)
         self._busy[future] = worker
         self._since[future] = time.monotonic()  # the worker is up: it starts at once
