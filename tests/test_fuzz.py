@@ -357,3 +357,52 @@ def test_model_overrides_that_load_also_build(model):
         assert str(err).startswith("model"), err
         return
     _check_usable(config)
+
+
+@pytest.mark.parametrize(
+    ("table", "words"),
+    [
+        ({"retries": -1}, ["evaluator.retries", "[0, 100]"]),
+        ({"timeout_s": -5.0}, ["evaluator.timeout_s", ">= 0"]),
+        ({"timeout_s": math.nan}, ["evaluator.timeout_s"]),
+        ({"kind": "process", "address": "tcp://h:8786"}, ["evaluator.address", "kind = 'dask'"]),
+        ({"kind": "dask", "address": "tcp://h:99999"}, ["evaluator.address", "tcp://host:port"]),
+        ({"kind": "dask", "address": "h o s t"}, ["evaluator.address", "tcp://host:port"]),
+    ],
+)
+def test_evaluator_table_is_checked(table, words):
+    raw = copy.deepcopy(BASE)
+    raw["evaluator"] = table
+    with pytest.raises(ConfigError) as err:
+        config_from_dict(raw)
+    for word in words:
+        assert word in str(err.value), err.value
+
+
+def test_evaluator_table_accepts_a_scheduler_address():
+    raw = copy.deepcopy(BASE)
+    raw["evaluator"] = {"kind": "dask", "address": "tcp://10.0.0.5:8786", "retries": 2}
+    ev = config_from_dict(raw).evaluator
+    assert (ev.kind, ev.address, ev.retries, ev.timeout_s) == ("dask", "tcp://10.0.0.5:8786", 2, 0)
+
+
+@FUZZ
+@given(st.text(max_size=30))
+def test_scheduler_option_accepts_or_names_it(text):
+    config = config_from_dict(copy.deepcopy(BASE))
+    try:
+        ev = config.with_scheduler(text).evaluator
+    except ConfigError as err:
+        assert str(err).startswith("--scheduler = ") and "allowed: tcp://host:port" in str(err)
+        return
+    assert (ev.kind, ev.address) == ("dask", text)
+
+
+def test_the_default_time_limit_is_generous():
+    from wm_bo.objective import default_timeout_s
+    from wm_bo.washer.simulate import SimulationSettings
+
+    paper = default_timeout_s(SimulationSettings())
+    assert paper == 60.0  # the floor: a 120 s run at 2 ms takes 0.6 s on the reference machine
+    long = default_timeout_s(SimulationSettings(duration=3600.0))
+    assert long == 20 * SimulationSettings(duration=3600.0).nstep / 50_000 > paper
