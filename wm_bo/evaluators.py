@@ -27,6 +27,7 @@ Each retry and each timeout is reported as a :class:`~wm_bo.errors.FaultWarning`
 from __future__ import annotations
 
 import logging
+import math
 import multiprocessing
 import os
 import signal
@@ -165,6 +166,7 @@ def _drive(
     attempts = [0] * len(todo)
     finished: dict[int, Any] = {}
     running: dict[Any, tuple[int, float]] = {}  # handle: (item, time submitted)
+    limit = math.inf if timeout_s is None else timeout_s
 
     def lose(i: int, reason: str, elapsed_s: float) -> None:
         if failed is None:
@@ -182,7 +184,7 @@ def _drive(
                 wait_s = POLL_S
                 if since:
                     first = min(since.values())
-                    wait_s = min(wait_s, max(0.0, first + timeout_s - time.monotonic()))
+                    wait_s = min(wait_s, max(0.0, first + limit - time.monotonic()))
                 for handle in backend.wait(list(running), wait_s):
                     i, t0 = running.pop(handle)
                     ok, value = backend.collect(handle)
@@ -202,16 +204,16 @@ def _drive(
                 backend.check()
                 now = time.monotonic()
                 for handle, t0 in since.items():
-                    if handle in running and now - t0 > timeout_s:
+                    if handle in running and now - t0 > limit:
                         i, _ = running.pop(handle)
                         backend.stop(handle)
                         warnings.warn(
                             f"evaluation {i + 1} of a batch of {len(todo)} ran past "
-                            f"evaluator.timeout_s = {timeout_s:g} s; its worker was stopped",
+                            f"evaluator.timeout_s = {limit:g} s; its worker was stopped",
                             FaultWarning,
                             stacklevel=2,
                         )
-                        lose(i, f"timeout: still running after {timeout_s:g} s", now - t0)
+                        lose(i, f"timeout: still running after {limit:g} s", now - t0)
             yield finished.pop(nxt)
     finally:
         # An interrupted batch (Ctrl-C, an error, a caller that stopped early) leaves no

@@ -257,13 +257,13 @@ def run_optimization(
     _check_initial(done, U0, space)
     own_evaluator = evaluator is None
     if evaluator is None:
-        ev = config.evaluator
+        where = config.evaluator
         evaluator = make_evaluator(
-            ev.kind,
-            ev.workers,
-            ev.address,
-            retries=ev.retries,
-            timeout_s=ev.timeout_s or default_timeout_s(config.simulation.settings()),
+            where.kind,
+            where.workers,
+            where.address,
+            retries=where.retries,
+            timeout_s=where.timeout_s or default_timeout_s(config.simulation.settings()),
         )
     objective = WasherObjective(space, config.params, config.simulation.settings(), evaluator)
     start = time.perf_counter()
