@@ -1,8 +1,10 @@
 """The ``wm-bo`` command: parses arguments and calls the library; no logic of its own.
 
-Bad input (a DV name or value, a config, a run folder that does not match, a missing file) is
-exit status 2 with one line on stderr that starts with ``error:``; this is the only place
-where those errors are caught.
+Bad input (a DV name or value, a config, a run folder that does not match, a missing file), a
+:class:`~wm_bo.errors.UserInputError`, is exit status 2 with one line on stderr that starts
+with ``error:``; a run its environment stopped (:class:`~wm_bo.errors.RunStoppedError`) is exit
+status 1 with one such line. This is the only place where those errors are caught; any other
+exception is a bug and shows its traceback (exit status 1).
 """
 
 from __future__ import annotations
@@ -10,11 +12,14 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TextIO
 
 from wm_bo import __version__
 from wm_bo.design_space import DV_BY_NAME, DesignError
+from wm_bo.errors import FaultWarning, MissingFileError, RunStoppedError, UserInputError
 from wm_bo.washer.simulate import SimulationSettings
 
 MAX_DURATION_S = 3600.0
@@ -144,7 +149,7 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
     from wm_bo.experiment.run_figures import figures_for_dir, iteration_text
     from wm_bo.experiment.runner import run_optimization
 
-    config = load_config(args.config).with_seed(args.seed)
+    config = load_config(args.config).with_seed(args.seed).with_scheduler(args.scheduler)
     summary = run_optimization(config, args.out, resume=args.resume, progress=not args.quiet)
     best = summary["best"]
     if best is None:
@@ -163,7 +168,12 @@ def _cmd_figures(args: argparse.Namespace) -> int:
     from wm_bo.experiment.run_figures import figures_for_dir
 
     for run_dir in args.run_dirs:
-        for path in figures_for_dir(run_dir):
+        try:
+            paths = figures_for_dir(run_dir)
+        except FileNotFoundError as err:
+            # figures_for_dir's documented answer to a folder that holds no run.
+            raise MissingFileError(str(err)) from err
+        for path in paths:
             print(path)
     return 0
 
@@ -247,6 +257,12 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="continue the run in DIR without re-running finished evaluations",
     )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run the simulations on the Dask cluster whose scheduler is at ADDRESS "
+        "(tcp://host:port); sets evaluator.kind = 'dask' and evaluator.address",
+    )
     p.set_defaults(func=_cmd_optimize)
 
     p = command("figures", "draw the paper's figures for run, sweep or simulate folders")
@@ -297,26 +313,65 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _exit_on_sigterm(signum: int, _frame: object) -> None:
+def _exit_on_signal(signum: int, _frame: object) -> None:
     # Python's default for SIGTERM ends the process without unwinding, which leaves the
-    # process pool's workers behind, idle, for ever. Raising SystemExit runs the evaluators'
-    # ``close`` (their ``with`` blocks); every finished history row is already on disk.
+    # process pool's workers behind, idle, for ever; its default for SIGINT (Ctrl-C) raises
+    # KeyboardInterrupt wherever the main thread is, a traceback for the user. Raising
+    # SystemExit runs the evaluators' ``close`` (their ``with`` blocks, which stop the
+    # workers); every finished history row is already on disk, so ``--resume`` continues.
     raise SystemExit(128 + signum)
+
+
+_SIGNALS = (signal.SIGTERM, signal.SIGINT)
+
+
+def _show_warning(
+    message: Warning | str,
+    category: type[Warning],
+    filename: str,
+    lineno: int,
+    file: TextIO | None = None,
+    line: str | None = None,
+) -> None:
+    """Faults a run survived as one ``warning:`` line; other warnings as Python shows them."""
+    if issubclass(category, FaultWarning):
+        print(f"warning: {' '.join(str(message).split())}", file=sys.stderr)
+    else:
+        _python_showwarning(message, category, filename, lineno, file, line)
+
+
+_python_showwarning = warnings.showwarning
+
+
+def _print_error(err: BaseException) -> None:
+    message = " ".join(str(err).split()) or type(err).__name__
+    print(f"error: {message}", file=sys.stderr)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``wm-bo`` command; returns the exit status."""
     args = build_parser().parse_args(argv)
-    previous = signal.signal(signal.SIGTERM, _exit_on_sigterm)
+    previous = {s: signal.signal(s, _exit_on_signal) for s in _SIGNALS}
     try:
-        return args.func(args)
-    except (ValueError, OSError, ImportError) as err:
-        # DesignError, ConfigError and RunMismatchError are ValueErrors.
-        message = " ".join(str(err).split()) or type(err).__name__
-        print(f"error: {message}", file=sys.stderr)
+        with warnings.catch_warnings():
+            warnings.simplefilter("always", FaultWarning)
+            warnings.showwarning = _show_warning
+            out = getattr(args, "out", None)
+            if out is not None:
+                from wm_bo.experiment.store import writable_folder
+
+                # Before any simulation runs: a folder that cannot be written is bad input.
+                writable_folder(Path(out).parent if args.command == "export" else out)
+            return args.func(args)
+    except UserInputError as err:
+        _print_error(err)
         return 2
+    except RunStoppedError as err:
+        _print_error(err)
+        return 1
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
 
 
 if __name__ == "__main__":

@@ -1,30 +1,72 @@
 """A run's folder on disk: ``history.csv`` written row by row, JSON files written atomically.
 
 Each history row is appended, flushed and fsync'ed as soon as its evaluation completes, so a
-run that is killed loses at most the evaluations in flight. Floats are written with ``repr``
-and read back with ``float``: a resumed run sees bit-identical data.
+run that is killed loses at most the evaluations in flight. Power lost mid-write can leave a
+torn last row (cut short, or padded with NUL bytes by the file system): :meth:`RunStore.load`
+drops it with a :class:`~wm_bo.errors.FaultWarning`, and the resumed run redoes that
+evaluation. JSON files are written to a temporary file, fsync'ed and renamed over the target.
+Floats are written with ``repr`` and read back with ``float``: a resumed run sees
+bit-identical data.
 """
 
 from __future__ import annotations
 
 import csv
+import errno
 import io
 import json
 import math
 import os
+import tempfile
+import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
 
+from wm_bo.errors import FaultWarning, MissingFileError, UserInputError
+
 HISTORY = "history.csv"
 SUMMARY = "summary.json"
 RUN_CONFIG = "config.json"
 
 
-class RunMismatchError(ValueError):
+class RunMismatchError(UserInputError):
     """A run folder that does not belong to the config it is resumed (or reused) with."""
+
+
+class OutputFolderError(UserInputError):
+    """An output folder that cannot be created or written."""
+
+
+def writable_folder(path: str | Path, option: str = "--out") -> Path:
+    """Check that ``path`` is, or can be created as, a folder that files can be written in.
+
+    Called before any simulation runs, so that a run does not find out at its first row. A
+    folder that does not exist yet is not created: the check writes (and removes) a file in
+    the nearest folder that exists.
+
+    Raises:
+        OutputFolderError: naming the folder, the option it came from and the OS's reason.
+
+    """
+    path = Path(path)
+    existing = path.absolute()
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    try:
+        if not existing.is_dir():
+            raise NotADirectoryError(errno.ENOTDIR, os.strerror(errno.ENOTDIR), str(existing))
+        with tempfile.TemporaryFile(dir=existing):
+            pass
+    except OSError as err:
+        reason = err.strerror or type(err).__name__
+        raise OutputFolderError(
+            f"{option} {path} cannot be written ({reason}); allowed: a folder this user can "
+            "create and write"
+        ) from None
+    return path
 
 
 def _cell(value: Any) -> Any:
@@ -32,6 +74,9 @@ def _cell(value: Any) -> Any:
         return ""
     if isinstance(value, float):
         return repr(value)
+    if isinstance(value, str):
+        # One physical line per row, so that a torn row is always the file's last line.
+        return " ".join(value.split())
     return value
 
 
@@ -49,16 +94,19 @@ def json_ready(obj: Any) -> Any:
 def write_json(path: Path, obj: Any) -> None:
     """Write JSON atomically (a temporary file renamed over the target)."""
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(json_ready(obj), indent=2) + "\n")
+    with open(tmp, "w") as fh:
+        fh.write(json.dumps(json_ready(obj), indent=2) + "\n")
+        fh.flush()
+        os.fsync(fh.fileno())
     os.replace(tmp, path)
 
 
 def read_json(path: Path) -> Any:
-    """Read a JSON file; a missing file is a :class:`FileNotFoundError` naming it."""
+    """Read a JSON file; a missing file is a :class:`MissingFileError` naming it."""
     try:
         return json.loads(Path(path).read_text())
     except FileNotFoundError:
-        raise FileNotFoundError(f"{path} does not exist") from None
+        raise MissingFileError(f"{path} does not exist") from None
 
 
 TEXT_COLUMNS = ("phase", "acquisition", "status", "reason")
@@ -76,13 +124,29 @@ def read_history(source: str | Path | io.TextIOBase) -> pd.DataFrame:
         header = next(reader, [])
         rows = list(reader)
 
-    def parse(col: str, cell: str) -> Any:
-        if col in TEXT_COLUMNS:
-            return cell
-        return int(cell) if col in INT_COLUMNS else float(cell or "nan")
-
-    data = {c: [parse(c, row[i]) for row in rows] for i, c in enumerate(header)}
+    data = {c: [_parse(c, row[i]) for row in rows] for i, c in enumerate(header)}
     return pd.DataFrame(data, columns=header)
+
+
+def _parse(col: str, cell: str) -> Any:
+    if col in TEXT_COLUMNS:
+        return cell
+    return int(cell) if col in INT_COLUMNS else float(cell or "nan")
+
+
+def _whole_row(line: str, header: Sequence[str]) -> bool:
+    """Whether one line of a history is a complete row: ended, all cells there and readable."""
+    if not line.endswith("\n") or "\0" in line:
+        return False
+    row = next(csv.reader([line]), [])
+    if len(row) != len(header):
+        return False
+    try:
+        for col, cell in zip(header, row, strict=True):
+            _parse(col, cell)
+    except ValueError:
+        return False
+    return True
 
 
 class RunStore:
@@ -117,11 +181,11 @@ class RunStore:
 
         Raises:
             RunMismatchError: naming the settings that differ.
-            FileNotFoundError: if the folder holds no run to resume.
+            MissingFileError: if the folder holds no run to resume.
 
         """
         if not self.history_path.exists():
-            raise FileNotFoundError(f"--resume: {self.history_path} does not exist")
+            raise MissingFileError(f"--resume: {self.history_path} does not exist")
         stored = json_ready(read_json(self.root / RUN_CONFIG))
         current = json_ready(dict(run_config))
         diff = [
@@ -143,12 +207,35 @@ class RunStore:
             )
 
     def load(self) -> pd.DataFrame:
-        """The rows written so far; a last line cut off mid-write is dropped from the file."""
-        text = self.history_path.read_text()
-        if text and not text.endswith("\n"):
-            text = text[: text.rfind("\n") + 1]
-            self.history_path.write_text(text)
-        return read_history(io.StringIO(text))
+        """The rows written so far.
+
+        A torn last row (power lost mid-write: cut short, or NUL bytes where its end should
+        be) is dropped from the file with a :class:`~wm_bo.errors.FaultWarning`; the run then
+        redoes that evaluation.
+
+        Raises:
+            RunMismatchError: if a row before the last one is not a complete row.
+
+        """
+        text = self.history_path.read_text(errors="replace")
+        lines = text.splitlines(keepends=True)
+        header = next(csv.reader(lines[:1]), [])
+        if len(lines) > 1 and not _whole_row(lines[-1], header):
+            warnings.warn(
+                f"{self.history_path}: the last row ({len(lines) - 1}) is torn (the run "
+                "stopped while writing it); it is dropped and that evaluation is redone",
+                FaultWarning,
+                stacklevel=2,
+            )
+            lines.pop()
+            self.history_path.write_text("".join(lines))
+        for number, line in enumerate(lines[1:], start=1):
+            if not _whole_row(line, header):
+                raise RunMismatchError(
+                    f"--resume: {self.history_path} row {number} is not a complete row; "
+                    "allowed: a history written by wm-bo (only its last row may be torn)"
+                )
+        return read_history(io.StringIO("".join(lines)))
 
     def append(self, row: Mapping[str, Any]) -> None:
         """Append one row (missing columns empty) and force it to disk."""

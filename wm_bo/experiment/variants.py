@@ -20,6 +20,7 @@ import numpy as np
 import pandas as pd
 
 from wm_bo.design_space import DV_BY_NAME, DV_NAMES, make_design
+from wm_bo.errors import UserInputError
 from wm_bo.evaluators import make_evaluator
 from wm_bo.experiment.config import ExperimentConfig, load_config
 from wm_bo.experiment.mechanism import mechanism, mechanism_table, mechanism_text, peak_speed
@@ -173,13 +174,15 @@ def run_variants(
         The path of ``REPORT.md``.
 
     Raises:
-        ValueError: for an unknown variant name.
+        UserInputError: for an unknown variant name.
 
     """
     names = variants or list(VARIANTS)
     unknown = [n for n in names if n not in VARIANTS]
     if unknown:
-        raise ValueError(f"variant {unknown[0]!r} is not known; allowed: {', '.join(VARIANTS)}")
+        raise UserInputError(
+            f"--variant {unknown[0]!r} is not known; allowed: {', '.join(VARIANTS)}"
+        )
     start, version = time.perf_counter(), code_version()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
