@@ -159,3 +159,22 @@ def test_a_read_only_output_folder_is_exit_2(tmp_path):
     folder.mkdir(mode=0o500)
     status, _, err = procs.finish(procs.start("optimize", SMOKE, "--out", folder / "run"))
     assert status == 2 and "cannot be written (Permission denied)" in err
+
+
+def test_a_folder_another_run_is_writing_is_refused(tmp_path):
+    # Two processes appending to one history would interleave its rows (seen: two reproduce
+    # runs started into one folder). The writer holds an OS lock on the folder; a second run
+    # there is exit 2, whether it starts afresh or with --resume, and touches nothing.
+    from wm_bo.experiment.store import run_lock
+
+    out = tmp_path / "run"
+    with run_lock(out):
+        for extra in ([], ["--resume"]):
+            status, _, err = procs.finish(procs.start("optimize", SMOKE, "--out", out, *extra))
+            assert status == 2, err
+            lines = err.strip().splitlines()
+            assert len(lines) == 1 and "is in use by wm-bo process" in lines[0], err
+        assert not (out / "history.csv").exists()
+    # Released with its holder: a run now starts there.
+    status, _, err = procs.finish(procs.start("optimize", SMOKE, "--out", out))
+    assert status == 0, err

@@ -15,7 +15,7 @@ import sys
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TextIO
+from typing import NoReturn, TextIO
 
 from wm_bo import __version__
 from wm_bo.design_space import DV_BY_NAME, DesignError
@@ -46,7 +46,7 @@ smoke.toml) ship with the package: 'reproduce' finds them without a checkout."""
 class _Parser(argparse.ArgumentParser):
     """An argument parser whose usage errors follow the one-line ``error:`` rule."""
 
-    def error(self, message: str) -> None:  # noqa: D102 (argparse's hook)
+    def error(self, message: str) -> NoReturn:  # noqa: D102 (argparse's hook)
         self.exit(2, f"error: {message}; see '{self.prog} --help'\n")
 
 

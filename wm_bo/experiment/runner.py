@@ -43,7 +43,7 @@ from wm_bo.bo import (
 from wm_bo.design_space import DV_BY_NAME, DesignSpace
 from wm_bo.evaluators import Evaluator, make_evaluator
 from wm_bo.experiment.config import ExperimentConfig
-from wm_bo.experiment.store import RunMismatchError, RunStore, writable_folder
+from wm_bo.experiment.store import RunMismatchError, RunStore, run_lock, writable_folder
 from wm_bo.objective import Evaluation, WasherObjective, default_timeout_s
 from wm_bo.washer.simulate import simulate
 
@@ -107,7 +107,9 @@ class _History:
     def __init__(self, store: RunStore, space: DesignSpace, rows: pd.DataFrame) -> None:
         self.store = store
         self.space = space
-        self.rows: list[dict[str, Any]] = rows.to_dict("records")
+        self.rows: list[dict[str, Any]] = [
+            {str(k): v for k, v in r.items()} for r in rows.to_dict("records")
+        ]
         finite = [r["objective_mm"] for r in self.rows if math.isfinite(r["objective_mm"])]
         self.best = min(finite, default=math.nan)
 
@@ -188,7 +190,6 @@ class _History:
 def _open_store(
     config: ExperimentConfig, out_dir: Path, resume: bool
 ) -> tuple[RunStore, pd.DataFrame]:
-    writable_folder(out_dir)
     store = RunStore(out_dir, history_columns(config.space))
     run_config = config.result_fields()
     if resume:
@@ -240,9 +241,36 @@ def run_optimization(
     Raises:
         RunMismatchError: ``out_dir`` holds another run, or a resumed one that does not match.
         OutputFolderError: ``out_dir`` cannot be written (raised before any simulation).
+        FolderInUseError: another process is running in ``out_dir``.
 
     """
     out_dir = Path(out_dir)
+    writable_folder(out_dir)
+    with run_lock(out_dir):
+        return _run_locked(config, out_dir, resume, evaluator, progress, stop_after)
+
+
+def _make_evaluator(config: ExperimentConfig) -> Evaluator:
+    """The evaluator ``config.evaluator`` names, with its retries and time limit."""
+    where = config.evaluator
+    return make_evaluator(
+        where.kind,
+        where.workers,
+        where.address,
+        retries=where.retries,
+        timeout_s=where.timeout_s or default_timeout_s(config.simulation.settings()),
+    )
+
+
+def _run_locked(
+    config: ExperimentConfig,
+    out_dir: Path,
+    resume: bool,
+    evaluator: Evaluator | None,
+    progress: bool,
+    stop_after: int | None,
+) -> dict[str, Any]:
+    """The body of :func:`run_optimization`, with the folder's lock held."""
     space = config.space
     bo = config.bo
     store, done = _open_store(config, out_dir, resume)
@@ -257,14 +285,7 @@ def run_optimization(
     _check_initial(done, U0, space)
     own_evaluator = evaluator is None
     if evaluator is None:
-        where = config.evaluator
-        evaluator = make_evaluator(
-            where.kind,
-            where.workers,
-            where.address,
-            retries=where.retries,
-            timeout_s=where.timeout_s or default_timeout_s(config.simulation.settings()),
-        )
+        evaluator = _make_evaluator(config)
     objective = WasherObjective(space, config.params, config.simulation.settings(), evaluator)
     start = time.perf_counter()
     bar = tqdm(
@@ -413,6 +434,7 @@ def finish(
                 continue
             design = summary[key].get("design") or standard_design(space)
             result = simulate(design, config.params, settings)
+            assert result.timeseries is not None  # simulate() returns it unless told not to
             result.timeseries.to_csv(out_dir / name, index=False)
             summary[key].update(design=result.design, metrics=result.metrics)
     RunStore(out_dir, history_columns(space)).write_summary(summary)

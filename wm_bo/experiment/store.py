@@ -11,15 +11,17 @@ bit-identical data.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import errno
+import fcntl
 import io
 import json
 import math
 import os
 import tempfile
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -30,10 +32,47 @@ from wm_bo.errors import FaultWarning, MissingFileError, UserInputError
 HISTORY = "history.csv"
 SUMMARY = "summary.json"
 RUN_CONFIG = "config.json"
+LOCK = ".lock"  # held by the process writing the folder (run_lock)
 
 
 class RunMismatchError(UserInputError):
     """A run folder that does not belong to the config it is resumed (or reused) with."""
+
+
+class FolderInUseError(UserInputError):
+    """Another process holds the run folder (two writers would interleave its history)."""
+
+
+@contextlib.contextmanager
+def run_lock(root: str | Path) -> Iterator[None]:
+    """Hold an exclusive lock on ``root/.lock`` while a run writes the folder.
+
+    The lock is the operating system's (``flock``): it goes with the process, so a killed run
+    leaves no stale lock behind.
+
+    Raises:
+        FolderInUseError: if another process holds it.
+
+    """
+    path = Path(root) / LOCK
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a+") as fh:
+        try:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            fh.seek(0)
+            owner = fh.read().strip() or "another process"
+            raise FolderInUseError(
+                f"--out {root} is in use by {owner}; allowed: one wm-bo run per folder"
+            ) from None
+        fh.seek(0)
+        fh.truncate()
+        fh.write(f"wm-bo process {os.getpid()}")
+        fh.flush()
+        try:
+            yield
+        finally:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
 
 
 class OutputFolderError(UserInputError):
