@@ -354,7 +354,27 @@ def config_from_dict(raw: Mapping[str, Any]) -> ExperimentConfig:
             raise ConfigError(f"config.{key} is missing; it is required")
     _range("seed", raw.get("seed", 0), raw.get("seed", 0) >= 0, "an integer >= 0")
 
-    design = _typed_table(raw["design"], {"dvs": str | list, "fixed": dict}, "design")
+    space = _design_table(raw["design"])
+    bo = _bo_table(raw["bo"], space)
+    sim_cfg = _simulation_table(raw.get("simulation", {}))
+    model = _model_table(raw.get("model", {}), space, sim_cfg)
+    ev_cfg = _evaluator_table(raw.get("evaluator", {}))
+    return ExperimentConfig(
+        name=raw["name"],
+        description=raw.get("description", ""),
+        seed=raw.get("seed", 0),
+        dvs=space.names,
+        fixed=dict(space.fixed),
+        bo=bo,
+        simulation=sim_cfg,
+        model=model,
+        evaluator=ev_cfg,
+    )
+
+
+def _design_table(table: Any) -> DesignSpace:
+    """``[design]``: the varied DVs and the fixed values."""
+    design = _typed_table(table, {"dvs": str | list, "fixed": dict}, "design")
     if "dvs" not in design:
         raise ConfigError("design.dvs is missing; allowed: a subset name (5dv, 9dv) or DV names")
     try:
@@ -362,8 +382,13 @@ def config_from_dict(raw: Mapping[str, Any]) -> ExperimentConfig:
     except (DesignError, TypeError, ValueError) as err:
         raise ConfigError(f"design: {err}") from None
 
+    return space
+
+
+def _bo_table(table: Any, space: DesignSpace) -> BOConfig:
+    """``[bo]``: budget, acquisition and its options, GA and GP options."""
     bo_hints = {**_hints(BOConfig), "acquisition_options": dict, "ga": dict, "gp": dict}
-    bo = _typed_table(raw["bo"], bo_hints, "bo")
+    bo = _typed_table(table, bo_hints, "bo")
     for key in ("n_init", "n_iter"):
         if key not in bo:
             raise ConfigError(f"bo.{key} is missing; it is required")
@@ -403,14 +428,17 @@ def config_from_dict(raw: Mapping[str, Any]) -> ExperimentConfig:
         except (ValueError, TypeError) as err:
             raise ConfigError(f"bo.{key}: {err}") from None
 
+    return BOConfig(**bo)
+
+
+def _simulation_table(table: Any) -> SimulationConfig:
+    """``[simulation]``: the simulator's scalar settings."""
     sim_hints = {
         **typing.get_type_hints(SimulationSettings),
         **typing.get_type_hints(SolverSettings),
     }
     sim_hints = {k: sim_hints[k] for k in SimulationConfig.defaults()}
-    sim_cfg = SimulationConfig.from_mapping(
-        _typed_table(raw.get("simulation", {}), sim_hints, "simulation")
-    )
+    sim_cfg = SimulationConfig.from_mapping(_typed_table(table, sim_hints, "simulation"))
     _one_of("simulation.integrator", sim_cfg.values["integrator"], INTEGRATORS)
     for key, value in sim_cfg.values.items():
         if isinstance(value, float):
@@ -420,7 +448,12 @@ def config_from_dict(raw: Mapping[str, Any]) -> ExperimentConfig:
     except ValueError as err:
         raise ConfigError(f"simulation: {err}") from None
 
-    model = _typed_table(raw.get("model", {}), _scalar_param_hints(), "model")
+    return sim_cfg
+
+
+def _model_table(table: Any, space: DesignSpace, sim_cfg: SimulationConfig) -> dict[str, Any]:
+    """``[model]``: overrides of the model's constants; the standard design must build."""
+    model = _typed_table(table, _scalar_param_hints(), "model")
     for key, value in model.items():
         if isinstance(value, float):
             _range(f"model.{key}", value, True, "a finite number")
@@ -438,7 +471,12 @@ def config_from_dict(raw: Mapping[str, Any]) -> ExperimentConfig:
             "values near those of docs/model.md"
         ) from None
 
-    ev = _typed_table(raw.get("evaluator", {}), _hints(EvaluatorConfig), "evaluator")
+    return model
+
+
+def _evaluator_table(table: Any) -> EvaluatorConfig:
+    """``[evaluator]``: where the simulations run, retries and time limit."""
+    ev = _typed_table(table, _hints(EvaluatorConfig), "evaluator")
     ev_cfg = EvaluatorConfig(**ev)
     _one_of("evaluator.kind", ev_cfg.kind, EVALUATOR_KINDS)
     _range("evaluator.workers", ev_cfg.workers, ev_cfg.workers >= 0, "an integer >= 0 (0: all)")
@@ -453,17 +491,7 @@ def config_from_dict(raw: Mapping[str, Any]) -> ExperimentConfig:
                 "kind = 'dask' with an address, or no address"
             )
 
-    return ExperimentConfig(
-        name=raw["name"],
-        description=raw.get("description", ""),
-        seed=raw.get("seed", 0),
-        dvs=space.names,
-        fixed=dict(space.fixed),
-        bo=BOConfig(**bo),
-        simulation=sim_cfg,
-        model=model,
-        evaluator=ev_cfg,
-    )
+    return ev_cfg
 
 
 def load_config(path: str | Path) -> ExperimentConfig:
