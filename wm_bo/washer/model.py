@@ -326,6 +326,48 @@ def sensor_slices(model: mujoco.MjModel) -> dict[str, slice]:
     return out
 
 
+def add_suspension(
+    spec: mujoco.MjSpec,
+    tub: mujoco.MjsBody,
+    design: Mapping[str, float],
+    geo: SuspensionGeometry,
+    mass_total: float,
+    params: WasherParameters,
+) -> tuple[float, np.ndarray, float]:
+    """The two springs and four dampers between the cabinet/floor and the tub.
+
+    Returns:
+        ``(spring stiffness N/m, rest lengths m (right, left), damper coefficient N*s/m)``.
+
+    """
+    origin = np.asarray(params.shaft_centre)
+    k = spring_stiffness(design)
+    rest = spring_rest_lengths(geo, mass_total, k, params)
+    for s, name in enumerate(SPRING_NAMES):
+        add_spring(
+            spec,
+            f"spring_{name}",
+            geo.spring_cabinet[s] * MM,
+            tub,
+            (geo.spring_tub[s] - origin) * MM,
+            k,
+            rest[s],
+            params.spring_damping,
+        )
+    c = design["C"] * params.damping_factor
+    for d, name in enumerate(DAMPER_NAMES):
+        add_damper(
+            spec,
+            f"damper_{name}",
+            geo.damper_floor[d] * MM,
+            tub,
+            (geo.damper_tub[d] - origin) * MM,
+            c,
+            params.damper_friction_n,
+        )
+    return k, rest, c
+
+
 def build_model(
     design: Mapping[str, float],
     params: WasherParameters,
@@ -357,30 +399,7 @@ def build_model(
     _set_options(spec, params, solver)
     tub = add_tub(spec, parts, params)
     add_drum(tub, parts, params, hinge=not lock_drum)
-    k = spring_stiffness(design)
-    rest = spring_rest_lengths(geo, mass_total, k, params)
-    for s, name in enumerate(SPRING_NAMES):
-        add_spring(
-            spec,
-            f"spring_{name}",
-            geo.spring_cabinet[s] * MM,
-            tub,
-            (geo.spring_tub[s] - origin) * MM,
-            k,
-            rest[s],
-            params.spring_damping,
-        )
-    c = design["C"] * params.damping_factor
-    for d, name in enumerate(DAMPER_NAMES):
-        add_damper(
-            spec,
-            f"damper_{name}",
-            geo.damper_floor[d] * MM,
-            tub,
-            (geo.damper_tub[d] - origin) * MM,
-            c,
-            params.damper_friction_n,
-        )
+    k, rest, c = add_suspension(spec, tub, design, geo, mass_total, params)
     sensor_mm = tub_point(params, params.sensor_axial, params.sensor_radial)
     tub.add_site(name="front_top_sensor", pos=(sensor_mm - origin) * MM, size=[0.012, 0, 0])
     if not lock_drum:
