@@ -43,7 +43,7 @@ from wm_bo.figures import (
     write_table,
 )
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
-from wm_bo.washer.simulate import SimulationSettings
+from wm_bo.washer.simulate import SimulationResult, SimulationSettings
 
 # Case studies: (case, acquisition label) per paper table, in the paper's order.
 STUDIES: dict[str, dict[str, str]] = {
@@ -402,6 +402,59 @@ def _bound_consistency(
     return lines
 
 
+def _standard_and_sweep(
+    out: Path, settings: SimulationSettings, workers: int, progress: bool
+) -> tuple[SimulationResult, pd.DataFrame]:
+    """Figs 3, 8 and 9: the spin profile, the standard design and the sweep (reused if done)."""
+    figs = out / "figures"
+    standard = simulate_to_dir(None, out / "standard", settings=settings)
+    figures_for_dir(out / "standard")
+    shutil.copy(out / "standard" / RESPONSE_PLOT, figs / "fig08_standard_response.png")
+    plot_spin_profile(figs / "fig03_spin_profile.png")
+    if (out / "sweep" / SWEEP_CSV).exists():
+        sweep = pd.read_csv(out / "sweep" / SWEEP_CSV)
+    else:
+        with make_evaluator("process", workers) as evaluator:
+            sweep = run_sweep(
+                out / "sweep", settings=settings, evaluator=evaluator, progress=progress
+            )
+    figures_for_dir(out / "sweep")
+    shutil.copy(out / "sweep" / "sweep.png", figs / "fig09_sweep.png")
+    return standard, sweep
+
+
+def _study_figures_and_table(
+    out: Path, study: str, runs: Mapping[str, str], summaries: Mapping[str, Mapping[str, Any]]
+) -> None:
+    """One case study's convergence, standard-vs-optimum and DV-trace figures and its table."""
+    figs = out / "figures"
+    conv, vs, *traces = FIGURES[study]
+    histories = {label: read_history(out / case / HISTORY) for label, case in runs.items()}
+    plot_convergence(histories, figs / f"fig{conv}_convergence_{study}.png")
+    plot_standard_vs_optimum(
+        pd.read_csv(out / runs["LB"] / STANDARD_TIMESERIES),
+        {label: pd.read_csv(out / case / BEST_TIMESERIES) for label, case in runs.items()},
+        figs / f"fig{vs}_standard_vs_optimum_{study}.png",
+    )
+    for number, (label, case) in zip(traces, runs.items(), strict=True):
+        space = run_space(summaries[case])
+        plot_dv_traces(
+            histories[label],
+            space,
+            figs / f"fig{number}_dv_traces_{case}.png",
+            f"{study}, {label}",
+        )
+    ours = optimum_table(
+        {label: summaries[c] for label, c in runs.items()},
+        run_space(summaries[runs["LB"]]).names,
+    )
+    for label, case in runs.items():
+        ours[f"paper {label}"] = pd.Series(
+            [PAPER_RESULTS[case].get(k, np.nan) for k in ours.index], ours.index, dtype=object
+        )
+    write_table(ours, out / "tables" / TABLES[study])
+
+
 def reproduce(
     out_dir: str | Path,
     *,
@@ -437,19 +490,7 @@ def reproduce(
 
     t = time.perf_counter()
     settings = SimulationSettings() if duration is None else SimulationSettings(duration=duration)
-    standard = simulate_to_dir(None, out / "standard", settings=settings)
-    figures_for_dir(out / "standard")
-    shutil.copy(out / "standard" / RESPONSE_PLOT, figs / "fig08_standard_response.png")
-    plot_spin_profile(figs / "fig03_spin_profile.png")
-    if (out / "sweep" / SWEEP_CSV).exists():
-        sweep = pd.read_csv(out / "sweep" / SWEEP_CSV)
-    else:
-        with make_evaluator("process", workers) as evaluator:
-            sweep = run_sweep(
-                out / "sweep", settings=settings, evaluator=evaluator, progress=progress
-            )
-    figures_for_dir(out / "sweep")
-    shutil.copy(out / "sweep" / "sweep.png", figs / "fig09_sweep.png")
+    standard, sweep = _standard_and_sweep(out, settings, workers, progress)
     times["sweep"] = time.perf_counter() - t
 
     summaries: dict[str, dict[str, Any]] = {}
@@ -470,31 +511,7 @@ def reproduce(
     times[FOLLOWUP] = time.perf_counter() - t
 
     for study, runs in STUDIES.items():
-        conv, vs, *traces = FIGURES[study]
-        histories = {label: read_history(out / case / HISTORY) for label, case in runs.items()}
-        plot_convergence(histories, figs / f"fig{conv}_convergence_{study}.png")
-        plot_standard_vs_optimum(
-            pd.read_csv(out / runs["LB"] / STANDARD_TIMESERIES),
-            {label: pd.read_csv(out / case / BEST_TIMESERIES) for label, case in runs.items()},
-            figs / f"fig{vs}_standard_vs_optimum_{study}.png",
-        )
-        for number, (label, case) in zip(traces, runs.items(), strict=True):
-            space = run_space(summaries[case])
-            plot_dv_traces(
-                histories[label],
-                space,
-                figs / f"fig{number}_dv_traces_{case}.png",
-                f"{study}, {label}",
-            )
-        ours = optimum_table(
-            {label: summaries[c] for label, c in runs.items()},
-            run_space(summaries[runs["LB"]]).names,
-        )
-        for label, case in runs.items():
-            ours[f"paper {label}"] = pd.Series(
-                [PAPER_RESULTS[case].get(k, np.nan) for k in ours.index], ours.index, dtype=object
-            )
-        write_table(ours, out / "tables" / TABLES[study])
+        _study_figures_and_table(out, study, runs, summaries)
     return write_report(
         out, summaries, sweep, standard.to_dict(), time.perf_counter() - start, times, version
     )

@@ -212,6 +212,38 @@ def run_variants(
     )  # fmt: skip
 
 
+def _mechanism_lines(
+    table: pd.DataFrame, directions: pd.DataFrame, mech: pd.DataFrame
+) -> list[str]:
+    """Per variant and DV: its direction and the linear model's account of it."""
+    lines: list[str] = []
+    for key, g in mech.groupby("variant", sort=False):
+        name = str(key)
+        speed = float(table["peak_speed_rpm"][name])
+        lines += [f"### {name} (peak at {speed:.0f} rpm)", ""]
+        for dv, row in g.iterrows():
+            d = directions[(directions["variant"] == name)].loc[dv]
+            flag = "" if d["agree"] else f" **differs from the paper ({d['paper']})**"
+            lines.append(f"- {d['direction']}{flag}. {mechanism_text(str(dv), row)}.")
+        lines.append("")
+    return lines
+
+
+def _sensitivity_lines(sens: pd.DataFrame) -> list[str]:
+    """The open constants' table, largest effect on the standard peak first."""
+    ranked = sens.iloc[1:].assign(size=lambda d: d["change_pct"].abs())
+    ranked = ranked.sort_values("size", ascending=False).drop(columns="size")
+    return [
+        "## The open constants: the standard peak under -10 % and +10 % of each",
+        "",
+        f"Default model, standard design: {sens.iloc[0]['peak_mm']:.4f} mm. Each of our "
+        "constants (docs/model.md) changed alone, largest effect first; `elasticity` is the "
+        "peak's relative change over the constant's.",
+        "",
+        markdown_table(ranked.set_index("constant").drop(columns="reason"), "constant"),
+    ]
+
+
 def write_variants_report(
     out: Path,
     table: pd.DataFrame,
@@ -261,15 +293,7 @@ def write_variants_report(
         "the unbalance once per revolution). Friction is not in the linear model.",
         "",
     ]
-    for key, g in mech.groupby("variant", sort=False):
-        name = str(key)
-        speed = float(table["peak_speed_rpm"][name])
-        lines += [f"### {name} (peak at {speed:.0f} rpm)", ""]
-        for dv, row in g.iterrows():
-            d = directions[(directions["variant"] == name)].loc[dv]
-            flag = "" if d["agree"] else f" **differs from the paper ({d['paper']})**"
-            lines.append(f"- {d['direction']}{flag}. {mechanism_text(str(dv), row)}.")
-        lines.append("")
+    lines += _mechanism_lines(table, directions, mech)
     flips = []
     for dv in DV_NAMES:
         seen = set(wide.loc[table.index, dv].dropna())
@@ -281,17 +305,7 @@ def write_variants_report(
         f"Directions that change between variants: {', '.join(flips) or 'none'}.",
         "",
     ]
-    ranked = sens.iloc[1:].assign(size=lambda d: d["change_pct"].abs())
-    ranked = ranked.sort_values("size", ascending=False).drop(columns="size")
-    lines += [
-        "## The open constants: the standard peak under -10 % and +10 % of each",
-        "",
-        f"Default model, standard design: {sens.iloc[0]['peak_mm']:.4f} mm. Each of our "
-        "constants (docs/model.md) changed alone, largest effect first; `elasticity` is the "
-        "peak's relative change over the constant's.",
-        "",
-        markdown_table(ranked.set_index("constant").drop(columns="reason"), "constant"),
-    ]
+    lines += _sensitivity_lines(sens)
     path = out / "REPORT.md"
     path.write_text("\n".join(lines))
     return path
