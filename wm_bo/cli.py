@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from wm_bo.design_space import DV_BY_NAME, DesignError
@@ -159,6 +159,44 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_study(args: argparse.Namespace) -> int:
+    from wm_bo.experiment.study import load_study, run_study
+    from wm_bo.experiment.study_report import write_outputs
+
+    study = load_study(args.study)
+    if args.quick:
+        study = study.quick()
+    result = run_study(study, args.out, resume=args.resume, jobs=args.jobs, progress=not args.quiet)
+    command = " ".join(["wm-bo study", args.study, "--out", str(args.out)])
+    command += " --quick" * args.quick + (f" --jobs {args.jobs}" if args.jobs else "")
+    report = write_outputs(args.out, study, {**result, "command": command})
+    print(f"wrote {report}")
+    for key, error in result["errors"].items():
+        print(f"run {key} failed: {error}", file=sys.stderr)
+    return 1 if result["errors"] else 0
+
+
+def _add_study_command(command: Callable[[str, str], argparse.ArgumentParser]) -> None:
+    """Register ``wm-bo study``."""
+    p = command("study", "many runs over problems, methods and seeds: runs.csv, figures, REPORT.md")
+    p.add_argument(
+        "study", metavar="STUDY.toml", help="a study file, e.g. configs/studies/quick.toml"
+    )
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--resume", action="store_true", help="continue the study in DIR")
+    p.add_argument(
+        "--jobs",
+        type=_count,
+        default=0,
+        metavar="N",
+        help="runs at a time (default 0: one per core)",
+    )
+    p.add_argument(
+        "--quick", action="store_true", help="2 seeds, tiny budgets, 5 s simulations: a check"
+    )
+    p.set_defaults(func=_cmd_study)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``wm-bo`` argument parser."""
     parser = _Parser(prog="wm-bo", description=__doc__.splitlines()[0])
@@ -231,6 +269,7 @@ def build_parser() -> argparse.ArgumentParser:
         "studies use their configs)",
     )
     p.set_defaults(func=_cmd_reproduce)
+    _add_study_command(command)
     return parser
 
 

@@ -1,0 +1,222 @@
+"""The problems a study optimises: the washer (5 or 9 DVs, or any run config) and test functions.
+
+Every problem is minimised over the unit cube of its variables, so that one method runs on
+all of them unchanged. A problem has a stable id that scripts may rely on:
+
+============  =====  ===============  =========================================================
+id            d      budget           what
+============  =====  ===============  =========================================================
+washer_5dv    5      20 LHS + 50      case study 1's design space (max |X|, mm)
+washer_9dv    9      50 LHS + 70      case study 2's design space (max |X|, mm)
+branin        2      5 + 25           ``botorch.test_functions.Branin``, optimum 0.397887
+hartmann6     6      12 + 48          ``Hartmann(dim=6)``, optimum -3.32237
+ackley5       5      10 + 40          ``Ackley(dim=5)``, optimum 0 (multimodal)
+ackley9       9      20 + 60          ``Ackley(dim=9)``, optimum 0
+levy9         9      20 + 60          ``Levy(dim=9)``, optimum 0
+rosenbrock9   9      20 + 60          ``Rosenbrock(dim=9)``, optimum 0
+styblinski9   9      20 + 60          ``StyblinskiTang(dim=9)``, optimum -352.4955
+============  =====  ===============  =========================================================
+
+The washer problems use the library's default GP and GA options and the paper's 120 s run;
+a run config (``config = "path.toml"`` in a study file) brings its own design space, budget,
+model, simulation and BO options. The budget counts the evaluations a method may make: the
+washer runs of wm-bo's own methods also simulate the standard design first (row 0 of
+``history.csv``, as ``wm-bo optimize`` does), which is not part of the budget unless the
+config's ``bo.include_standard`` is true.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from botorch.test_functions import Ackley, Branin, Hartmann, Levy, Rosenbrock, StyblinskiTang
+from botorch.test_functions.synthetic import SyntheticTestFunction
+
+from wm_bo.evaluators import Evaluator, SerialEvaluator
+from wm_bo.experiment.config import ExperimentConfig, SimulationConfig, config_from_dict
+from wm_bo.objective import Evaluation, WasherObjective
+
+TEST_FUNCTIONS: dict[str, tuple[Callable[[], SyntheticTestFunction], int, int]] = {
+    "branin": (Branin, 5, 25),
+    "hartmann6": (lambda: Hartmann(dim=6), 12, 48),
+    "ackley5": (lambda: Ackley(dim=5), 10, 40),
+    "ackley9": (lambda: Ackley(dim=9), 20, 60),
+    "levy9": (lambda: Levy(dim=9), 20, 60),
+    "rosenbrock9": (lambda: Rosenbrock(dim=9), 20, 60),
+    "styblinski9": (lambda: StyblinskiTang(dim=9), 20, 60),
+}
+"""Test function id: (factory, default LHS size, default infill budget)."""
+
+WASHER_PROBLEMS: dict[str, tuple[str, int, int]] = {
+    "washer_5dv": ("5dv", 20, 50),
+    "washer_9dv": ("9dv", 50, 70),
+}
+"""Washer problem id: (DV subset, LHS size, infill budget): the paper's two case studies."""
+
+BUILTIN_PROBLEMS: tuple[str, ...] = (*WASHER_PROBLEMS, *TEST_FUNCTIONS)
+
+
+def washer_config(name: str, dvs: str, n_init: int, n_iter: int) -> ExperimentConfig:
+    """A washer case study with library defaults, serial (runs go in parallel)."""
+    return config_from_dict(
+        {
+            "name": name,
+            "design": {"dvs": dvs},
+            "bo": {"n_init": n_init, "n_iter": n_iter},
+            "evaluator": {"kind": "serial"},
+        }
+    )
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One problem of a study.
+
+    Attributes:
+        id: Stable id (``washer_9dv``, ``branin``, or a study file's name for a run config).
+        names: Variable names, in column order (DV names for the washer, ``x1`` ... else).
+        n_init: Size of the initial design of the methods that have one.
+        n_iter: Evaluations after it; the budget is ``n_init + n_iter``.
+        config: The washer case study (None for a test function); its seed is replaced by
+            each run's.
+        function: The test function's id (None for the washer).
+        optimum: The known optimal value (test functions), else None.
+
+    """
+
+    id: str
+    names: tuple[str, ...]
+    n_init: int
+    n_iter: int
+    config: ExperimentConfig | None = None
+    function: str | None = None
+    optimum: float | None = None
+
+    @property
+    def dim(self) -> int:
+        """Number of variables."""
+        return len(self.names)
+
+    @property
+    def budget(self) -> int:
+        """Evaluations each method may make."""
+        return self.n_init + self.n_iter
+
+    @property
+    def is_washer(self) -> bool:
+        """Whether evaluations are washer simulations."""
+        return self.config is not None
+
+    def with_budget(self, n_init: int, n_iter: int) -> Problem:
+        """The same problem with another budget (a washer config follows)."""
+        config = self.config
+        if config is not None:
+            bo = dataclasses.replace(config.bo, n_init=n_init, n_iter=n_iter)
+            config = dataclasses.replace(config, bo=bo)
+        return dataclasses.replace(self, n_init=n_init, n_iter=n_iter, config=config)
+
+    def with_duration(self, duration: float) -> Problem:
+        """A washer problem whose runs simulate ``duration`` seconds (test functions: as is)."""
+        if self.config is None:
+            return self
+        values = {**self.config.simulation.values, "duration": float(duration)}
+        config = dataclasses.replace(self.config, simulation=SimulationConfig(values))
+        return dataclasses.replace(self, config=config)
+
+    def fingerprint(self) -> dict[str, Any]:
+        """What a run's history depends on (checked when a run is resumed or reused)."""
+        out: dict[str, Any] = {
+            "id": self.id,
+            "names": list(self.names),
+            "n_init": self.n_init,
+            "n_iter": self.n_iter,
+        }
+        if self.config is not None:
+            fields = self.config.result_fields()
+            fields.pop("seed")
+            out["washer"] = fields
+        else:
+            out["function"] = self.function
+        return out
+
+    def objective(self, evaluator: Evaluator | None = None) -> Callable[[np.ndarray], Iterator]:
+        """``evaluate(U)``: ``n x d`` unit-cube points to an iterator of :class:`Evaluation`.
+
+        Args:
+            evaluator: Where washer simulations run (default: in this process).
+
+        """
+        if self.config is not None:
+            config = self.config
+            washer = WasherObjective(
+                config.space,
+                config.params,
+                config.simulation.settings(),
+                evaluator or SerialEvaluator(),
+            )
+            return washer.evaluate
+        return _FunctionObjective(self.function or "", self.names)
+
+
+class _FunctionObjective:
+    """A botorch test function of unit-cube points, as washer-like :class:`Evaluation` s."""
+
+    def __init__(self, function: str, names: tuple[str, ...]) -> None:
+        self.f = TEST_FUNCTIONS[function][0]().to(torch.float64)
+        self.names = names
+
+    def __call__(self, U: np.ndarray) -> Iterator[Evaluation]:
+        lower, upper = self.f.bounds.numpy()
+        for u in np.atleast_2d(U):
+            x = lower + np.asarray(u, dtype=float) * (upper - lower)
+            start = time.perf_counter()
+            value = float(self.f(torch.as_tensor(x[None])).item())
+            seconds = time.perf_counter() - start
+            ok = math.isfinite(value)
+            yield Evaluation(
+                dict(zip(self.names, x.tolist(), strict=True)),
+                "ok" if ok else "failed",
+                "" if ok else "non-finite value",
+                value,
+                {},
+                seconds,
+            )
+
+
+def builtin_problem(problem_id: str) -> Problem:
+    """A problem of the table in this module's docstring, at its default budget.
+
+    Raises:
+        ValueError: for an unknown id, naming the allowed ones.
+
+    """
+    if problem_id in WASHER_PROBLEMS:
+        dvs, n_init, n_iter = WASHER_PROBLEMS[problem_id]
+        config = washer_config(problem_id, dvs, n_init, n_iter)
+        return Problem(problem_id, config.space.names, n_init, n_iter, config=config)
+    if problem_id in TEST_FUNCTIONS:
+        factory, n_init, n_iter = TEST_FUNCTIONS[problem_id]
+        f = factory()
+        names = tuple(f"x{i + 1}" for i in range(f.dim))
+        return Problem(
+            problem_id, names, n_init, n_iter, function=problem_id, optimum=float(f.optimal_value)
+        )
+    raise ValueError(
+        f"problem {problem_id!r} is not known; allowed: {', '.join(BUILTIN_PROBLEMS)}, or a "
+        "table with config = 'run_config.toml'"
+    )
+
+
+def config_problem(problem_id: str, config: ExperimentConfig) -> Problem:
+    """A washer problem from a run config (its design space, budget and settings).
+
+    The config's evaluator is not used: a study runs each run's simulations in its own process.
+    """
+    return Problem(problem_id, config.space.names, config.bo.n_init, config.bo.n_iter, config)

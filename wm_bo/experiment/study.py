@@ -1,0 +1,447 @@
+"""A study: problems x methods x seeds, each an ordinary run folder, run in parallel processes.
+
+A study file (TOML)::
+
+    name = "claims"                   # required
+    description = ""
+    seeds = 10                        # n (seeds 0 .. n-1) or a list of integers >= 0
+    methods = ["wmbo_ei", "wmbo_lb"]  # method ids (wm_bo.experiment.baselines)
+    best_known = "best_known.json"    # optional, relative to this file; see below
+
+    [problems.washer_9dv]             # a built-in problem id (wm_bo.experiment.problems) ...
+    [problems.branin]
+    n_init = 5                        # ... optionally with another budget,
+    n_iter = 25
+    methods = ["wmbo_ei", "random"]   # its own methods (default: the study's)
+    [problems.case1_paper]            # ... or any id with a run config: its DVs, budget,
+    config = "../case1_5dv_ei.toml"   # model, simulation and BO options (relative path)
+    duration = 20.0                   # washer problems: simulated seconds of each run
+
+``best_known`` is a JSON object from problem id to its best known value (a number, or
+``{"value": v, "source": "how it was found"}``); without an entry, a test function's best
+known value is its known optimum and a washer problem's the best value the study itself saw
+(labelled so in the outputs). The file given in the study, else the repository's
+``results/best_known.json`` when it exists, is read.
+
+``wm-bo study FILE --out DIR`` writes ``DIR/runs/<problem>/<method>/seed_<k>/`` (one run
+folder each), then ``runs.csv``, ``curves.csv``, ``figures/`` and ``REPORT.md``
+(:mod:`wm_bo.experiment.study_report`). ``--quick`` keeps 2 seeds, cuts every budget to
+``QUICK_N_INIT`` + ``QUICK_N_ITER`` and simulates ``QUICK_DURATION`` seconds: an end-to-end
+check, not a result.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import multiprocessing
+import os
+import sys
+import time
+import warnings
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # Python 3.10: the same parser, from PyPI
+    import tomli as tomllib
+
+from tqdm.auto import tqdm
+
+from wm_bo.evaluators import available_cores
+from wm_bo.experiment.baselines import METHODS
+from wm_bo.experiment.config import ConfigError, _range, _typed_table, load_config
+from wm_bo.experiment.problems import (
+    BUILTIN_PROBLEMS,
+    Problem,
+    builtin_problem,
+    config_problem,
+)
+from wm_bo.experiment.store import RunMismatchError, read_json, write_json
+from wm_bo.experiment.study_run import OrphanedRun, ParentGuard, is_complete, run_one
+
+STUDY_JSON = "study.json"
+DEFAULT_SEEDS = 10
+QUICK_SEEDS = 2
+QUICK_N_INIT = 4
+QUICK_N_ITER = 3
+QUICK_DURATION = 5.0
+DEFAULT_BEST_KNOWN = Path(__file__).resolve().parents[2] / "results" / "best_known.json"
+
+
+@dataclass(frozen=True)
+class BestKnown:
+    """A problem's best known value and where it comes from.
+
+    Attributes:
+        value: The value (objective units; NaN if none is known yet).
+        source: ``"known optimum"``, ``"file: <path> (<its note>)"`` or
+            ``"best seen in this study"``.
+
+    """
+
+    value: float
+    source: str
+
+
+@dataclass(frozen=True)
+class Task:
+    """One run of a study."""
+
+    problem: Problem
+    method: str
+    seed: int
+
+    @property
+    def key(self) -> str:
+        """``problem/method/seed_k``: the run folder below ``DIR/runs``."""
+        return f"{self.problem.id}/{self.method}/seed_{self.seed}"
+
+
+@dataclass(frozen=True)
+class Study:
+    """A validated study file.
+
+    Attributes:
+        name: Short name.
+        description: Free text.
+        seeds: The run seeds.
+        problems: The problems, in file order.
+        methods: Problem id to its method ids.
+        best_known: Problem id to the value the best-known file gives.
+        path: The study file.
+
+    """
+
+    name: str
+    seeds: tuple[int, ...]
+    problems: tuple[Problem, ...]
+    methods: dict[str, tuple[str, ...]]
+    description: str = ""
+    best_known: dict[str, BestKnown] = field(default_factory=dict)
+    path: str = ""
+
+    def tasks(self) -> list[Task]:
+        """Every (problem, method, seed), in file order."""
+        return [
+            Task(p, m, s) for p in self.problems for m in self.methods[p.id] for s in self.seeds
+        ]
+
+    def quick(self) -> Study:
+        """The ``--quick`` version: 2 seeds, tiny budgets, short simulations."""
+        problems = tuple(
+            p.with_budget(min(p.n_init, QUICK_N_INIT), min(p.n_iter, QUICK_N_ITER)).with_duration(
+                QUICK_DURATION
+            )
+            for p in self.problems
+        )
+        return dataclasses.replace(self, seeds=self.seeds[:QUICK_SEEDS], problems=problems)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form (``study.json``)."""
+        return {
+            "name": self.name,
+            "description": self.description,
+            "path": self.path,
+            "seeds": list(self.seeds),
+            "problems": [p.fingerprint() for p in self.problems],
+            "methods": {k: list(v) for k, v in self.methods.items()},
+            "best_known": {k: dataclasses.asdict(v) for k, v in self.best_known.items()},
+        }
+
+
+# --- loading ---------------------------------------------------------------------------------
+
+
+def _ids(where: str, value: Any, allowed: Mapping[str, Any]) -> tuple[str, ...]:
+    if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
+        raise ConfigError(f"{where} must be a non-empty list of ids; allowed: {', '.join(allowed)}")
+    for v in value:
+        if v not in allowed:
+            raise ConfigError(f"{where}: {v!r} is not known; allowed: {', '.join(allowed)}")
+    if len(set(value)) != len(value):
+        raise ConfigError(f"{where} names a method twice; allowed: each id once")
+    return tuple(value)
+
+
+def _seeds(value: Any) -> tuple[int, ...]:
+    if isinstance(value, int) and not isinstance(value, bool):
+        _range("seeds", value, value >= 1, "an integer >= 1 or a list of integers >= 0")
+        return tuple(range(value))
+    ok = (
+        isinstance(value, list)
+        and value
+        and all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in value)
+        and len(set(value)) == len(value)
+    )
+    if not ok:
+        raise ConfigError(
+            f"seeds = {value!r} is not allowed; allowed: an integer >= 1 or a list of distinct "
+            "integers >= 0"
+        )
+    return tuple(value)
+
+
+def _problem(problem_id: str, table: Any, base: Path) -> tuple[Problem, Any]:
+    where = f"problems.{problem_id}"
+    hints = {"config": str, "n_init": int, "n_iter": int, "duration": float, "methods": list}
+    table = _typed_table(table, hints, where)
+    if "config" in table:
+        if problem_id in BUILTIN_PROBLEMS:
+            raise ConfigError(
+                f"{where}.config: {problem_id!r} is a built-in problem; allowed: another id "
+                "for a run config"
+            )
+        problem = config_problem(problem_id, load_config(base / table["config"]))
+    else:
+        try:
+            problem = builtin_problem(problem_id)
+        except ValueError as err:
+            raise ConfigError(f"{where}: {err}") from None
+    n_init, n_iter = table.get("n_init", problem.n_init), table.get("n_iter", problem.n_iter)
+    _range(f"{where}.n_init", n_init, n_init >= 1, "an integer >= 1")
+    _range(f"{where}.n_iter", n_iter, n_iter >= 0, "an integer >= 0")
+    problem = problem.with_budget(n_init, n_iter)
+    if "duration" in table:
+        if not problem.is_washer:
+            raise ConfigError(f"{where}.duration: {problem_id} is not a washer problem")
+        d = table["duration"]
+        _range(f"{where}.duration", d, 0 < d <= 3600, "seconds in (0, 3600]")
+        problem = problem.with_duration(d)
+    return problem, table.get("methods")
+
+
+def _best_known_file(path: Path) -> dict[str, BestKnown]:
+    try:
+        raw = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"best_known: {path} does not exist") from None
+    except (OSError, json.JSONDecodeError) as err:
+        raise ConfigError(f"best_known: {path} is not a readable JSON file: {err}") from None
+    if not isinstance(raw, dict):
+        raise ConfigError(f"best_known: {path} must hold an object of problem id to value")
+    out = {}
+    for key, entry in raw.items():
+        note = ""
+        if isinstance(entry, dict):
+            entry, note = entry.get("value"), str(entry.get("source", ""))
+        if not isinstance(entry, int | float) or isinstance(entry, bool):
+            raise ConfigError(f"best_known: {path}: {key} must be a number or {{value, source}}")
+        source = f"file: {path}" + (f" ({note})" if note else "")
+        out[key] = BestKnown(float(entry), source)
+    return out
+
+
+def study_from_dict(raw: Mapping[str, Any], base: Path = Path(".")) -> Study:
+    """Validate a study table (as read from TOML); paths are relative to ``base``.
+
+    Raises:
+        ConfigError: naming the first offending key and what is allowed there.
+
+    """
+    top = {
+        "name": str,
+        "description": str,
+        "seeds": int | list,
+        "methods": list,
+        "best_known": str,
+        "problems": dict,
+    }
+    raw = _typed_table(raw, top, "study")
+    for key in ("name", "problems"):
+        if key not in raw:
+            raise ConfigError(f"study.{key} is missing; it is required")
+    if not raw["problems"]:
+        raise ConfigError("problems is empty; allowed: at least one [problems.<id>] table")
+    seeds = _seeds(raw.get("seeds", DEFAULT_SEEDS))
+    default_methods = _ids("methods", raw["methods"], METHODS) if "methods" in raw else None
+    problems, methods = [], {}
+    for problem_id, table in raw["problems"].items():
+        problem, own = _problem(problem_id, table, base)
+        if own is not None:
+            methods[problem_id] = _ids(f"problems.{problem_id}.methods", own, METHODS)
+        elif default_methods is not None:
+            methods[problem_id] = default_methods
+        else:
+            raise ConfigError(f"problems.{problem_id}.methods is missing and so is study.methods")
+        problems.append(problem)
+    if "best_known" in raw:
+        best_known = _best_known_file(base / raw["best_known"])
+    elif DEFAULT_BEST_KNOWN.exists():
+        best_known = _best_known_file(DEFAULT_BEST_KNOWN)
+    else:
+        best_known = {}
+    return Study(
+        name=raw["name"],
+        description=raw.get("description", ""),
+        seeds=seeds,
+        problems=tuple(problems),
+        methods=methods,
+        best_known=best_known,
+    )
+
+
+def load_study(path: str | Path) -> Study:
+    """Read and validate a study file.
+
+    Raises:
+        ConfigError: if the file is missing, is not TOML or is not a valid study; the
+            message starts with the file's path.
+
+    """
+    path = Path(path)
+    try:
+        raw = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"study file {str(path)!r} does not exist") from None
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as err:
+        raise ConfigError(f"study {path}: not a readable TOML file: {err}") from None
+    try:
+        study = study_from_dict(raw, path.parent)
+    except ConfigError as err:
+        raise ConfigError(f"study {path}: {err}") from None
+    return dataclasses.replace(study, path=str(path))
+
+
+# --- running ---------------------------------------------------------------------------------
+
+_GUARD = ParentGuard(None)
+
+
+def _init_worker(parent: int) -> None:
+    """A study worker: one thread (runs go in parallel), stop once the study is gone."""
+    import torch
+
+    global _GUARD
+    _GUARD = ParentGuard(parent)
+    # One BO run's linear algebra is small; several runs share the cores instead. A fixed
+    # thread count also keeps a replayed run's floating point equal to the first one's.
+    torch.set_num_threads(1)
+    warnings.simplefilter("ignore")
+
+
+def _work(args: tuple[Task, str]) -> tuple[str, str, str]:
+    """Run one task in a worker; returns ``(key, status, error)``."""
+    task, run_dir = args
+    try:
+        status = run_one(task.problem, METHODS[task.method], task.seed, run_dir, _GUARD)
+        return task.key, status, ""
+    except OrphanedRun:
+        os._exit(1)
+    except Exception as err:  # noqa: BLE001 - reported per run, the others go on
+        return task.key, "error", " ".join(f"{type(err).__name__}: {err}".split())
+
+
+def _start(study: Study, out: Path, resume: bool) -> None:
+    """Create ``DIR/study.json`` or check that ``--resume`` finds a study there."""
+    path = out / STUDY_JSON
+    if not resume:
+        if path.exists():
+            raise RunMismatchError(
+                f"--out {out} already holds a study; allowed: --resume to continue it, or a "
+                "new --out"
+            )
+        out.mkdir(parents=True, exist_ok=True)
+        write_json(path, study.to_dict())
+        return
+    if not path.exists():
+        raise FileNotFoundError(f"--resume: {path} does not exist")
+    stored = read_json(path)
+    if stored.get("name") != study.name:
+        raise RunMismatchError(
+            f"--resume: {out} holds study {stored.get('name')!r}, not {study.name!r}; allowed: "
+            "the same study file, or a new --out"
+        )
+    # Methods, seeds or problems may be added: each run checks its own config.json.
+    write_json(path, study.to_dict())
+
+
+def available_methods(study: Study) -> tuple[Study, list[str]]:
+    """The study without the methods whose package is missing, and a note for each."""
+    notes: list[str] = []
+    methods = {}
+    for problem_id, ids in study.methods.items():
+        kept = []
+        for m in ids:
+            note = METHODS[m].missing()
+            if note is None:
+                kept.append(m)
+            elif note not in notes:
+                notes.append(note)
+        methods[problem_id] = tuple(kept)
+    return dataclasses.replace(study, methods=methods), notes
+
+
+def run_dir(out: Path, task: Task) -> Path:
+    """The run folder of a task."""
+    return out / "runs" / task.key
+
+
+def run_study(
+    study: Study,
+    out: str | Path,
+    *,
+    resume: bool = False,
+    jobs: int = 0,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Run (or resume) every run of a study, ``jobs`` at a time in worker processes.
+
+    Finished runs are reused; the others start or resume. Workers are spawned processes,
+    each with one torch thread; ``jobs = 0`` means one per available core.
+
+    Args:
+        study: The validated study (``Study.quick()`` for ``--quick``).
+        out: The study folder.
+        resume: Continue the study in ``out``.
+        jobs: Runs at a time (0: one per core).
+        progress: Show a tqdm bar over runs, with the estimated time left.
+
+    Returns:
+        ``{"notes": [...], "reused": n, "done": n, "errors": {key: message}, "wall_time_s": s}``.
+
+    Raises:
+        RunMismatchError: ``out`` holds another study, or a run folder of another run.
+
+    """
+    out = Path(out)
+    _start(study, out, resume)
+    study, notes = available_methods(study)
+    for note in notes:
+        print(note, file=sys.stderr)
+    tasks = study.tasks()
+    todo = [
+        t for t in tasks if not is_complete(run_dir(out, t), t.problem, METHODS[t.method], t.seed)
+    ]
+    summary: dict[str, Any] = {"notes": notes, "reused": len(tasks) - len(todo), "done": 0}
+    errors: dict[str, str] = {}
+    jobs = min(jobs or available_cores(), max(len(todo), 1))
+    start = time.perf_counter()
+    bar = tqdm(
+        total=len(tasks),
+        initial=summary["reused"],
+        disable=not progress,
+        desc=study.name,
+        unit="run",
+        dynamic_ncols=True,
+    )
+    try:
+        if todo:
+            context = multiprocessing.get_context("spawn")
+            with context.Pool(jobs, initializer=_init_worker, initargs=(os.getpid(),)) as pool:
+                work = [(t, str(run_dir(out, t))) for t in todo]
+                for key, status, error in pool.imap_unordered(_work, work):
+                    if status == "error":
+                        errors[key] = error
+                    else:
+                        summary["done"] += 1
+                    bar.set_postfix(last=key, errors=len(errors), refresh=False)
+                    bar.update(1)
+    finally:
+        bar.close()
+    summary["errors"] = errors
+    summary["wall_time_s"] = time.perf_counter() - start
+    return summary

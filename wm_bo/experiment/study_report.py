@@ -1,0 +1,503 @@
+"""A study's outputs from its run folders: ``runs.csv``, ``curves.csv``, figures, ``REPORT.md``.
+
+Definitions (fixed before any run; the report repeats them):
+
+- A run's **evaluations** are the ``n_init + n_iter`` of its budget, in order; the standard
+  design that ``optimize`` simulates first (row 0) is not one of them unless the problem's
+  config trains on it (``bo.include_standard``). A failed simulation is an evaluation with
+  no value.
+- **best so far** after k evaluations: the lowest value among the first k (NaN before the
+  first success). The **final best** is its last value.
+- The **best known value** f*: a test function's known optimum; for the washer the value of
+  the best-known file, else the lowest value any run of the study reached (labelled "best
+  seen in this study": then targets are relative to the study itself).
+- **Within p of the best known**: best so far ≤ f* + p · max(|f*|, 1), that is within p
+  relative to f*, or p in absolute terms where |f*| < 1 (a test function's optimum 0).
+  **Evaluations to 1 % / 5 %**: the first k at which a run is within 1 % / 5 %; empty in
+  ``runs.csv`` for a run that never gets there, and counted as ``budget + 1`` by the tests.
+- **Area**: the mean over the budget of (best so far − f*) / max(|f*|, 1), the normalised
+  area between the best-so-far curve and f*; lower is faster convergence. Before the first
+  success the run's worst value stands in.
+- **Regret**: final best − f*.
+
+The claims (one-sided tests, :mod:`wm_bo.experiment.stats`, Holm-corrected together):
+
+1. "EI converges faster than LB": on each problem with both ``wmbo_ei`` and ``wmbo_lb``,
+   paired by seed (the seed fixes the LHS; the report checks that the paired runs' initial
+   designs are identical), a Wilcoxon signed-rank test that EI's evaluations to 1 % and
+   EI's area are lower than LB's.
+2. "9 DVs reach a lower displacement than 5": for each method run on both ``washer_9dv``
+   and ``washer_5dv``, a Mann-Whitney U test that the 9-DV final bests are lower (the two
+   problems have different designs, so seeds do not pair them).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from wm_bo.experiment.baselines import METHODS
+from wm_bo.experiment.paper import code_version
+from wm_bo.experiment.problems import Problem
+from wm_bo.experiment.stats import ALPHA, Comparison, holm, paired_lower, unpaired_lower
+from wm_bo.experiment.store import HISTORY, SUMMARY, read_history, read_json
+from wm_bo.experiment.study import BestKnown, Study, Task, run_dir
+from wm_bo.study_figures import (
+    plot_ecdf,
+    plot_final_best,
+    plot_final_designs,
+    plot_study_convergence,
+)
+
+RUNS_CSV = "runs.csv"
+CURVES_CSV = "curves.csv"
+REPORT = "REPORT.md"
+TARGETS = (0.01, 0.05)
+EI, LB = "wmbo_ei", "wmbo_lb"
+FIVE, NINE = "washer_5dv", "washer_9dv"
+
+
+@dataclass(frozen=True)
+class RunData:
+    """What the outputs need from one run folder.
+
+    Attributes:
+        task: The run.
+        values: The budget's values in order (NaN: failed or not yet evaluated).
+        n_done: Evaluations made (of the budget).
+        initial: ``n x d`` unit-cube points of its initial phase (the pairing check).
+        best_u: Unit-cube point of the final best (NaN if none).
+        n_failed: Failed evaluations.
+        wall_time_s: Wall time of the run's last invocation (s).
+        complete: Whether the whole budget was evaluated.
+
+    """
+
+    task: Task
+    values: np.ndarray
+    n_done: int
+    initial: np.ndarray
+    best_u: np.ndarray
+    n_failed: int
+    wall_time_s: float
+    complete: bool
+
+    @property
+    def best_so_far(self) -> np.ndarray:
+        """Best so far after each evaluation of the budget (NaN before a success)."""
+        return np.fmin.accumulate(self.values)
+
+
+def load_run(out: Path, task: Task) -> RunData | None:
+    """Read a run folder (None if the run has not started)."""
+    folder = run_dir(out, task)
+    if not (folder / HISTORY).exists():
+        return None
+    problem = task.problem
+    history = read_history(folder / HISTORY)
+    include_standard = problem.config is not None and problem.config.bo.include_standard
+    if not include_standard:
+        history = history[history["phase"] != "standard"]
+    history = history.iloc[: problem.budget]
+    values = np.full(problem.budget, math.nan)
+    values[: len(history)] = history["objective_mm"].to_numpy(dtype=float)
+    u_cols = [f"u_{n}" for n in problem.names]
+    initial = history.loc[history["phase"] == "initial", u_cols].to_numpy(dtype=float)
+    finite = np.isfinite(values[: len(history)])
+    best_u = np.full(problem.dim, math.nan)
+    if finite.any():
+        best_u = history[u_cols].to_numpy(dtype=float)[
+            np.nanargmin(np.where(finite, values[: len(history)], np.nan))
+        ]
+    summary = read_json(folder / SUMMARY) if (folder / SUMMARY).exists() else {}
+    return RunData(
+        task,
+        values,
+        len(history),
+        initial,
+        best_u,
+        int((history["status"] != "ok").sum()),
+        float(summary.get("timings", {}).get("wall_time_s") or math.nan),
+        len(history) >= problem.budget,
+    )
+
+
+def resolve_best_known(study: Study, problem: Problem, runs: list[RunData]) -> BestKnown:
+    """f* of a problem (see the module docstring)."""
+    if problem.optimum is not None:
+        return BestKnown(problem.optimum, "known optimum")
+    if problem.id in study.best_known:
+        return study.best_known[problem.id]
+    seen = [float(np.nanmin(r.values)) for r in runs if np.isfinite(r.values).any()]
+    return BestKnown(min(seen, default=math.nan), "best seen in this study")
+
+
+def scale(best_known: float) -> float:
+    """The unit of targets and area: max(|f*|, 1)."""
+    return max(abs(best_known), 1.0)
+
+
+def evaluations_to(curve: np.ndarray, best_known: float, p: float) -> float:
+    """First evaluation (1-based) within ``p`` of the best known value; NaN if none."""
+    hit = np.flatnonzero(curve <= best_known + p * scale(best_known))
+    return float(hit[0] + 1) if len(hit) else math.nan
+
+
+def area(curve: np.ndarray, values: np.ndarray, best_known: float) -> float:
+    """Mean of (best so far − f*) / max(|f*|, 1) over the budget (worst value before a success)."""
+    if not np.isfinite(values).any() or not math.isfinite(best_known):
+        return math.nan
+    filled = np.where(np.isfinite(curve), curve, np.nanmax(values))
+    return float(np.mean((filled - best_known) / scale(best_known)))
+
+
+def runs_table(runs: list[RunData], best: Mapping[str, BestKnown]) -> pd.DataFrame:
+    """``runs.csv``: one row per run."""
+    rows = []
+    for r in runs:
+        p, f_star = r.task.problem, best[r.task.problem.id]
+        curve = r.best_so_far
+        final = float(curve[r.n_done - 1]) if r.n_done else math.nan
+        rows.append(
+            {
+                "problem": p.id,
+                "method": r.task.method,
+                "seed": r.task.seed,
+                "n_evaluations": r.n_done,
+                "budget": p.budget,
+                "complete": r.complete,
+                "final_best": final,
+                "best_known": f_star.value,
+                "best_known_source": f_star.source,
+                "regret": final - f_star.value,
+                "evals_to_1pct": evaluations_to(curve, f_star.value, 0.01),
+                "evals_to_5pct": evaluations_to(curve, f_star.value, 0.05),
+                "area": area(curve, r.values, f_star.value),
+                "n_failed": r.n_failed,
+                "wall_time_s": r.wall_time_s,
+                "run_dir": f"runs/{r.task.key}",
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def curves_table(runs: list[RunData]) -> pd.DataFrame:
+    """``curves.csv``: median and quartiles of best so far at every evaluation (complete runs)."""
+    frames = []
+    keys = list(dict.fromkeys((r.task.problem.id, r.task.method) for r in runs))
+    for problem_id, method in keys:
+        group = [r for r in runs if (r.task.problem.id, r.task.method) == (problem_id, method)]
+        curves = np.array([r.best_so_far for r in group if r.complete])
+        if not len(curves):
+            continue
+        with np.errstate(all="ignore"):
+            q25, median, q75 = np.nanpercentile(curves, [25, 50, 75], axis=0)
+        frames.append(
+            pd.DataFrame(
+                {
+                    "problem": problem_id,
+                    "method": method,
+                    "evaluation": np.arange(1, curves.shape[1] + 1),
+                    "n_runs": len(curves),
+                    "median": median,
+                    "q25": q25,
+                    "q75": q75,
+                }
+            )
+        )
+    columns = ["problem", "method", "evaluation", "n_runs", "median", "q25", "q75"]
+    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=columns)
+
+
+# --- the claims ------------------------------------------------------------------------------
+
+
+def _censored(values: pd.Series, budget: int) -> np.ndarray:
+    return values.fillna(budget + 1).to_numpy(dtype=float)
+
+
+def claim_tests(table: pd.DataFrame, runs: list[RunData]) -> pd.DataFrame:
+    """Both claims' tests on the complete runs, Holm-corrected together (one row per test)."""
+    done = table[table["complete"]]
+    rows: list[dict[str, Any]] = []
+
+    def add(claim: str, subject: str, metric: str, result: Comparison, note: str) -> None:
+        rows.append(
+            {"claim": claim, "subject": subject, "metric": metric, **vars(result), "note": note}
+        )
+
+    initial = {(r.task.problem.id, r.task.method, r.task.seed): r.initial for r in runs}
+    for problem_id in dict.fromkeys(done["problem"]):
+        d = done[done["problem"] == problem_id]
+        ei = d[d["method"] == EI].set_index("seed")
+        lb = d[d["method"] == LB].set_index("seed")
+        seeds = sorted(set(ei.index) & set(lb.index))
+        if len(seeds) < 2:
+            continue
+        same = sum(
+            np.array_equal(initial[(problem_id, EI, s)], initial[(problem_id, LB, s)])
+            for s in seeds
+        )
+        note = f"LHS identical in {same} of {len(seeds)} pairs"
+        budget = int(d["budget"].iloc[0])
+        for metric in ("evals_to_1pct", "area"):
+            a, b = ei.loc[seeds, metric], lb.loc[seeds, metric]
+            if metric == "evals_to_1pct":
+                a, b = _censored(a, budget), _censored(b, budget)
+            add("EI faster than LB", problem_id, metric, paired_lower(a, b), note)
+    five, nine = done[done["problem"] == FIVE], done[done["problem"] == NINE]
+    for method in dict.fromkeys(nine["method"]):
+        a = nine.loc[nine["method"] == method, "final_best"].dropna()
+        b = five.loc[five["method"] == method, "final_best"].dropna()
+        if len(a) >= 2 and len(b) >= 2:
+            add("9 DVs lower than 5", method, "final_best", unpaired_lower(a, b), "")
+    columns = ["claim", "subject", "metric", "test", "n", "statistic", "p_value", "effect"]
+    out = pd.DataFrame(rows, columns=[*columns, "ci_low", "ci_high", "rank_effect", "note"])
+    out["p_holm"] = holm(out["p_value"].tolist()) if len(out) else []
+    out["supported"] = out["p_holm"] < ALPHA
+    return out
+
+
+# --- writing ---------------------------------------------------------------------------------
+
+
+def _g(x: float, digits: int = 4) -> str:
+    return "–" if x is None or not math.isfinite(x) else f"{x:.{digits}g}"
+
+
+def _median_iqr(values: pd.Series) -> str:
+    v = values.dropna()
+    if v.empty:
+        return "–"
+    q25, q50, q75 = np.percentile(v, [25, 50, 75])
+    return f"{_g(q50)} [{_g(q25)}, {_g(q75)}]"
+
+
+def method_summary(table: pd.DataFrame) -> pd.DataFrame:
+    """Per problem and method: medians and success rates of the complete runs."""
+    done = table[table["complete"]]
+    rows = []
+    for (problem_id, method), g in done.groupby(["problem", "method"], sort=False):
+        rows.append(
+            {
+                "problem": problem_id,
+                "method": method,
+                "runs": len(g),
+                "final best, median [IQR]": _median_iqr(g["final_best"]),
+                "median regret": g["regret"].median(),
+                "within 1 %": f"{int(g['evals_to_1pct'].notna().sum())}/{len(g)}",
+                "within 5 %": f"{int(g['evals_to_5pct'].notna().sum())}/{len(g)}",
+                "median evals to 5 %": g["evals_to_5pct"].median(),
+                "median area": g["area"].median(),
+                "failed sims": int(g["n_failed"].sum()),
+                "median wall s": g["wall_time_s"].median(),
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def _markdown(table: pd.DataFrame) -> str:
+    cells = [[_g(v) if isinstance(v, float) else str(v) for v in row] for row in table.to_numpy()]
+    head = "| " + " | ".join(table.columns) + " |"
+    rule = "|" + "---|" * len(table.columns)
+    return "\n".join([head, rule, *("| " + " | ".join(c) + " |" for c in cells)])
+
+
+def _who_wins(table: pd.DataFrame, problem_id: str) -> str:
+    done = table[(table["problem"] == problem_id) & table["complete"]]
+    medians = done.groupby("method", sort=False)["final_best"].median().dropna().sort_values()
+    if medians.empty:
+        return "No complete run yet."
+    best = medians.index[0]
+    text = f"Lowest median final best: **{best}** ({_g(medians.iloc[0])})."
+    ours = medians[[m for m in medians.index if METHODS[m].is_wmbo]]
+    if not ours.empty:
+        top = ours.index[0]
+        beaten = [m for m in medians.index if medians[m] < ours.iloc[0]]
+        text += f" wm-bo's best: {top} ({_g(ours.iloc[0])})"
+        text += f"; below it: {', '.join(beaten)}." if beaten else ", no other method is below it."
+    return text
+
+
+def _claim_text(tests: pd.DataFrame, claim: str) -> list[str]:
+    t = tests[tests["claim"] == claim]
+    if t.empty:
+        return ["Not tested: the study has no complete pair of runs for it.", ""]
+    lines = []
+    effect = "EI − LB" if claim.startswith("EI") else "9 DV − 5 DV"
+    shown = t.assign(
+        **{
+            f"effect ({effect}), 95 % CI": [
+                f"{_g(e)} [{_g(lo)}, {_g(hi)}]"
+                for e, lo, hi in zip(t["effect"], t["ci_low"], t["ci_high"], strict=True)
+            ],
+            "verdict": ["supported" if s else "not supported" for s in t["supported"]],
+        }
+    )
+    cols = ["subject", "metric", "test", "n", f"effect ({effect}), 95 % CI", "rank_effect"]
+    lines.append(_markdown(shown[[*cols, "p_value", "p_holm", "verdict", "note"]]))
+    lines.append("")
+    for _, r in t.iterrows():
+        direction = (
+            "in the claim's direction"
+            if r["effect"] < 0
+            else "against the claim"
+            if r["effect"] > 0
+            else "zero"
+        )
+        lines.append(
+            f"- {r['subject']}, {r['metric']}: {'supported' if r['supported'] else 'not supported'}"
+            f" (one-sided p = {_g(r['p_value'], 3)}, Holm p = {_g(r['p_holm'], 3)}); the median "
+            f"difference {effect} is {_g(r['effect'])}, {direction}."
+        )
+    lines.append("")
+    return lines
+
+
+def write_report(
+    out: Path,
+    study: Study,
+    table: pd.DataFrame,
+    tests: pd.DataFrame,
+    best: Mapping[str, BestKnown],
+    figures: list[Path],
+    context: Mapping[str, Any],
+) -> Path:
+    """``REPORT.md`` in plain words; every number in it comes from the tables above."""
+    n_complete = int(table["complete"].sum()) if len(table) else 0
+    lines = [
+        f"# Study: {study.name}",
+        "",
+        study.description,
+        "",
+        f"Command: `{context.get('command', '')}`. Code: {code_version()}. This invocation took "
+        f"{_g(context.get('wall_time_s', math.nan))} s ({context.get('done', 0)} runs run or "
+        f"resumed now, {context.get('reused', 0)} reused); {n_complete} of {len(table)} runs "
+        f"are complete. Seeds: {', '.join(map(str, study.seeds))}.",
+        "",
+    ]
+    for note in context.get("notes", []):
+        lines.append(f"- {note}")
+    for key, err in context.get("errors", {}).items():
+        lines.append(f"- run {key} failed: {err}")
+    lines += ["", "## Definitions (fixed before the runs)", ""]
+    lines += [
+        "- Evaluations: the budget's n_init + n_iter, in order (the standard design that "
+        "wm-bo's washer runs simulate first is not one of them). A failed simulation counts "
+        "as an evaluation with no value.",
+        "- Best so far: the lowest value among the first k evaluations; final best: at the "
+        "end of the budget. Regret: final best − best known.",
+        "- Within p of the best known f*: best so far ≤ f* + p · max(|f*|, 1). Evaluations to "
+        "1 % (5 %): the first k within 1 % (5 %); a run that never gets there counts as "
+        "budget + 1 in the tests.",
+        "- Area: the mean over the budget of (best so far − f*) / max(|f*|, 1); lower means "
+        "faster convergence.",
+        '- Claim 1, "EI converges faster than LB": EI needs fewer evaluations to 1 % and has '
+        "a lower area, paired by seed (same seed, same LHS), one-sided Wilcoxon signed-rank.",
+        '- Claim 2, "9 DVs reach a lower displacement than 5": the 9-DV final bests are lower '
+        "than the 5-DV ones, per method, one-sided Mann-Whitney U.",
+        f"- Holm correction over all the tests of both claims; a test supports its claim when "
+        f"its Holm p < {ALPHA}. Effects come with a 95 % percentile bootstrap interval.",
+        "",
+        "## Best known values",
+        "",
+    ]
+    known = pd.DataFrame(
+        [
+            {
+                "problem": p.id,
+                "budget": f"{p.n_init} + {p.n_iter}",
+                "best known": best[p.id].value,
+                "source": best[p.id].source,
+                "best seen in this study": table.loc[table["problem"] == p.id, "final_best"].min()
+                if len(table)
+                else math.nan,
+            }
+            for p in study.problems
+        ]
+    )
+    lines += [_markdown(known), ""]
+    below = known[known["best seen in this study"] < known["best known"] - 1e-12]
+    for _, r in below.iterrows():
+        lines.append(
+            f"- {r['problem']}: the study found {_g(r['best seen in this study'])}, below the "
+            f"best known value {_g(r['best known'])}; the file should be updated."
+        )
+    lines += ["", "## Results per problem", ""]
+    summary = method_summary(table) if len(table) else pd.DataFrame()
+    for p in study.problems:
+        lines += [f"### {p.id} ({p.dim} variables, budget {p.n_init} + {p.n_iter})", ""]
+        if summary.empty or p.id not in set(summary["problem"]):
+            lines += ["No complete run yet.", ""]
+            continue
+        lines += [_markdown(summary[summary["problem"] == p.id].drop(columns="problem")), ""]
+        lines += [_who_wins(table, p.id), ""]
+    lines += ["## Claim 1: EI converges faster than LB", ""]
+    lines += _claim_text(tests, "EI faster than LB")
+    lines += ["## Claim 2: 9 DVs reach a lower displacement than 5", ""]
+    lines += _claim_text(tests, "9 DVs lower than 5")
+    lines += [
+        "## Files",
+        "",
+        f"- `{RUNS_CSV}`, `{CURVES_CSV}`, one run folder per run under `runs/`",
+    ]
+    lines += [f"- `{f.relative_to(out)}`" for f in figures]
+    path = out / REPORT
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def write_outputs(out: str | Path, study: Study, context: Mapping[str, Any]) -> Path:
+    """Read every run folder of a study and write its tables, figures and report."""
+    out = Path(out)
+    runs = [r for r in (load_run(out, t) for t in study.tasks()) if r is not None]
+    best = {
+        p.id: resolve_best_known(study, p, [r for r in runs if r.task.problem.id == p.id])
+        for p in study.problems
+    }
+    table = runs_table(runs, best)
+    if table.empty:
+        table = pd.DataFrame(columns=["problem", "method", "seed", "complete", "final_best"])
+    table.to_csv(out / RUNS_CSV, index=False)
+    curves = curves_table(runs)
+    curves.to_csv(out / CURVES_CSV, index=False)
+    tests = claim_tests(table, runs)
+    tests.to_csv(out / "claims.csv", index=False)
+    figures: list[Path] = []
+    for p in study.problems:
+        rows = table[(table["problem"] == p.id) & table["complete"].astype(bool)]
+        if rows.empty:
+            continue
+        unit = "max |X| (mm)" if p.is_washer else "f(x)"
+        fig_dir = out / "figures" / p.id
+        figures.append(
+            plot_study_convergence(
+                curves[curves["problem"] == p.id],
+                best[p.id].value,
+                fig_dir / "convergence.png",
+                p.id,
+                f"best so far, {unit}",
+            )
+        )
+        figures.append(
+            plot_final_best(rows, fig_dir / "final_best.png", p.id, f"final best, {unit}")
+        )
+        figures.append(plot_ecdf(rows, p.budget, fig_dir / "ecdf.png", p.id))
+        designs = pd.DataFrame(
+            [
+                {
+                    "method": r.task.method,
+                    **dict(zip((f"u_{n}" for n in p.names), r.best_u, strict=True)),
+                }
+                for r in runs
+                if r.task.problem.id == p.id and r.complete
+            ]
+        )
+        figures.append(plot_final_designs(designs, p.names, fig_dir / "final_designs.png"))
+    return write_report(out, study, table, tests, best, figures, context)

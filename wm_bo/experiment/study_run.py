@@ -1,0 +1,348 @@
+"""One (problem, method, seed) of a study, run (or resumed, or reused) into an ordinary run folder.
+
+wm-bo's methods on a washer problem are ``wm-bo optimize`` runs: :func:`run_optimization`
+with the problem's config, the method's acquisition and the run's seed, so the folder is
+exactly what ``optimize`` writes and ``wm-bo figures`` draws it. Every other run writes the
+same files (``config.json``, ``history.csv`` with the same columns, ``summary.json``) through
+a :class:`Recorder`; for a test function the variables are ``x1 .. xd`` in the function's own
+box and ``objective_mm`` holds the function's value.
+
+Kill safety: a row is on disk (fsync'ed) as soon as its evaluation completes; a killed run
+resumes, and a finished one (``summary.json`` with ``complete: true`` under the same
+``config.json``) is reused as it is. A run holds an exclusive lock on its folder while it
+runs, and stops before its next evaluation once the study process that started it is gone,
+so that a killed study never leaves a run writing behind the one that resumes it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import fcntl
+import itertools
+import math
+import os
+import time
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from types import SimpleNamespace
+from typing import Any, TypeVar
+
+import numpy as np
+import pandas as pd
+import torch
+
+from wm_bo.bo import EvaluationRecord, minimize
+from wm_bo.evaluators import SerialEvaluator
+from wm_bo.experiment.baselines import BudgetExhausted, Method, unit_bounds
+from wm_bo.experiment.problems import Problem
+from wm_bo.experiment.runner import history_columns, package_versions, run_optimization
+from wm_bo.experiment.store import HISTORY, SUMMARY, RunMismatchError, RunStore, read_json
+from wm_bo.objective import Evaluation
+
+LOCK = ".study.lock"
+T = TypeVar("T")
+R = TypeVar("R")
+
+
+class OrphanedRun(Exception):
+    """The study process that started this run is gone: the run stops where it is."""
+
+
+class ParentGuard:
+    """Stops a run once its parent (the study process) has died.
+
+    Args:
+        parent: The parent's pid; None disables the check (a run in the study's own process).
+
+    """
+
+    def __init__(self, parent: int | None) -> None:
+        self.parent = parent
+
+    def check(self) -> None:
+        """Raise :class:`OrphanedRun` if the parent is gone."""
+        if self.parent is not None and os.getppid() != self.parent:
+            raise OrphanedRun("the study process is gone")
+
+
+class _GuardedEvaluator(SerialEvaluator):
+    """The serial evaluator, checking the parent before each simulation."""
+
+    def __init__(self, guard: ParentGuard) -> None:
+        self.guard = guard
+
+    def imap(self, fn: Callable[[T], R], items: Iterable[T]) -> Iterator[R]:  # noqa: D102
+        for item in items:
+            self.guard.check()
+            yield fn(item)
+
+
+def run_columns(problem: Problem) -> list[str]:
+    """``history.csv``'s columns for a problem (those of ``optimize``, the problem's names)."""
+    # history_columns reads only the space's names; a test function has no DesignSpace.
+    return history_columns(SimpleNamespace(names=problem.names))  # type: ignore[arg-type]
+
+
+def run_fingerprint(problem: Problem, method: Method, seed: int) -> dict[str, Any]:
+    """``config.json`` of a non-``optimize`` run: everything its history depends on."""
+    return {"problem": problem.fingerprint(), "method": method.fingerprint(), "seed": seed}
+
+
+def wmbo_config(problem: Problem, method: Method, seed: int) -> Any:
+    """The case-study config of a wm-bo method on a washer problem."""
+    assert problem.config is not None and method.acquisition is not None
+    config = problem.config
+    bo = dataclasses.replace(
+        config.bo,
+        acquisition=method.acquisition,
+        q=method.q,
+        acquisition_options=dict(method.acq_options),
+    )
+    name = f"{problem.id}_{method.id}_seed{seed}"
+    return dataclasses.replace(config, name=name, bo=bo, seed=seed)
+
+
+def is_complete(run_dir: Path, problem: Problem, method: Method, seed: int) -> bool:
+    """Whether ``run_dir`` holds this run, finished (so it is reused as it is).
+
+    Raises:
+        RunMismatchError: if the folder holds another run.
+
+    """
+    summary_path = run_dir / SUMMARY
+    if not summary_path.exists():
+        return False
+    expected = (
+        wmbo_config(problem, method, seed).result_fields()
+        if problem.is_washer and method.is_wmbo
+        else run_fingerprint(problem, method, seed)
+    )
+    RunStore(run_dir, run_columns(problem)).check(expected)
+    return bool(read_json(summary_path).get("complete"))
+
+
+class Recorder:
+    """The ``evaluate(U, phase)`` a method calls: a row per evaluation, replayed on resume.
+
+    Args:
+        store: The run folder.
+        problem: What is evaluated.
+        done: The rows already on disk (a resumed run), answered from the file in order.
+        guard: Checked before each new evaluation.
+
+    """
+
+    def __init__(
+        self, store: RunStore, problem: Problem, done: pd.DataFrame, guard: ParentGuard
+    ) -> None:
+        self.store = store
+        self.problem = problem
+        self.rows: list[dict[str, Any]] = done.to_dict("records")
+        self.n_stored = len(self.rows)
+        self.budget = problem.budget
+        self.count = 0
+        self.guard = guard
+        self.objective = problem.objective(_GuardedEvaluator(guard))
+        self.pending: list[dict[str, Any]] = []
+
+    def _replay(self, u: np.ndarray, index: int) -> float:
+        row = self.rows[index]
+        stored = np.array([row[f"u_{n}"] for n in self.problem.names])
+        if not np.allclose(stored, u, rtol=0.0, atol=1e-12):
+            raise RunMismatchError(
+                f"--resume: {self.store.root} evaluation {index + 1} was at {stored.tolist()}, "
+                f"the method now proposes {u.tolist()}; allowed: a deterministic method, or a "
+                "new --out"
+            )
+        return float(row["objective_mm"])
+
+    def _row(self, phase: str, u: np.ndarray, ev: Evaluation) -> dict[str, Any]:
+        names = self.problem.names
+        previous = self.rows[-1]["best_so_far_mm"] if self.rows else math.nan
+        value = ev.objective_mm
+        best = value if math.isfinite(value) and not value >= previous else previous
+        row: dict[str, Any] = dict.fromkeys(self.store.columns, math.nan)
+        row.update({n: float(ev.design[n]) for n in names})
+        row.update({f"u_{n}": float(v) for n, v in zip(names, u, strict=True)})
+        row.update(
+            iteration=len(self.rows) + 1,
+            infill_iteration=sum(r["phase"] == "infill" for r in self.rows) + (phase == "infill"),
+            phase=phase,
+            objective_mm=value,
+            best_so_far_mm=best,
+            acquisition="",
+            status=ev.status,
+            reason=ev.reason,
+            sim_time_s=ev.sim_time_s,
+            fit_time_s=0.0,
+            acq_time_s=0.0,
+        )
+        return row
+
+    def __call__(self, U: np.ndarray, phase: str, *, commit: bool = True) -> np.ndarray:
+        """Values of ``n x d`` unit-cube points; raises :class:`BudgetExhausted` past the budget.
+
+        Args:
+            U: Points, ``n x d`` in the unit cube.
+            phase: ``"initial"`` or ``"infill"`` (the rows' ``phase``).
+            commit: Write each new row at once; False leaves it for :meth:`annotate`.
+
+        """
+        U = np.atleast_2d(np.asarray(U, dtype=float)).reshape(-1, self.problem.dim)
+        if self.count >= self.budget:
+            raise BudgetExhausted
+        n = min(len(U), self.budget - self.count)
+        values = []
+        replayed = 0
+        while replayed < n and self.count + replayed < self.n_stored:
+            values.append(self._replay(U[replayed], self.count + replayed))
+            replayed += 1
+        fresh = U[replayed:n]
+        if len(fresh):
+            self.guard.check()
+            for u, ev in zip(fresh, self.objective(fresh), strict=True):
+                row = self._row(phase, u, ev)
+                self.rows.append(row)
+                if commit:
+                    self.store.append(row)
+                else:
+                    self.pending.append(row)
+                values.append(ev.objective_mm)
+        self.count += n
+        if n < len(U):
+            raise BudgetExhausted
+        return np.array(values, dtype=float)
+
+    def annotate(self, record: EvaluationRecord) -> None:
+        """``minimize``'s callback: write a new row with the GP and acquisition it came from."""
+        if record.index < self.n_stored:
+            return
+        row = self.pending.pop(0)
+        if record.phase == "infill":
+            row.update(
+                acquisition=record.acquisition or "",
+                acq_value=float(record.acq_value),
+                fit_time_s=record.fit_time_s,
+                acq_time_s=record.acq_time_s,
+                gp_outputscale=float(record.outputscale),
+                gp_noise=float(record.noise),
+            )
+            for n, ls in zip(self.problem.names, record.lengthscales or (), strict=False):
+                row[f"gp_lengthscale_{n}"] = float(ls)
+        self.store.append(row)
+
+
+def _run_wmbo_function(recorder: Recorder, problem: Problem, method: Method, seed: int) -> None:
+    """A wm-bo method on a test function: ``minimize`` with the recorder as ``f``.
+
+    ``minimize`` calls ``f`` first with its initial design, then once per infill batch.
+    """
+    calls = itertools.count()
+
+    def f(U: torch.Tensor) -> torch.Tensor:
+        phase = "initial" if next(calls) == 0 else "infill"
+        return torch.as_tensor(recorder(U.numpy(), phase, commit=False))
+
+    minimize(
+        f,
+        unit_bounds(problem.dim),
+        n_init=problem.n_init,
+        n_iter=problem.n_iter,
+        acquisition=method.acquisition or "",
+        q=method.q,
+        seed=seed,
+        acq_options=dict(method.acq_options),
+        callback=recorder.annotate,
+    )
+
+
+def _summary(
+    problem: Problem, method: Method, seed: int, rows: list[dict[str, Any]], wall_time_s: float
+) -> dict[str, Any]:
+    """``summary.json`` of a recorder run, with the keys ``optimize``'s summary has."""
+    history = pd.DataFrame(rows, columns=run_columns(problem))
+    ok = history[np.isfinite(history["objective_mm"].astype(float))]
+    best = None
+    if not ok.empty:
+        row = ok.loc[ok["objective_mm"].idxmin()]
+        design = (
+            problem.config.space.design([float(row[n]) for n in problem.names])
+            if problem.config is not None
+            else {n: float(row[n]) for n in problem.names}
+        )
+        best = {
+            "iteration": int(row["iteration"]),
+            "infill_iteration": int(row["infill_iteration"]),
+            "phase": row["phase"],
+            "objective_mm": float(row["objective_mm"]),
+            "design": design,
+        }
+    fixed = dict(problem.config.fixed) if problem.config is not None else {}
+    return {
+        "name": f"{problem.id}_{method.id}_seed{seed}",
+        "complete": len(history) >= problem.budget,
+        "seed": seed,
+        "n_evaluations": len(history),
+        "n_failed": int((history["status"] != "ok").sum()),
+        "best": best,
+        "standard": None,
+        "config": {
+            "dvs": list(problem.names),
+            "fixed": fixed,
+            **run_fingerprint(problem, method, seed),
+        },
+        "versions": package_versions(),
+        "timings": {"wall_time_s": wall_time_s},
+    }
+
+
+@contextmanager
+def _locked(run_dir: Path) -> Iterator[None]:
+    """Hold an exclusive lock on a run folder (released by the OS if the process dies)."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    with open(run_dir / LOCK, "w") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        yield
+
+
+def run_one(
+    problem: Problem, method: Method, seed: int, run_dir: str | Path, guard: ParentGuard
+) -> str:
+    """Run, resume or reuse one run; returns ``"reused"`` or ``"done"``.
+
+    Raises:
+        RunMismatchError: if ``run_dir`` holds another run.
+        OrphanedRun: if the study process died meanwhile.
+
+    """
+    run_dir = Path(run_dir)
+    with _locked(run_dir):
+        if is_complete(run_dir, problem, method, seed):
+            return "reused"
+        resume = (run_dir / HISTORY).exists()
+        if problem.is_washer and method.is_wmbo:
+            config = wmbo_config(problem, method, seed)
+            run_optimization(
+                config, run_dir, resume=resume, evaluator=_GuardedEvaluator(guard), progress=False
+            )
+            return "done"
+        store = RunStore(run_dir, run_columns(problem))
+        fingerprint = run_fingerprint(problem, method, seed)
+        if resume:
+            store.check(fingerprint)
+        else:
+            store.start(fingerprint)
+        recorder = Recorder(store, problem, store.load(), guard)
+        start = time.perf_counter()
+        try:
+            if method.is_wmbo:
+                _run_wmbo_function(recorder, problem, method, seed)
+            else:
+                assert method.run is not None
+                method.run(recorder, problem.dim, problem.n_init, seed)
+        except BudgetExhausted:
+            pass
+        rows = store.load().to_dict("records")
+        store.write_summary(_summary(problem, method, seed, rows, time.perf_counter() - start))
+        return "done"
