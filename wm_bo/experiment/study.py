@@ -431,7 +431,8 @@ def run_study(
     try:
         if todo:
             context = multiprocessing.get_context("spawn")
-            with context.Pool(jobs, initializer=_init_worker, initargs=(os.getpid(),)) as pool:
+            pool = context.Pool(jobs, initializer=_init_worker, initargs=(os.getpid(),))
+            try:
                 work = [(t, str(run_dir(out, t))) for t in todo]
                 for key, status, error in pool.imap_unordered(_work, work):
                     if status == "error":
@@ -440,6 +441,13 @@ def run_study(
                         summary["done"] += 1
                     bar.set_postfix(last=key, errors=len(errors), refresh=False)
                     bar.update(1)
+                pool.close()
+            except BaseException:
+                # SIGTERM (SystemExit) or Ctrl-C: the workers stop now; finished rows are on disk.
+                pool.terminate()
+                raise
+            finally:
+                pool.join()
     finally:
         bar.close()
     summary["errors"] = errors

@@ -1,0 +1,246 @@
+"""``wm-bo study``: the study file's checks, and a --quick study end to end, killed and resumed."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from wm_bo.cli import main
+from wm_bo.experiment.config import ConfigError
+from wm_bo.experiment.store import read_history
+from wm_bo.experiment.study import load_study, study_from_dict
+
+REPO = Path(__file__).resolve().parents[2]
+WM_BO = str(Path(sys.executable).with_name("wm-bo"))
+
+# The committed quick study, with fewer methods so that the kill-and-resume test stays short;
+# it keeps one test function, both washer problems and both claims.
+QUICK = """
+name = "quick_test"
+seeds = 2
+methods = ["wmbo_ei", "wmbo_lb", "random", "ga_direct"]
+[problems.branin]
+[problems.washer_5dv]
+[problems.washer_9dv]
+methods = ["wmbo_ei", "wmbo_lb"]
+"""
+
+
+def write(tmp_path, text, name="study.toml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+# --- validation ------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("text", "words"),
+    [
+        ('name = "s"\nmethods = ["wmbo_ei"]\ncolour = 1\n[problems.branin]', ["study.colour"]),
+        ('name = "s"\nmethods = ["wmbo_ei"]', ["problems", "missing"]),
+        ('methods = ["wmbo_ei"]\n[problems.branin]', ["study.name", "missing"]),
+        ('name = "s"\nmethods = ["nope"]\n[problems.branin]', ["methods", "'nope'", "wmbo_ei"]),
+        ('name = "s"\nmethods = ["wmbo_ei"]\n[problems.nope]', ["problems.nope", "branin"]),
+        ('name = "s"\nmethods = ["wmbo_ei"]\nseeds = 0\n[problems.branin]', ["seeds", ">= 1"]),
+        ('name = "s"\nmethods = ["wmbo_ei"]\nseeds = [1, 1]\n[problems.branin]', ["seeds"]),
+        (
+            'name = "s"\nmethods = ["wmbo_ei"]\n[problems.branin]\nn_init = 0',
+            ["problems.branin.n_init", ">= 1"],
+        ),
+        (
+            'name = "s"\nmethods = ["wmbo_ei"]\n[problems.branin]\nduration = 5.0',
+            ["problems.branin.duration", "not a washer"],
+        ),
+        (
+            'name = "s"\nmethods = ["wmbo_ei"]\n[problems.washer_5dv]\nduration = -1.0',
+            ["problems.washer_5dv.duration"],
+        ),
+        ('name = "s"\n[problems.branin]', ["problems.branin.methods", "missing"]),
+        (
+            'name = "s"\nmethods = ["wmbo_ei"]\n[problems.branin]\nmethods = []',
+            ["problems.branin.methods", "non-empty"],
+        ),
+        (
+            'name = "s"\nmethods = ["wmbo_ei"]\n[problems.branin]\nwhat = 1',
+            ["problems.branin.what", "n_init"],
+        ),
+        (
+            'name = "s"\nmethods = ["wmbo_ei"]\nbest_known = "none.json"\n[problems.branin]',
+            ["best_known", "does not exist"],
+        ),
+        (
+            'name = "s"\nmethods = ["wmbo_ei"]\n[problems.mine]\nconfig = "none.toml"',
+            ["none.toml", "does not exist"],
+        ),
+        ('name = "s"\nmethods = ["wmbo_ei"\n', ["not a readable TOML"]),
+    ],
+)
+def test_a_bad_study_file_exits_2_with_one_error_line(tmp_path, capsys, text, words):
+    path = write(tmp_path, text)
+    assert main(["study", str(path), "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: "), err
+    assert "Traceback" not in err[0]
+    for word in words:
+        assert word in err[0], err[0]
+    assert not (tmp_path / "out").exists()
+
+
+def test_study_file_defaults_and_problem_options(tmp_path):
+    config = tmp_path / "case.toml"
+    config.write_text((REPO / "configs" / "smoke.toml").read_text())
+    (tmp_path / "best.json").write_text(json.dumps({"mine": {"value": 1.5, "source": "a search"}}))
+    study = load_study(
+        write(
+            tmp_path,
+            'name = "s"\nmethods = ["wmbo_ei", "random"]\nbest_known = "best.json"\n'
+            "[problems.washer_9dv]\n[problems.branin]\nn_init = 3\nn_iter = 2\n"
+            'methods = ["random"]\n[problems.mine]\nconfig = "case.toml"\nduration = 4.0\n',
+        )
+    )
+    assert study.seeds == tuple(range(10))
+    nine, branin, mine = study.problems
+    assert (nine.n_init, nine.n_iter, nine.dim) == (50, 70, 9)  # the paper's case 2
+    assert (branin.n_init, branin.n_iter, branin.optimum) == (3, 2, pytest.approx(0.397887))
+    assert study.methods == {
+        "washer_9dv": ("wmbo_ei", "random"),
+        "branin": ("random",),
+        "mine": ("wmbo_ei", "random"),
+    }
+    assert mine.names == ("K", "A", "C") and mine.config.simulation.duration == 4.0
+    assert study.best_known["mine"].value == 1.5 and "a search" in study.best_known["mine"].source
+    assert len(study.tasks()) == 10 * (2 + 1 + 2)
+    quick = study.quick()
+    assert quick.seeds == (0, 1)
+    assert all(p.n_init <= 4 and p.n_iter <= 3 for p in quick.problems)
+    assert quick.problems[0].config.simulation.duration == 5.0
+
+
+def test_a_built_in_id_with_a_config_is_refused(tmp_path):
+    with pytest.raises(ConfigError, match="problems.branin.config"):
+        study_from_dict(
+            {"name": "s", "methods": ["random"], "problems": {"branin": {"config": "x.toml"}}},
+            tmp_path,
+        )
+
+
+# --- a quick study end to end ----------------------------------------------------------------
+
+
+def _rows_on_disk(out):
+    """Complete lines of every history.csv under a study folder, by run."""
+    found = {}
+    for path in (out / "runs").glob("*/*/seed_*/history.csv"):
+        text = path.read_text()
+        found[path.parent] = text[: text.rfind("\n") + 1]
+    return found
+
+
+@pytest.fixture(scope="module")
+def killed_and_resumed(tmp_path_factory):
+    """The quick study: killed (the study process, SIGKILL) mid-run, then resumed to the end."""
+    tmp = tmp_path_factory.mktemp("study")
+    study = write(tmp, QUICK)
+    out = tmp / "out"
+    args = [WM_BO, "study", str(study), "--out", str(out), "--quick", "--jobs", "2", "--quiet"]
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    partial = []
+    while time.time() < deadline and proc.poll() is None:
+        # Kill once a run has finished and another has rows on disk but no summary yet.
+        histories = list((out / "runs").glob("*/*/seed_*/history.csv"))
+        done = [p for p in histories if (p.parent / "summary.json").exists()]
+        partial = [
+            p.parent
+            for p in histories
+            if p.read_text().count("\n") >= 3 and not (p.parent / "summary.json").exists()
+        ]
+        if partial and done:
+            break
+        time.sleep(0.02)
+    assert proc.poll() is None, "the study ended before it could be killed"
+    os.kill(proc.pid, signal.SIGKILL)  # only the study process: its workers must notice
+    proc.wait(timeout=30)
+    before = _rows_on_disk(out)
+    finished_before = {p for p in before if (p / "summary.json").exists()}
+    resumed = subprocess.run([*args, "--resume"], capture_output=True, text=True, timeout=300)
+    return out, resumed, before, finished_before, partial
+
+
+def test_quick_study_resumes_after_a_kill_with_nothing_lost(killed_and_resumed):
+    out, resumed, before, finished_before, partial = killed_and_resumed
+    assert resumed.returncode == 0, resumed.stderr
+    assert partial and before
+    after = _rows_on_disk(out)
+    for run, text in before.items():
+        assert after[run].startswith(text), f"{run}: rows written before the kill were lost"
+    runs = pd.read_csv(out / "runs.csv")
+    assert len(runs) == 2 * (4 + 4 + 2) and runs["complete"].all()
+    for run in after:
+        h = read_history(run / "history.csv")
+        steps = h["iteration"].to_numpy()
+        assert (steps == np.arange(steps[0], steps[0] + len(h))).all(), f"{run}: rows repeated"
+    assert finished_before  # some runs had finished before the kill ...
+    report = (out / "REPORT.md").read_text()
+    assert f"{len(finished_before)} reused" in report  # ... and were reused as they were
+
+
+def test_quick_study_outputs(killed_and_resumed):
+    out = killed_and_resumed[0]
+    runs = pd.read_csv(out / "runs.csv")
+    assert set(runs["problem"]) == {"branin", "washer_5dv", "washer_9dv"}
+    branin = runs[runs["problem"] == "branin"]
+    assert np.allclose(branin["best_known"], 0.397887)
+    assert (branin["regret"] >= 0).all()
+    washer = runs[runs["problem"] == "washer_5dv"]
+    assert (washer["best_known_source"] == "best seen in this study").all()
+    assert washer["best_known"].iloc[0] == washer["final_best"].min()
+    assert (runs["n_evaluations"] == 7).all()
+    # Each run's final best is its history's lowest value over the budget.
+    for _, r in runs.iterrows():
+        h = read_history(out / r["run_dir"] / "history.csv")
+        h = h[h["phase"] != "standard"]
+        assert r["final_best"] == h["objective_mm"].min()
+    curves = pd.read_csv(out / "curves.csv")
+    c = curves[(curves["problem"] == "branin") & (curves["method"] == "random")]
+    assert list(c["evaluation"]) == list(range(1, 8)) and (c["n_runs"] == 2).all()
+    assert (c["q25"] <= c["median"]).all() and (c["median"] <= c["q75"]).all()
+    assert (np.diff(c["median"]) <= 0).all()
+    for problem in ("branin", "washer_5dv", "washer_9dv"):
+        for name in ("convergence", "final_best", "ecdf", "final_designs"):
+            assert (out / "figures" / problem / f"{name}.png").stat().st_size > 5000
+    claims = pd.read_csv(out / "claims.csv")
+    assert set(claims["claim"]) == {"EI faster than LB", "9 DVs lower than 5"}
+    assert (claims["p_holm"] >= claims["p_value"]).all()
+    ei_lb = claims[claims["claim"] == "EI faster than LB"]
+    assert set(ei_lb["subject"]) == {"branin", "washer_5dv", "washer_9dv"}
+    assert (ei_lb["note"] == "LHS identical in 2 of 2 pairs").all()
+    report = (out / "REPORT.md").read_text()
+    for heading in ("## Definitions", "## Best known values", "## Claim 1", "## Claim 2"):
+        assert heading in report
+    assert "supported" in report and "wm-bo study" in report
+
+
+def test_a_study_run_folder_is_drawn_by_wm_bo_figures(killed_and_resumed):
+    out = killed_and_resumed[0]
+    for method in ("wmbo_ei", "random"):
+        run = out / "runs" / "washer_5dv" / method / "seed_0"
+        assert main(["figures", str(run)]) == 0
+        assert (run / "figures" / "dv_traces.png").exists()
+
+
+def test_an_existing_study_needs_resume(killed_and_resumed, capsys):
+    out = killed_and_resumed[0]
+    study = out.parent / "study.toml"
+    assert main(["study", str(study), "--out", str(out), "--quick", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: ") and "--resume" in err

@@ -1,0 +1,105 @@
+"""One study run: every method writes an ordinary run folder, resumes exactly, shares the LHS."""
+
+import shutil
+
+import numpy as np
+import pytest
+import torch
+
+from wm_bo.experiment.baselines import METHODS, initial_design
+from wm_bo.experiment.problems import builtin_problem
+from wm_bo.experiment.runner import history_columns, standard_point
+from wm_bo.experiment.store import RunMismatchError, read_history, read_json
+from wm_bo.experiment.study_run import ParentGuard, run_one
+
+BRANIN = builtin_problem("branin").with_budget(4, 5)
+NO_GUARD = ParentGuard(None)
+TIMING = ("sim_time_s", "fit_time_s", "acq_time_s")
+
+
+def available(ids):
+    return [
+        pytest.param(m, marks=pytest.mark.skipif(bool(METHODS[m].missing()), reason="no peer"))
+        for m in ids
+    ]
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    # As in a study worker: a resumed run replays the first one's floating point exactly.
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+def _truncate(run, rows):
+    """A run killed after ``rows`` evaluations, the next one cut off mid-line."""
+    (run / "summary.json").unlink()
+    lines = (run / "history.csv").read_text().splitlines(True)
+    (run / "history.csv").write_text("".join(lines[: rows + 1]) + lines[rows + 1][:15])
+
+
+@pytest.mark.parametrize("method", available(list(METHODS)))
+def test_each_method_resumes_to_the_uninterrupted_history(tmp_path, method):
+    full = tmp_path / "full"
+    assert run_one(BRANIN, METHODS[method], 3, full, NO_GUARD) == "done"
+    h = read_history(full / "history.csv")
+    assert list(h.columns)[:5] == ["iteration", "infill_iteration", "phase", "x1", "x2"]
+    assert len(h) == BRANIN.budget and (h["status"] == "ok").all()
+    assert list(h["iteration"]) == list(range(1, BRANIN.budget + 1))
+    assert (np.diff(h["best_so_far_mm"]) <= 0).all()
+    assert h["best_so_far_mm"].iloc[-1] == h["objective_mm"].min()
+    summary = read_json(full / "summary.json")
+    assert summary["complete"] and summary["best"]["objective_mm"] == h["objective_mm"].min()
+    resumed = tmp_path / "resumed"
+    shutil.copytree(full, resumed)
+    _truncate(resumed, 6)
+    assert run_one(BRANIN, METHODS[method], 3, resumed, NO_GUARD) == "done"
+    r = read_history(resumed / "history.csv")
+    cols = [c for c in h.columns if c not in TIMING]
+    assert r[cols].equals(h[cols])
+    assert run_one(BRANIN, METHODS[method], 3, resumed, NO_GUARD) == "reused"
+
+
+@pytest.mark.parametrize("method", available(["wmbo_ei", "botorch_qlognei", "optuna_gp"]))
+def test_methods_with_a_starting_design_start_from_the_seeds_lhs(tmp_path, method):
+    run_one(BRANIN, METHODS[method], 5, tmp_path, NO_GUARD)
+    h = read_history(tmp_path / "history.csv")
+    initial = h.loc[h["phase"] == "initial", ["u_x1", "u_x2"]].to_numpy()
+    assert np.array_equal(initial, initial_design(BRANIN.n_init, 2, 5))
+    assert not np.array_equal(initial, initial_design(BRANIN.n_init, 2, 6))
+
+
+def test_wmbo_on_the_washer_is_an_optimize_run(tmp_path):
+    problem = builtin_problem("washer_5dv").with_budget(3, 1).with_duration(3.0)
+    run_one(problem, METHODS["wmbo_lb"], 1, tmp_path, NO_GUARD)
+    h = read_history(tmp_path / "history.csv")
+    summary = read_json(tmp_path / "summary.json")
+    assert summary["config"]["bo"]["acquisition"] == "lb"
+    assert summary["config"]["bo"]["acquisition_options"] == {"A": 2.0}
+    assert summary["seed"] == 1 and summary["config"]["simulation"]["duration"] == 3.0
+    assert list(h["phase"]) == ["standard", "initial", "initial", "initial", "infill"]
+    space = problem.config.space
+    u0 = h.loc[0, [f"u_{n}" for n in space.names]].to_numpy(dtype=float)
+    assert np.allclose(u0, standard_point(space))
+    initial = h.loc[h["phase"] == "initial", [f"u_{n}" for n in space.names]].to_numpy()
+    assert np.array_equal(initial, initial_design(3, 5, 1))  # the LHS every method shares
+
+
+def test_a_baseline_on_the_washer_writes_the_same_columns(tmp_path):
+    problem = builtin_problem("washer_5dv").with_budget(2, 2).with_duration(3.0)
+    run_one(problem, METHODS["random"], 0, tmp_path, NO_GUARD)
+    h = read_history(tmp_path / "history.csv")
+    assert list(h.columns) == history_columns(problem.config.space)
+    assert len(h) == 4 and (h["sim_time_s"] > 0).all()
+    summary = read_json(tmp_path / "summary.json")
+    assert set(summary["best"]["design"]) == {"W", "K", "A", "MD", "C", "FA", "RA", "DFR", "DRR"}
+
+
+def test_a_folder_of_another_run_is_refused(tmp_path):
+    run_one(BRANIN, METHODS["random"], 0, tmp_path, NO_GUARD)
+    with pytest.raises(RunMismatchError, match="other settings"):
+        run_one(BRANIN, METHODS["random"], 1, tmp_path, NO_GUARD)
+    with pytest.raises(RunMismatchError, match="other settings"):
+        run_one(BRANIN.with_budget(4, 6), METHODS["random"], 0, tmp_path, NO_GUARD)
