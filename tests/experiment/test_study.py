@@ -244,3 +244,19 @@ def test_an_existing_study_needs_resume(killed_and_resumed, capsys):
     assert main(["study", str(study), "--out", str(out), "--quick", "--quiet"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("error: ") and "--resume" in err
+
+
+def test_sigterm_stops_the_study_and_its_workers(tmp_path):
+    out = tmp_path / "out"
+    args = [WM_BO, "study", str(write(tmp_path, QUICK)), "--out", str(out), "--quick", "--quiet"]
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while time.time() < deadline and proc.poll() is None and not _rows_on_disk(out):
+        time.sleep(0.05)
+    assert proc.poll() is None, "the study ended before it could be stopped"
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=60) == 128 + signal.SIGTERM
+    stopped = _rows_on_disk(out)
+    time.sleep(2.0)  # a worker left running would go on writing rows
+    assert _rows_on_disk(out) == stopped
+    assert not (out / "runs.csv").exists()
