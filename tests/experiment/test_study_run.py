@@ -103,3 +103,12 @@ def test_a_folder_of_another_run_is_refused(tmp_path):
         run_one(BRANIN, METHODS["random"], 1, tmp_path, NO_GUARD)
     with pytest.raises(RunMismatchError, match="other settings"):
         run_one(BRANIN.with_budget(4, 6), METHODS["random"], 0, tmp_path, NO_GUARD)
+
+
+def test_shifted_functions_move_the_optimum_off_the_centre():
+    # Ax's first point is the box centre: Ackley's optimum, but not the shifted Ackley's.
+    for name, at_centre in (("ackley5", True), ("ackley5s", False), ("levy9s", False)):
+        p = builtin_problem(name)
+        value = next(iter(p.objective()(np.full((1, p.dim), 0.5)))).objective_mm
+        assert (value - p.optimum < 1e-9) == at_centre, name
+        assert p.optimum == 0.0

@@ -15,7 +15,14 @@ ackley9       9      20 + 60          ``Ackley(dim=9)``, optimum 0
 levy9         9      20 + 60          ``Levy(dim=9)``, optimum 0
 rosenbrock9   9      20 + 60          ``Rosenbrock(dim=9)``, optimum 0
 styblinski9   9      20 + 60          ``StyblinskiTang(dim=9)``, optimum -352.4955
+ackley5s      5      10 + 40          Ackley-5 on [-12.768, 52.768]^5 (optimum off the centre)
+levy9s        9      20 + 60          Levy-9 on [-5, 15]^9 (optimum off the centre)
 ============  =====  ===============  =========================================================
+
+Ackley's optimum is the centre of its standard box and Levy's is 5 % of the range from it,
+so a method whose first point is the centre (Ax's default) gets there at once: the shifted
+boxes (the optimum 30 % and 20 % of the range from the centre; COCO shifts its functions so)
+take that advantage away.
 
 The washer problems use the library's default GP and GA options and the paper's 120 s run;
 a run config (``config = "path.toml"`` in a study file) brings its own design space, budget,
@@ -51,6 +58,8 @@ TEST_FUNCTIONS: dict[str, tuple[Callable[[], SyntheticTestFunction], int, int]] 
     "levy9": (lambda: Levy(dim=9), 20, 60),
     "rosenbrock9": (lambda: Rosenbrock(dim=9), 20, 60),
     "styblinski9": (lambda: StyblinskiTang(dim=9), 20, 60),
+    "ackley5s": (lambda: Ackley(dim=5, bounds=[(-12.768, 52.768)] * 5), 10, 40),
+    "levy9s": (lambda: Levy(dim=9, bounds=[(-5.0, 15.0)] * 9), 20, 60),
 }
 """Test function id: (factory, default LHS size, default infill budget)."""
 

@@ -125,8 +125,10 @@ class Study:
     path: str = ""
 
     def tasks(self) -> list[Task]:
-        """Every (problem, method, seed): seed by seed, so that a study stopped part way is a
-        smaller study over every problem and method."""
+        """Every (problem, method, seed), seed by seed.
+
+        A study stopped part way is then a smaller study over every problem and method.
+        """
         return [
             Task(p, m, s) for s in self.seeds for p in self.problems for m in self.methods[p.id]
         ]
