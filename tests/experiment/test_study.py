@@ -260,3 +260,11 @@ def test_sigterm_stops_the_study_and_its_workers(tmp_path):
     time.sleep(2.0)  # a worker left running would go on writing rows
     assert _rows_on_disk(out) == stopped
     assert not (out / "runs.csv").exists()
+
+
+@pytest.mark.parametrize(
+    "path", sorted((REPO / "configs" / "studies").glob("*.toml")), ids=lambda p: p.stem
+)
+def test_the_committed_study_files_load(path):
+    study = load_study(path)
+    assert study.tasks() and all(study.methods[p.id] for p in study.problems)
