@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -191,7 +192,9 @@ def test_quick_study_resumes_after_a_kill_with_nothing_lost(killed_and_resumed):
         assert (steps == np.arange(steps[0], steps[0] + len(h))).all(), f"{run}: rows repeated"
     assert finished_before  # some runs had finished before the kill ...
     report = (out / "REPORT.md").read_text()
-    assert f"{len(finished_before)} reused" in report  # ... and were reused as they were
+    # ... and were reused as they were (with any run a worker finished as it noticed the kill).
+    reused = int(re.search(r"(\d+) reused", report).group(1))
+    assert len(finished_before) <= reused < len(runs)
 
 
 def test_quick_study_outputs(killed_and_resumed):
