@@ -10,40 +10,12 @@ tolerance the test applies (3 % of the two forcings' responses added, over their
 
 from __future__ import annotations
 
-from wm_bo.design_space import make_design, nominal_design
+from wm_bo.design_space import nominal_design
 from wm_bo.washer.linear import unbalance_response
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS as P
-from wm_bo.washer.steady import steady_amplitudes_mm
+from wm_bo.washer.steady import CORNER, STIFF, steady_amplitudes_mm
 
-DESIGNS = {
-    "nominal": nominal_design(),
-    "corner": make_design(
-        {
-            "W": 1700,
-            "K": 0.65,
-            "A": 18.0,
-            "MD": 9.37e-6,
-            "C": 1.5,
-            "FA": 65.5,
-            "RA": 84.4,
-            "DFR": 70.25,
-            "DRR": 94.95,
-        }
-    ),
-    "stiff": make_design(
-        {
-            "W": 800,
-            "K": 1.75,
-            "A": 5.0,
-            "MD": 4.07e-6,
-            "C": 0.2,
-            "FA": 71.5,
-            "RA": 77.9,
-            "DFR": 90.0,
-            "DRR": 75.0,
-        }
-    ),
-}  # fmt: skip (the designs of tests/washer/test_physics.py)
+DESIGNS = {"nominal": nominal_design(), "corner": CORNER, "stiff": STIFF}
 
 
 def main() -> None:

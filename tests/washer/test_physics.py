@@ -8,40 +8,14 @@ import mujoco
 import numpy as np
 import pytest
 
-from wm_bo.design_space import make_design, nominal_design
+from wm_bo.design_space import nominal_design
 from wm_bo.washer import steady
 from wm_bo.washer.linear import linear_model, unbalance_response
 from wm_bo.washer.mass import composite
 from wm_bo.washer.model import SolverSettings, build_model
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS as P
 from wm_bo.washer.simulate import run_rollout
-
-CORNER = make_design(
-    {
-        "W": 1700,
-        "K": 0.65,
-        "A": 18.0,
-        "MD": 9.37e-6,
-        "C": 1.5,
-        "FA": 65.5,
-        "RA": 84.4,
-        "DFR": 70.25,
-        "DRR": 94.95,
-    }
-)
-STIFF = make_design(
-    {
-        "W": 800,
-        "K": 1.75,
-        "A": 5.0,
-        "MD": 4.07e-6,
-        "C": 0.2,
-        "FA": 71.5,
-        "RA": 77.9,
-        "DFR": 90.0,
-        "DRR": 75.0,
-    }
-)
+from wm_bo.washer.steady import CORNER, STIFF
 
 
 @pytest.mark.parametrize("design", [nominal_design(), CORNER, STIFF])

@@ -494,6 +494,21 @@ def _evaluator_table(table: Any) -> EvaluatorConfig:
     return ev_cfg
 
 
+def read_toml(path: Path, what: str) -> dict[str, Any]:
+    """The table of a TOML file; ``what`` ("config", "study") names it in the errors.
+
+    Raises:
+        ConfigError: if the file is missing or is not TOML.
+
+    """
+    try:
+        return tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{what} file {str(path)!r} does not exist") from None
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as err:
+        raise ConfigError(f"{what} {path}: not a readable TOML file: {err}") from None
+
+
 def load_config(path: str | Path) -> ExperimentConfig:
     """Read and validate a TOML config.
 
@@ -503,12 +518,7 @@ def load_config(path: str | Path) -> ExperimentConfig:
 
     """
     path = Path(path)
-    try:
-        raw = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"config file {str(path)!r} does not exist") from None
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as err:
-        raise ConfigError(f"config {path}: not a readable TOML file: {err}") from None
+    raw = read_toml(path, "config")
     try:
         return config_from_dict(raw)
     except ConfigError as err:

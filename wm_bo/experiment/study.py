@@ -44,16 +44,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # Python 3.10: the same parser, from PyPI
-    import tomli as tomllib
-
 from tqdm.auto import tqdm
 
 from wm_bo.evaluators import available_cores
 from wm_bo.experiment.baselines import METHODS
-from wm_bo.experiment.config import ConfigError, _range, _typed_table, load_config
+from wm_bo.experiment.config import ConfigError, _range, _typed_table, load_config, read_toml
 from wm_bo.experiment.problems import (
     BUILTIN_PROBLEMS,
     Problem,
@@ -297,12 +292,7 @@ def load_study(path: str | Path) -> Study:
 
     """
     path = Path(path)
-    try:
-        raw = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"study file {str(path)!r} does not exist") from None
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as err:
-        raise ConfigError(f"study {path}: not a readable TOML file: {err}") from None
+    raw = read_toml(path, "study")
     try:
         study = study_from_dict(raw, path.parent)
     except ConfigError as err:

@@ -11,10 +11,22 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from wm_bo.design_space import make_design
 from wm_bo.washer.model import build_model
 from wm_bo.washer.parameters import WasherParameters
 from wm_bo.washer.simulate import run_rollout
 from wm_bo.washer.spin import RPM_TO_RAD_S
+
+# Two designs far from the nominal one, for the checks against the linear model: every DV at a
+# bound or near it, the heavy soft corner and a stiff, lightly damped one.
+CORNER = make_design(
+    {"W": 1700, "K": 0.65, "A": 18.0, "MD": 9.37e-6, "C": 1.5, "FA": 65.5, "RA": 84.4,
+     "DFR": 70.25, "DRR": 94.95}
+)  # fmt: skip
+STIFF = make_design(
+    {"W": 800, "K": 1.75, "A": 5.0, "MD": 4.07e-6, "C": 0.2, "FA": 71.5, "RA": 77.9,
+     "DFR": 90.0, "DRR": 75.0}
+)  # fmt: skip
 
 
 def steady_amplitudes_mm(
