@@ -154,7 +154,8 @@ def code_version() -> str:
     commit = _git("rev-parse", "--short", "HEAD")
     if not commit:
         return "unknown (not a git checkout)"
-    dirty = _git("status", "--porcelain", "--", "wm_bo", "configs")
+    # Top-level pathspecs: git runs in this module's folder, not the checkout's root.
+    dirty = _git("status", "--porcelain", "--", ":/wm_bo", ":/configs")
     return f"{commit} + uncommitted changes" if dirty else commit
 
 
