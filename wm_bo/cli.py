@@ -246,22 +246,8 @@ def _add_study_command(command: Callable[[str, str], argparse.ArgumentParser]) -
     p.set_defaults(func=_cmd_study)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The ``wm-bo`` argument parser."""
-    parser = _Parser(
-        prog="wm-bo",
-        description=DESCRIPTION,
-        epilog=EXAMPLES,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    parser.add_argument("--version", action="version", version=f"wm-bo {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-
-    def command(name: str, help: str) -> argparse.ArgumentParser:
-        p = sub.add_parser(name, help=help, description=help)
-        p.add_argument("--quiet", action="store_true", help="no progress bar")
-        return p
-
+def _add_design_commands(command: Callable[[str, str], argparse.ArgumentParser]) -> None:
+    """Register ``simulate``, ``export`` and ``sweep``: one design, its model, Fig 9."""
     dv_help = f"set a DV (Table 1 units): one of {', '.join(DV_BY_NAME)}; repeatable"
     p = command("simulate", "simulate one design: summary.json, timeseries.csv, response.png")
     p.add_argument("--set", action="append", metavar="NAME=VALUE", help=dv_help)
@@ -286,6 +272,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=_cmd_sweep)
 
+
+def _add_run_commands(command: Callable[[str, str], argparse.ArgumentParser]) -> None:
+    """Register ``optimize`` and ``figures``."""
     p = command("optimize", "run (or resume) a case study from a TOML config")
     p.add_argument("config", metavar="CONFIG", help="a TOML config, e.g. configs/smoke.toml")
     p.add_argument("--out", required=True, metavar="DIR")
@@ -307,13 +296,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
     p.set_defaults(func=_cmd_figures)
 
+
+def _add_paper_commands(command: Callable[[str, str], argparse.ArgumentParser]) -> None:
+    """Register ``reproduce`` and ``variants``: the paper, and what its model's choices change."""
     p = command("reproduce", "the paper end to end: sweep, four case studies, figures, REPORT.md")
     p.add_argument("--out", required=True, metavar="DIR")
     p.add_argument(
         "--configs",
         default=None,
         metavar="DIR",
-        help="folder with case1_5dv_lb.toml ... case2_9dv_ei.toml (default configs/)",
+        help="folder with case1_5dv_lb.toml ... case2_9dv_ei.toml (default: the packaged configs/)",
     )
     p.add_argument(
         "--workers",
@@ -348,6 +340,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--n-init", type=_count, default=20, metavar="N", help="LHS points (20)")
     p.add_argument("--n-iter", type=_count, default=30, metavar="N", help="EI infills (30)")
     p.set_defaults(func=_cmd_variants)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``wm-bo`` argument parser."""
+    parser = _Parser(
+        prog="wm-bo",
+        description=DESCRIPTION,
+        epilog=EXAMPLES,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--version", action="version", version=f"wm-bo {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def command(name: str, help: str) -> argparse.ArgumentParser:
+        p = sub.add_parser(name, help=help, description=help)
+        p.add_argument("--quiet", action="store_true", help="no progress bar")
+        return p
+
+    _add_design_commands(command)
+    _add_run_commands(command)
+    _add_paper_commands(command)
     _add_study_command(command)
     return parser
 
