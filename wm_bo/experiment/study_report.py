@@ -360,6 +360,34 @@ def _claim_text(tests: pd.DataFrame, claim: str) -> list[str]:
     return lines
 
 
+def _best_known_lines(
+    study: Study, table: pd.DataFrame, best: Mapping[str, BestKnown]
+) -> list[str]:
+    """The best known value per problem, its source, and where the study went below it."""
+    known = pd.DataFrame(
+        [
+            {
+                "problem": p.id,
+                "budget": f"{p.n_init} + {p.n_iter}",
+                "best known": best[p.id].value,
+                "source": best[p.id].source,
+                "best seen in this study": table.loc[table["problem"] == p.id, "final_best"].min()
+                if len(table)
+                else math.nan,
+            }
+            for p in study.problems
+        ]
+    )
+    lines = [_markdown(known), ""]
+    below = known[known["best seen in this study"] < known["best known"] - 1e-12]
+    for _, r in below.iterrows():
+        lines.append(
+            f"- {r['problem']}: the study found {_g(r['best seen in this study'])}, below the "
+            f"best known value {_g(r['best known'])}; the file should be updated."
+        )
+    return lines
+
+
 def write_report(
     out: Path,
     study: Study,
@@ -408,27 +436,7 @@ def write_report(
         "## Best known values",
         "",
     ]
-    known = pd.DataFrame(
-        [
-            {
-                "problem": p.id,
-                "budget": f"{p.n_init} + {p.n_iter}",
-                "best known": best[p.id].value,
-                "source": best[p.id].source,
-                "best seen in this study": table.loc[table["problem"] == p.id, "final_best"].min()
-                if len(table)
-                else math.nan,
-            }
-            for p in study.problems
-        ]
-    )
-    lines += [_markdown(known), ""]
-    below = known[known["best seen in this study"] < known["best known"] - 1e-12]
-    for _, r in below.iterrows():
-        lines.append(
-            f"- {r['problem']}: the study found {_g(r['best seen in this study'])}, below the "
-            f"best known value {_g(r['best known'])}; the file should be updated."
-        )
+    lines += _best_known_lines(study, table, best)
     lines += ["", "## Results per problem", ""]
     summary = method_summary(table) if len(table) else pd.DataFrame()
     for p in study.problems:
