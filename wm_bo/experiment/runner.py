@@ -23,7 +23,7 @@ import math
 import platform
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -51,6 +51,21 @@ TIMING_COLUMNS = ("sim_time_s", "fit_time_s", "acq_time_s")
 STANDARD_TIMESERIES = "standard_timeseries.csv"
 BEST_TIMESERIES = "best_timeseries.csv"
 PACKAGES = ("wm-bo", "torch", "botorch", "gpytorch", "mujoco", "numpy", "scipy", "pandas")
+
+
+def record_fields(record: EvaluationRecord, names: Sequence[str]) -> dict[str, Any]:
+    """The history columns an infill's record fills: acquisition, timings, GP hyperparameters."""
+    fields: dict[str, Any] = dict(
+        acquisition=record.acquisition or "",
+        acq_value=float(record.acq_value),
+        fit_time_s=record.fit_time_s,
+        acq_time_s=record.acq_time_s,
+        gp_outputscale=float(record.outputscale),
+        gp_noise=float(record.noise),
+    )
+    for n, ls in zip(names, record.lengthscales or (), strict=False):
+        fields[f"gp_lengthscale_{n}"] = float(ls)
+    return fields
 
 
 def history_columns(space: DesignSpace) -> list[str]:
@@ -146,16 +161,7 @@ class _History:
             **{f"u_{n}": float(v) for n, v in zip(self.space.names, u, strict=True)},
         }
         if record is not None:
-            row.update(
-                acquisition=record.acquisition or "",
-                acq_value=float(record.acq_value),
-                fit_time_s=record.fit_time_s,
-                acq_time_s=record.acq_time_s,
-                gp_outputscale=float(record.outputscale),
-                gp_noise=float(record.noise),
-            )
-            for n, ls in zip(self.space.names, record.lengthscales or (), strict=False):
-                row[f"gp_lengthscale_{n}"] = float(ls)
+            row.update(record_fields(record, self.space.names))
         self.store.append(row)
         self.rows.append(row)
         return row

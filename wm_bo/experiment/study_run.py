@@ -36,7 +36,12 @@ from wm_bo.bo import EvaluationRecord, minimize
 from wm_bo.evaluators import Failed, SerialEvaluator
 from wm_bo.experiment.baselines import BudgetExhausted, Method, unit_bounds
 from wm_bo.experiment.problems import Problem
-from wm_bo.experiment.runner import history_columns, package_versions, run_optimization
+from wm_bo.experiment.runner import (
+    history_columns,
+    package_versions,
+    record_fields,
+    run_optimization,
+)
 from wm_bo.experiment.store import HISTORY, SUMMARY, RunMismatchError, RunStore, read_json
 from wm_bo.objective import Evaluation
 
@@ -225,16 +230,7 @@ class Recorder:
             return
         row = self.pending.pop(0)
         if record.phase == "infill":
-            row.update(
-                acquisition=record.acquisition or "",
-                acq_value=float(record.acq_value),
-                fit_time_s=record.fit_time_s,
-                acq_time_s=record.acq_time_s,
-                gp_outputscale=float(record.outputscale),
-                gp_noise=float(record.noise),
-            )
-            for n, ls in zip(self.problem.names, record.lengthscales or (), strict=False):
-                row[f"gp_lengthscale_{n}"] = float(ls)
+            row.update(record_fields(record, self.problem.names))
         self.store.append(row)
 
 
