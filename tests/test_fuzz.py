@@ -403,6 +403,6 @@ def test_the_default_time_limit_is_generous():
     from wm_bo.washer.simulate import SimulationSettings
 
     paper = default_timeout_s(SimulationSettings())
-    assert paper == 60.0  # the floor: a 120 s run at 2 ms takes 0.6 s on the reference machine
+    assert paper == 60.0  # the floor: a 120 s run at 4 ms takes ~0.35 s on the reference machine
     long = default_timeout_s(SimulationSettings(duration=3600.0))
     assert long == 20 * SimulationSettings(duration=3600.0).nstep / 50_000 > paper

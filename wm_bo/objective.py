@@ -29,7 +29,7 @@ from wm_bo.washer.simulate import SimulationSettings, simulate
 STEPS_PER_S_FLOOR = 50_000.0
 """A pessimistic simulation speed (RK4 steps per second of wall time) for the default time
 limit: half of what one core of the reference machine does (``results/bench/simulation.txt``:
-98 k steps/s, a 120 s run in 0.6 s)."""
+about 85 k steps/s: a 120 s run at 4 ms in about 0.35 s)."""
 TIMEOUT_FACTOR = 20.0
 """The default time limit is this many times the pessimistic cost of one simulation..."""
 TIMEOUT_MIN_S = 60.0
@@ -39,9 +39,9 @@ TIMEOUT_MIN_S = 60.0
 def default_timeout_s(settings: SimulationSettings) -> float:
     """The default ``evaluator.timeout_s`` for simulations with these settings (s).
 
-    ``max(60 s, 20 x steps / 50 000 steps/s)``: a 120 s run at 2 ms (60 000 steps, 0.6 s on
-    the reference machine) may take 60 s, forty times its measured cost wherever that is
-    above the floor.
+    ``max(60 s, 20 x steps / 50 000 steps/s)``: a 120 s run at 4 ms (30 000 steps, about
+    0.35 s on the reference machine) may take 60 s; wherever the floor does not apply, the
+    limit is forty times the measured cost.
     """
     return max(TIMEOUT_MIN_S, TIMEOUT_FACTOR * settings.nstep / STEPS_PER_S_FLOOR)
 

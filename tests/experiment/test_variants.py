@@ -62,3 +62,23 @@ def test_constant_sensitivity_perturbs_every_open_constant_both_ways():
     row = ok[ok["constant"] == "unbalance_mass"].iloc[0]
     rel = (row["perturbed"] - row["value"]) / row["value"]
     assert row["elasticity"] == pytest.approx((row["peak_mm"] / base - 1) / rel)
+
+
+def test_variants_that_need_a_finer_step_get_it_in_every_part_of_their_run():
+    import dataclasses
+    from pathlib import Path
+
+    from wm_bo.experiment.config import load_config
+    from wm_bo.experiment.variants import VARIANT_TIMESTEP_S, variant_config, variant_settings
+    from wm_bo.washer.simulate import SimulationSettings
+
+    base = load_config(Path(__file__).parents[2] / "configs" / "case1_5dv_ei.toml")
+    default_step = SimulationSettings().solver.timestep
+    assert VARIANT_TIMESTEP_S["friction"] < default_step
+    for name, step in VARIANT_TIMESTEP_S.items():
+        assert variant_config(base, name, 4, 2).simulation.settings().solver.timestep == step
+        assert variant_settings(SimulationSettings(duration=5.0), name).solver.timestep == step
+        assert variant_settings(SimulationSettings(duration=5.0), name).duration == 5.0
+    plain = variant_config(base, "v_lean", 4, 2).simulation.settings()
+    assert plain.solver.timestep == default_step == base.simulation.settings().solver.timestep
+    assert dataclasses.replace(plain) == base.simulation.settings()

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from wm_bo.design_space import DV_BY_NAME, make_design, nominal_design
+from wm_bo.experiment.variants import VARIANT_TIMESTEP_S
 from wm_bo.washer import geometry as geo
 from wm_bo.washer.mass import composite, mass_parts
 from wm_bo.washer.model import SolverSettings, add_damper
@@ -113,7 +114,9 @@ def _friction_rig(friction_n, coefficient, amplitude_m=0.015, freq_hz=3.0, cycle
     Returns the energy the drive put in over the last cycle (J) and the damper speeds (m/s)
     and positions (m) over that cycle, sampled every step.
     """
-    solver = SolverSettings()
+    # The friction variant's step: MuJoCo's frictionloss converges slowly in the timestep
+    # (wm_bo.experiment.variants.VARIANT_TIMESTEP_S).
+    solver = SolverSettings(timestep=VARIANT_TIMESTEP_S["friction"])
     spec = mujoco.MjSpec()
     spec.option.timestep = solver.timestep
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_RK4
@@ -126,7 +129,7 @@ def _friction_rig(friction_n, coefficient, amplitude_m=0.015, freq_hz=3.0, cycle
     add_damper(spec, "damper", np.array([0.0, -0.25, 0.0]), body, np.zeros(3), coefficient,
                friction_n)  # fmt: skip
     drive = spec.add_actuator(name="drive", target="slide", trntype=mujoco.mjtTrn.mjTRN_JOINT)
-    drive.set_to_velocity(kv=5000.0)  # stiff tracking: 2 ms against a 333 ms period
+    drive.set_to_velocity(kv=5000.0)  # stiff tracking: 0.5 ms against a 333 ms period
     model = spec.compile()
     data = mujoco.MjData(model)
     omega = 2 * np.pi * freq_hz

@@ -27,7 +27,7 @@ allowed. Layout (every table and key optional unless marked)::
 
     [simulation]                     # fields of SimulationSettings and SolverSettings
     duration = 120.0                 # s
-    timestep = 0.002                 # s (default: the simulator's converged setting)
+    timestep = 0.004                 # s (default: the simulator's converged setting)
     integrator = "rk4"               # (default: idem)
     max_displacement_mm = 50.0       # ... and the simulator's other scalar settings
 

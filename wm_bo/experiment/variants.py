@@ -48,6 +48,11 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "v_lean": ("dampers lean as a V", {"damper_lean": "v"}),
     "kgf_damping": ("damping read literally as kgf.s/mm", {"damping_unit": "kgf.s/mm"}),
 }
+# Variants whose model needs a finer step than the default RK4 4 ms to converge (docs/model.md,
+# "Integrator and timestep"): the fixed-rate profile's corners in the speed history (1.05 % at
+# 4 ms, 0.39 % at 2 ms, against half the step) and the friction dampers' stick-slip (MuJoCo's
+# frictionloss is a soft constraint: 28 % at 4 ms, 9 % at 2 ms, 1.8 % at 1 ms against half).
+VARIANT_TIMESTEP_S: dict[str, float] = {"fixed_rate": 2e-3, "friction": 5e-4}
 # The paper's optimum bounds in both case studies (its "findings" 4 and 5).
 PAPER_BOUNDS: dict[str, str] = {"W": "lower", "K": "lower", "MD": "upper", "C": "upper"}
 BOUND_TOLERANCE = 0.01  # within 1 % of the range from a bound counts as "at the bound"
@@ -67,14 +72,26 @@ def bound_of(name: str, value: float) -> str:
 
 
 def variant_config(base: ExperimentConfig, name: str, n_init: int, n_iter: int) -> ExperimentConfig:
-    """A short 5-DV EI run of ``base`` under variant ``name``'s model."""
+    """A short 5-DV EI run of ``base`` under variant ``name``'s model (and its timestep)."""
+    sim = dict(base.simulation.values)
+    if name in VARIANT_TIMESTEP_S:
+        sim["timestep"] = VARIANT_TIMESTEP_S[name]
     return dataclasses.replace(
         base,
         name=f"variant_{name}",
         description=f"5-DV EI under the model variant '{name}' ({VARIANTS[name][0]})",
         model={**base.model, **VARIANTS[name][1]},
         bo=dataclasses.replace(base.bo, n_init=n_init, n_iter=n_iter),
+        simulation=dataclasses.replace(base.simulation, values=sim),
     )
+
+
+def variant_settings(settings: SimulationSettings, name: str) -> SimulationSettings:
+    """``settings`` with variant ``name``'s timestep where it needs its own."""
+    if name not in VARIANT_TIMESTEP_S:
+        return settings
+    solver = dataclasses.replace(settings.solver, timestep=VARIANT_TIMESTEP_S[name])
+    return dataclasses.replace(settings, solver=solver)
 
 
 def _run_one(
@@ -88,6 +105,7 @@ def _run_one(
 ) -> dict[str, Any]:
     """Sweep, standard design, mechanism table and short optimisation of one variant."""
     params = DEFAULT_PARAMETERS.with_(**VARIANTS[name][1])
+    settings = variant_settings(settings, name)
     folder = out / name
     unbounded_settings = unbounded(settings, UNBOUNDED_MM)
     if (folder / "sweep" / SWEEP_CSV).exists():
@@ -274,7 +292,10 @@ def write_variants_report(
         f"of {budget[0]} + {budget[1]} evaluations (seed {base.seed}). The sweeps and the "
         "standard run record peaks beyond the cabinet's clearance too, so that every variant "
         "has directions (`standard_collides`, `sweep_runs_beyond_clearance` count them); the "
-        "optimisations keep the clearance, so a design that would strike the cabinet fails.",
+        "optimisations keep the clearance, so a design that would strike the cabinet fails. "
+        "RK4 at the default step, except where a variant needs a finer one to converge: "
+        + ", ".join(f"{k} at {v * 1e3:g} ms" for k, v in VARIANT_TIMESTEP_S.items())
+        + " (docs/model.md).",
         "",
         "## Directions of max |X| along each DV (paper: the text after its Fig 9)",
         "",

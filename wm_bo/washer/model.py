@@ -58,7 +58,7 @@ class SolverSettings:
 
     """
 
-    timestep: float = 2e-3
+    timestep: float = 4e-3
     integrator: str = "rk4"
 
     def __post_init__(self) -> None:
