@@ -10,7 +10,7 @@ from wm_bo.experiment.baselines import METHODS, initial_design
 from wm_bo.experiment.problems import builtin_problem
 from wm_bo.experiment.runner import history_columns, standard_point
 from wm_bo.experiment.store import RunMismatchError, read_history, read_json
-from wm_bo.experiment.study_run import ParentGuard, run_one
+from wm_bo.experiment.study_run import ParentGuard, run_one, wmbo_config
 
 BRANIN = builtin_problem("branin").with_budget(4, 5)
 NO_GUARD = ParentGuard(None)
@@ -85,6 +85,22 @@ def test_wmbo_on_the_washer_is_an_optimize_run(tmp_path):
     assert np.allclose(u0, standard_point(space))
     initial = h.loc[h["phase"] == "initial", [f"u_{n}" for n in space.names]].to_numpy()
     assert np.array_equal(initial, initial_design(3, 5, 1))  # the LHS every method shares
+
+
+def test_a_small_init_method_keeps_the_budget_and_draws_its_own_lhs(tmp_path):
+    method = METHODS["wmbo_logei_small"]
+    run_one(BRANIN, method, 2, tmp_path, NO_GUARD)
+    h = read_history(tmp_path / "history.csv")
+    assert len(h) == BRANIN.budget == 9
+    initial = h.loc[h["phase"] == "initial", ["u_x1", "u_x2"]].to_numpy()
+    assert np.array_equal(initial, initial_design(5, 2, 2))  # max(5, d + 1), not BRANIN's 4
+    assert (h["phase"] == "infill").sum() == 4
+    washer = wmbo_config(builtin_problem("washer_9dv"), method, 0)
+    assert (washer.bo.n_init, washer.bo.n_iter, washer.bo.acquisition) == (10, 110, "logei")
+    five = wmbo_config(builtin_problem("washer_5dv"), method, 0)
+    assert (five.bo.n_init, five.bo.n_iter) == (6, 64)
+    paper = wmbo_config(builtin_problem("washer_9dv"), METHODS["wmbo_logei"], 0)
+    assert (paper.bo.n_init, paper.bo.n_iter) == (50, 70)
 
 
 def test_a_baseline_on_the_washer_writes_the_same_columns(tmp_path):

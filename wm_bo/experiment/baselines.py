@@ -16,6 +16,8 @@ wmbo_lb                   wm-bo, LB = mu - 2 sigma (paper Eq 16), our GA
 wmbo_ei                   wm-bo, EI (paper Eq 17), our GA
 wmbo_logei                wm-bo, LogEI, our GA
 wmbo_qlogei_q2 / _q4      wm-bo, batch qLogEI, 2 or 4 points per batch
+wmbo_logei_small          wm-bo, LogEI after a small LHS: max(5, d + 1) points, the rest of the
+                          budget as infills (Ax's default starts from 5 points whatever d)
 random                    uniform random search (no initial design)
 lhs                       one Latin hypercube of the whole budget
 ga_direct                 our GA (``wm_bo.bo.ga_maximize``) on the objective itself, no surrogate
@@ -255,6 +257,8 @@ class Method:
         acq_options: Options of wm-bo's acquisition.
         package: The distribution a peer needs (``cma``, ``optuna``, ``ax-platform``).
         module: The module it is imported as.
+        small_init: wm-bo only: start from :func:`small_init_size` LHS points instead of the
+            problem's ``n_init``, at the same total budget.
 
     """
 
@@ -266,6 +270,11 @@ class Method:
     acq_options: Mapping[str, Any] = field(default_factory=dict)
     package: str | None = None
     module: str | None = None
+    small_init: bool = False
+
+    def initial_size(self, n_init: int, d: int) -> int:
+        """The LHS size of this method on a problem whose own is ``n_init`` in ``d`` dims."""
+        return small_init_size(d) if self.small_init else n_init
 
     @property
     def is_wmbo(self) -> bool:
@@ -283,9 +292,20 @@ class Method:
         out: dict[str, Any] = {"id": self.id}
         if self.is_wmbo:
             out.update(acquisition=self.acquisition, q=self.q, acq_options=dict(self.acq_options))
+            if self.small_init:
+                out["small_init"] = True
         if self.package is not None:
             out["version"] = metadata.version(self.package)
         return out
+
+
+def small_init_size(d: int) -> int:
+    """A small initial design for ``d`` dimensions: ``max(5, d + 1)`` points.
+
+    ``d + 1`` points are the fewest that pin an affine trend, and five the floor Ax's default
+    uses whatever ``d``; the paper's 20 % to 40 % of the budget leaves fewer infills.
+    """
+    return max(5, d + 1)
 
 
 def _wmbo(acquisition: str, q: int = 1, **options: Any) -> dict[str, Any]:
@@ -304,6 +324,12 @@ METHODS: dict[str, Method] = {
         Method("wmbo_logei", "wm-bo, LogEI", **_wmbo("logei")),
         Method("wmbo_qlogei_q2", "wm-bo, qLogEI, q = 2", **_wmbo("qlogei", 2)),
         Method("wmbo_qlogei_q4", "wm-bo, qLogEI, q = 4", **_wmbo("qlogei", 4)),
+        Method(
+            "wmbo_logei_small",
+            "wm-bo, LogEI after a small LHS (max(5, d + 1) points)",
+            **_wmbo("logei"),
+            small_init=True,
+        ),
         Method("random", "random search", run_random),
         Method("lhs", "one LHS of the whole budget", run_lhs),
         Method("ga_direct", "our GA on the objective, no surrogate", run_ga_direct),

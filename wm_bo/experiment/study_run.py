@@ -101,8 +101,11 @@ def wmbo_config(problem: Problem, method: Method, seed: int) -> Any:
     """The case-study config of a wm-bo method on a washer problem."""
     assert problem.config is not None and method.acquisition is not None
     config = problem.config
+    n_init = method.initial_size(problem.n_init, problem.dim)
     bo = dataclasses.replace(
         config.bo,
+        n_init=n_init,
+        n_iter=problem.budget - n_init,
         acquisition=method.acquisition,
         q=method.q,
         acquisition_options=dict(method.acq_options),
@@ -245,11 +248,12 @@ def _run_wmbo_function(recorder: Recorder, problem: Problem, method: Method, see
         phase = "initial" if next(calls) == 0 else "infill"
         return torch.as_tensor(recorder(U.numpy(), phase, commit=False))
 
+    n_init = method.initial_size(problem.n_init, problem.dim)
     minimize(
         f,
         unit_bounds(problem.dim),
-        n_init=problem.n_init,
-        n_iter=problem.n_iter,
+        n_init=n_init,
+        n_iter=problem.budget - n_init,
         acquisition=method.acquisition or "",
         q=method.q,
         seed=seed,
