@@ -12,9 +12,10 @@ from __future__ import annotations
 import numpy as np
 
 from wm_bo.design_space import make_design
+from wm_bo.experiment.variants import variant_settings
 from wm_bo.washer.linear import linear_model
 from wm_bo.washer.parameters import DAMPING_UNITS, DEFAULT_PARAMETERS
-from wm_bo.washer.simulate import simulate
+from wm_bo.washer.simulate import SimulationSettings, simulate
 
 
 def modal_damping(design, params) -> tuple[list[str], int]:
@@ -27,10 +28,17 @@ def modal_damping(design, params) -> tuple[list[str], int]:
 def main() -> None:
     for unit in DAMPING_UNITS:
         params = DEFAULT_PARAMETERS.with_(damping_unit=unit)
+        # The literal reading's stiff dampers need the kgf_damping variant's finer step.
+        settings = SimulationSettings()
+        if unit != DEFAULT_PARAMETERS.damping_unit:
+            settings = variant_settings(settings, "kgf_damping")
         for c in (0.5, 1.5):
             design = make_design({"C": c})
             modes, overdamped = modal_damping(design, params)
-            res = simulate(design, params, timeseries=False)
+            res = simulate(design, params, settings, timeseries=False)
+            if res.status != "ok":
+                print(f"{unit:9s} C={c}: failed at dt = {settings.solver.timestep} s: {res.reason}")
+                continue
             peak = max(v for k, v in res.metrics.items() if k.startswith("peak_damper_"))
             print(
                 f"{unit:9s} C={c}: {c * params.damping_factor:7.0f} N*s/m per damper | "
