@@ -10,6 +10,7 @@ exception is a bug and shows its traceback (exit status 1).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import signal
 import sys
 import warnings
@@ -69,6 +70,26 @@ def _count(text: str) -> int:
     if value < 0:
         raise argparse.ArgumentTypeError(f"{text!r} is not allowed; allowed: an integer >= 0")
     return value
+
+
+def _seed_list(text: str) -> tuple[int, ...]:
+    """``"0-4"`` or ``"0,3,7"`` (or both, comma-separated) to a tuple of distinct seeds."""
+    seeds: list[int] = []
+    try:
+        for part in text.split(","):
+            low, _, high = part.strip().partition("-")
+            first, last = int(low), int(high) if high else int(low)
+            if first < 0 or last < first:
+                raise ValueError
+            seeds += range(first, last + 1)
+    except ValueError:
+        seeds = []
+    if not seeds or len(set(seeds)) != len(seeds):
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not allowed; allowed: distinct seeds >= 0 as A-B ranges or a "
+            "comma-separated list, e.g. 0-4 or 0,2,5"
+        )
+    return tuple(seeds)
 
 
 def parse_sets(items: Sequence[str] | None) -> dict[str, float]:
@@ -215,9 +236,18 @@ def _cmd_study(args: argparse.Namespace) -> int:
     study = load_study(args.study)
     if args.quick:
         study = study.quick()
+    if args.seeds:
+        extra = [s for s in args.seeds if s not in study.seeds]
+        if extra:
+            raise UserInputError(
+                f"--seeds: seed {extra[0]} is not one of the study's; allowed: "
+                f"{', '.join(map(str, study.seeds))}"
+            )
+        study = dataclasses.replace(study, seeds=tuple(args.seeds))
     result = run_study(study, args.out, resume=args.resume, jobs=args.jobs, progress=not args.quiet)
     command = " ".join(["wm-bo study", args.study, "--out", str(args.out)])
     command += " --quick" * args.quick + (f" --jobs {args.jobs}" if args.jobs else "")
+    command += f" --seeds {','.join(map(str, args.seeds))}" if args.seeds else ""
     report = write_outputs(args.out, study, {**result, "command": command})
     print(f"wrote {report}")
     for key, error in result["errors"].items():
@@ -242,6 +272,14 @@ def _add_study_command(command: Callable[[str, str], argparse.ArgumentParser]) -
     )
     p.add_argument(
         "--quick", action="store_true", help="2 seeds, tiny budgets, 5 s simulations: a check"
+    )
+    p.add_argument(
+        "--seeds",
+        type=_seed_list,
+        default=None,
+        metavar="A-B|A,B,...",
+        help="run only these of the study's seeds now (a study in pieces: each piece's report "
+        "covers its seeds; a last run without --seeds reuses them all)",
     )
     p.set_defaults(func=_cmd_study)
 

@@ -249,6 +249,33 @@ def test_an_existing_study_needs_resume(killed_and_resumed, capsys):
     assert err.startswith("error: ") and "--resume" in err
 
 
+def test_a_piece_of_the_study_reports_its_seeds_and_reuses_their_runs(
+    killed_and_resumed, tmp_path, capsys
+):
+    import shutil
+
+    out = tmp_path / "out"
+    shutil.copytree(killed_and_resumed[0], out)  # the fixture's folder is shared
+    study = str(killed_and_resumed[0].parent / "study.toml")
+    args = ["study", study, "--out", str(out), "--quick", "--quiet", "--resume"]
+    assert main([*args, "--seeds", "1"]) == 0
+    runs = pd.read_csv(out / "runs.csv")
+    assert set(runs["seed"]) == {1} and len(runs) == 10  # 4 + 4 + 2 methods, seed 1
+    report = (out / "REPORT.md").read_text()
+    assert "0 runs run or resumed now, 10 reused" in report and "--seeds 1`" in report
+    assert main([*args]) == 0 and set(pd.read_csv(out / "runs.csv")["seed"]) == {0, 1}
+    capsys.readouterr()
+    for bad, words in (("7", "not one of the study's"), ("3-1", "allowed"), ("0,0", "distinct")):
+        try:  # a bad value leaves through main's return, a usage error through SystemExit
+            code = main([*args, "--seeds", bad])
+        except SystemExit as exit_:
+            code = exit_.code
+        assert code == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("error: ") and "--seeds" in err and words in err
+        assert len(err.splitlines()) == 1
+
+
 def test_sigterm_stops_the_study_and_its_workers(tmp_path):
     out = tmp_path / "out"
     args = [WM_BO, "study", str(write(tmp_path, QUICK)), "--out", str(out), "--quick", "--quiet"]
