@@ -141,3 +141,41 @@ def test_ga_maximises_every_analytic_acquisition(problem, cls):
     tolerance = 1e-3 * float(finite.max() - finite.min())
     assert float(at_candidate) == pytest.approx(float(value), rel=1e-9, abs=1e-12)
     assert float(at_candidate) >= float(finite.max()) - tolerance, cls.__name__
+
+
+@pytest.mark.parametrize(
+    "cls", __import__("wm_bo.bo.ga", fromlist=["x"]).FAST_MC_ACQUISITIONS, ids=lambda c: c.__name__
+)
+def test_monte_carlo_fast_path_matches_the_model_with_pending_points(problem, cls):
+    from botorch.acquisition.objective import GenericMCObjective
+    from botorch.sampling import SobolQMCNormalSampler
+
+    models, X, y, bounds = problem
+    model = models["learned"]
+    options = {"best_f": -float(y.min()), "beta": 4.0, "tau": 1e-3}
+    names = inspect.signature(cls.__init__).parameters
+    acq = cls(
+        model,
+        sampler=SobolQMCNormalSampler(sample_shape=torch.Size([64]), seed=5),
+        objective=GenericMCObjective(lambda s, X=None: -s[..., 0]),  # minimisation
+        **{k: v for k, v in options.items() if k in names},
+    )
+    for pending in (None, latin_hypercube(2, bounds, seed=11)):
+        acq.set_X_pending(pending)
+        for q in (1, 3):
+            Z = latin_hypercube(40 * q, bounds, seed=12 + q).reshape(40, q, 2)
+            Z.requires_grad_(True)
+            exact = acq(Z)
+            (g_exact,) = torch.autograd.grad(exact.sum(), Z)
+            with _fast_moments(acq, q=q):
+                assert type(acq.model).__name__ == "CachedMoments"  # the fast path is taken
+                fast = acq(Z)
+                (g_fast,) = torch.autograd.grad(fast.sum(), Z)
+            assert acq.model is model  # restored
+            assert torch.allclose(fast, exact, rtol=1e-6, atol=1e-9), (cls.__name__, q)
+            assert torch.allclose(g_fast, g_exact, rtol=1e-4, atol=1e-7), (cls.__name__, q)
+    # And through the GA: sequential greedy with the fast path gives an in-box batch.
+    acq.set_X_pending(None)
+    candidates, values = optimize_acqf_ga(acq, bounds, q=2, seed=0)
+    assert candidates.shape == (2, 2) and torch.isfinite(values).all()
+    assert ((candidates >= bounds[0]) & (candidates <= bounds[1])).all()

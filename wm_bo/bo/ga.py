@@ -54,6 +54,14 @@ from typing import Any
 import torch
 from botorch.acquisition import AcquisitionFunction
 from botorch.acquisition.analytic import AnalyticAcquisitionFunction
+from botorch.acquisition.logei import qLogExpectedImprovement
+from botorch.acquisition.monte_carlo import (
+    MCAcquisitionFunction,
+    qExpectedImprovement,
+    qProbabilityOfImprovement,
+    qSimpleRegret,
+    qUpperConfidenceBound,
+)
 from botorch.exceptions.warnings import OptimizationWarning
 from botorch.generation.gen import gen_candidates_scipy
 from torch import Tensor
@@ -258,21 +266,34 @@ def ga_maximize(
     return GAResult(population=pop, fitness=fit, generations=generation)
 
 
+FAST_MC_ACQUISITIONS: tuple[type[MCAcquisitionFunction], ...] = (
+    qExpectedImprovement,
+    qLogExpectedImprovement,
+    qProbabilityOfImprovement,
+    qUpperConfidenceBound,
+    qSimpleRegret,
+)
+"""Monte-Carlo acquisitions that read the model only through ``posterior(X)``, and so run on
+``CachedMoments`` (``tests/bo/test_ga.py`` checks each, pending points included). The noisy
+ones (``qNoisyExpectedImprovement`` and its log) cache the model's internals and are left as
+they are."""
+
+
 @contextmanager
 def _fast_moments(acq_function: AcquisitionFunction, q: int) -> Iterator[None]:
-    """Evaluate an analytic acquisition on a ``SingleTaskGP`` through ``CachedMoments``.
+    """Evaluate an acquisition on a ``SingleTaskGP`` through ``CachedMoments``.
 
     Same values to rounding, several times faster per generation; the model is restored on
     exit. ``CachedMoments`` stands in for the whole model (what it does not compute itself
-    it takes from the model), so this holds for any analytic acquisition:
-    ``tests/bo/test_analytic_acquisitions.py`` runs every one in BoTorch. Anything else
-    (q > 1, Monte-Carlo acquisitions, other models) is left as it is.
+    it takes from the model), so this holds for any analytic acquisition at ``q = 1``
+    (``tests/bo/test_analytic_acquisitions.py`` runs every one in BoTorch) and for the
+    Monte-Carlo ones of :data:`FAST_MC_ACQUISITIONS` at any ``q``. Anything else (other
+    acquisitions, other models) is left as it is.
     """
     model = getattr(acq_function, "model", None)
+    analytic = q == 1 and isinstance(acq_function, AnalyticAcquisitionFunction)
     if not (
-        q == 1
-        and isinstance(acq_function, AnalyticAcquisitionFunction)
-        and supports_cached_moments(model)
+        (analytic or type(acq_function) in FAST_MC_ACQUISITIONS) and supports_cached_moments(model)
     ):
         yield
         return

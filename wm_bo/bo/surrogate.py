@@ -41,7 +41,7 @@ from gpytorch.kernels import MaternKernel, ScaleKernel
 from gpytorch.likelihoods import GaussianLikelihood
 from gpytorch.means import ConstantMean
 from gpytorch.mlls import ExactMarginalLogLikelihood
-from linear_operator.operators import DiagLinearOperator
+from linear_operator.operators import DenseLinearOperator, DiagLinearOperator
 from linear_operator.utils.cholesky import psd_safe_cholesky
 from torch import Tensor
 
@@ -314,7 +314,7 @@ class _Moments(GPyTorchPosterior):
     or directly) are the marginal moments at each point. The distribution, and with it
     everything else a ``GPyTorchPosterior`` offers (``rsample``, ``quantile``, ...), is
     built on first use, exactly: for one point per batch (``q = 1``) the normal with these
-    moments, otherwise the model's own.
+    moments, otherwise the normal of the points' joint covariance (``CachedMoments.joint``).
     """
 
     def __init__(self, mean: Tensor, variance: Tensor, make: Callable[[], MultivariateNormal]):
@@ -343,13 +343,16 @@ class _Moments(GPyTorchPosterior):
 
 
 class CachedMoments(torch.nn.Module):
-    """Posterior moments of a fitted ``SingleTaskGP`` at single points, computed directly.
+    """Posterior moments of a fitted ``SingleTaskGP``, computed directly from a cached factor.
 
     BoTorch evaluates an analytic acquisition on ``b x 1 x d`` points as ``b`` separate
     one-point posteriors, each of which re-forms the covariance of the training points and
     the test point (a ``b x (n+1) x (n+1)`` kernel). Here the training Cholesky factor is
     computed once and ``b`` points cost one ``b x n`` cross-covariance: several times faster,
-    the same values to rounding. Differentiable, so it also serves gradient-based polishing.
+    the same values to rounding. Several points per batch (a Monte-Carlo acquisition's
+    ``b x q x d``, pending points included) get their joint covariance the same way
+    (:meth:`joint`), so their samples are the model's to rounding too. Differentiable, so it
+    also serves gradient-based polishing.
 
     A stand-in for the model, complete as far as acquisitions can tell: ``posterior(X)``
     computes the mean and variance directly and builds anything else a posterior offers
@@ -443,6 +446,15 @@ class CachedMoments(torch.nn.Module):
                 posterior_transform=posterior_transform,
                 **kwargs,
             )
+        if X.shape[-2] > 1:
+            # Several points per batch (a Monte-Carlo acquisition, pending points included):
+            # their joint covariance, from the same cached factor.
+            mean, cov = self.joint(X)
+            var = torch.diagonal(cov, dim1=-2, dim2=-1).unsqueeze(-1)
+            # A linear operator, as the model's own covariance is: its root decomposition adds
+            # jitter where candidates nearly coincide, where a dense Cholesky would fail.
+            make = partial(MultivariateNormal, mean, DenseLinearOperator(cov))
+            return _Moments(mean.unsqueeze(-1), var, make)
         mean, var = self.moments(X)
         return _Moments(mean, var, partial(self._distribution, X, mean, var))
 
@@ -470,12 +482,43 @@ class CachedMoments(torch.nn.Module):
         var = (var * self._y_std**2).reshape(*shape, 1)
         return mean, var
 
+    def joint(self, X: Tensor) -> tuple[Tensor, Tensor]:
+        """Posterior mean and covariance of the ``q`` points of each batch of ``... x q x d``.
+
+        The same factor as :meth:`moments`: ``k(Xq, X) K^-1 k(X, Xq)`` subtracted from the
+        prior covariance of the ``q`` points, all ``... x q`` at once.
+
+        Returns:
+            ``... x q`` means and ``... x q x q`` covariances, in the units of the objective.
+
+        """
+        shape, q, d = X.shape[:-2], X.shape[-2], X.shape[-1]
+        flat = X.reshape(-1, d)
+        if self._matern is not None:
+            scale, shift, outputscale, train = self._matern
+            Z = torch.addcmul(shift, flat, scale)
+            k = _matern52_of(torch.cdist(Z, train), outputscale)
+            Zb = Z.reshape(-1, q, d)
+            # Squared distances clamped before the root, as GPyTorch does: the derivative of
+            # the root at 0 (a point with itself) would be infinite.
+            r = (Zb.unsqueeze(-2) - Zb.unsqueeze(-3)).pow(2).sum(-1).clamp_min(1e-30).sqrt()
+            prior = _matern52_of(r, outputscale)
+        else:
+            Z = (flat - self._offset) / self._coefficient
+            k = self._kernel.forward(Z, self._train_X)
+            Zb = Z.reshape(-1, q, d)
+            prior = self._kernel.forward(Zb, Zb)
+        mean = self._prior_mean + k @ self._alpha  # (B q)
+        v = torch.linalg.solve_triangular(self._L, k.transpose(-1, -2), upper=False)  # n x Bq
+        v = v.reshape(v.shape[0], -1, q).transpose(0, 1)  # B x n x q
+        cov = prior - v.transpose(-1, -2) @ v
+        mean = (mean * self._y_std + self._y_mean).reshape(*shape, q)
+        cov = (cov * self._y_std**2).reshape(*shape, q, q)
+        return mean, cov
+
     def _distribution(self, X: Tensor, mean: Tensor, variance: Tensor) -> MultivariateNormal:
-        """The exact posterior distribution: for one point per batch, a normal of its moments."""
-        if X.shape[-2] == 1:
-            return MultivariateNormal(mean.squeeze(-1), DiagLinearOperator(variance.squeeze(-1)))
-        # Several points: their covariance, which the moments do not carry.
-        return self._model.posterior(X).distribution
+        """The exact posterior distribution of one point per batch: a normal of its moments."""
+        return MultivariateNormal(mean.squeeze(-1), DiagLinearOperator(variance.squeeze(-1)))
 
 
 def _matern52(
@@ -492,8 +535,12 @@ def _matern52(
     inputs under the same map, ``outputscale`` the kernel's.
     """
     r = torch.cdist(torch.addcmul(shift, X, scale), train)  # √5-scaled distance
-    k = (1.0 + r + r * r / 3.0) * torch.exp(-r) * outputscale
-    return k, outputscale.expand(X.shape[0])
+    return _matern52_of(r, outputscale), outputscale.expand(X.shape[0])
+
+
+def _matern52_of(r: Tensor, outputscale: Tensor) -> Tensor:
+    """Matérn-5/2 covariance at √5-scaled distances ``r``: s (1 + r + r²/3) exp(−r)."""
+    return (1.0 + r + r * r / 3.0) * torch.exp(-r) * outputscale
 
 
 def supports_cached_moments(model: object) -> TypeGuard[SingleTaskGP]:
