@@ -48,8 +48,11 @@ def main() -> None:
             run_dir = args.out / case
             summary = run_optimization(config, run_dir, resume=(run_dir / HISTORY).exists())
             figures_for_dir(run_dir)
-            best = summary["best"]
-            print(f"{case}: best max |X| {best['objective_mm']:.4f} mm at {iteration_text(best)}")
+            best = summary.best
+            if best is None:
+                print(f"{case}: every evaluation failed")
+                continue
+            print(f"{case}: best max |X| {best.objective_mm:.4f} mm at {iteration_text(best)}")
     print(f"wall time {(time.perf_counter() - start) / 60:.1f} min")
 
 

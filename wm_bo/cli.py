@@ -172,14 +172,12 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
 
     config = load_config(args.config).with_seed(args.seed).with_scheduler(args.scheduler)
     summary = run_optimization(config, args.out, resume=args.resume, progress=not args.quiet)
-    best = summary["best"]
+    best = summary.best
     if best is None:
         print(f"every evaluation failed; wrote {args.out}", file=sys.stderr)
         return 1
-    print(
-        f"best max |X| = {best['objective_mm']:.4f} mm at {iteration_text(best)}; wrote {args.out}"
-    )
-    if summary.get("complete"):
+    print(f"best max |X| = {best.objective_mm:.4f} mm at {iteration_text(best)}; wrote {args.out}")
+    if summary.complete:
         figures = figures_for_dir(args.out)
         print(f"figures: {', '.join(str(p) for p in figures)}")
     return 0

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -35,6 +36,9 @@ from wm_bo.design_space import DV_BY_NAME, DesignSpace
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
 from wm_bo.washer.simulate import SimulationSettings
 from wm_bo.washer.spin import speed_rpm
+
+if TYPE_CHECKING:
+    from wm_bo.experiment.records import RunSummary
 
 STANDARD_COLOR = "tab:red"
 OPTIMUM_COLOR = "tab:blue"
@@ -226,11 +230,12 @@ def _best_so_far_index(y: np.ndarray) -> np.ndarray:
     return out
 
 
-def optimum_table(summaries: Mapping[str, Mapping], dvs: Sequence[str]) -> pd.DataFrame:
+def optimum_table(summaries: Mapping[str, RunSummary], dvs: Sequence[str]) -> pd.DataFrame:
     """Tables 2, 3: the optimum DV values, max |X| and iteration of each run.
 
     Args:
-        summaries: Run label (e.g. ``"LB"``) to its ``summary.json`` content.
+        summaries: Run label (e.g. ``"LB"``) to its ``summary.json``; a run whose every
+            evaluation failed (no best point) has NaN in its column.
         dvs: The varied DVs, in row order.
 
     Returns:
@@ -240,10 +245,7 @@ def optimum_table(summaries: Mapping[str, Mapping], dvs: Sequence[str]) -> pd.Da
 
     """
     rows: dict[str, dict[str, object]] = {}
-    units = {
-        s.get("config", {}).get("model", {}).get("damping_unit", DEFAULT_PARAMETERS.damping_unit)
-        for s in summaries.values()
-    }
+    units = {s.damping_unit or DEFAULT_PARAMETERS.damping_unit for s in summaries.values()}
     for name in dvs:
         dv = DV_BY_NAME[name]
         rows[name] = {"definition": f"{dv.label} ({dv.unit})"}
@@ -262,20 +264,22 @@ def optimum_table(summaries: Mapping[str, Mapping], dvs: Sequence[str]) -> pd.Da
     rows["F_X"] = {"definition": "Maximum displacement (mm)"}
     rows["IN"] = {"definition": "The optimum design's iteration number"}
     for run, summary in summaries.items():
-        best = summary["best"]
+        best = summary.best
         for key, row in rows.items():
-            if key in DV_BY_NAME:
-                row[run] = best["design"][key]
+            if best is None:
+                row[run] = np.nan
+            elif key in DV_BY_NAME:
+                row[run] = best.design[key]
             elif key == "F_X":
-                row[run] = best["objective_mm"]
+                row[run] = best.objective_mm
             elif key == "IN":
                 row[run] = (
-                    best["infill_iteration"]
-                    if best["phase"] == "infill"
-                    else f"{best['phase']} (evaluation {best['iteration']})"
+                    best.infill_iteration
+                    if best.phase == "infill"
+                    else f"{best.phase} (evaluation {best.iteration})"
                 )
             else:
-                row[run] = best.get("metrics", {}).get(row["metric"], np.nan)
+                row[run] = (best.metrics or {}).get(str(row["metric"]), np.nan)
     # object dtype keeps the iteration numbers integers beside the float rows.
     table = pd.DataFrame(list(rows.values()), index=list(rows), dtype=object)
     return table.drop(columns="metric", errors="ignore")

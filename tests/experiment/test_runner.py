@@ -19,7 +19,7 @@ def test_smoke_history_is_consistent(smoke_config, smoke_run):
     h = read_history(out / "history.csv")
     bo = smoke_config.bo
     assert list(h.columns) == history_columns(smoke_config.space)
-    assert len(h) == 1 + bo.n_init + bo.n_iter == summary["n_evaluations"]
+    assert len(h) == 1 + bo.n_init + bo.n_iter == summary.n_evaluations
     assert h["iteration"].tolist() == list(range(len(h)))
     assert h["phase"].tolist() == ["standard"] + ["initial"] * bo.n_init + ["infill"] * bo.n_iter
     assert h["infill_iteration"].tolist() == [0] * (1 + bo.n_init) + list(range(1, bo.n_iter + 1))
@@ -43,37 +43,35 @@ def test_smoke_history_is_consistent(smoke_config, smoke_run):
 def test_summary_matches_best_row(smoke_config, smoke_run):
     out, summary = smoke_run
     h = read_history(out / "history.csv")
-    assert read_json(out / "summary.json")["best"]["iteration"] == summary["best"]["iteration"]
+    assert read_json(out / "summary.json")["best"]["iteration"] == summary.best.iteration
     best = h.loc[h["objective_mm"].idxmin()]
-    assert summary["complete"] is True
-    assert summary["seed"] == smoke_config.seed
-    assert summary["best"]["iteration"] == best["iteration"]
-    assert summary["best"]["objective_mm"] == best["objective_mm"] == h["best_so_far_mm"].iloc[-1]
+    assert summary.complete is True
+    assert summary.seed == smoke_config.seed
+    assert summary.best.iteration == best["iteration"]
+    assert summary.best.objective_mm == best["objective_mm"] == h["best_so_far_mm"].iloc[-1]
     for name in smoke_config.dvs:
-        assert summary["best"]["design"][name] == best[name]
+        assert summary.best.design[name] == best[name]
     # The best design, re-simulated for Figs 11/15, gives the same number (deterministic).
-    assert summary["best"]["metrics"]["max_abs_x_mm"] == pytest.approx(
-        best["objective_mm"], rel=1e-12
-    )
+    assert summary.best.metrics["max_abs_x_mm"] == pytest.approx(best["objective_mm"], rel=1e-12)
     ts = pd.read_csv(out / "best_timeseries.csv")
     assert np.abs(ts["x_mm"]).max() <= best["objective_mm"] + 1e-9
-    assert summary["standard"]["objective_mm"] == h["objective_mm"].iloc[0]
-    assert set(summary["versions"]) >= {"python", "torch", "botorch", "mujoco"}
-    assert summary["config"]["dvs"] == list(smoke_config.dvs)
-    assert summary["timings"]["wall_time_s"] > 0
+    assert summary.standard.objective_mm == h["objective_mm"].iloc[0]
+    assert set(summary.versions) >= {"python", "torch", "botorch", "mujoco"}
+    assert summary.config["dvs"] == list(smoke_config.dvs) and summary.dvs == smoke_config.dvs
+    assert summary.wall_time_s == summary.timings["wall_time_s"] > 0
 
 
 @pytest.mark.parametrize("stop_after", [3, 6])
 def test_resume_gives_the_uninterrupted_history(smoke_config, smoke_run, tmp_path, stop_after):
     out = tmp_path / "run"
     partial = run_optimization(smoke_config, out, progress=False, stop_after=stop_after)
-    assert partial["complete"] is False and partial["n_evaluations"] == stop_after
+    assert partial.complete is False and partial.n_evaluations == stop_after
     assert len(read_history(out / "history.csv")) == stop_after
     run_optimization(smoke_config, out, progress=False, resume=True)
     resumed = read_history(out / "history.csv").drop(columns=TIMING)
     reference = read_history(smoke_run[0] / "history.csv").drop(columns=TIMING)
     pd.testing.assert_frame_equal(resumed, reference)
-    assert read_json(out / "summary.json")["best"] == smoke_run[1]["best"]
+    assert read_json(out / "summary.json")["best"] == smoke_run[1].best.to_dict()
 
 
 def test_resume_of_a_finished_run_runs_nothing(smoke_config, smoke_run, tmp_path):
@@ -84,7 +82,7 @@ def test_resume_of_a_finished_run_runs_nothing(smoke_config, smoke_run, tmp_path
     before = (out / "history.csv").read_text()
     summary = run_optimization(smoke_config, out, progress=False, resume=True)
     assert (out / "history.csv").read_text() == before
-    assert summary["best"] == smoke_run[1]["best"]
+    assert summary.best == smoke_run[1].best
 
 
 @pytest.mark.parametrize(
@@ -128,9 +126,9 @@ def test_failed_evaluations_are_recorded(smoke_config, tmp_path):
     h = read_history(tmp_path / "run" / "history.csv")
     assert (h["status"] == "failed").all() and h["reason"].str.contains("mm").all()
     assert h["objective_mm"].isna().all() and h["best_so_far_mm"].isna().all()
-    assert summary["best"] is None and summary["n_failed"] == 3
+    assert summary.best is None and summary.n_failed == 3
     # The standard design failed too: NaN in the returned summary, null in summary.json.
-    assert math.isnan(summary["standard"]["objective_mm"])
+    assert math.isnan(summary.standard.objective_mm)
     on_disk = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert on_disk["best"] is None and on_disk["n_failed"] == 3
     assert on_disk["standard"]["objective_mm"] is None
@@ -165,7 +163,7 @@ def test_user_acquisition_named_in_a_config_runs_end_to_end(tmp_path, monkeypatc
     summary = run_optimization(config, tmp_path / "run", progress=False)
     h = read_history(tmp_path / "run" / "history.csv")
     infill = h[h["phase"] == "infill"]
-    assert summary["complete"] and len(infill) == 2
+    assert summary.complete and len(infill) == 2
     assert set(infill["acquisition"]) == {"mylab_acq:my_lb"}
     assert np.isfinite(infill["acq_value"]).all()
     # A wrong option name or an unimportable module fails at load time, naming the key.

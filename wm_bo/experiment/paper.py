@@ -13,16 +13,17 @@ import time
 from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pandas as pd
 
 from wm_bo.design_space import DV_BY_NAME, make_design
+from wm_bo.errors import UserInputError
 from wm_bo.evaluators import make_evaluator
 from wm_bo.experiment.config import ExperimentConfig, load_config
 from wm_bo.experiment.mechanism import mechanism_table, mechanism_text, peak_speed
-from wm_bo.experiment.run_figures import figures_for_dir, iteration_text, run_space
+from wm_bo.experiment.records import BestPoint, RunSummary
+from wm_bo.experiment.run_figures import figures_for_dir, iteration_text
 from wm_bo.experiment.runner import (
     BEST_TIMESERIES,
     STANDARD_TIMESERIES,
@@ -31,7 +32,7 @@ from wm_bo.experiment.runner import (
     run_optimization,
 )
 from wm_bo.experiment.single import RESPONSE_PLOT, simulate_to_dir
-from wm_bo.experiment.store import HISTORY, SUMMARY, RunStore, read_history, read_json
+from wm_bo.experiment.store import HISTORY, SUMMARY, RunStore, read_history
 from wm_bo.experiment.sweep import SWEEP_CSV, run_sweep, trend_directions
 from wm_bo.figures import (
     markdown_table,
@@ -82,18 +83,33 @@ def default_configs_dir() -> Path:
 # --- the whole paper -------------------------------------------------------------------------
 
 
-def _case_study(config_path: Path, run_dir: Path, progress: bool) -> dict[str, Any]:
+def _case_study(config_path: Path, run_dir: Path, progress: bool) -> RunSummary:
     """Run, resume or reuse one case study; returns its summary."""
     return _run_case(load_config(config_path), run_dir, progress)
 
 
-def _run_case(config: ExperimentConfig, run_dir: Path, progress: bool) -> dict[str, Any]:
-    if (run_dir / SUMMARY).exists() and read_json(run_dir / SUMMARY).get("complete"):
+def _run_case(config: ExperimentConfig, run_dir: Path, progress: bool) -> RunSummary:
+    if RunSummary.is_complete(run_dir / SUMMARY):
         # Reused only if made with these settings; otherwise RunMismatchError says which.
         RunStore(run_dir, history_columns(config.space)).check(config.result_fields())
-        return read_json(run_dir / SUMMARY)
+        return RunSummary.from_json(run_dir / SUMMARY)
     resume = (run_dir / HISTORY).exists()
     return run_optimization(config, run_dir, resume=resume, progress=progress)
+
+
+def best_point(summary: RunSummary) -> BestPoint:
+    """A run's best point, which the report needs.
+
+    Raises:
+        UserInputError: if every evaluation of the run failed.
+
+    """
+    if summary.best is None:
+        raise UserInputError(
+            f"{summary.name}: every evaluation failed (history.csv gives each reason), so it "
+            "has no optimum to report; allowed: a config whose designs simulate"
+        )
+    return summary.best
 
 
 FOLLOWUP = "followup_damper_angles"
@@ -166,9 +182,9 @@ def _paper_design(case: str) -> dict[str, float]:
 
 def write_report(
     out_dir: Path,
-    summaries: Mapping[str, Mapping[str, Any]],
+    summaries: Mapping[str, RunSummary],
     sweep: pd.DataFrame,
-    standard: Mapping[str, Any],
+    standard: SimulationResult,
     wall_time_s: float,
     case_times: Mapping[str, float],
     version: str | None = None,
@@ -228,15 +244,16 @@ def _report_model(params: WasherParameters) -> list[str]:
 
 
 def _report_standard_and_sweep(
-    standard: Mapping[str, Any], sweep: pd.DataFrame, trends: pd.DataFrame
+    standard: SimulationResult, sweep: pd.DataFrame, trends: pd.DataFrame
 ) -> list[str]:
+    metrics = standard.metrics
     return [
         "## Standard design (Fig 8)",
         "",
-        f"max |X| = {standard['objective_mm']:.4f} mm, max |Y| = "
-        f"{standard['metrics'].get('max_abs_y_mm', np.nan):.4f} mm, max |Z| = "
-        f"{standard['metrics'].get('max_abs_z_mm', np.nan):.4f} mm; the largest X occurs at "
-        f"t = {standard['metrics'].get('time_of_max_x_s', np.nan):.1f} s "
+        f"max |X| = {standard.objective_mm:.4f} mm, max |Y| = "
+        f"{metrics.get('max_abs_y_mm', np.nan):.4f} mm, max |Z| = "
+        f"{metrics.get('max_abs_z_mm', np.nan):.4f} mm; the largest X occurs at "
+        f"t = {metrics.get('time_of_max_x_s', np.nan):.1f} s "
         "(the paper: every maximum in the transient).",
         "",
         "## Parametric analysis (Fig 9)",
@@ -257,31 +274,31 @@ def _report_table(
     out_dir: Path,
     study: str,
     runs: Mapping[str, str],
-    summaries: Mapping[str, Mapping[str, Any]],
+    summaries: Mapping[str, RunSummary],
     trends: pd.DataFrame,
 ) -> list[str]:
     table = TABLES[study]
     lines = [f"## Table {table.removeprefix('table')} ({study}: {', '.join(runs.values())})", ""]
     lines += [markdown_table(pd.read_csv(out_dir / "tables" / f"{table}.csv", index_col=0)), ""]
     for label, case in runs.items():
-        best = summaries[case]["best"]
-        dvs = list(summaries[case]["config"]["dvs"])
+        best = best_point(summaries[case])
+        dvs = list(summaries[case].dvs)
         lines.append(
-            f"- {label}: ours {best['objective_mm']:.4f} mm at "
+            f"- {label}: ours {best.objective_mm:.4f} mm at "
             f"{iteration_text(best)} (paper {PAPER_RESULTS[case]['F_X']:.4f} mm at "
             f"iteration {PAPER_RESULTS[case]['IN']}); at a bound: ours "
-            f"{_at_bounds(best['design'], dvs)}; paper {_at_bounds(_paper_design(case), dvs)}."
+            f"{_at_bounds(best.design, dvs)}; paper {_at_bounds(_paper_design(case), dvs)}."
         )
-        lines += _bound_consistency(best["design"], dvs, trends)
+        lines += _bound_consistency(best.design, dvs, trends)
     return [*lines, ""]
 
 
-def _report_dimensions(summaries: Mapping[str, Mapping[str, Any]]) -> list[str]:
+def _report_dimensions(summaries: Mapping[str, RunSummary]) -> list[str]:
     lines = []
     for label in ("LB", "EI"):
-        c1 = summaries[STUDIES["case1"][label]]["best"]["objective_mm"]
-        c2 = summaries[STUDIES["case2"][label]]["best"]["objective_mm"]
-        bo2 = summaries[STUDIES["case2"][label]]["config"]["bo"]
+        c1 = best_point(summaries[STUDIES["case1"][label]]).objective_mm
+        run2 = summaries[STUDIES["case2"][label]]
+        c2 = best_point(run2).objective_mm
         lines.append(
             f"- 9 DVs beat 5 under {label}: {'yes' if c2 < c1 else 'no'} ({c2:.4f} vs "
             f"{c1:.4f} mm; the paper: yes, "
@@ -292,47 +309,47 @@ def _report_dimensions(summaries: Mapping[str, Mapping[str, Any]]) -> list[str]:
             lines.append(
                 "  The 9-DV box contains the 5-DV optimum (its four damper angles at their "
                 f"nominal values), so a design of at most {c1:.4f} mm exists there: not "
-                f"finding it in {bo2['n_init']} + {bo2['n_iter']} evaluations is the search's "
+                f"finding it in {run2.n_init} + {run2.n_iter} evaluations is the search's "
                 "shortfall in 9 dimensions with one seed, not a property of the model."
             )
     return lines
 
 
-def _report_followup(summaries: Mapping[str, Mapping[str, Any]]) -> list[str]:
+def _report_followup(summaries: Mapping[str, RunSummary]) -> list[str]:
     follow = summaries.get(FOLLOWUP)
-    if not (follow and follow.get("best")):
+    if follow is None or follow.best is None:
         return []
-    fb, cfg = follow["best"], follow["config"]
-    c1 = min(summaries[c]["best"]["objective_mm"] for c in STUDIES["case1"].values())
-    angles = ", ".join(f"{k} = {fb['design'][k]:.2f}" for k in DAMPER_ANGLES)
+    fb = follow.best
+    c1 = min(best_point(summaries[c]).objective_mm for c in STUDIES["case1"].values())
+    angles = ", ".join(f"{k} = {fb.design[k]:.2f}" for k in DAMPER_ANGLES)
     verdict = (
         "so in our model the damper angles do improve on the best 5-DV design"
-        if fb["objective_mm"] < c1
+        if fb.objective_mm < c1
         else "so in our model the damper angles add nothing to the best 5-DV design"
     )
     return [
         f"- Follow-up (`{FOLLOWUP}/`): the four damper angles optimised with the other "
-        f"five DVs fixed at the best case-1 optimum ({cfg['bo']['n_init']} + "
-        f"{cfg['bo']['n_iter']} EI evaluations) reach {fb['objective_mm']:.4f} mm against "
-        f"{c1:.4f} mm ({angles}; at a bound: {_at_bounds(fb['design'], list(cfg['dvs']))})"
+        f"five DVs fixed at the best case-1 optimum ({follow.n_init} + "
+        f"{follow.n_iter} EI evaluations) reach {fb.objective_mm:.4f} mm against "
+        f"{c1:.4f} mm ({angles}; at a bound: {_at_bounds(fb.design, list(follow.dvs))})"
         f", {verdict}."
     ]
 
 
-def _report_acquisitions(summaries: Mapping[str, Mapping[str, Any]]) -> list[str]:
+def _report_acquisitions(summaries: Mapping[str, RunSummary]) -> list[str]:
     lines = []
     for study, runs in STUDIES.items():
-        lb, ei = (summaries[runs[k]]["best"] for k in ("LB", "EI"))
+        lb, ei = (best_point(summaries[runs[k]]) for k in ("LB", "EI"))
         p_lb, p_ei = (PAPER_RESULTS[runs[k]] for k in ("LB", "EI"))
         lines.append(
             f"- EI beats LB in {study}: lower value "
-            f"{'yes' if ei['objective_mm'] < lb['objective_mm'] else 'no'} "
-            f"({ei['objective_mm']:.4f} vs {lb['objective_mm']:.4f} mm), found earlier "
-            f"{'yes' if ei['iteration'] < lb['iteration'] else 'no'} ({iteration_text(ei)} vs "
+            f"{'yes' if ei.objective_mm < lb.objective_mm else 'no'} "
+            f"({ei.objective_mm:.4f} vs {lb.objective_mm:.4f} mm), found earlier "
+            f"{'yes' if ei.iteration < lb.iteration else 'no'} ({iteration_text(ei)} vs "
             f"{iteration_text(lb)}); the paper: {p_ei['F_X']} vs {p_lb['F_X']} mm at "
             f"iterations {p_ei['IN']} vs {p_lb['IN']}."
         )
-        gap = abs(ei["objective_mm"] - lb["objective_mm"]) / lb["objective_mm"]
+        gap = abs(ei.objective_mm - lb.objective_mm) / lb.objective_mm
         lines.append(
             f"  The two differ by {100 * gap:.2f} %, from one seed each: which acquisition is "
             "better is a question for repeated seeds (the paper's runs are single too)."
@@ -355,16 +372,16 @@ _REPORT_FOOTER = [
 
 
 def _trend_reasons(
-    trends: pd.DataFrame, standard: Mapping[str, Any], params: WasherParameters
+    trends: pd.DataFrame, standard: SimulationResult, params: WasherParameters
 ) -> list[str]:
     """One bullet per DV whose direction differs from the paper's, with its mechanism.
 
     The mechanism is the linear model's account of what moves between the DV's bounds at the
     drum speed of the standard design's peak (:mod:`wm_bo.experiment.mechanism`).
     """
-    if standard["status"] != "ok":
+    if standard.status != "ok":
         return ["- the standard design failed; no mechanism to compute"]
-    speed = peak_speed(standard["metrics"], make_design()["W"], params)
+    speed = peak_speed(standard.metrics, make_design()["W"], params)
     mech = mechanism_table(params, speed)
     lines = [
         f"The standard design peaks at {speed:.0f} rpm; at that speed, from each DV's lower to "
@@ -425,7 +442,7 @@ def _standard_and_sweep(
 
 
 def _study_figures_and_table(
-    out: Path, study: str, runs: Mapping[str, str], summaries: Mapping[str, Mapping[str, Any]]
+    out: Path, study: str, runs: Mapping[str, str], summaries: Mapping[str, RunSummary]
 ) -> None:
     """One case study's convergence, standard-vs-optimum and DV-trace figures and its table."""
     figs = out / "figures"
@@ -438,7 +455,7 @@ def _study_figures_and_table(
         figs / f"fig{vs}_standard_vs_optimum_{study}.png",
     )
     for number, (label, case) in zip(traces, runs.items(), strict=True):
-        space = run_space(summaries[case])
+        space = summaries[case].space
         plot_dv_traces(
             histories[label],
             space,
@@ -447,7 +464,7 @@ def _study_figures_and_table(
         )
     ours = optimum_table(
         {label: summaries[c] for label, c in runs.items()},
-        run_space(summaries[runs["LB"]]).names,
+        summaries[runs["LB"]].space.names,
     )
     for label, case in runs.items():
         ours[f"paper {label}"] = pd.Series(
@@ -494,7 +511,7 @@ def reproduce(
     standard, sweep = _standard_and_sweep(out, settings, workers, progress)
     times["sweep"] = time.perf_counter() - t
 
-    summaries: dict[str, dict[str, Any]] = {}
+    summaries: dict[str, RunSummary] = {}
     for case, path in config_paths.items():
         t = time.perf_counter()
         summaries[case] = _case_study(path, out / case, progress)
@@ -503,10 +520,10 @@ def reproduce(
 
     t = time.perf_counter()
     case1_best = min(
-        (summaries[c]["best"] for c in STUDIES["case1"].values()),
-        key=lambda b: b["objective_mm"],
+        (best_point(summaries[c]) for c in STUDIES["case1"].values()),
+        key=lambda b: b.objective_mm,
     )
-    followup = followup_config(config_paths[STUDIES["case1"]["LB"]], case1_best["design"])
+    followup = followup_config(config_paths[STUDIES["case1"]["LB"]], case1_best.design)
     summaries[FOLLOWUP] = _run_case(followup, out / FOLLOWUP, progress)
     figures_for_dir(out / FOLLOWUP)
     times[FOLLOWUP] = time.perf_counter() - t
@@ -514,5 +531,5 @@ def reproduce(
     for study, runs in STUDIES.items():
         _study_figures_and_table(out, study, runs, summaries)
     return write_report(
-        out, summaries, sweep, standard.to_dict(), time.perf_counter() - start, times, version
+        out, summaries, sweep, standard, time.perf_counter() - start, times, version
     )

@@ -6,16 +6,15 @@ a folder without loading it.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import math
 from pathlib import Path
-from typing import Any
 
 import pandas as pd
 
-from wm_bo.design_space import DesignSpace
+from wm_bo.experiment.records import BestPoint, RunSummary, SimulationSummary
 from wm_bo.experiment.runner import BEST_TIMESERIES, STANDARD_TIMESERIES
 from wm_bo.experiment.single import RESPONSE_PLOT, TIMESERIES
-from wm_bo.experiment.store import HISTORY, SUMMARY, read_history, read_json
+from wm_bo.experiment.store import HISTORY, SUMMARY, read_history
 from wm_bo.experiment.sweep import SWEEP_CSV, SWEEP_PLOT, trend_directions
 from wm_bo.figures import (
     optimum_table,
@@ -26,12 +25,6 @@ from wm_bo.figures import (
     plot_sweep,
     write_table,
 )
-
-
-def run_space(summary: Mapping[str, Any]) -> DesignSpace:
-    """The design space a run's ``summary.json`` was made over."""
-    config = summary["config"]
-    return DesignSpace.from_names(config["dvs"], config.get("fixed"))
 
 
 def figures_for_dir(run_dir: str | Path) -> list[Path]:
@@ -48,10 +41,10 @@ def figures_for_dir(run_dir: str | Path) -> list[Path]:
     """
     run_dir = Path(run_dir)
     if (run_dir / HISTORY).exists():
-        summary = read_json(run_dir / SUMMARY)
+        summary = RunSummary.from_json(run_dir / SUMMARY)
         history = read_history(run_dir / HISTORY)
-        space = run_space(summary)
-        name = summary["name"]
+        space = summary.space
+        name = summary.name
         out = run_dir / "figures"
         paths = [
             plot_convergence({name: history}, out / "convergence.png"),
@@ -65,7 +58,7 @@ def figures_for_dir(run_dir: str | Path) -> list[Path]:
                     out / "standard_vs_optimum.png",
                 )
             )
-        if summary.get("best"):
+        if summary.best is not None:
             paths += write_table(optimum_table({name: summary}, space.names), out / "optimum")
         return paths
     if (run_dir / SWEEP_CSV).exists():
@@ -77,10 +70,10 @@ def figures_for_dir(run_dir: str | Path) -> list[Path]:
     if (run_dir / TIMESERIES).exists():
         title = ""
         if (run_dir / SUMMARY).exists():
-            result = read_json(run_dir / SUMMARY)
-            peak = result.get("objective_mm")
-            title = f"{result.get('status')}: max |X| = " + (
-                f"{peak:.4f} mm" if peak is not None else "n/a"
+            result = SimulationSummary.from_json(run_dir / SUMMARY)
+            peak = result.objective_mm
+            title = f"{result.status}: max |X| = " + (
+                f"{peak:.4f} mm" if math.isfinite(peak) else "n/a"
             )
         series = pd.read_csv(run_dir / TIMESERIES)
         return [plot_response(series, run_dir / RESPONSE_PLOT, title)]
@@ -90,8 +83,8 @@ def figures_for_dir(run_dir: str | Path) -> list[Path]:
     )
 
 
-def iteration_text(best: Mapping[str, Any]) -> str:
+def iteration_text(best: BestPoint) -> str:
     """Where a run's best row lies, in the paper's numbering (0 = standard, k = k-th infill)."""
-    if best["phase"] == "infill":
-        return f"iteration {best['infill_iteration']}"
-    return f"{best['phase']} point (evaluation {best['iteration']})"
+    if best.phase == "infill":
+        return f"iteration {best.infill_iteration}"
+    return f"{best.phase} point (evaluation {best.iteration})"

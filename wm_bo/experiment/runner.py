@@ -24,9 +24,9 @@ import platform
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from importlib import metadata
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -43,51 +43,27 @@ from wm_bo.bo import (
 from wm_bo.design_space import DV_BY_NAME, DesignSpace
 from wm_bo.evaluators import Evaluator, make_evaluator
 from wm_bo.experiment.config import ExperimentConfig
+from wm_bo.experiment.records import (
+    BestPoint,
+    HistoryPhase,
+    HistoryRow,
+    RunSummary,
+    StandardPoint,
+    best_of,
+)
 from wm_bo.experiment.store import RunMismatchError, RunStore, run_lock, writable_folder
 from wm_bo.objective import Evaluation, WasherObjective, default_timeout_s
-from wm_bo.washer.simulate import simulate
+from wm_bo.washer.simulate import SimulationResult, simulate
 
-TIMING_COLUMNS = ("sim_time_s", "fit_time_s", "acq_time_s")
+TIMING_COLUMNS = HistoryRow.TIMING_COLUMNS
 STANDARD_TIMESERIES = "standard_timeseries.csv"
 BEST_TIMESERIES = "best_timeseries.csv"
 PACKAGES = ("wm-bo", "torch", "botorch", "gpytorch", "mujoco", "numpy", "scipy", "pandas")
 
 
-def record_fields(record: EvaluationRecord, names: Sequence[str]) -> dict[str, Any]:
-    """The history columns an infill's record fills: acquisition, timings, GP hyperparameters."""
-    fields: dict[str, Any] = dict(
-        acquisition=record.acquisition or "",
-        acq_value=float(record.acq_value),
-        fit_time_s=record.fit_time_s,
-        acq_time_s=record.acq_time_s,
-        gp_outputscale=float(record.outputscale),
-        gp_noise=float(record.noise),
-    )
-    for n, ls in zip(names, record.lengthscales or (), strict=False):
-        fields[f"gp_lengthscale_{n}"] = float(ls)
-    return fields
-
-
 def history_columns(space: DesignSpace) -> list[str]:
-    """Columns of ``history.csv`` for a design space."""
-    dvs = list(space.names)
-    return [
-        "iteration",
-        "infill_iteration",
-        "phase",
-        *dvs,
-        "objective_mm",
-        "best_so_far_mm",
-        "acquisition",
-        "acq_value",
-        "status",
-        "reason",
-        *TIMING_COLUMNS,
-        "gp_outputscale",
-        "gp_noise",
-        *(f"gp_lengthscale_{n}" for n in dvs),
-        *(f"u_{n}" for n in dvs),
-    ]
+    """Columns of ``history.csv`` for a design space (:meth:`HistoryRow.columns`)."""
+    return HistoryRow.columns(space.names)
 
 
 def standard_design(space: DesignSpace) -> dict[str, float]:
@@ -122,10 +98,8 @@ class _History:
     def __init__(self, store: RunStore, space: DesignSpace, rows: pd.DataFrame) -> None:
         self.store = store
         self.space = space
-        self.rows: list[dict[str, Any]] = [
-            {str(k): v for k, v in r.items()} for r in rows.to_dict("records")
-        ]
-        finite = [r["objective_mm"] for r in self.rows if math.isfinite(r["objective_mm"])]
+        self.rows = HistoryRow.from_frame(rows, space.names)
+        finite = [r.objective_mm for r in self.rows if math.isfinite(r.objective_mm)]
         self.best = min(finite, default=math.nan)
 
     def __len__(self) -> int:
@@ -133,36 +107,30 @@ class _History:
 
     def add(
         self,
-        phase: str,
+        phase: HistoryPhase,
         u: np.ndarray,
         ev: Evaluation,
         infill_iteration: int = 0,
         record: EvaluationRecord | None = None,
-    ) -> dict[str, Any]:
+    ) -> HistoryRow:
         if math.isfinite(ev.objective_mm) and not ev.objective_mm >= self.best:
             self.best = ev.objective_mm
-        row: dict[str, Any] = {
-            "iteration": len(self.rows),
-            "infill_iteration": infill_iteration,
-            "phase": phase,
-            **{n: float(ev.design[n]) for n in self.space.names},
-            "objective_mm": ev.objective_mm,
-            "best_so_far_mm": self.best,
-            "acquisition": "",
-            "acq_value": math.nan,
-            "status": ev.status,
-            "reason": ev.reason,
-            "sim_time_s": ev.sim_time_s,
-            "fit_time_s": 0.0,
-            "acq_time_s": 0.0,
-            "gp_outputscale": math.nan,
-            "gp_noise": math.nan,
-            **{f"gp_lengthscale_{n}": math.nan for n in self.space.names},
-            **{f"u_{n}": float(v) for n, v in zip(self.space.names, u, strict=True)},
-        }
+        names = self.space.names
+        row = HistoryRow(
+            iteration=len(self.rows),
+            infill_iteration=infill_iteration,
+            phase=phase,
+            design={n: float(ev.design[n]) for n in names},
+            objective_mm=ev.objective_mm,
+            best_so_far_mm=self.best,
+            status=ev.status,
+            reason=ev.reason,
+            sim_time_s=ev.sim_time_s,
+            unit={n: float(v) for n, v in zip(names, u, strict=True)},
+        )
         if record is not None:
-            row.update(record_fields(record, self.space.names))
-        self.store.append(row)
+            row = row.with_infill(record)
+        self.store.append(row.to_record())
         self.rows.append(row)
         return row
 
@@ -173,19 +141,16 @@ class _History:
         warm-started its next fit from.
         """
         out: list[GPHyperparameters | None] = []
-        for r in (r for r in self.rows if r["phase"] in phases):
-            ls = tuple(float(r[f"gp_lengthscale_{n}"]) for n in self.space.names)
-            if all(math.isnan(v) for v in ls):
-                out.append(None)
-            else:
-                out.append(GPHyperparameters(ls, float(r["gp_outputscale"]), float(r["gp_noise"])))
+        for r in (r for r in self.rows if r.phase in phases):
+            ls = r.lengthscales
+            out.append(None if ls is None else GPHyperparameters(ls, r.gp_outputscale, r.gp_noise))
         return out
 
     def points(self, phases: tuple[str, ...]) -> tuple[torch.Tensor, torch.Tensor]:
         """Unit-cube points (``n x d``) and objectives (``n``, NaN if failed) of some phases."""
-        rows = [r for r in self.rows if r["phase"] in phases]
-        U = [[r[f"u_{n}"] for n in self.space.names] for r in rows]
-        y = [r["objective_mm"] for r in rows]
+        rows = [r for r in self.rows if r.phase in phases]
+        U = [[r.unit[n] for n in self.space.names] for r in rows]
+        y = [r.objective_mm for r in rows]
         dim = self.space.dim
         return (
             torch.tensor(U, dtype=torch.float64).reshape(-1, dim),
@@ -225,7 +190,7 @@ def run_optimization(
     evaluator: Evaluator | None = None,
     progress: bool = True,
     stop_after: int | None = None,
-) -> dict[str, Any]:
+) -> RunSummary:
     """Run (or resume) one case study and write its folder.
 
     Writes ``history.csv`` (a row per evaluation as it completes), ``config.json`` (the
@@ -275,7 +240,7 @@ def _run_locked(
     evaluator: Evaluator | None,
     progress: bool,
     stop_after: int | None,
-) -> dict[str, Any]:
+) -> RunSummary:
     """The body of :func:`run_optimization`, with the folder's lock held."""
     space = config.space
     bo = config.bo
@@ -304,10 +269,10 @@ def _run_locked(
     )
     last = [time.perf_counter()]
 
-    def tick(row: dict[str, Any]) -> None:
+    def tick(row: HistoryRow) -> None:
         now = time.perf_counter()
         bar.set_postfix(
-            it=row["iteration"],
+            it=row.iteration,
             best=f"{history.best:.4f} mm",
             s_per_eval=f"{now - last[0]:.1f}",
             refresh=False,
@@ -338,7 +303,7 @@ def _infill(
     objective: WasherObjective,
     history: _History,
     limit: int,
-    tick: Callable[[dict[str, Any]], None],
+    tick: Callable[[HistoryRow], None],
 ) -> None:
     """Continue ``minimize`` from every finished evaluation until ``limit`` rows exist."""
     bo = config.bo
@@ -346,7 +311,7 @@ def _infill(
     X_init, y_init = history.points(phases)
     hyperparameters_init = history.hyperparameters(phases)
     n_init = bo.n_init + int(bo.include_standard)
-    n_infill_done = sum(r["phase"] == "infill" for r in history.rows)
+    n_infill_done = sum(r.phase == "infill" for r in history.rows)
     pending: deque[Evaluation] = deque()
 
     def f(U: torch.Tensor) -> torch.Tensor:
@@ -383,20 +348,14 @@ def _infill(
     )
 
 
-def best_row(history: pd.DataFrame) -> pd.Series | None:
-    """The first row with the lowest finite objective (None if every evaluation failed)."""
-    ok = history[np.isfinite(history["objective_mm"].astype(float))]
-    return None if ok.empty else ok.loc[ok["objective_mm"].idxmin()]
-
-
 def finish(
     config: ExperimentConfig,
     out_dir: str | Path,
-    rows: list[dict[str, Any]],
+    rows: Sequence[HistoryRow],
     wall_time_s: float,
     *,
     complete: bool,
-) -> dict[str, Any]:
+) -> RunSummary:
     """Write ``summary.json`` (and, for a complete run, the standard and best time series).
 
     The two time series (for Figs 11 and 15) come from re-simulating the standard and the
@@ -404,44 +363,43 @@ def finish(
     deterministic.
     """
     out_dir = Path(out_dir)
-    history = pd.DataFrame(rows, columns=history_columns(config.space))
     space = config.space
-    summary: dict[str, Any] = {
-        "name": config.name,
-        "complete": complete,
-        "seed": config.seed,
-        "n_evaluations": len(history),
-        "n_failed": int((history["status"] != "ok").sum()),
-        "best": None,
-        "standard": None,
-        "config": config.to_dict(),
-        "versions": package_versions(),
-        "timings": {
+    history = pd.DataFrame([r.to_record() for r in rows], columns=history_columns(space))
+    row = best_of(rows)
+    best = None
+    if row is not None:
+        best = BestPoint.from_row(row, space.design([row.design[n] for n in space.names]))
+    standard = StandardPoint(float(rows[0].objective_mm)) if rows else None
+    if complete:
+        settings = config.simulation.settings()
+
+        def resimulate(design: dict[str, float], name: str) -> SimulationResult:
+            result = simulate(design, config.params, settings)
+            assert result.timeseries is not None  # simulate() returns it unless told not to
+            result.timeseries.to_csv(out_dir / name, index=False)
+            return result
+
+        if standard is not None:
+            result = resimulate(standard_design(space), STANDARD_TIMESERIES)
+            standard = replace(standard, design=result.design, metrics=result.metrics)
+        if best is not None:
+            result = resimulate(best.design, BEST_TIMESERIES)
+            best = replace(best, design=result.design, metrics=result.metrics)
+    summary = RunSummary(
+        name=config.name,
+        complete=complete,
+        seed=config.seed,
+        n_evaluations=len(rows),
+        n_failed=sum(r.status != "ok" for r in rows),
+        best=best,
+        standard=standard,
+        config=config.to_dict(),
+        versions=package_versions(),
+        timings={
             "wall_time_s": wall_time_s,
             **{f"{c}_total": float(history[c].sum()) for c in TIMING_COLUMNS},
             "sim_time_s_mean": float(history["sim_time_s"].mean()) if len(history) else None,
         },
-    }
-    best = best_row(history)
-    if best is not None:
-        summary["best"] = {
-            "iteration": int(best["iteration"]),
-            "infill_iteration": int(best["infill_iteration"]),
-            "phase": best["phase"],
-            "objective_mm": float(best["objective_mm"]),
-            "design": space.design([float(best[n]) for n in space.names]),
-        }
-    if len(history):
-        summary["standard"] = {"objective_mm": float(history["objective_mm"].iloc[0])}
-    if complete:
-        settings = config.simulation.settings()
-        for key, name in (("standard", STANDARD_TIMESERIES), ("best", BEST_TIMESERIES)):
-            if summary[key] is None:
-                continue
-            design = summary[key].get("design") or standard_design(space)
-            result = simulate(design, config.params, settings)
-            assert result.timeseries is not None  # simulate() returns it unless told not to
-            result.timeseries.to_csv(out_dir / name, index=False)
-            summary[key].update(design=result.design, metrics=result.metrics)
+    )
     RunStore(out_dir, history_columns(space)).write_summary(summary)
     return summary

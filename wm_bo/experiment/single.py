@@ -10,7 +10,7 @@ from collections.abc import Mapping
 from pathlib import Path
 
 from wm_bo.design_space import make_design
-from wm_bo.experiment.store import write_json
+from wm_bo.experiment.records import SimulationSummary
 from wm_bo.washer.model import SolverSettings, build_model
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
 from wm_bo.washer.simulate import SimulationResult, SimulationSettings, simulate
@@ -46,15 +46,14 @@ def simulate_to_dir(
     result = simulate(values, params, settings)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    summary = result.to_dict()
-    summary["settings"] = {
+    run_settings = {
         "duration_s": settings.duration,
         "timestep_s": settings.solver.timestep,
         "integrator": settings.solver.integrator,
         "damping_unit": params.damping_unit,
         "spin_profile": params.spin_profile,
     }
-    write_json(out / SUMMARY, summary)
+    SimulationSummary.from_dict({**result.to_dict(), "settings": run_settings}).write(out / SUMMARY)
     series = result.timeseries
     assert series is not None  # simulate() was asked for it
     series.to_csv(out / TIMESERIES, index=False)

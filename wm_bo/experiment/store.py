@@ -23,11 +23,14 @@ import tempfile
 import warnings
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import pandas as pd
 
 from wm_bo.errors import FaultWarning, MissingFileError, UserInputError
+
+if TYPE_CHECKING:  # records imports this module
+    from wm_bo.experiment.records import RunSummary
 
 HISTORY = "history.csv"
 SUMMARY = "summary.json"
@@ -283,6 +286,6 @@ class RunStore:
             fh.flush()
             os.fsync(fh.fileno())
 
-    def write_summary(self, summary: Mapping[str, Any]) -> None:
+    def write_summary(self, summary: RunSummary) -> None:
         """Write ``summary.json``."""
-        write_json(self.root / SUMMARY, summary)
+        summary.write(self.root / SUMMARY)

@@ -45,8 +45,9 @@ import pandas as pd
 from wm_bo.experiment.baselines import METHODS
 from wm_bo.experiment.paper import code_version
 from wm_bo.experiment.problems import Problem
+from wm_bo.experiment.records import RunSummary
 from wm_bo.experiment.stats import ALPHA, Comparison, holm, paired_lower, unpaired_lower
-from wm_bo.experiment.store import HISTORY, SUMMARY, read_history, read_json
+from wm_bo.experiment.store import HISTORY, SUMMARY, read_history
 from wm_bo.experiment.study import BestKnown, Study, Task, run_dir
 from wm_bo.study_figures import (
     plot_ecdf,
@@ -115,7 +116,11 @@ def load_run(out: Path, task: Task) -> RunData | None:
         best_u = history[u_cols].to_numpy(dtype=float)[
             np.nanargmin(np.where(finite, values[: len(history)], np.nan))
         ]
-    summary = read_json(folder / SUMMARY) if (folder / SUMMARY).exists() else {}
+    wall_time_s = (
+        RunSummary.from_json(folder / SUMMARY).wall_time_s
+        if (folder / SUMMARY).exists()
+        else math.nan
+    )
     return RunData(
         task,
         values,
@@ -123,7 +128,7 @@ def load_run(out: Path, task: Task) -> RunData | None:
         initial,
         best_u,
         int((history["status"] != "ok").sum()),
-        float(summary.get("timings", {}).get("wall_time_s") or math.nan),
+        wall_time_s,
         len(history) >= problem.budget,
     )
 

@@ -25,7 +25,6 @@ import time
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from types import SimpleNamespace
 from typing import Any, TypeVar
 
 import numpy as np
@@ -36,13 +35,16 @@ from wm_bo.bo import EvaluationRecord, minimize
 from wm_bo.evaluators import Failed, SerialEvaluator
 from wm_bo.experiment.baselines import BudgetExhausted, Method, unit_bounds
 from wm_bo.experiment.problems import Problem
-from wm_bo.experiment.runner import (
-    history_columns,
-    package_versions,
-    record_fields,
-    run_optimization,
+from wm_bo.experiment.records import (
+    BestPoint,
+    HistoryPhase,
+    HistoryRow,
+    RunSummary,
+    as_phase,
+    best_of,
 )
-from wm_bo.experiment.store import HISTORY, SUMMARY, RunMismatchError, RunStore, read_json
+from wm_bo.experiment.runner import package_versions, run_optimization
+from wm_bo.experiment.store import HISTORY, SUMMARY, RunMismatchError, RunStore
 from wm_bo.objective import Evaluation
 
 LOCK = ".study.lock"
@@ -88,8 +90,7 @@ class _GuardedEvaluator(SerialEvaluator):
 
 def run_columns(problem: Problem) -> list[str]:
     """``history.csv``'s columns for a problem (those of ``optimize``, the problem's names)."""
-    # history_columns reads only the space's names; a test function has no DesignSpace.
-    return history_columns(SimpleNamespace(names=problem.names))  # type: ignore[arg-type]
+    return HistoryRow.columns(problem.names)
 
 
 def run_fingerprint(problem: Problem, method: Method, seed: int) -> dict[str, Any]:
@@ -130,7 +131,7 @@ def is_complete(run_dir: Path, problem: Problem, method: Method, seed: int) -> b
         else run_fingerprint(problem, method, seed)
     )
     RunStore(run_dir, run_columns(problem)).check(expected)
-    return bool(read_json(summary_path).get("complete"))
+    return RunSummary.from_json(summary_path).complete
 
 
 class Recorder:
@@ -149,49 +150,42 @@ class Recorder:
     ) -> None:
         self.store = store
         self.problem = problem
-        self.rows: list[dict[str, Any]] = [
-            {str(k): v for k, v in r.items()} for r in done.to_dict("records")
-        ]
+        self.rows = HistoryRow.from_frame(done, problem.names)
         self.n_stored = len(self.rows)
         self.budget = problem.budget
         self.count = 0
         self.guard = guard
         self.objective = problem.objective(_GuardedEvaluator(guard))
-        self.pending: list[dict[str, Any]] = []
+        self.pending: list[int] = []  # positions in rows of the rows annotate will write
 
     def _replay(self, u: np.ndarray, index: int) -> float:
         row = self.rows[index]
-        stored = np.array([row[f"u_{n}"] for n in self.problem.names])
+        stored = np.array([row.unit[n] for n in self.problem.names])
         if not np.allclose(stored, u, rtol=0.0, atol=1e-12):
             raise RunMismatchError(
                 f"--resume: {self.store.root} evaluation {index + 1} was at {stored.tolist()}, "
                 f"the method now proposes {u.tolist()}; allowed: a deterministic method, or a "
                 "new --out"
             )
-        return float(row["objective_mm"])
+        return float(row.objective_mm)
 
-    def _row(self, phase: str, u: np.ndarray, ev: Evaluation) -> dict[str, Any]:
+    def _row(self, phase: HistoryPhase, u: np.ndarray, ev: Evaluation) -> HistoryRow:
         names = self.problem.names
-        previous = self.rows[-1]["best_so_far_mm"] if self.rows else math.nan
+        previous = self.rows[-1].best_so_far_mm if self.rows else math.nan
         value = ev.objective_mm
         best = value if math.isfinite(value) and not value >= previous else previous
-        row: dict[str, Any] = dict.fromkeys(self.store.columns, math.nan)
-        row.update({n: float(ev.design[n]) for n in names})
-        row.update({f"u_{n}": float(v) for n, v in zip(names, u, strict=True)})
-        row.update(
+        return HistoryRow(
             iteration=len(self.rows) + 1,
-            infill_iteration=sum(r["phase"] == "infill" for r in self.rows) + (phase == "infill"),
+            infill_iteration=sum(r.phase == "infill" for r in self.rows) + (phase == "infill"),
             phase=phase,
+            design={n: float(ev.design[n]) for n in names},
             objective_mm=value,
             best_so_far_mm=best,
-            acquisition="",
             status=ev.status,
             reason=ev.reason,
             sim_time_s=ev.sim_time_s,
-            fit_time_s=0.0,
-            acq_time_s=0.0,
+            unit={n: float(v) for n, v in zip(names, u, strict=True)},
         )
-        return row
 
     def __call__(self, U: np.ndarray, phase: str, *, commit: bool = True) -> np.ndarray:
         """Values of ``n x d`` unit-cube points; raises :class:`BudgetExhausted` past the budget.
@@ -203,6 +197,7 @@ class Recorder:
 
         """
         U = np.atleast_2d(np.asarray(U, dtype=float)).reshape(-1, self.problem.dim)
+        row_phase = as_phase(phase)
         if self.count >= self.budget:
             raise BudgetExhausted
         n = min(len(U), self.budget - self.count)
@@ -215,12 +210,12 @@ class Recorder:
         if len(fresh):
             self.guard.check()
             for u, ev in zip(fresh, self.objective(fresh), strict=True):
-                row = self._row(phase, u, ev)
+                row = self._row(row_phase, u, ev)
                 self.rows.append(row)
                 if commit:
-                    self.store.append(row)
+                    self.store.append(row.to_record())
                 else:
-                    self.pending.append(row)
+                    self.pending.append(len(self.rows) - 1)
                 values.append(ev.objective_mm)
         self.count += n
         if n < len(U):
@@ -231,10 +226,10 @@ class Recorder:
         """``minimize``'s callback: write a new row with the GP and acquisition it came from."""
         if record.index < self.n_stored:
             return
-        row = self.pending.pop(0)
+        index = self.pending.pop(0)
         if record.phase == "infill":
-            row.update(record_fields(record, self.problem.names))
-        self.store.append(row)
+            self.rows[index] = self.rows[index].with_infill(record)
+        self.store.append(self.rows[index].to_record())
 
 
 def _run_wmbo_function(recorder: Recorder, problem: Problem, method: Method, seed: int) -> None:
@@ -263,43 +258,35 @@ def _run_wmbo_function(recorder: Recorder, problem: Problem, method: Method, see
 
 
 def _summary(
-    problem: Problem, method: Method, seed: int, rows: list[dict[str, Any]], wall_time_s: float
-) -> dict[str, Any]:
+    problem: Problem, method: Method, seed: int, rows: list[HistoryRow], wall_time_s: float
+) -> RunSummary:
     """``summary.json`` of a recorder run, with the keys ``optimize``'s summary has."""
-    history = pd.DataFrame(rows, columns=run_columns(problem))
-    ok = history[np.isfinite(history["objective_mm"].astype(float))]
+    row = best_of(rows)
     best = None
-    if not ok.empty:
-        row = ok.loc[ok["objective_mm"].idxmin()]
+    if row is not None:
         design = (
-            problem.config.space.design([float(row[n]) for n in problem.names])
+            problem.config.space.design([row.design[n] for n in problem.names])
             if problem.config is not None
-            else {n: float(row[n]) for n in problem.names}
+            else {n: row.design[n] for n in problem.names}
         )
-        best = {
-            "iteration": int(row["iteration"]),
-            "infill_iteration": int(row["infill_iteration"]),
-            "phase": row["phase"],
-            "objective_mm": float(row["objective_mm"]),
-            "design": design,
-        }
+        best = BestPoint.from_row(row, design)
     fixed = dict(problem.config.fixed) if problem.config is not None else {}
-    return {
-        "name": f"{problem.id}_{method.id}_seed{seed}",
-        "complete": len(history) >= problem.budget,
-        "seed": seed,
-        "n_evaluations": len(history),
-        "n_failed": int((history["status"] != "ok").sum()),
-        "best": best,
-        "standard": None,
-        "config": {
+    return RunSummary(
+        name=f"{problem.id}_{method.id}_seed{seed}",
+        complete=len(rows) >= problem.budget,
+        seed=seed,
+        n_evaluations=len(rows),
+        n_failed=sum(r.status != "ok" for r in rows),
+        best=best,
+        standard=None,
+        config={
             "dvs": list(problem.names),
             "fixed": fixed,
             **run_fingerprint(problem, method, seed),
         },
-        "versions": package_versions(),
-        "timings": {"wall_time_s": wall_time_s},
-    }
+        versions=package_versions(),
+        timings={"wall_time_s": wall_time_s},
+    )
 
 
 @contextmanager
@@ -348,6 +335,6 @@ def run_one(
                 method.run(recorder, problem.dim, problem.n_init, seed)
         except BudgetExhausted:
             pass
-        rows = [{str(k): v for k, v in r.items()} for r in store.load().to_dict("records")]
+        rows = HistoryRow.from_frame(store.load(), problem.names)
         store.write_summary(_summary(problem, method, seed, rows, time.perf_counter() - start))
         return "done"

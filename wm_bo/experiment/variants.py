@@ -154,9 +154,9 @@ def _run_one(
     else:
         row["standard_reason"] = standard.reason
     summary = _run_case(variant_config(base, name, *budget), folder / "optimum", progress)
-    best = summary.get("best") or {}
-    design = best.get("design", {})
-    row["optimum_mm"] = best.get("objective_mm", np.nan)
+    best = summary.best
+    design = {} if best is None else best.design
+    row["optimum_mm"] = np.nan if best is None else best.objective_mm
     for dv in base.dvs:
         row[f"opt_{dv}"] = bound_of(dv, design[dv]) if dv in design else ""
     row["paper_bounds_kept"] = int(
