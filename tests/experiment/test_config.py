@@ -1,9 +1,11 @@
 import copy
+import typing
 from pathlib import Path
 
 import pytest
 
-from wm_bo.experiment.config import ConfigError, config_from_dict, load_config
+from wm_bo.bo.loop import FailurePolicy, OptimizerName
+from wm_bo.experiment.config import BOConfig, ConfigError, config_from_dict, load_config
 from wm_bo.washer.simulate import SimulationSettings
 
 REPO = Path(__file__).resolve().parents[2]
@@ -75,8 +77,9 @@ def test_defaults():
         ("bo.acquisition_options.A", "two", ["bo.acquisition_options.A", "number"]),
         ("bo.ga.population", 50, ["bo.ga.population", "population_size"]),
         ("bo.gp.prior", "flat", ["bo.gp.prior", "dim_scaled"]),
-        ("bo.failure_policy", "skip", ["bo.failure_policy", "worst", "exclude"]),
-        ("bo.optimizer", "adam", ["bo.optimizer", "'ga'", "'lbfgsb'"]),
+        ("bo.failure_policy", "skip", ["bo.failure_policy", "not known", "'worst', 'exclude'"]),
+        ("bo.failure_policy", 1, ["bo.failure_policy", "wrong type", "'worst', 'exclude'"]),
+        ("bo.optimizer", "adam", ["bo.optimizer", "not known", "'ga', 'lbfgsb'"]),
         ("design.dvs", ["K", "Q"], ["design", "'Q'", "allowed"]),
         ("design.dvs", "7dv", ["design", "5dv"]),
         ("design.fixed", {"W": 5000.0}, ["design", "W", "800"]),
@@ -98,6 +101,18 @@ def test_invalid_values_name_the_key(path, value, words):
     assert "\n" not in message
     for word in words:
         assert word in message, message
+
+
+def test_bo_choices_are_the_loops_literals():
+    """BOConfig's fields are minimize's Literal types; the errors list their values."""
+    hints = typing.get_type_hints(BOConfig)
+    for key, literal in (("failure_policy", FailurePolicy), ("optimizer", OptimizerName)):
+        assert hints[key] == literal
+        with pytest.raises(ConfigError) as err:
+            config_from_dict(with_(f"bo.{key}", "nope"))
+        assert all(repr(value) in str(err.value) for value in typing.get_args(literal))
+        for value in typing.get_args(literal):
+            assert getattr(config_from_dict(with_(f"bo.{key}", value)).bo, key) == value
 
 
 def test_missing_required_keys():

@@ -295,8 +295,11 @@ def _typed_table(table: Any, hints: Mapping[str, Any], where: str) -> dict[str, 
                 f"{where}.{key} is not a known key; allowed: {', '.join(sorted(hints))}"
             )
         if not _matches(value, hints[key]):
+            # A string outside a Literal's values is the right type, just not a known value.
+            choices = typing.get_origin(hints[key]) is typing.Literal
+            problem = "is not known" if choices and isinstance(value, str) else "has the wrong type"
             raise ConfigError(
-                f"{where}.{key} = {value!r} has the wrong type; allowed: {_type_name(hints[key])}"
+                f"{where}.{key} = {value!r} {problem}; allowed: {_type_name(hints[key])}"
             )
         out[key] = float(value) if hints[key] is float else value
     return out
