@@ -75,7 +75,7 @@ def _str(value: Any, where: str) -> str:
 
 
 def _float(value: Any, where: str) -> float:
-    """A JSON number as it was read (an int stays an int, so it is written back as one)."""
+    """A JSON number as read (an int stays an int, written back as one); null is NaN."""
     if value is None:
         return math.nan
     if isinstance(value, bool) or not isinstance(value, int | float):
@@ -542,8 +542,8 @@ class HistoryRow:
         objective_mm: Max |X| of the front-top sensor (mm), the function's value on a test
             function; NaN if the evaluation failed.
         best_so_far_mm: The lowest finite objective up to this row (mm); NaN before any.
-        status: ``"ok"``, ``"failed"`` or ``"timeout"``.
-        reason: Why it failed (empty when ok).
+        status: ``"ok"`` or ``"failed"``.
+        reason: Why it failed (empty when ok; ``timeout: ...``, ``worker lost: ...``, ...).
         sim_time_s: Wall time of its simulation (s).
         unit: The point in the unit cube of the varied DVs, exactly as the optimiser saw it.
         acquisition: The acquisition that proposed it (infill rows; empty otherwise).
@@ -628,7 +628,7 @@ class HistoryRow:
             value = _get(record, column, where)
             try:
                 out = int(value)
-            except (TypeError, ValueError):
+            except (TypeError, ValueError, OverflowError):
                 out = None
             if out is None or out != value:
                 raise _wrong(f"{where}: {column}", value, "an integer")
