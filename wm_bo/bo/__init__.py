@@ -17,6 +17,7 @@ from wm_bo.bo.initial import latin_hypercube
 from wm_bo.bo.loop import (
     BOResult,
     EvaluationRecord,
+    TrustRegion,
     derive_seed,
     minimize,
     recorded_hyperparameters,
@@ -32,6 +33,7 @@ from wm_bo.bo.surrogate import (
 )
 
 __all__ = [
+    "TrustRegion",
     "AcquisitionContext",
     "AcquisitionFactory",
     "BOResult",

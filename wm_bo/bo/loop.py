@@ -213,6 +213,99 @@ def _held(t: Tensor, dtype: torch.dtype) -> Tensor:
 
 
 @dataclass(frozen=True)
+class TrustRegion:
+    """TuRBO-1's trust region: the acquisition is maximised in a box around the best point.
+
+    From Eriksson et al., "Scalable Global Optimization via Local Bayesian Optimization"
+    (NeurIPS 2019), as BoTorch's TuRBO tutorial writes it: a box centred at the incumbent, of
+    side ``length`` in the unit cube shared out by the GP's ARD lengthscales (their geometric
+    mean is 1), doubled after ``success_tolerance`` improving batches in a row, halved after
+    ``failure_tolerance`` batches without one, and reset to ``length_init`` once below
+    ``length_min`` (the data are kept; TuRBO's restart draws a new design instead). The GP is
+    still fitted to all the data. The length is a function of the values so far alone
+    (:meth:`length`), so a resumed run finds the same box.
+
+    Attributes:
+        length_init: Side length after the initial design (unit cube).
+        length_min: Below this the length is reset.
+        length_max: Upper limit of the length.
+        success_tolerance: Improving batches in a row that double the length.
+        failure_tolerance: Batches in a row without improvement that halve it; None:
+            ``ceil(max(4 / q, d / q))``, the tutorial's.
+
+    """
+
+    length_init: float = 0.8
+    length_min: float = 0.5**7
+    length_max: float = 1.6
+    success_tolerance: int = 3
+    failure_tolerance: int | None = None
+
+    def __post_init__(self) -> None:
+        if not 0 < self.length_min <= self.length_init <= self.length_max:
+            raise ValueError("trust region lengths must satisfy 0 < min <= init <= max")
+        if self.success_tolerance < 1 or (
+            self.failure_tolerance is not None and self.failure_tolerance < 1
+        ):
+            raise ValueError("trust region tolerances must be >= 1")
+
+    def length(self, y: Tensor, n_init: int, q: int, d: int) -> float:
+        """The side length for the next batch, replayed over the batches after ``n_init``.
+
+        Args:
+            y: Every value so far (non-finite for failures), in order.
+            n_init: Where the infill batches start.
+            q: Points per batch.
+            d: Dimension.
+
+        """
+        failure_tolerance = self.failure_tolerance or math.ceil(max(4.0 / q, d / q))
+        length, successes, failures = self.length_init, 0, 0
+        finite = torch.where(torch.isfinite(y), y, torch.full_like(y, math.inf))
+        best = float(finite[:n_init].min()) if n_init > 0 else math.inf
+        for start in range(n_init, y.numel(), q):
+            batch = float(finite[start : start + q].min())
+            if batch < best - 1e-3 * abs(best):
+                successes, failures = successes + 1, 0
+            else:
+                successes, failures = 0, failures + 1
+            best = min(best, batch)
+            if successes == self.success_tolerance:
+                length, successes = min(2.0 * length, self.length_max), 0
+            elif failures == failure_tolerance:
+                length, failures = length / 2.0, 0
+            if length < self.length_min:
+                length = self.length_init
+        return length
+
+    def box(
+        self, X: Tensor, y: Tensor, bounds: Tensor, lengthscales: Tensor, length: float
+    ) -> Tensor:
+        """``2 x d`` box of side ``length`` (unit cube) around the best point, clipped.
+
+        Args:
+            X: ``n x d`` points (units of ``bounds``).
+            y: ``n`` values; the best finite one is the centre.
+            bounds: ``2 x d`` search box.
+            lengthscales: ``d`` ARD lengthscales of the GP (unit cube).
+            length: The side length.
+
+        """
+        lower, width = bounds[0], bounds[1] - bounds[0]
+        finite = torch.where(torch.isfinite(y), y, torch.full_like(y, math.inf))
+        centre = (X[int(torch.argmin(finite))] - lower) / width
+        weights = lengthscales / lengthscales.mean()
+        weights = weights / weights.prod().pow(1.0 / weights.numel())
+        unit = torch.stack(
+            [
+                (centre - weights * length / 2).clamp(0, 1),
+                (centre + weights * length / 2).clamp(0, 1),
+            ]
+        )
+        return lower + width * unit
+
+
+@dataclass(frozen=True)
 class MinimizeInputs:
     """The arguments of :func:`minimize`, checked, with the forms the loop uses.
 
@@ -247,6 +340,7 @@ class MinimizeInputs:
     hyperparameters_init: Sequence[GPHyperparameters | None] | None = None
     failure_policy: FailurePolicy = "worst"
     optimizer: Optimizer = "ga"
+    trust_region: TrustRegion | None = None
 
     def __post_init__(self) -> None:
         box = self.box
@@ -424,8 +518,13 @@ def _propose(
     n: int,
     iteration_seed: int,
     gp_start: GPHyperparameters | None,
+    region_length: float | None = None,
 ) -> _Proposal:
-    """Fit the GP to the data ``X``, ``y`` and pick ``n`` new points (one infill batch)."""
+    """Fit the GP to the data ``X``, ``y`` and pick ``n`` new points (one infill batch).
+
+    With ``region_length`` (a trust region's side), the acquisition is maximised in the
+    trust region's box around the best point instead of the whole box.
+    """
     bounds = inputs.box
     train_X, train_y = training_data(X, y, inputs.failure_policy)
     if train_y.numel() < 2 or train_y.unique().numel() < 2:
@@ -458,8 +557,12 @@ def _propose(
         labels = failed.to(X.dtype) * 2 - 1
         failure_fit = fit_gp(X, labels, bounds, gp_options, seed=iteration_seed)
         acq = _PredictedFeasible(acq, CachedMoments(failure_fit.model))
+    search = bounds
+    if inputs.trust_region is not None and region_length is not None:
+        lengthscales = torch.as_tensor(fit.lengthscales, dtype=bounds.dtype, device=bounds.device)
+        search = inputs.trust_region.box(X, y, bounds, lengthscales, region_length)
     start = time.perf_counter()
-    candidates = _maximize(inputs, acq, n, iteration_seed)
+    candidates = _maximize(inputs, acq, n, iteration_seed, search)
     acq_time = time.perf_counter() - start
     with torch.no_grad():
         values = acq(candidates.unsqueeze(-2)).reshape(-1)
@@ -467,10 +570,14 @@ def _propose(
 
 
 def _maximize(
-    inputs: MinimizeInputs, acq: AcquisitionFunction, n: int, iteration_seed: int
+    inputs: MinimizeInputs,
+    acq: AcquisitionFunction,
+    n: int,
+    iteration_seed: int,
+    bounds: Tensor,
 ) -> Tensor:
-    """``n x d`` points that maximise ``acq`` jointly, found by ``inputs.optimizer``."""
-    bounds, optimizer = inputs.box, inputs.optimizer
+    """``n x d`` points in ``bounds`` that maximise ``acq`` jointly, by ``inputs.optimizer``."""
+    optimizer = inputs.optimizer
     if optimizer == "ga":
         X, _ = optimize_acqf_ga(acq, bounds, n, options=inputs.ga, seed=iteration_seed)
         return X
@@ -519,10 +626,22 @@ def _infill(inputs: MinimizeInputs, recorder: _Recorder) -> None:
     iteration_seed = derive_seed(inputs.seed, 1, batch)
     warm = inputs.gp.warm_starts
     gp_start = _warm_start(recorder.run.history, start) if warm else None
+    region = inputs.trust_region
+    length = (
+        None
+        if region is None
+        else region.length(recorder.run.y[:start], inputs.n_init, inputs.q, inputs.box.shape[-1])
+    )
     with torch.random.fork_rng():
         torch.manual_seed(iteration_seed)
         proposal = _propose(
-            inputs, recorder.run.X[:start], recorder.run.y[:start], n, iteration_seed, gp_start
+            inputs,
+            recorder.run.X[:start],
+            recorder.run.y[:start],
+            n,
+            iteration_seed,
+            gp_start,
+            length,
         )
     X_new = _held(proposal.X[offset:], inputs.dtype)
     y_new, seconds = _evaluate(inputs.f, X_new, inputs.dtype)
@@ -571,6 +690,7 @@ def minimize(
     hyperparameters_init: Sequence[GPHyperparameters | None] | None = None,
     failure_policy: FailurePolicy = "worst",
     optimizer: Optimizer = "ga",
+    trust_region: TrustRegion | bool | None = None,
 ) -> BOResult:
     r"""Minimise a black-box function on a box by Bayesian optimisation.
 
@@ -615,6 +735,8 @@ def minimize(
             with 20 restarts from 1024 raw samples), or a callable
             ``optimizer(acq_function, bounds, q, *, seed) -> (candidates, values)``
             returning ``q x d`` points (clamped to ``bounds``); see ``docs/extending.md``.
+        trust_region: Maximise the acquisition in a TuRBO-1 trust region around the best
+            point (:class:`TrustRegion`; True for its defaults) instead of the whole box.
 
     Returns:
         The evaluations and their history, in the dtype and on the device of ``bounds``.
@@ -641,5 +763,6 @@ def minimize(
         hyperparameters_init=hyperparameters_init,
         failure_policy=failure_policy,
         optimizer=optimizer,
+        trust_region=TrustRegion() if trust_region is True else trust_region or None,
     )
     return _run(inputs)

@@ -18,6 +18,8 @@ wmbo_logei                wm-bo, LogEI, our GA
 wmbo_qlogei_q2 / _q4      wm-bo, batch qLogEI, 2 or 4 points per batch
 wmbo_logei_small          wm-bo, LogEI after a small LHS: max(5, d + 1) points, the rest of the
                           budget as infills (Ax's default starts from 5 points whatever d)
+wmbo_logei_tr             as wmbo_logei_small, the acquisition maximised in a TuRBO-1 trust
+                          region around the best point (``wm_bo.bo.TrustRegion``)
 random                    uniform random search (no initial design)
 lhs                       one Latin hypercube of the whole budget
 ga_direct                 our GA (``wm_bo.bo.ga_maximize``) on the objective itself, no surrogate
@@ -259,6 +261,7 @@ class Method:
         module: The module it is imported as.
         small_init: wm-bo only: start from :func:`small_init_size` LHS points instead of the
             problem's ``n_init``, at the same total budget.
+        trust_region: wm-bo only: maximise the acquisition in a TuRBO-1 trust region.
 
     """
 
@@ -271,6 +274,7 @@ class Method:
     package: str | None = None
     module: str | None = None
     small_init: bool = False
+    trust_region: bool = False
 
     def initial_size(self, n_init: int, d: int) -> int:
         """The LHS size of this method on a problem whose own is ``n_init`` in ``d`` dims."""
@@ -294,6 +298,8 @@ class Method:
             out.update(acquisition=self.acquisition, q=self.q, acq_options=dict(self.acq_options))
             if self.small_init:
                 out["small_init"] = True
+            if self.trust_region:
+                out["trust_region"] = True
         if self.package is not None:
             out["version"] = metadata.version(self.package)
         return out
@@ -329,6 +335,13 @@ METHODS: dict[str, Method] = {
             "wm-bo, LogEI after a small LHS (max(5, d + 1) points)",
             **_wmbo("logei"),
             small_init=True,
+        ),
+        Method(
+            "wmbo_logei_tr",
+            "wm-bo, LogEI in a TuRBO-1 trust region after a small LHS",
+            **_wmbo("logei"),
+            small_init=True,
+            trust_region=True,
         ),
         Method("random", "random search", run_random),
         Method("lhs", "one LHS of the whole budget", run_lhs),

@@ -21,6 +21,8 @@ allowed. Layout (every table and key optional unless marked)::
     include_standard = false         # does iteration 0 (the standard design) train the GP?
     failure_policy = "worst"         # GP stand-in for failed runs: "worst" or "exclude"
     optimizer = "ga"                 # acquisition optimiser: "ga" or "lbfgsb"
+    trust_region = false             # maximise the acquisition in a TuRBO-1 trust region
+                                     # around the best point (wm_bo.bo.TrustRegion)
     [bo.acquisition_options]         # keyword options of the acquisition (A = 2.0 for lb)
     [bo.ga]                          # wm_bo.bo.GAOptions fields (population_size = 50, ...)
     [bo.gp]                          # wm_bo.bo.GPOptions fields (prior = "gamma", ...)
@@ -94,6 +96,7 @@ class BOConfig:
     include_standard: bool = False
     failure_policy: FailurePolicy = "worst"
     optimizer: OptimizerName = "ga"
+    trust_region: bool = False
     acquisition_options: dict[str, Any] = field(default_factory=dict)
     ga: dict[str, Any] = field(default_factory=dict)
     gp: dict[str, Any] = field(default_factory=dict)
@@ -236,6 +239,9 @@ class ExperimentConfig:
         d = dataclasses.asdict(self)
         d["dvs"] = list(self.dvs)
         d["simulation"] = dict(self.simulation.values)
+        if not self.bo.trust_region:
+            # Written only when on: runs made before the option existed still match.
+            del d["bo"]["trust_region"]
         return d
 
     def result_fields(self) -> dict[str, Any]:

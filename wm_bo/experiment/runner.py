@@ -345,6 +345,7 @@ def _infill(
         hyperparameters_init=hyperparameters_init,
         failure_policy=bo.failure_policy,
         optimizer=bo.optimizer,
+        trust_region=bo.trust_region,
     )
 
 

@@ -18,7 +18,7 @@ import pandas as pd
 
 from wm_bo.design_space import nominal_design
 from wm_bo.evaluators import Evaluator, SerialEvaluator
-from wm_bo.objective import Evaluation, evaluate_design
+from wm_bo.objective import Evaluation, evaluate_design, failed_evaluation
 from wm_bo.washer.parameters import WasherParameters
 from wm_bo.washer.simulate import SimulationSettings
 
@@ -89,6 +89,11 @@ def _evaluate(params: WasherParameters, settings: SimulationSettings) -> Evaluat
     return evaluate_design(nominal_design(), params, settings)
 
 
+def _lost(params: WasherParameters, reason: str, elapsed_s: float) -> Evaluation:
+    """The standard design's record when its worker died or hung: failed, with the reason."""
+    return failed_evaluation(nominal_design(), reason, elapsed_s)
+
+
 def constant_sensitivity(
     params: WasherParameters,
     settings: SimulationSettings,
@@ -104,7 +109,7 @@ def constant_sensitivity(
     evaluator = evaluator or SerialEvaluator()
     cases = perturbations(params)
     all_params = [params] + [p for *_, p in cases]
-    results = list(evaluator.imap(partial(_evaluate, settings=settings), all_params))
+    results = list(evaluator.imap(partial(_evaluate, settings=settings), all_params, failed=_lost))
     base = results[0].objective_mm
     rows = [
         {

@@ -16,7 +16,7 @@ from tqdm.auto import tqdm
 
 from wm_bo.design_space import DV_BY_NAME, DV_NAMES, make_design
 from wm_bo.evaluators import Evaluator, SerialEvaluator
-from wm_bo.objective import evaluate_design
+from wm_bo.objective import evaluate_design, failed_evaluation
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
 from wm_bo.washer.simulate import SimulationSettings
 
@@ -64,7 +64,8 @@ def run_sweep(
     evaluator = evaluator or SerialEvaluator()
     points = sweep_designs(dvs, levels)
     fn = partial(evaluate_design, params=params, settings=settings or SimulationSettings())
-    results = evaluator.imap(fn, [design for _, _, design in points])
+    # A design lost to a dead or hung worker is a failed row with its reason, not a lost sweep.
+    results = evaluator.imap(fn, [design for _, _, design in points], failed=failed_evaluation)
     rows = []
     for (name, level, design), ev in tqdm(
         zip(points, results, strict=True), total=len(points), disable=not progress, desc="sweep"
