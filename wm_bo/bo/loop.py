@@ -672,6 +672,8 @@ def _run(inputs: MinimizeInputs) -> BOResult:
     return recorder.result()
 
 
+# The one function here over 80 lines, by its docstring alone: it is the reference of every
+# argument users pass; the body only builds MinimizeInputs (validation) and calls _run (loop).
 def minimize(
     f: Callable[[Tensor], Any],
     bounds: Tensor,
