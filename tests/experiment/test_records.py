@@ -43,7 +43,10 @@ def test_the_committed_results_are_there():
 @pytest.mark.parametrize("path", RUN_SUMMARIES, ids=_ids(RUN_SUMMARIES))
 def test_a_committed_summary_reads_and_writes_back_to_the_same_bytes(path, tmp_path):
     summary = RunSummary.from_json(path)
-    assert summary.extra == {} and summary.best is not None and summary.standard is not None
+    raw = json.loads(path.read_text())
+    assert summary.extra == {} and summary.best is not None
+    # A study's baseline runs simulate no standard design; optimize's runs do.
+    assert (summary.standard is None) == (raw["standard"] is None)
     assert json_ready(summary.to_dict()) == json.loads(path.read_text())  # NaN written as null
     summary.write(tmp_path / "summary.json")
     assert (tmp_path / "summary.json").read_bytes() == path.read_bytes()
