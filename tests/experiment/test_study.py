@@ -335,3 +335,17 @@ def load_study_best(path, tmp_path):
     """The best-known values a study file that names ``path`` reads."""
     text = f'name = "x"\nbest_known = "{path}"\n[problems.washer_5dv]\nmethods = ["random"]\n'
     return load_study(write(tmp_path, text, "x.toml")).best_known
+
+
+def test_the_committed_best_known_values_apply_only_at_their_settings():
+    import tomllib
+
+    committed = json.loads((REPO / "results" / "best_known.json").read_text())
+    base = 'name = "x"\nmethods = ["random"]\n[problems.washer_9dv]\n[problems.washer_5dv]\n'
+    study = study_from_dict(tomllib.loads(base))
+    assert study.best_known["washer_9dv"].value == committed["washer_9dv"]["value"]
+    assert study.best_known["washer_5dv"].value == committed["washer_5dv"]["value"]
+    # 5 s runs are another function: neither a duration override nor --quick uses the file.
+    short = study_from_dict(tomllib.loads(base + "duration = 5.0\n"))
+    assert "washer_5dv" not in short.best_known and "washer_9dv" in short.best_known
+    assert not {"washer_9dv", "washer_5dv"} & set(study.quick().best_known)

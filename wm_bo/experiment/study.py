@@ -136,7 +136,12 @@ class Study:
             )
             for p in self.problems
         )
-        return dataclasses.replace(self, seeds=self.seeds[:QUICK_SEEDS], problems=problems)
+        # The washer's best-known values are for its full-length runs, not these.
+        washer = {p.id for p in problems if p.is_washer}
+        best = {k: v for k, v in self.best_known.items() if k not in washer}
+        return dataclasses.replace(
+            self, seeds=self.seeds[:QUICK_SEEDS], problems=problems, best_known=best
+        )
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form (``study.json``)."""
@@ -234,6 +239,22 @@ def _best_known_file(path: Path) -> dict[str, BestKnown]:
     return out
 
 
+def _same_settings(best: dict[str, BestKnown], problems: list[Problem]) -> dict[str, BestKnown]:
+    """The committed best-known values of the problems still at their built-in settings.
+
+    ``results/best_known.json`` was measured on the built-in washer problems (120 s runs, the
+    default model); a problem given another duration (or model) is another function.
+    """
+    kept = dict(best)
+    for p in problems:
+        if p.id in kept and p.is_washer and p.id in BUILTIN_PROBLEMS:
+            ours = p.config.result_fields()  # type: ignore[union-attr]
+            builtin = builtin_problem(p.id).config.result_fields()  # type: ignore[union-attr]
+            if (ours["simulation"], ours["model"]) != (builtin["simulation"], builtin["model"]):
+                del kept[p.id]
+    return kept
+
+
 def study_from_dict(raw: Mapping[str, Any], base: Path = Path(".")) -> Study:
     """Validate a study table (as read from TOML); paths are relative to ``base``.
 
@@ -270,7 +291,7 @@ def study_from_dict(raw: Mapping[str, Any], base: Path = Path(".")) -> Study:
     if "best_known" in raw:
         best_known = _best_known_file(base / raw["best_known"])
     elif DEFAULT_BEST_KNOWN.exists():
-        best_known = _best_known_file(DEFAULT_BEST_KNOWN)
+        best_known = _same_settings(_best_known_file(DEFAULT_BEST_KNOWN), problems)
     else:
         best_known = {}
     return Study(
