@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from wm_bo.bo import EvaluationRecord
+from wm_bo.design_space import DV_BY_NAME
 from wm_bo.errors import MissingFileError
 from wm_bo.experiment.records import (
     BestPoint,
@@ -85,7 +86,11 @@ def test_committed_history_rows_write_back_to_the_same_bytes(path, tmp_path):
     summary = RunSummary.from_json(path.parent / "summary.json")
     rows = HistoryRow.from_frame(read_history(path), summary.dvs)
     assert len(rows) == summary.n_evaluations
-    store = RunStore(tmp_path, history_columns(summary.space))
+    # A washer run's columns follow its design space; a study's test-function run has its own
+    # (x1, x2, ...), which its header gives.
+    header = path.read_text().split("\n", 1)[0].split(",")
+    washer = all(n in DV_BY_NAME for n in summary.dvs)
+    store = RunStore(tmp_path, history_columns(summary.space) if washer else header)
     store.start({})
     for row in rows:
         assert list(row.to_record()) == store.columns
