@@ -188,10 +188,11 @@ def test_a_sweep_records_a_hung_simulation_as_failed_and_goes_on(tmp_path):
     from wm_bo.washer.simulate import SimulationSettings
 
     with make_evaluator("process", 1, retries=0, timeout_s=3.0) as evaluator:
-        # 600 s of spin-up takes several seconds; the K sweep's two points run 0.5 s each.
+        # An hour of spin-up (900 000 RK4 steps) takes ~9 s on a quiet core, three times the
+        # limit; the K sweep's two 2 s points take a few ms each.
         slow = run_sweep(
             tmp_path / "slow",
-            settings=SimulationSettings(duration=600.0),
+            settings=SimulationSettings(duration=3600.0),
             evaluator=evaluator,
             dvs=["W"],
             levels=[0.0],
