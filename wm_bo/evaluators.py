@@ -227,10 +227,6 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def _loaded(fn: Callable[[Any], Any]) -> None:
-    """Nothing: receiving ``fn`` has imported its modules into the worker."""
-
-
 class _PoolWorker:
     """One worker process, as a one-process pool: its death or its kill touches one item."""
 
@@ -242,22 +238,11 @@ class _PoolWorker:
             initializer=_ignore_sigint,
         )
         self._pid = self.pool.submit(os.getpid)
-        self._loaded = False
 
     @property
     def pid(self) -> int:
         """The worker's process id (waits for it to start)."""
         return self._pid.result()
-
-    def load(self, fn: Callable[[Any], Any]) -> None:
-        """Wait until the worker has imported what ``fn`` needs (once per worker).
-
-        Unpickling ``fn`` in the worker imports its modules (MuJoCo, torch: seconds on a
-        loaded machine), which is start-up, not evaluation: the timeout starts after it.
-        """
-        if not self._loaded:
-            self.pool.submit(_loaded, fn).result()
-            self._loaded = True
 
     def kill(self) -> None:
         """Kill the process (whatever it is doing) and release the pool."""
@@ -318,12 +303,11 @@ class ProcessEvaluator(_Closing):
                 _ = started.pid
         worker = self._idle.pop()
         try:
-            worker.load(fn)
             future = worker.pool.submit(fn, item)
         except BrokenProcessPool:  # it died while idle
             worker.kill()
             worker = _PoolWorker()
-            worker.load(fn)
+            _ = worker.pid
             future = worker.pool.submit(fn, item)
         self._busy[future] = worker
         self._since[future] = time.monotonic()  # the worker is up: it starts at once
