@@ -274,9 +274,9 @@ FAST_MC_ACQUISITIONS: tuple[type[MCAcquisitionFunction], ...] = (
     qSimpleRegret,
 )
 """Monte-Carlo acquisitions that read the model only through ``posterior(X)``, and so run on
-``CachedMoments`` (``tests/bo/test_ga.py`` checks each, pending points included). The noisy
-ones (``qNoisyExpectedImprovement`` and its log) cache the model's internals and are left as
-they are."""
+``CachedMoments`` (``tests/bo/test_analytic_acquisitions.py`` checks each, with pending
+points). The noisy ones (``qNoisyExpectedImprovement`` and its log) cache the model's
+internals and are left as they are."""
 
 
 @contextmanager
