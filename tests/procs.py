@@ -57,12 +57,17 @@ def cpu_ticks(pid):
 
 
 def busy_worker(parents, timeout_s=60.0):
-    """A worker of one of ``parents`` that is computing now (its CPU time grows), or None."""
+    """A worker of one of ``parents`` that is computing now (its CPU time grows), or None.
+
+    The look is short (50 ms, 2 ticks of 10 ms at least) against an evaluation of
+    :func:`fault_config` (about 0.5 s): the worker found must still be computing when the
+    caller hits it, or a SIGSTOP would hang an idle worker that no evaluation needs again.
+    """
     deadline = time.time() + timeout_s
     while time.time() < deadline:
         pids = [p for parent in parents for p in workers(parent)]
         before = {p: cpu_ticks(p) for p in pids}
-        time.sleep(0.2)
+        time.sleep(0.05)
         for p in pids:
             after = cpu_ticks(p)
             if before[p] is not None and after is not None and after - before[p] >= 2:
@@ -160,12 +165,16 @@ def history(out, drop=("sim_time_s", "fit_time_s", "acq_time_s")):
 
 
 def fault_config(path, kind="process", **evaluator):
-    """The smoke study with 100 s runs (about 0.5 s each) and 2 infills, on ``kind``."""
+    """The smoke study with 200 s runs (0.3-0.6 s each at RK4 4 ms) and 2 infills, on ``kind``.
+
+    An evaluation lasts several times :func:`busy_worker`'s look even on a fast machine, so a
+    worker found computing is still computing when it is hit.
+    """
     table = {"kind": kind, "workers": 2, **evaluator}
     text = (
         SMOKE.read_text()
         .replace("n_iter = 3", "n_iter = 2")
-        .replace("duration = 20.0", "duration = 100.0")
+        .replace("duration = 20.0", "duration = 200.0")
         .replace('[evaluator]\nkind = "serial"', "[evaluator]\n" + _toml(table))
     )
     path.write_text(text)
