@@ -165,3 +165,90 @@ def test_no_scheduler_at_the_address_is_exit_2(tmp_path):
     assert run.returncode == 2
     lines = run.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"error: no Dask scheduler answers at {address}")
+
+
+# --- a study's runs on the cluster (wm-bo study --scheduler) ---
+
+DASK_STUDY = """name = "on_dask"
+seeds = 2
+methods = ["wmbo_ei", "random"]
+
+[problems.washer_5dv]
+"""
+RUN_COLUMNS = ["problem", "method", "seed", "n_evaluations", "complete", "final_best", "n_failed"]
+
+
+def _study(tmp_path, out, *extra, text=DASK_STUDY):
+    study = tmp_path / "study.toml"
+    study.write_text(text)
+    return [procs.WM_BO, "study", study, "--out", out, "--quick", "--quiet", *extra]
+
+
+def _runs(out):
+    runs = pd.read_csv(out / "runs.csv")
+    return runs[RUN_COLUMNS].sort_values(["method", "seed"]).reset_index(drop=True)
+
+
+@pytest.fixture(scope="module")
+def pool_study(tmp_path_factory):
+    """The study on the local process pool: the reference."""
+    tmp = tmp_path_factory.mktemp("pool_study")
+    run = subprocess.run(_study(tmp, tmp / "out", "--jobs", "2"), capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    return _runs(tmp / "out")
+
+
+def test_a_study_on_a_dask_cluster_gives_the_runs_of_the_pool(cluster, pool_study, tmp_path):
+    out = tmp_path / "out"
+    run = subprocess.run(
+        _study(tmp_path, out, "--scheduler", cluster.address), capture_output=True, text=True
+    )
+    assert run.returncode == 0, run.stderr
+    runs = _runs(out)
+    assert len(runs) == 4 and runs["complete"].all()
+    pd.testing.assert_frame_equal(runs, pool_study)
+    assert f"--scheduler {cluster.address}" in (out / "REPORT.md").read_text()
+
+
+def test_a_study_run_whose_dask_worker_dies_resumes_on_another(cluster, pool_study, tmp_path):
+    out = tmp_path / "out"
+    # One run (seed 0's EI), so that the one busy worker is the one computing it.
+    one = DASK_STUDY.replace("seeds = 2", "seeds = [0]").replace(', "random"', "")
+    proc = subprocess.Popen(
+        _study(tmp_path, out, "--scheduler", cluster.address, text=one),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    history = out / "runs" / "washer_5dv" / "wmbo_ei" / "seed_0" / "history.csv"
+    victim = None
+    try:
+        # Once the run has rows on disk and is still going (its infills), kill its worker.
+        procs.wait_rows(proc, history.parent, 5)
+        assert not (history.parent / "summary.json").exists(), "the run ended before the kill"
+        victim = procs.busy_worker(cluster.nanny_pids)
+        assert victim is not None, "no worker was computing"
+        os.kill(victim, signal.SIGKILL)
+        status, _, err = procs.finish(proc)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert status == 0, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err, err
+    assert lines[0].startswith("warning: run washer_5dv/wmbo_ei/seed_0: its Dask worker died")
+    assert "it resumes from its last row" in lines[0]
+    expected = pool_study[(pool_study["method"] == "wmbo_ei") & (pool_study["seed"] == 0)]
+    pd.testing.assert_frame_equal(_runs(out), expected.reset_index(drop=True))
+    with distributed.Client(cluster.address, timeout=30) as client:
+        client.wait_for_workers(2, timeout=60)  # the nanny replaced it
+
+
+def test_a_study_with_no_scheduler_at_the_address_is_exit_2(tmp_path):
+    address = f"tcp://127.0.0.1:{procs.free_port()}"
+    run = subprocess.run(
+        _study(tmp_path, tmp_path / "out", "--scheduler", address), capture_output=True, text=True
+    )
+    assert run.returncode == 2, run.stderr
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"error: no Dask scheduler answers at {address}")

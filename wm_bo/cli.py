@@ -242,9 +242,17 @@ def _cmd_study(args: argparse.Namespace) -> int:
                 f"{', '.join(map(str, study.seeds))}"
             )
         study = dataclasses.replace(study, seeds=tuple(args.seeds))
-    result = run_study(study, args.out, resume=args.resume, jobs=args.jobs, progress=not args.quiet)
+    result = run_study(
+        study,
+        args.out,
+        resume=args.resume,
+        jobs=args.jobs,
+        progress=not args.quiet,
+        scheduler=args.scheduler,
+    )
     command = " ".join(["wm-bo study", args.study, "--out", str(args.out)])
     command += " --quick" * args.quick + (f" --jobs {args.jobs}" if args.jobs else "")
+    command += f" --scheduler {args.scheduler}" if args.scheduler else ""
     command += f" --seeds {','.join(map(str, args.seeds))}" if args.seeds else ""
     report = write_outputs(args.out, study, {**result, "command": command})
     print(f"wrote {report}")
@@ -267,6 +275,12 @@ def _add_study_command(command: Callable[[str, str], argparse.ArgumentParser]) -
         default=0,
         metavar="N",
         help="runs at a time (default 0: one per core)",
+    )
+    p.add_argument(
+        "--scheduler",
+        default="",
+        metavar="tcp://HOST:PORT",
+        help="run the runs on this Dask cluster (the --out folder shared with its workers)",
     )
     p.add_argument(
         "--quick", action="store_true", help="2 seeds, tiny budgets, 5 s simulations: a check"

@@ -25,7 +25,8 @@ known value is its known optimum and a washer problem's the best value the study
 
 ``wm-bo study FILE --out DIR`` writes ``DIR/runs/<problem>/<method>/seed_<k>/`` (one run
 folder each), then ``runs.csv``, ``curves.csv``, ``figures/`` and ``REPORT.md``
-(:mod:`wm_bo.experiment.study_report`). ``--quick`` keeps 2 seeds, cuts every budget to
+(:mod:`wm_bo.experiment.study_report`); ``--jobs`` runs at a time in local processes, or,
+with ``--scheduler``, on a Dask cluster (:mod:`wm_bo.experiment.study_dask`). ``--quick`` keeps 2 seeds, cuts every budget to
 ``QUICK_N_INIT`` + ``QUICK_N_ITER`` and simulates ``QUICK_DURATION`` seconds: an end-to-end
 check, not a result.
 """
@@ -402,18 +403,22 @@ def run_study(
     resume: bool = False,
     jobs: int = 0,
     progress: bool = True,
+    scheduler: str = "",
 ) -> dict[str, Any]:
     """Run (or resume) every run of a study, ``jobs`` at a time in worker processes.
 
     Finished runs are reused; the others start or resume. Workers are spawned processes,
-    each with one torch thread; ``jobs = 0`` means one per available core.
+    each with one torch thread; ``jobs = 0`` means one per available core. With a
+    ``scheduler``, the runs go to that Dask cluster instead, as many at a time as it has
+    worker threads (:mod:`wm_bo.experiment.study_dask`: the folder must be shared).
 
     Args:
         study: The validated study (``Study.quick()`` for ``--quick``).
         out: The study folder.
         resume: Continue the study in ``out``.
-        jobs: Runs at a time (0: one per core).
+        jobs: Runs at a time (0: one per core); unused with a ``scheduler``.
         progress: Show a tqdm bar over runs, with the estimated time left.
+        scheduler: A Dask scheduler's address (``tcp://host:port``); empty: a local pool.
 
     Returns:
         ``{"notes": [...], "reused": n, "done": n, "errors": {key: message}, "wall_time_s": s}``.
@@ -443,19 +448,33 @@ def run_study(
         unit="run",
         dynamic_ncols=True,
     )
+
+    def record(key: str, status: str, error: str) -> None:
+        if status == "error":
+            errors[key] = error
+        else:
+            summary["done"] += 1
+        bar.set_postfix(last=key, errors=len(errors), refresh=False)
+        bar.update(1)
+
     try:
-        if todo:
+        # Absolute paths: a Dask worker need not share the study's working directory.
+        work = [(t, str(run_dir(out, t).resolve())) for t in todo]
+        if todo and scheduler:
+            from wm_bo.experiment.study_dask import DaskRuns
+
+            runs = DaskRuns(scheduler, work)
+            try:
+                for result in runs.results():
+                    record(*result)
+            finally:
+                runs.close()
+        elif todo:
             context = multiprocessing.get_context("spawn")
             pool = context.Pool(jobs, initializer=_init_worker, initargs=(os.getpid(),))
             try:
-                work = [(t, str(run_dir(out, t))) for t in todo]
-                for key, status, error in pool.imap_unordered(_work, work):
-                    if status == "error":
-                        errors[key] = error
-                    else:
-                        summary["done"] += 1
-                    bar.set_postfix(last=key, errors=len(errors), refresh=False)
-                    bar.update(1)
+                for result in pool.imap_unordered(_work, work):
+                    record(*result)
                 pool.close()
             except BaseException:
                 # SIGTERM (SystemExit) or Ctrl-C: the workers stop now; finished rows are on disk.
