@@ -427,14 +427,7 @@ class DaskEvaluator(_Closing):
         self._client_log_level = self._client_log.level
         self._client_log.setLevel(logging.CRITICAL)
         if address:
-            try:
-                self._client = Client(address, timeout=CONNECT_TIMEOUT_S)
-            except (OSError, TimeoutError) as err:
-                raise UserInputError(
-                    f"no Dask scheduler answers at {address} (evaluator.address, --scheduler) "
-                    f"within {CONNECT_TIMEOUT_S:g} s ({err}); allowed: the address of a "
-                    "running scheduler, e.g. tcp://host:8786"
-                ) from None
+            self._client = connect(address, "evaluator.address, --scheduler")
         else:
             settings = {
                 "distributed.scheduler.allowed-failures": 0,
@@ -557,6 +550,28 @@ class DaskEvaluator(_Closing):
         if self._cluster is not None:
             self._cluster.close()
         self._client_log.setLevel(self._client_log_level)
+
+
+def connect(address: str, field: str) -> Any:
+    """A Dask ``Client`` of the scheduler at ``address``.
+
+    Args:
+        address: ``tcp://host:port``.
+        field: Where the address came from, for the error (e.g. ``"--scheduler"``).
+
+    Raises:
+        UserInputError: if no scheduler answers within ``CONNECT_TIMEOUT_S``.
+
+    """
+    from dask.distributed import Client
+
+    try:
+        return Client(address, timeout=CONNECT_TIMEOUT_S)
+    except (OSError, TimeoutError) as err:
+        raise UserInputError(
+            f"no Dask scheduler answers at {address} ({field}) within {CONNECT_TIMEOUT_S:g} s "
+            f"({err}); allowed: the address of a running scheduler, e.g. tcp://host:8786"
+        ) from None
 
 
 def dask_setup(worker: object) -> None:

@@ -26,9 +26,9 @@ known value is its known optimum and a washer problem's the best value the study
 ``wm-bo study FILE --out DIR`` writes ``DIR/runs/<problem>/<method>/seed_<k>/`` (one run
 folder each), then ``runs.csv``, ``curves.csv``, ``figures/`` and ``REPORT.md``
 (:mod:`wm_bo.experiment.study_report`); ``--jobs`` runs at a time in local processes, or,
-with ``--scheduler``, on a Dask cluster (:mod:`wm_bo.experiment.study_dask`). ``--quick`` keeps 2 seeds, cuts every budget to
-``QUICK_N_INIT`` + ``QUICK_N_ITER`` and simulates ``QUICK_DURATION`` seconds: an end-to-end
-check, not a result.
+with ``--scheduler``, on a Dask cluster (:mod:`wm_bo.experiment.study_dask`). ``--quick``
+keeps 2 seeds, cuts every budget to ``QUICK_N_INIT`` + ``QUICK_N_ITER`` and simulates
+``QUICK_DURATION`` seconds: an end-to-end check, not a result.
 """
 
 from __future__ import annotations

@@ -21,8 +21,8 @@ import warnings
 from collections.abc import Iterator
 from typing import Any
 
-from wm_bo.errors import FaultWarning, MissingExtraError, RunStoppedError, UserInputError
-from wm_bo.evaluators import CONNECT_TIMEOUT_S, DEFAULT_RETRIES, POLL_S
+from wm_bo.errors import FaultWarning, MissingExtraError, RunStoppedError
+from wm_bo.evaluators import CONNECT_TIMEOUT_S, DEFAULT_RETRIES, POLL_S, connect
 from wm_bo.experiment.baselines import METHODS
 from wm_bo.experiment.study_run import ParentGuard, run_one
 
@@ -65,21 +65,14 @@ class DaskRuns:
 
     def __init__(self, address: str, work: list[Work], retries: int = DEFAULT_RETRIES) -> None:
         try:
-            from dask.distributed import Client
+            import dask.distributed  # noqa: F401 - the extra's presence
         except ImportError as err:
             raise MissingExtraError(
                 "wm-bo study --scheduler needs the optional extra: pip install 'wm-bo[dask]'"
             ) from err
         self.address = address
         self.retries = retries
-        try:
-            self.client = Client(address, timeout=CONNECT_TIMEOUT_S)
-        except (OSError, TimeoutError) as err:
-            raise UserInputError(
-                f"no Dask scheduler answers at {address} (--scheduler) within "
-                f"{CONNECT_TIMEOUT_S:g} s ({err}); allowed: the address of a running scheduler, "
-                "e.g. tcp://host:8786"
-            ) from None
+        self.client = connect(address, "--scheduler")
         self._work = {task.key: (task, run_dir) for task, run_dir in work}
         self._tries = dict.fromkeys(self._work, 0)
         self._run_of: dict[Any, str] = {}  # Dask task key: run key
