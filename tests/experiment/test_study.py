@@ -345,6 +345,8 @@ def test_the_committed_best_known_values_apply_only_at_their_settings():
     study = study_from_dict(tomllib.loads(base))
     assert study.best_known["washer_9dv"].value == committed["washer_9dv"]["value"]
     assert study.best_known["washer_5dv"].value == committed["washer_5dv"]["value"]
+    # Named relative to the repository: a committed report carries no machine's path.
+    assert study.best_known["washer_9dv"].source.startswith("file: results/best_known.json (")
     # 5 s runs are another function: neither a duration override nor --quick uses the file.
     short = study_from_dict(tomllib.loads(base + "duration = 5.0\n"))
     assert "washer_5dv" not in short.best_known and "washer_9dv" in short.best_known

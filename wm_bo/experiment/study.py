@@ -65,7 +65,8 @@ QUICK_SEEDS = 2
 QUICK_N_INIT = 4
 QUICK_N_ITER = 3
 QUICK_DURATION = 5.0
-DEFAULT_BEST_KNOWN = Path(__file__).resolve().parents[2] / "results" / "best_known.json"
+REPO_ROOT = Path(__file__).resolve().parents[2]
+DEFAULT_BEST_KNOWN = REPO_ROOT / "results" / "best_known.json"
 
 
 @dataclass(frozen=True)
@@ -218,6 +219,17 @@ def _problem(problem_id: str, table: Any, base: Path) -> tuple[Problem, Any]:
     return problem, table.get("methods")
 
 
+def _shown(path: Path) -> str:
+    """A path as a report names it: relative to the repository when inside it.
+
+    So a committed report does not carry the checkout's path on the machine that ran it.
+    """
+    try:
+        return str(path.resolve().relative_to(REPO_ROOT))
+    except ValueError:
+        return str(path)
+
+
 def _best_known_file(path: Path) -> dict[str, BestKnown]:
     try:
         raw = json.loads(path.read_text())
@@ -235,7 +247,7 @@ def _best_known_file(path: Path) -> dict[str, BestKnown]:
             entry = entry.get("value")
         if not isinstance(entry, int | float) or isinstance(entry, bool):
             raise ConfigError(f"best_known: {path}: {key} must be a number or {{value, source}}")
-        source = f"file: {path}" + (f" ({note})" if note else "")
+        source = f"file: {_shown(path)}" + (f" ({note})" if note else "")
         out[key] = BestKnown(float(entry), source)
     return out
 
