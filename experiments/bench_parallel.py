@@ -10,17 +10,21 @@
    the round trip of an empty task. Goal: under 5 % of one evaluation.
 3. **Best-so-far against wall time** for q = 1, 2, 4 on the 9-DV washer (``case2_9dv_ei``'s
    acquisition, GA and GP settings; ``--n-init`` LHS points + ``--n-iter`` infills, the same
-   budget for every q), ``--seeds`` seeds each, on a process pool of ``--workers`` workers.
+   budget for every q), ``--seeds`` seeds each, on a process pool of ``--workers`` workers;
+   for q = 2 and 4 both batch strategies (``bo.batch_strategy``): the Monte-Carlo batch
+   acquisition (``q=4``, qEI) and the Kriging believer (``q=4 KB``, analytic EI per point).
    The time of each evaluation is when its result reached the run (an evaluator wrapper
    stamps it). Printed: the median best-so-far over the seeds at fixed wall times. Goal: at
-   q = 4 on 2 workers, at least as good as q = 1 at a fixed wall time.
+   q = 4 on 2 workers, at least as good as q = 1 at a fixed wall time (the earliest time at
+   which every run has finished).
 4. **Projection to 8-64 workers**, from the costs measured in 1-3 (the model is in
    :func:`project`): per evaluation, the simulation's wall time ``c`` and Dask's overhead
-   ``o``; per batch, the BO overhead ``b(q) = b0 + b1 q`` (GP fit + acquisition optimisation,
-   least squares over the measured q; acquisition optimisation grows with q). With ``W``
-   workers and ``q = W``, a batch takes ``b(W) + ceil(q / W) (c + o)``. Printed: evaluations
-   per minute, the BO overhead's share, and the first W at which the BO overhead, not the
-   simulations, sets the pace (``b(W) > c + o``).
+   ``o``; per batch, the BO overhead ``b(q) = b0 + b1 q`` (GP fit + acquisition
+   optimisation, non-negative least squares over the measured q; acquisition optimisation
+   grows with q). With ``W`` workers and ``q = W``, a batch takes
+   ``b(W) + ceil(q / W) (c + o)``. Printed: evaluations per minute, the BO overhead's
+   share, and the first W at which the BO overhead, not the simulations, sets the pace
+   (``b(W) > c + o``); once for each batch strategy.
 
     .venv/bin/python experiments/bench_parallel.py [--out results/bench]
 
@@ -49,6 +53,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 from botorch.exceptions.warnings import NumericsWarning
+from scipy.optimize import nnls
 
 from wm_bo.design_space import nominal_design
 from wm_bo.evaluators import Failed, make_evaluator
@@ -60,6 +65,15 @@ from wm_bo.washer.simulate import SimulationSettings
 REPO = Path(__file__).resolve().parents[1]
 CASE2 = REPO / "configs" / "case2_9dv_ei.toml"
 QS = (1, 2, 4)
+SERIES = ((1, "mc"), (2, "mc"), (4, "mc"), (2, "believer"), (4, "believer"))
+"""Part 3's runs: (q, batch strategy); at q = 1 both strategies are the same run."""
+
+
+def label(q: int, strategy: str) -> str:
+    """A series' name in the report: ``q=4`` (Monte-Carlo batch) or ``q=4 KB`` (believer)."""
+    return f"q={q}" + (" KB" if strategy == "believer" else "")
+
+
 KINDS = (("serial", 1), ("process", 1), ("process", 2), ("dask", 1), ("dask", 2))
 
 
@@ -128,7 +142,7 @@ class TimedEvaluator:
 
 
 def batch_runs(args: argparse.Namespace) -> pd.DataFrame:
-    """Every evaluation of every (q, seed) run: q, seed, t_s, best_so_far_mm, fit, acq time."""
+    """Every evaluation of every (series, seed) run: series, q, seed, t_s, best so far, times."""
     base = load_config(CASE2)
     bo = dataclasses.replace(
         base.bo, n_init=args.n_init, n_iter=args.n_iter, optimizer=args.optimizer
@@ -138,19 +152,23 @@ def batch_runs(args: argparse.Namespace) -> pd.DataFrame:
     )
     frames = []
     with tempfile.TemporaryDirectory() as tmp:
-        for q in QS:
+        for q, strategy in SERIES:
             for seed in range(args.seeds):
                 config = dataclasses.replace(
-                    base, bo=dataclasses.replace(bo, q=q), simulation=sim, seed=seed
+                    base,
+                    bo=dataclasses.replace(bo, q=q, batch_strategy=strategy),
+                    simulation=sim,
+                    seed=seed,
                 )
                 with TimedEvaluator(make_evaluator("process", args.workers)) as ev:
-                    out = Path(tmp) / f"q{q}_s{seed}"
+                    out = Path(tmp) / f"q{q}_{strategy}_s{seed}"
                     run_optimization(config, out, evaluator=ev, progress=False)
                     h = pd.read_csv(out / "history.csv")
                 assert len(ev.stamps) == len(h)
                 frames.append(
                     pd.DataFrame(
                         {
+                            "series": label(q, strategy),
                             "q": q,
                             "seed": seed,
                             "phase": h["phase"],
@@ -162,21 +180,21 @@ def batch_runs(args: argparse.Namespace) -> pd.DataFrame:
                         }
                     )
                 )
-                print(f"  q = {q}, seed {seed}: {ev.stamps[-1]:.1f} s", flush=True)
+                print(f"  {label(q, strategy)}, seed {seed}: {ev.stamps[-1]:.1f} s", flush=True)
     return pd.concat(frames, ignore_index=True)
 
 
-def best_at(runs: pd.DataFrame, q: int, t: float) -> float:
+def best_at(runs: pd.DataFrame, series: str, t: float) -> float:
     """Median over seeds of the best-so-far at wall time ``t`` (NaN where none yet)."""
     values = []
-    for _, run in runs[runs["q"] == q].groupby("seed"):
+    for _, run in runs[runs["series"] == series].groupby("seed"):
         done = run[run["t_s"] <= t]["best_so_far_mm"]
         values.append(done.iloc[-1] if len(done) else math.nan)
     return float(np.median(values))
 
 
 def bo_overhead_per_batch(runs: pd.DataFrame) -> dict[int, float]:
-    """Median BO overhead (fit + acquisition, s) of one infill batch, for each q.
+    """Median BO overhead (fit + acquisition, s) of one infill batch, for each q of ``runs``.
 
     The loop records a batch's fit and acquisition time on each of its rows.
     """
@@ -195,14 +213,18 @@ def project(c: float, o: float, b: dict[int, float], workers: Iterable[int]) -> 
     """Evaluations per minute with ``W`` workers and batches of ``q = W``.
 
     Model: a batch of ``q`` costs the BO overhead ``b(q) = b0 + b1 q`` (GP fit and
-    acquisition optimisation, fitted by least squares to the measured q; the fit's growth with
-    the number of points is averaged over the run) plus ``ceil(q / W)`` rounds of one
-    evaluation ``c`` and its dispatch overhead ``o``. Batches do not overlap (the loop waits
-    for a batch before it fits), and the workers are assumed to be as fast as the measuring
+    acquisition optimisation, fitted by non-negative least squares to the measured q; the
+    fit's growth with the number of points is averaged over the run) plus ``ceil(q / W)``
+    rounds of one evaluation ``c`` and its dispatch overhead ``o``. Batches do not overlap
+    (the loop waits for a batch before it fits), and the workers are assumed to be as fast
+    as the measuring
     machine's cores.
     """
     qs = np.array(sorted(b), dtype=float)
-    b1, b0 = np.polyfit(qs, [b[int(q)] for q in qs], 1) if len(qs) > 1 else (0.0, b[int(qs[0])])
+    # Non-negative least squares: a batch never costs less than nothing, nor less with more
+    # points (an ordinary fit to noisy medians can extrapolate to negative costs).
+    A = np.stack([np.ones_like(qs), qs], axis=1)
+    (b0, b1), _ = nnls(A, np.array([b[int(q)] for q in qs]))
     rows = []
     for W in workers:
         q = W
@@ -286,37 +308,44 @@ def main() -> None:
     )
     runs = batch_runs(args)
     runs.to_csv(args.out / "parallel_runs.csv", index=False)
-    ends = runs.groupby(["q", "seed"])["t_s"].max()
+    ends = runs.groupby(["series", "seed"])["t_s"].max()
     t_end = float(ends.min())
-    say(f"  {'t (s)':>8} " + " ".join(f"{'q=' + str(q):>9}" for q in QS))
+    names = [label(q, strategy) for q, strategy in SERIES]
+    say(f"  {'t (s)':>8} " + " ".join(f"{n:>9}" for n in names))
     for frac in (0.25, 0.5, 0.75, 1.0):
         t = frac * t_end
-        say(f"  {t:>8.1f} " + " ".join(f"{best_at(runs, q, t):>9.4f}" for q in QS))
+        say(f"  {t:>8.1f} " + " ".join(f"{best_at(runs, n, t):>9.4f}" for n in names))
     say(
         "  run wall time (s, median): "
-        + ", ".join(f"q={q}: {ends.loc[q].median():.1f}" for q in QS)
+        + ", ".join(f"{n}: {ends.loc[n].median():.1f}" for n in names)
     )
-    q1, q4 = best_at(runs, 1, t_end), best_at(runs, 4, t_end)
-    say(
-        f"  at t = {t_end:.1f} s: q=4 {q4:.4f} mm vs q=1 {q1:.4f} mm "
-        f"({'at least as good' if q4 <= q1 else 'worse'})"
-    )
+    q1 = best_at(runs, "q=1", t_end)
+    for n in ("q=4", "q=4 KB"):
+        q4 = best_at(runs, n, t_end)
+        say(
+            f"  at t = {t_end:.1f} s: {n} {q4:.4f} mm vs q=1 {q1:.4f} mm "
+            f"({'at least as good' if q4 <= q1 else 'worse'})"
+        )
 
-    b = bo_overhead_per_batch(runs)
     c = float(runs["sim_time_s"].median())
-    say(
-        f"\n4. projection: c = {c:.3f} s per evaluation, o = {o * 1e3:.1f} ms, BO overhead per "
-        "batch " + ", ".join(f"b({q}) = {v:.3f} s" for q, v in b.items())
-    )
-    proj = project(c, o, b, (1, 2, 4, 8, 16, 32, 64))
-    say(proj.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
-    paced = proj[proj["bo_sets_pace"]]
-    first = int(paced["workers"].iloc[0]) if len(paced) else None
-    say(
-        f"  the BO overhead sets the pace from {first} workers on"
-        if first
-        else "  the simulations set the pace up to 64 workers"
-    )
+    say(f"\n4. projection: c = {c:.3f} s per evaluation, o = {o * 1e3:.1f} ms")
+    for strategy, name in (("mc", "Monte-Carlo batches"), ("believer", "Kriging believer")):
+        # q = 1 is the same run under both strategies.
+        chosen = runs[(runs["q"] == 1) | (runs["series"].isin([label(q, strategy) for q in QS]))]
+        b = bo_overhead_per_batch(chosen)
+        say(
+            f"  {name}: BO overhead per batch "
+            + ", ".join(f"b({q}) = {v:.3f} s" for q, v in b.items())
+        )
+        proj = project(c, o, b, (1, 2, 4, 8, 16, 32, 64))
+        say(proj.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+        paced = proj[proj["bo_sets_pace"]]
+        first = int(paced["workers"].iloc[0]) if len(paced) else None
+        say(
+            f"  {name}: the BO overhead sets the pace from {first} workers on"
+            if first
+            else f"  {name}: the simulations set the pace up to 64 workers"
+        )
     (args.out / "parallel.txt").write_text("\n".join(lines) + "\n")
 
 

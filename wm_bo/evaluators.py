@@ -454,13 +454,20 @@ class DaskEvaluator(_Closing):
     # --- the driver's backend ---
 
     def capacity(self) -> int:
-        """Worker threads the scheduler knows now (looked up at most every POLL_S)."""
+        """Tasks in flight: twice the worker threads the scheduler knows now.
+
+        One task per thread runs; the second waits in the scheduler's queue (with
+        ``worker-saturation = 1.0`` it is not sent to a worker before one is free), so a
+        worker that finishes starts its next evaluation at once instead of after a round trip
+        through this client, and a worker that dies still takes only the one it ran. The
+        thread count is looked up at most every ``POLL_S``.
+        """
         n, when = self._capacity
         if time.monotonic() - when > POLL_S:
             self.check()
             n = max(1, sum(self._client.nthreads().values()))
             self._capacity = (n, time.monotonic())
-        return n
+        return 2 * n
 
     def submit(self, fn: Callable[[Any], Any], item: Any) -> Any:
         """Submit one task."""

@@ -238,6 +238,7 @@ def test_result_has_the_dtype_and_device_of_bounds(dtype, device):
         ({"failure_policy": "skip"}, "failure_policy must be 'worst' or 'exclude'"),
         ({"optimizer": "adam"}, "optimizer must be 'ga', 'lbfgsb' or a callable"),
         ({"q": 0}, "q >= 1"),
+        ({"batch_strategy": "lie"}, "batch_strategy must be 'mc' or 'believer'"),
         ({"X_init": torch.tensor([[20.0, 0.0]])}, "outside bounds"),
         ({"X_init": torch.zeros(2, 2), "y_init": torch.zeros(3)}, "one value per row"),
         ({"X_init": torch.zeros(1, 2), "hyperparameters_init": [None]}, "needs y_init"),
@@ -254,3 +255,37 @@ def test_bad_arguments_fail_before_anything_is_evaluated(kwargs, match):
     with pytest.raises(ValueError, match=match):
         minimize(f, bounds, n_init=3, n_iter=2, **{"seed": 0, **kwargs})
     assert calls == []
+
+
+def test_a_kriging_believer_batch_starts_with_the_q1_point_and_spreads_out():
+    fn, bounds = branin()
+    common = dict(n_init=6, acquisition="ei", seed=3)
+    one = minimize(fn, bounds, n_iter=1, **common)
+    batch = minimize(fn, bounds, n_iter=4, q=4, batch_strategy="believer", **common)
+    # Point 0 of the batch is what a q = 1 batch picks: same data, same seed, same GP.
+    assert torch.equal(batch.X[6], one.X[6])
+    assert [r.iteration for r in batch.history[6:]] == [1] * 4
+    # Each later point maximises EI where the GP already believes the earlier ones, whose
+    # variance fell to the noise: the points differ, and none is where EI was spent.
+    new = batch.X[6:]
+    span = bounds[1] - bounds[0]
+    gaps = torch.cdist(new / span, new / span)[~torch.eye(4, dtype=torch.bool)]
+    assert gaps.min() > 1e-3, new
+    # Recorded acquisition values are each point's EI when it was chosen (analytic, > 0).
+    assert all(r.acquisition == "ei" and r.acq_value > 0 for r in batch.history[6:])
+
+
+def test_a_kriging_believer_run_resumes_inside_a_batch_exactly():
+    fn, bounds = branin()
+    kwargs = dict(n_init=5, n_iter=6, q=3, acquisition="logei", seed=4, batch_strategy="believer")
+    full = minimize(fn, bounds, **kwargs)
+    k = 7  # 5 initial + 2 of the first batch of 3
+    hyper = [recorded_hyperparameters(r) for r in full.history[:k]]
+    resumed = minimize(
+        fn, bounds, X_init=full.X[:k], y_init=full.y[:k], hyperparameters_init=hyper, **kwargs
+    )
+    assert torch.equal(resumed.X, full.X) and torch.equal(resumed.y, full.y)
+    assert all(
+        same_record(a, b) for a, b in zip(full.history[k:], resumed.history[k:], strict=True)
+    )
+

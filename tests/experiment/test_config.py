@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from wm_bo.bo.loop import FailurePolicy, OptimizerName
+from wm_bo.bo.loop import BatchStrategy, FailurePolicy, OptimizerName
 from wm_bo.experiment.config import BOConfig, ConfigError, config_from_dict, load_config
 from wm_bo.washer.simulate import SimulationSettings
 
@@ -106,7 +106,12 @@ def test_invalid_values_name_the_key(path, value, words):
 def test_bo_choices_are_the_loops_literals():
     """BOConfig's fields are minimize's Literal types; the errors list their values."""
     hints = typing.get_type_hints(BOConfig)
-    for key, literal in (("failure_policy", FailurePolicy), ("optimizer", OptimizerName)):
+    literals = (
+        ("failure_policy", FailurePolicy),
+        ("optimizer", OptimizerName),
+        ("batch_strategy", BatchStrategy),
+    )
+    for key, literal in literals:
         assert hints[key] == literal
         with pytest.raises(ConfigError) as err:
             config_from_dict(with_(f"bo.{key}", "nope"))
@@ -142,3 +147,10 @@ def test_with_seed():
     assert config.with_seed(None) is config
     with pytest.raises(ConfigError, match="seed"):
         config.with_seed(-1)
+
+
+def test_the_batch_strategy_is_in_a_runs_config_only_when_not_the_default():
+    # Runs made before the option existed hold no batch_strategy: they must still resume.
+    assert "batch_strategy" not in config_from_dict(BASE).to_dict()["bo"]
+    believer = config_from_dict(with_("bo.batch_strategy", "believer"))
+    assert believer.to_dict()["bo"]["batch_strategy"] == "believer"

@@ -19,6 +19,15 @@ labels (+1 failed, −1 succeeded) on all points, and the acquisition is set to
 predicted more likely than not (MATLAB ``bayesopt``'s error model, used as a hard constraint
 so that it works for acquisitions of any sign).
 
+Batches (``q > 1``): ``batch_strategy="mc"`` (default) asks the acquisition for ``q`` points
+jointly, BoTorch's way: a Monte-Carlo acquisition (``qEI``, ``qLogEI``, …; ``"ei"`` becomes
+``qEI``) maximised greedily point by point with the points before as pending.
+``"believer"`` is the Kriging believer (Ginsbourger, Le Riche and Carraro, "Kriging is
+well-suited to parallelize optimization", 2010): each point maximises the ``q = 1``
+acquisition (analytic EI for ``"ei"``) of the GP conditioned on the points before it at their
+predicted mean, with the hyperparameters kept; cheaper per point than a Monte-Carlo batch, so a
+batch spends less time in BO overhead while the workers wait (``experiments/bench_parallel.py``).
+
 Structure: :func:`minimize` checks its arguments once (:class:`MinimizeInputs`), then runs the
 loop (``_run``): the given points and the initial design (``_start``), then one infill batch
 at a time (``_infill``: fit, propose, evaluate), each evaluation appended by a ``_Recorder``
@@ -51,6 +60,8 @@ FailurePolicy = Literal["worst", "exclude"]
 AcqOptimizer = Callable[..., tuple[Tensor, Tensor]]
 """``optimizer(acq_function, bounds, q, *, seed) -> (q x d candidates, values)``, the
 signature of :func:`~wm_bo.bo.ga.optimize_acqf_ga` (and of ``optimize_acqf`` up to ``seed``)."""
+BatchStrategy = Literal["mc", "believer"]
+"""How an infill batch of ``q > 1`` points is chosen (module docstring, "Batches")."""
 OptimizerName = Literal["ga", "lbfgsb"]
 """The built-in acquisition optimisers, by name."""
 Optimizer = OptimizerName | AcqOptimizer
@@ -318,7 +329,7 @@ class MinimizeInputs:
             lower, a count or the seed is out of range, ``X_init`` leaves the box,
             ``y_init`` or ``hyperparameters_init`` do not have one entry per row of
             ``X_init``, ``hyperparameters_init`` comes without ``y_init``, or
-            ``failure_policy`` or ``optimizer`` is not known.
+            ``failure_policy``, ``optimizer`` or ``batch_strategy`` is not known.
         TypeError: On construction, if the GA or GP options are neither options, a mapping
             nor None.
 
@@ -341,6 +352,7 @@ class MinimizeInputs:
     failure_policy: FailurePolicy = "worst"
     optimizer: Optimizer = "ga"
     trust_region: TrustRegion | None = None
+    batch_strategy: BatchStrategy = "mc"
 
     def __post_init__(self) -> None:
         box = self.box
@@ -351,6 +363,10 @@ class MinimizeInputs:
         if self.failure_policy not in get_args(FailurePolicy):
             raise ValueError(
                 f"failure_policy must be 'worst' or 'exclude', got {self.failure_policy!r}"
+            )
+        if self.batch_strategy not in get_args(BatchStrategy):
+            raise ValueError(
+                f"batch_strategy must be 'mc' or 'believer', got {self.batch_strategy!r}"
             )
         if not (callable(self.optimizer) or self.optimizer in get_args(OptimizerName)):
             raise ValueError(
@@ -551,22 +567,80 @@ def _propose(
         q=inputs.q,
         seed=iteration_seed,
     )
-    acq = build_acquisition(inputs.acquisition, context, inputs.acq_options)
+    believer = inputs.batch_strategy == "believer" and n > 1
+    # Built before the failure model is fitted, as always (the order of the random draws).
+    joint = None if believer else build_acquisition(inputs.acquisition, context, inputs.acq_options)
     failed = ~torch.isfinite(y)
+    feasible: CachedMoments | None = None
     if inputs.failure_policy == "exclude" and failed.any():
         labels = failed.to(X.dtype) * 2 - 1
         failure_fit = fit_gp(X, labels, bounds, gp_options, seed=iteration_seed)
-        acq = _PredictedFeasible(acq, CachedMoments(failure_fit.model))
+        feasible = CachedMoments(failure_fit.model)
+
+    def acquisition(
+        ctx: AcquisitionContext, built: AcquisitionFunction | None = None
+    ) -> AcquisitionFunction:
+        acq = (
+            built
+            if built is not None
+            else build_acquisition(inputs.acquisition, ctx, inputs.acq_options)
+        )
+        return acq if feasible is None else _PredictedFeasible(acq, feasible)
+
     search = bounds
     if inputs.trust_region is not None and region_length is not None:
         lengthscales = torch.as_tensor(fit.lengthscales, dtype=bounds.dtype, device=bounds.device)
         search = inputs.trust_region.box(X, y, bounds, lengthscales, region_length)
     start = time.perf_counter()
-    candidates = _maximize(inputs, acq, n, iteration_seed, search)
-    acq_time = time.perf_counter() - start
-    with torch.no_grad():
-        values = acq(candidates.unsqueeze(-2)).reshape(-1)
+    if believer:
+        candidates, values = _believer(inputs, acquisition, context, n, iteration_seed, search)
+        acq_time = time.perf_counter() - start
+    else:
+        acq = acquisition(context, joint)
+        candidates = _maximize(inputs, acq, n, iteration_seed, search)
+        acq_time = time.perf_counter() - start
+        with torch.no_grad():
+            values = acq(candidates.unsqueeze(-2)).reshape(-1)
     return _Proposal(candidates.detach(), values, fit, acq_time)
+
+
+def _believer(
+    inputs: MinimizeInputs,
+    acquisition: Callable[[AcquisitionContext], AcquisitionFunction],
+    context: AcquisitionContext,
+    n: int,
+    iteration_seed: int,
+    bounds: Tensor,
+) -> tuple[Tensor, Tensor]:
+    """A Kriging-believer batch: ``n x d`` points and each one's acquisition value.
+
+    Point ``j`` maximises the ``q = 1`` acquisition of the GP conditioned on points
+    ``0 .. j-1`` at their posterior means (``condition_on_observations``: the hyperparameters
+    stay, the variance there falls to the noise), with ``best_f`` lowered to a believed mean
+    below it. Point 0 is the one a ``q = 1`` batch would pick (same data, same seed).
+    """
+    model, train_X, train_y, best_f = (
+        context.model,
+        context.train_X,
+        context.train_y,
+        context.best_f,
+    )
+    points, values = [], []
+    for j in range(n):
+        seed = iteration_seed if j == 0 else derive_seed(iteration_seed, j)
+        ctx = AcquisitionContext(model, train_X, train_y, best_f, context.bounds, 1, seed)
+        acq = acquisition(ctx)
+        x = _maximize(inputs, acq, 1, seed, bounds)
+        with torch.no_grad():
+            values.append(acq(x.unsqueeze(-2)).reshape(()))
+            mean = model.posterior(x).mean.reshape(1, 1)  # type: ignore[attr-defined]
+        points.append(x)
+        if j + 1 < n:
+            model = model.condition_on_observations(x, mean)
+            train_X = torch.cat([train_X, x])
+            train_y = torch.cat([train_y, mean.reshape(1)])
+            best_f = min(best_f, float(mean))
+    return torch.cat(points), torch.stack(values)
 
 
 def _maximize(
@@ -693,6 +767,7 @@ def minimize(
     failure_policy: FailurePolicy = "worst",
     optimizer: Optimizer = "ga",
     trust_region: TrustRegion | bool | None = None,
+    batch_strategy: BatchStrategy = "mc",
 ) -> BOResult:
     r"""Minimise a black-box function on a box by Bayesian optimisation.
 
@@ -739,6 +814,8 @@ def minimize(
             returning ``q x d`` points (clamped to ``bounds``); see ``docs/extending.md``.
         trust_region: Maximise the acquisition in a TuRBO-1 trust region around the best
             point (:class:`TrustRegion`; True for its defaults) instead of the whole box.
+        batch_strategy: For ``q > 1``: ``"mc"``, the acquisition's Monte-Carlo batch form,
+            or ``"believer"``, the Kriging believer (module docstring, "Batches").
 
     Returns:
         The evaluations and their history, in the dtype and on the device of ``bounds``.
@@ -766,5 +843,6 @@ def minimize(
         failure_policy=failure_policy,
         optimizer=optimizer,
         trust_region=TrustRegion() if trust_region is True else trust_region or None,
+        batch_strategy=batch_strategy,
     )
     return _run(inputs)

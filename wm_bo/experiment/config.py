@@ -18,6 +18,8 @@ allowed. Layout (every table and key optional unless marked)::
     acquisition = "ei"               # registered in wm_bo.bo (lb, ei, logei, qei, ...) or
                                      # "package.module:attribute", your own factory
     q = 1                            # points per infill batch
+    batch_strategy = "mc"            # q > 1: "mc" (joint Monte-Carlo acquisition) or
+                                     # "believer" (Kriging believer; wm_bo.bo.loop docstring)
     include_standard = false         # does iteration 0 (the standard design) train the GP?
     failure_policy = "worst"         # GP stand-in for failed runs: "worst" or "exclude"
     optimizer = "ga"                 # acquisition optimiser: "ga" or "lbfgsb"
@@ -72,7 +74,7 @@ else:  # Python 3.10: the same parser, from PyPI
     import tomli as tomllib
 
 from wm_bo.bo import GAOptions, GPOptions, available_acquisitions, get_acquisition
-from wm_bo.bo.loop import FailurePolicy, OptimizerName
+from wm_bo.bo.loop import BatchStrategy, FailurePolicy, OptimizerName
 from wm_bo.design_space import DV_BY_NAME, DesignError, DesignSpace
 from wm_bo.errors import UserInputError
 from wm_bo.evaluators import EVALUATOR_KINDS
@@ -97,6 +99,7 @@ class BOConfig:
     failure_policy: FailurePolicy = "worst"
     optimizer: OptimizerName = "ga"
     trust_region: bool = False
+    batch_strategy: BatchStrategy = "mc"
     acquisition_options: dict[str, Any] = field(default_factory=dict)
     ga: dict[str, Any] = field(default_factory=dict)
     gp: dict[str, Any] = field(default_factory=dict)
@@ -239,9 +242,11 @@ class ExperimentConfig:
         d = dataclasses.asdict(self)
         d["dvs"] = list(self.dvs)
         d["simulation"] = dict(self.simulation.values)
+        # Written only when not the default: runs made before the options existed still match.
         if not self.bo.trust_region:
-            # Written only when on: runs made before the option existed still match.
             del d["bo"]["trust_region"]
+        if self.bo.batch_strategy == "mc":
+            del d["bo"]["batch_strategy"]
         return d
 
     def result_fields(self) -> dict[str, Any]:

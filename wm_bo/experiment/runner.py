@@ -346,6 +346,7 @@ def _infill(
         failure_policy=bo.failure_policy,
         optimizer=bo.optimizer,
         trust_region=bo.trust_region,
+        batch_strategy=bo.batch_strategy,
     )
 
 
