@@ -567,7 +567,8 @@ def _propose(
         q=inputs.q,
         seed=iteration_seed,
     )
-    believer = inputs.batch_strategy == "believer" and n > 1
+    # A believer batch asks the q = 1 acquisition for every point, the last short batch too.
+    believer = inputs.batch_strategy == "believer"
     # Built before the failure model is fitted, as always (the order of the random draws).
     joint = None if believer else build_acquisition(inputs.acquisition, context, inputs.acq_options)
     failed = ~torch.isfinite(y)
