@@ -40,7 +40,7 @@ import os
 import sys
 import time
 import warnings
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -408,6 +408,40 @@ def run_dir(out: Path, task: Task) -> Path:
     return out / "runs" / task.key
 
 
+def _execute(
+    work: list[tuple[Task, str]],
+    jobs: int,
+    scheduler: str,
+    record: Callable[[str, str, str], None],
+) -> None:
+    """Run every task and ``record(key, status, error)`` each as it ends.
+
+    On a local pool of ``jobs`` spawned processes, or on the Dask cluster at ``scheduler``.
+    """
+    if scheduler:
+        from wm_bo.experiment.study_dask import DaskRuns
+
+        runs = DaskRuns(scheduler, work)
+        try:
+            for result in runs.results():
+                record(*result)
+        finally:
+            runs.close()
+        return
+    context = multiprocessing.get_context("spawn")
+    pool = context.Pool(jobs, initializer=_init_worker, initargs=(os.getpid(),))
+    try:
+        for result in pool.imap_unordered(_work, work):
+            record(*result)
+        pool.close()
+    except BaseException:
+        # SIGTERM (SystemExit) or Ctrl-C: the workers stop now; finished rows are on disk.
+        pool.terminate()
+        raise
+    finally:
+        pool.join()
+
+
 def run_study(
     study: Study,
     out: str | Path,
@@ -472,28 +506,8 @@ def run_study(
     try:
         # Absolute paths: a Dask worker need not share the study's working directory.
         work = [(t, str(run_dir(out, t).resolve())) for t in todo]
-        if todo and scheduler:
-            from wm_bo.experiment.study_dask import DaskRuns
-
-            runs = DaskRuns(scheduler, work)
-            try:
-                for result in runs.results():
-                    record(*result)
-            finally:
-                runs.close()
-        elif todo:
-            context = multiprocessing.get_context("spawn")
-            pool = context.Pool(jobs, initializer=_init_worker, initargs=(os.getpid(),))
-            try:
-                for result in pool.imap_unordered(_work, work):
-                    record(*result)
-                pool.close()
-            except BaseException:
-                # SIGTERM (SystemExit) or Ctrl-C: the workers stop now; finished rows are on disk.
-                pool.terminate()
-                raise
-            finally:
-                pool.join()
+        if work:
+            _execute(work, jobs, scheduler, record)
     finally:
         bar.close()
     summary["errors"] = errors
