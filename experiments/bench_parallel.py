@@ -19,9 +19,9 @@
    which every run has finished).
 4. **Projection to 8-64 workers**, from the costs measured in 1-3 (the model is in
    :func:`project`): per evaluation, the simulation's wall time ``c`` and Dask's overhead
-   ``o``; per batch, the BO overhead ``b(q) = b0 + b1 q`` (GP fit + acquisition
-   optimisation, non-negative least squares over the measured q; acquisition optimisation
-   grows with q). With ``W`` workers and ``q = W``, a batch takes
+   ``o``; per batch, the BO overhead ``b(q)`` (GP fit + acquisition optimisation, measured
+   at q = 1, 2, 4, linear between them and on along the last segment's slope; acquisition
+   optimisation grows with q). With ``W`` workers and ``q = W``, a batch takes
    ``b(W) + ceil(q / W) (c + o)``. Printed: evaluations per minute, the BO overhead's
    share, and the first W at which the BO overhead, not the simulations, sets the pace
    (``b(W) > c + o``); once for each batch strategy.
@@ -53,7 +53,6 @@ from typing import Any
 import numpy as np
 import pandas as pd
 from botorch.exceptions.warnings import NumericsWarning
-from scipy.optimize import nnls
 
 from wm_bo.design_space import nominal_design
 from wm_bo.evaluators import Failed, make_evaluator
@@ -212,23 +211,27 @@ def bo_overhead_per_batch(runs: pd.DataFrame) -> dict[int, float]:
 def project(c: float, o: float, b: dict[int, float], workers: Iterable[int]) -> pd.DataFrame:
     """Evaluations per minute with ``W`` workers and batches of ``q = W``.
 
-    Model: a batch of ``q`` costs the BO overhead ``b(q) = b0 + b1 q`` (GP fit and
-    acquisition optimisation, fitted by non-negative least squares to the measured q; the
-    fit's growth with the number of points is averaged over the run) plus ``ceil(q / W)``
-    rounds of one evaluation ``c`` and its dispatch overhead ``o``. Batches do not overlap
-    (the loop waits for a batch before it fits), and the workers are assumed to be as fast
-    as the measuring
-    machine's cores.
+    Model: a batch of ``q`` costs the BO overhead ``b(q)`` (GP fit and acquisition
+    optimisation, the measured medians, linear between the measured q and on along the last
+    segment's slope beyond them, never falling; the fit's growth with the number of points is
+    averaged over the run) plus ``ceil(q / W)`` rounds of one evaluation ``c`` and its
+    dispatch overhead ``o``. Batches do not overlap (the loop waits for a batch before it
+    fits), and the workers are assumed to be as fast as the measuring machine's cores.
     """
     qs = np.array(sorted(b), dtype=float)
-    # Non-negative least squares: a batch never costs less than nothing, nor less with more
-    # points (an ordinary fit to noisy medians can extrapolate to negative costs).
-    A = np.stack([np.ones_like(qs), qs], axis=1)
-    (b0, b1), _ = nnls(A, np.array([b[int(q)] for q in qs]))
+    measured = np.array([b[int(q)] for q in qs])
+    # Through the measured q, then on along the last segment's slope (never falling).
+    slope = max(0.0, (measured[-1] - measured[-2]) / (qs[-1] - qs[-2])) if len(qs) > 1 else 0.0
+
+    def overhead_of(q: int) -> float:
+        if q <= qs[-1]:
+            return float(np.interp(q, qs, measured))
+        return float(measured[-1] + slope * (q - qs[-1]))
+
     rows = []
     for W in workers:
         q = W
-        overhead = b0 + b1 * q
+        overhead = overhead_of(q)
         batch = overhead + math.ceil(q / W) * (c + o)
         rows.append(
             {

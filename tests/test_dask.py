@@ -15,12 +15,15 @@ import procs
 import pytest
 from procs import N_ROWS, fault_config
 
+from wm_bo.evaluators import WORKER_ENVIRON, DaskEvaluator
 from wm_bo.experiment.config import load_config
 from wm_bo.experiment.runner import run_optimization
 from wm_bo.experiment.store import read_history
 
 distributed = pytest.importorskip("distributed")
 pytestmark = procs.linux_only
+
+DASK_CONFIG = procs.REPO / "configs" / "dask"
 
 # The scheduler settings the README's "Running on a cluster" gives: evaluator.retries is the
 # only retry count, and a worker holds no queued task that its death would take along.
@@ -43,11 +46,13 @@ class Cluster:
             + ["--no-dashboard", "--no-show"],
             **quiet,
         )
+        # As the README starts workers: with the project's Dask config (their environment).
+        quiet_worker = {**quiet, "env": {**env, "DASK_CONFIG": str(DASK_CONFIG)}}
         self.workers = [
             subprocess.Popen(
                 [procs.DASK, "worker", self.address, "--nthreads", "1", "--nworkers", "1"]
                 + ["--host", "127.0.0.1", "--no-dashboard"],
-                **quiet,
+                **quiet_worker,
             )
             for _ in range(n_workers)
         ]
@@ -252,3 +257,24 @@ def test_a_study_with_no_scheduler_at_the_address_is_exit_2(tmp_path):
     assert run.returncode == 2, run.stderr
     lines = run.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"error: no Dask scheduler answers at {address}")
+
+
+def _worker_environ(client):
+    def read():
+        return {k: os.environ.get(k) for k in WORKER_ENVIRON}
+
+    return list(client.run(read).values())
+
+
+def test_workers_get_the_malloc_thresholds_of_a_pool_worker(cluster):
+    """Dask's default MALLOC_TRIM_THRESHOLD_ costs each evaluation page faults (see
+    WORKER_ENVIRON); a local cluster and workers started as the README says both replace it."""
+    import yaml
+
+    shipped = yaml.safe_load((DASK_CONFIG / "wm-bo.yaml").read_text())
+    assert shipped["distributed"]["nanny"]["pre-spawn-environ"] == WORKER_ENVIRON
+    expected = {k: str(v) for k, v in WORKER_ENVIRON.items()}
+    with DaskEvaluator(workers=1) as local:
+        assert _worker_environ(local._client) == [expected]
+    with distributed.Client(cluster.address, timeout=30) as client:
+        assert _worker_environ(client) == [expected] * 2

@@ -49,6 +49,21 @@ EVALUATOR_KINDS: tuple[str, ...] = ("serial", "process", "dask")
 DEFAULT_RETRIES = 1
 POLL_S = 0.5
 """Longest wait (s) before the driver looks at the clock (timeouts) and the scheduler again."""
+WORKER_ENVIRON = {
+    "MALLOC_MMAP_THRESHOLD_": 32 * 2**20,
+    "MALLOC_TRIM_THRESHOLD_": 64 * 2**20,
+    "OMP_NUM_THREADS": 1,
+    "MKL_NUM_THREADS": 1,
+    "OPENBLAS_NUM_THREADS": 1,
+}
+"""The environment a Dask nanny gives its worker (``distributed.nanny.pre-spawn-environ``).
+
+Dask's default sets ``MALLOC_TRIM_THRESHOLD_ = 65536``, which also freezes glibc's mmap
+threshold at 128 KiB: every array of an evaluation's time series (MBs) is then a fresh
+``mmap`` whose pages fault in again, about 14 ms of a 0.30 s evaluation (measured on one core
+side by side with and without the variable). These values are the ones glibc's dynamic
+thresholds grow to in a process pool's worker (32 MiB, twice that to trim); the thread counts
+are Dask's own. The README gives them for workers started by hand."""
 CONNECT_TIMEOUT_S = 10.0
 """How long (s) a Dask client tries to reach a scheduler before the address counts as wrong."""
 
@@ -433,6 +448,7 @@ class DaskEvaluator(_Closing):
                 "distributed.scheduler.allowed-failures": 0,
                 # One task per worker thread: a worker that dies takes no queued task with it.
                 "distributed.scheduler.worker-saturation": 1.0,
+                "distributed.nanny.pre-spawn-environ": WORKER_ENVIRON,
             }
             with dask.config.set(settings):
                 self._cluster = LocalCluster(

@@ -1,0 +1,16 @@
+# Dask settings for workers started by hand (README, "Running on a cluster"):
+#   DASK_CONFIG=configs/dask .venv/bin/dask worker tcp://SCHEDULER-HOST:8786 ...
+# The environment a nanny gives its worker process. Dask's default sets
+# MALLOC_TRIM_THRESHOLD_=65536, which also freezes glibc's mmap threshold at 128 KiB, so every
+# MB-sized array of an evaluation is a fresh mmap whose pages fault in again (about 14 ms of a
+# 0.30 s evaluation). These are the thresholds glibc grows to in a process pool's worker; the
+# thread counts are Dask's own defaults. wm_bo.evaluators.WORKER_ENVIRON is the same table
+# for a local cluster (tests/test_dask.py checks that the two agree).
+distributed:
+  nanny:
+    pre-spawn-environ:
+      MALLOC_MMAP_THRESHOLD_: 33554432
+      MALLOC_TRIM_THRESHOLD_: 67108864
+      OMP_NUM_THREADS: 1
+      MKL_NUM_THREADS: 1
+      OPENBLAS_NUM_THREADS: 1
