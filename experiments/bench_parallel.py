@@ -29,8 +29,8 @@
     .venv/bin/python experiments/bench_parallel.py [--out results/bench]
 
 Defaults (``--jobs 16 --repeats 3 --duration 120 --seeds 5 --n-init 20 --n-iter 40``): about
-30-45 min on an otherwise idle 2-core machine, most of it part 3's q > 1 batches (their
-acquisition optimisation). A quick look that the script runs (about 2 min):
+13 min on an otherwise idle 2-core machine, most of it part 3's runs (their Monte-Carlo
+batches' acquisition optimisation above all). A quick look that the script runs (about 2 min):
 ``--jobs 2 --repeats 1 --duration 5 --seeds 1 --n-init 4 --n-iter 4``.
 Writes ``parallel.txt`` (the report), ``parallel_throughput.csv`` and ``parallel_runs.csv``
 (one row per evaluation of part 3: q, seed, time, best so far).
