@@ -118,7 +118,12 @@ class DaskRuns:
                     )
                     self._pending.append(self._submit(key))
                     continue
-                reason = "its Dask worker died" if isinstance(err, KilledWorker) else future.status
+                if isinstance(err, KilledWorker):
+                    reason = "its Dask worker died"
+                elif err is not None:  # dask_work reports a run's own errors: this is Dask's
+                    reason = " ".join(f"{type(err).__name__}: {err}".split())
+                else:
+                    reason = f"the scheduler dropped the run ({future.status})"
                 tries = self._tries[key]
                 yield (
                     key,
