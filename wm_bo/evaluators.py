@@ -470,20 +470,18 @@ class DaskEvaluator(_Closing):
     # --- the driver's backend ---
 
     def capacity(self) -> int:
-        """Tasks in flight: twice the worker threads the scheduler knows now.
+        """Worker threads the scheduler knows now (looked up at most every ``POLL_S``).
 
-        One task per thread runs; the second waits in the scheduler's queue (with
-        ``worker-saturation = 1.0`` it is not sent to a worker before one is free), so a
-        worker that finishes starts its next evaluation at once instead of after a round trip
-        through this client, and a worker that dies still takes only the one it ran. The
-        thread count is looked up at most every ``POLL_S``.
+        One task per thread, no more: a task submitted beyond that is not held back at the
+        scheduler (these are not root-ish tasks) but sent to a busy worker, whose death would
+        then take it along and whose timeout clock would start while it waits.
         """
         n, when = self._capacity
         if time.monotonic() - when > POLL_S:
             self.check()
             n = max(1, sum(self._client.nthreads().values()))
             self._capacity = (n, time.monotonic())
-        return 2 * n
+        return n
 
     def submit(self, fn: Callable[[Any], Any], item: Any) -> Any:
         """Submit one task."""
