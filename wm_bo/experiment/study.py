@@ -57,7 +57,7 @@ from wm_bo.experiment.problems import (
     config_problem,
 )
 from wm_bo.experiment.store import RunMismatchError, read_json, write_json
-from wm_bo.experiment.study_run import OrphanedRun, ParentGuard, is_complete, run_one
+from wm_bo.experiment.study_run import OrphanedRun, ParentGuard, is_complete, run_task
 
 STUDY_JSON = "study.json"
 DEFAULT_SEEDS = 10
@@ -355,12 +355,9 @@ def _work(args: tuple[Task, str]) -> tuple[str, str, str]:
     """Run one task in a worker; returns ``(key, status, error)``."""
     task, run_dir = args
     try:
-        status = run_one(task.problem, METHODS[task.method], task.seed, run_dir, _GUARD)
-        return task.key, status, ""
+        return task.key, *run_task(task.problem, task.method, task.seed, run_dir, _GUARD)
     except OrphanedRun:
         os._exit(1)
-    except Exception as err:  # noqa: BLE001 - reported per run, the others go on
-        return task.key, "error", " ".join(f"{type(err).__name__}: {err}".split())
 
 
 def _start(study: Study, out: Path, resume: bool) -> None:

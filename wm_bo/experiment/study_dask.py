@@ -23,8 +23,7 @@ from typing import Any
 
 from wm_bo.errors import FaultWarning, MissingExtraError, RunStoppedError
 from wm_bo.evaluators import CONNECT_TIMEOUT_S, DEFAULT_RETRIES, POLL_S, connect
-from wm_bo.experiment.baselines import METHODS
-from wm_bo.experiment.study_run import ParentGuard, run_one
+from wm_bo.experiment.study_run import ParentGuard, run_task
 
 Work = tuple[Any, str]
 """A task and its run folder (``(Task, str)``), as the process pool gets them."""
@@ -38,15 +37,9 @@ def dask_work(args: Work) -> tuple[str, str, str]:
     # As in the pool's workers: one thread per run (runs share the cores), which also keeps a
     # resumed run's floating point equal to an uninterrupted one's.
     torch.set_num_threads(1)
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            status = run_one(
-                task.problem, METHODS[task.method], task.seed, run_dir, ParentGuard(None)
-            )
-        return task.key, status, ""
-    except Exception as err:  # noqa: BLE001 - reported per run, the others go on
-        return task.key, "error", " ".join(f"{type(err).__name__}: {err}".split())
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return task.key, *run_task(task.problem, task.method, task.seed, run_dir, ParentGuard(None))
 
 
 class DaskRuns:

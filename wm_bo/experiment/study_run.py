@@ -33,7 +33,7 @@ import torch
 
 from wm_bo.bo import EvaluationRecord, minimize
 from wm_bo.evaluators import Failed, SerialEvaluator
-from wm_bo.experiment.baselines import BudgetExhausted, Method, unit_bounds
+from wm_bo.experiment.baselines import METHODS, BudgetExhausted, Method, unit_bounds
 from wm_bo.experiment.problems import Problem
 from wm_bo.experiment.records import (
     BestPoint,
@@ -340,3 +340,22 @@ def run_one(
         rows = HistoryRow.from_frame(store.load(), problem.names)
         store.write_summary(_summary(problem, method, seed, rows, time.perf_counter() - start))
         return "done"
+
+
+def run_task(
+    problem: Problem, method_id: str, seed: int, run_dir: str, guard: ParentGuard
+) -> tuple[str, str]:
+    """:func:`run_one` for a study worker (pool or Dask): ``(status, error)``.
+
+    An error of the run comes back as ``("error", "Type: message")``, so the other runs go on.
+
+    Raises:
+        OrphanedRun: if the study process died meanwhile (the worker should exit).
+
+    """
+    try:
+        return run_one(problem, METHODS[method_id], seed, run_dir, guard), ""
+    except OrphanedRun:
+        raise
+    except Exception as err:  # noqa: BLE001 - reported per run, the others go on
+        return "error", " ".join(f"{type(err).__name__}: {err}".split())
