@@ -5,9 +5,13 @@
    pool on 1 and 2 workers, a Dask ``LocalCluster`` on 1 and 2 workers. Medians of
    ``--repeats``; evaluations per minute and the ratio to serial. Goal: 2 workers give at
    least 1.7x serial, for the pool and for Dask.
-2. **Dask's overhead per evaluation**: (wall time per evaluation on 1 Dask worker - the same
-   serial) / one serial evaluation, from the side-by-side runs of part 1; and, as a control,
-   the round trip of an empty task. Goal: under 5 % of one evaluation.
+2. **Dask's overhead per evaluation**: the time a 1-worker Dask cluster's worker is not
+   evaluating, per evaluation (wall time minus the evaluations' own compute time, which each
+   task measures on its worker: dispatch, the result's way back, the start event), beside
+   the same for the process pool; also the older measure, wall time per evaluation on 1 Dask
+   worker minus the serial one, which mixes in how fast each worker process happens to
+   compute (a few % from one process to the next, either way); and, as a control, the round
+   trip of an empty task. Goal: under 5 % of one evaluation.
 3. **Best-so-far against wall time** for q = 1, 2, 4 on the 9-DV washer (``case2_9dv_ei``'s
    acquisition, GA and GP settings; ``--n-init`` LHS points + ``--n-iter`` infills, the same
    budget for every q), ``--seeds`` seeds each, on a process pool of ``--workers`` workers;
@@ -58,7 +62,7 @@ from wm_bo.design_space import nominal_design
 from wm_bo.evaluators import Failed, make_evaluator
 from wm_bo.experiment.config import load_config
 from wm_bo.experiment.runner import run_optimization
-from wm_bo.objective import evaluate_design, failed_evaluation
+from wm_bo.objective import Evaluation, evaluate_design
 from wm_bo.washer.simulate import SimulationSettings
 
 REPO = Path(__file__).resolve().parents[1]
@@ -79,17 +83,30 @@ KINDS = (("serial", 1), ("process", 1), ("process", 2), ("dask", 1), ("dask", 2)
 # --- 1, 2: throughput and Dask's overhead ----------------------------------------------------
 
 
-def throughput_s(kind: str, workers: int, jobs: int, duration: float) -> float:
-    """Wall time (s) of ``jobs`` evaluations on a warm evaluator."""
-    fn = partial(evaluate_design, settings=SimulationSettings(duration=duration))
+def stamped(design: Any, duration: float) -> tuple[Evaluation, float]:
+    """One evaluation, and how long (s) it computed on its worker."""
+    start = time.perf_counter()
+    result = evaluate_design(design, settings=SimulationSettings(duration=duration))
+    return result, time.perf_counter() - start
+
+
+def throughput_s(kind: str, workers: int, jobs: int, duration: float) -> tuple[float, float]:
+    """Wall time (s) of ``jobs`` evaluations on a warm evaluator, and their summed compute time.
+
+    The difference, per evaluation, is what the evaluator adds beyond the evaluations: its
+    workers' idle time between them (dispatch, the result's way back). Unlike the difference
+    to the serial wall time, it does not mix in how fast this worker process happens to
+    compute (a few % from one process to the next on this machine, either way).
+    """
+    fn = partial(stamped, duration=duration)
     designs = [nominal_design()] * jobs
     with make_evaluator(kind, workers) as ev:
-        list(ev.imap(fn, designs[:workers], failed_evaluation))  # start the workers
+        list(ev.imap(fn, designs[:workers]))  # start the workers
         start = time.perf_counter()
-        results = list(ev.imap(fn, designs, failed_evaluation))
+        results = list(ev.imap(fn, designs))
         elapsed = time.perf_counter() - start
-    assert all(r.status == "ok" for r in results), [r.reason for r in results]
-    return elapsed
+    assert all(r.status == "ok" for r, _ in results), [r.reason for r, _ in results]
+    return elapsed, sum(busy for _, busy in results)
 
 
 def noop_round_trip_s(repeats: int = 50) -> float:
@@ -281,28 +298,45 @@ def main() -> None:
     )
     # 1, 2: every repeat runs every evaluator, so that load changes hit all of them alike.
     times: dict[tuple[str, int], list[float]] = {k: [] for k in KINDS}
+    idle: dict[tuple[str, int], list[float]] = {k: [] for k in KINDS}
     for _ in range(args.repeats):
         for kind, workers in KINDS:
-            times[(kind, workers)].append(throughput_s(kind, workers, args.jobs, args.duration))
+            wall, busy = throughput_s(kind, workers, args.jobs, args.duration)
+            times[(kind, workers)].append(wall)
+            idle[(kind, workers)].append((workers * wall - busy) / args.jobs)
     med = {k: statistics.median(v) for k, v in times.items()}
+    gap = {k: statistics.median(v) for k, v in idle.items()}
     serial = med[("serial", 1)]
     per_eval = serial / args.jobs
     say(
         f"\n1. throughput, {args.jobs} evaluations of {args.duration:g} s, "
-        f"medians of {args.repeats}"
+        f"medians of {args.repeats}; idle: a worker's time not evaluating, per evaluation"
     )
-    say(f"  {'evaluator':<10} {'workers':>7} {'evals/min':>10} {'x serial':>9}")
+    say(f"  {'evaluator':<10} {'workers':>7} {'evals/min':>10} {'x serial':>9} {'idle ms':>8}")
     rows = []
     for (kind, workers), t in med.items():
         rate = 60 * args.jobs / t
-        say(f"  {kind:<10} {workers:>7} {rate:>10.1f} {serial / t:>9.2f}")
-        rows.append({"evaluator": kind, "workers": workers, "wall_s": t, "evals_per_min": rate})
+        g = gap[(kind, workers)]
+        say(f"  {kind:<10} {workers:>7} {rate:>10.1f} {serial / t:>9.2f} {g * 1e3:>8.1f}")
+        rows.append(
+            {
+                "evaluator": kind,
+                "workers": workers,
+                "wall_s": t,
+                "evals_per_min": rate,
+                "idle_s_per_eval": g,
+            }
+        )
     pd.DataFrame(rows).to_csv(args.out / "parallel_throughput.csv", index=False)
-    o = (med[("dask", 1)] - serial) / args.jobs  # may come out below 0: noise
+    o = gap[("dask", 1)]
+    o_wall = (med[("dask", 1)] - serial) / args.jobs  # mixes in the process's speed: noisy
     noop = noop_round_trip_s()
     say(
-        f"\n2. Dask overhead per evaluation: {o * 1e3:.1f} ms = {100 * o / per_eval:.1f} % of one "
-        f"evaluation ({per_eval:.3f} s); empty-task round trip {noop * 1e3:.1f} ms"
+        f"\n2. Dask overhead per evaluation (1 worker's idle time): {o * 1e3:.1f} ms = "
+        f"{100 * o / per_eval:.1f} % of one evaluation ({per_eval:.3f} s); the process pool's "
+        f"{gap[('process', 1)] * 1e3:.1f} ms. Against the serial wall time instead: "
+        f"{o_wall * 1e3:.1f} ms = {100 * o_wall / per_eval:.1f} %. Empty-task round trip "
+        f"{noop * 1e3:.1f} ms"
     )
 
     say(

@@ -9,12 +9,14 @@ import os
 import signal
 import subprocess
 import time
+import warnings
 
 import pandas as pd
 import procs
 import pytest
 from procs import N_ROWS, fault_config
 
+from wm_bo.errors import FaultWarning
 from wm_bo.evaluators import WORKER_ENVIRON, DaskEvaluator
 from wm_bo.experiment.config import load_config
 from wm_bo.experiment.runner import run_optimization
@@ -157,6 +159,48 @@ def test_a_lost_scheduler_is_a_clear_error_and_resume_loses_nothing(reference, t
     )
     assert run.returncode == 0, run.stderr
     pd.testing.assert_frame_equal(procs.history(out), reference)
+
+
+# --- a second task waits on each worker: it is neither charged for a death nor timed ---
+
+
+def _lost(item, reason, elapsed_s):
+    return f"lost: {reason}"
+
+
+def test_a_task_waiting_behind_a_killed_one_is_not_charged_an_attempt():
+    """One worker holds both tasks (capacity 2); the first kills the worker. With retries = 0
+    the first is lost, and the second, which waited behind it, runs on the fresh worker."""
+
+    def task(item):  # local, so that Dask pickles it by value
+        if item == "die":
+            time.sleep(0.5)  # past its start event
+            os.kill(os.getpid(), signal.SIGKILL)
+        return item
+
+    with DaskEvaluator(workers=1, retries=0) as ev, warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        assert ev.capacity() == 2
+        out = list(ev.imap(task, ["die", "waits"], failed=_lost))
+    assert out[0] == "lost: worker lost: its Dask worker died (1 attempt)"
+    assert out[1] == "waits"
+    assert not [w for w in seen if issubclass(w.category, FaultWarning)]
+
+
+def test_the_timeout_counts_from_a_tasks_start_not_from_its_wait():
+    """The second 2 s task ends 4 s after its submission, past the 3 s limit, and is not
+    timed out; the last waits behind the hung one, whose worker is restarted, and then runs."""
+
+    def task(seconds):
+        time.sleep(seconds)
+        return seconds
+
+    with DaskEvaluator(workers=1, timeout_s=3.0) as ev, warnings.catch_warnings():
+        warnings.simplefilter("ignore", FaultWarning)
+        out = list(ev.imap(task, [2.0, 2.0, 60.0, 0.1], failed=_lost))
+    assert out[:2] == [2.0, 2.0]
+    assert out[2] == "lost: timeout: still running after 3 s"
+    assert out[3] == 0.1
 
 
 def test_no_scheduler_at_the_address_is_exit_2(tmp_path):

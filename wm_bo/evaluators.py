@@ -15,9 +15,13 @@ death is the run's, which ``--resume`` continues, and it cannot stop a simulatio
 - An evaluation running longer than ``timeout_s`` is stopped by killing its worker, and
   ``failed`` records it with a reason starting ``timeout``. It is not retried: a simulation
   that hangs once hangs again.
-- At most ``workers`` items are in flight at once. The timeout counts from the moment an item
-  starts on a worker, not from its submission: the process pool's workers are running when
-  it submits; Dask's scheduler says when it gives a task to a worker.
+- The timeout counts from the moment an item starts on a worker, not from its submission.
+  The process pool has one item in flight per worker, which starts at once. Dask keeps a
+  second task waiting on each worker thread, so that the worker need not wait a round trip
+  to the client between evaluations; each task reports its own start (a Dask event), and
+  only a started task is timed. A task lost with its worker before it started (it was
+  waiting behind the one that died) is submitted again without counting as a retry, up to
+  ``UNSTARTED_LOSSES`` times.
 - A Dask scheduler that goes away stops the run with :class:`~wm_bo.errors.RunStoppedError`;
   what finished is already recorded.
 
@@ -31,6 +35,7 @@ import math
 import multiprocessing
 import os
 import signal
+import threading
 import time
 import warnings
 from collections import deque
@@ -64,6 +69,13 @@ threshold at 128 KiB: every array of an evaluation's time series (MBs) is then a
 side by side with and without the variable). These values are the ones glibc's dynamic
 thresholds grow to in a process pool's worker (32 MiB, twice that to trim); the thread counts
 are Dask's own. The README gives them for workers started by hand."""
+UNSTARTED_LOSSES = 3
+"""How often an item may be lost before it started without that counting as an attempt.
+
+A bound, because a task whose worker dies within milliseconds of its start may die before
+its start event leaves the worker, and would otherwise be resubmitted for ever."""
+START_TOPIC = "wm-bo-task-started"
+"""The Dask event topic on which each task reports ``(key, worker address)`` as it starts."""
 CONNECT_TIMEOUT_S = 10.0
 """How long (s) a Dask client tries to reach a scheduler before the address counts as wrong."""
 
@@ -179,6 +191,7 @@ def _drive(
     todo = list(items)
     queue = deque(range(len(todo)))
     attempts = [0] * len(todo)
+    unstarted = [0] * len(todo)  # losses before the item started on a worker
     finished: dict[int, Any] = {}
     running: dict[Any, tuple[int, float]] = {}  # handle: (item, time submitted)
     limit = math.inf if timeout_s is None else timeout_s
@@ -202,9 +215,15 @@ def _drive(
                     wait_s = min(wait_s, max(0.0, first + limit - time.monotonic()))
                 for handle in backend.wait(list(running), wait_s):
                     i, t0 = running.pop(handle)
+                    started = handle in backend.running_since([handle])
                     ok, value = backend.collect(handle)
                     if ok:
                         finished[i] = value
+                    elif not started and unstarted[i] < UNSTARTED_LOSSES:
+                        # It waited behind the evaluation whose worker died: not an attempt.
+                        unstarted[i] += 1
+                        attempts[i] -= 1
+                        queue.appendleft(i)
                     elif attempts[i] <= retries:
                         warnings.warn(
                             f"evaluation {i + 1} of a batch of {len(todo)}: {value}; retrying it "
@@ -446,7 +465,8 @@ class DaskEvaluator(_Closing):
         else:
             settings = {
                 "distributed.scheduler.allowed-failures": 0,
-                # One task per worker thread: a worker that dies takes no queued task with it.
+                # A task beyond the driver's two per worker thread would wait at the
+                # scheduler, not on a busy worker (the README's scheduler settings).
                 "distributed.scheduler.worker-saturation": 1.0,
                 "distributed.nanny.pre-spawn-environ": WORKER_ENVIRON,
             }
@@ -465,28 +485,68 @@ class DaskEvaluator(_Closing):
         self.address = address
         self.workers = max(1, sum(self._client.nthreads().values()))
         self._capacity = (self.workers, time.monotonic())
-        self._since: dict[str, float] = {}  # task key: when first seen on a worker
+        self._mine: set[str] = set()  # keys of the tasks in flight
+        self._since: dict[str, float] = {}  # task key: when its start event arrived
+        self._where: dict[str, str] = {}  # task key: the worker that runs it
+        self._listen()
+
+    def _listen(self) -> None:
+        """Subscribe to the tasks' start events, and wait until the scheduler forwards them.
+
+        The subscription travels on the client's batched stream, a task's start on the
+        worker's: an event sent before the scheduler had the subscription would be lost, so
+        a probe event is logged until it comes back.
+        """
+        heard = threading.Event()
+
+        def on_event(event: tuple[float, Any]) -> None:
+            # Runs in the client's event-loop thread; dict updates are atomic under the GIL.
+            msg = event[1]
+            if isinstance(msg, dict) and msg.get("probe") == self._client.id:
+                heard.set()
+            elif isinstance(msg, dict) and msg.get("key") in self._mine:
+                self._since.setdefault(msg["key"], time.monotonic())
+                self._where[msg["key"]] = msg["worker"]
+
+        self._client.subscribe_topic(START_TOPIC, on_event)
+        deadline = time.monotonic() + CONNECT_TIMEOUT_S
+        while not heard.is_set():
+            if time.monotonic() > deadline:
+                raise RunStoppedError(
+                    f"the Dask scheduler at {self.address} did not forward events within "
+                    f"{CONNECT_TIMEOUT_S:g} s"
+                )
+            self._client.log_event(START_TOPIC, {"probe": self._client.id})
+            heard.wait(0.05)
 
     # --- the driver's backend ---
 
     def capacity(self) -> int:
-        """Worker threads the scheduler knows now (looked up at most every ``POLL_S``).
+        """Two tasks per worker thread the scheduler knows now (looked up every ``POLL_S``).
 
-        One task per thread, no more: a task submitted beyond that is not held back at the
-        scheduler (these are not root-ish tasks) but sent to a busy worker, whose death would
-        then take it along and whose timeout clock would start while it waits.
+        The second waits on the worker (these are not root-ish tasks, so the scheduler sends
+        them on at once), so that the worker starts it as soon as the first is done instead
+        of after a round trip through the client. More would gain nothing and would be
+        queued at the scheduler instead.
         """
         n, when = self._capacity
         if time.monotonic() - when > POLL_S:
             self.check()
             n = max(1, sum(self._client.nthreads().values()))
             self._capacity = (n, time.monotonic())
-        return n
+        return 2 * n
 
     def submit(self, fn: Callable[[Any], Any], item: Any) -> Any:
-        """Submit one task."""
+        """Submit one task, which reports its start."""
         # pure=False: two equal designs are still two evaluations (and two history rows).
-        return self._client.submit(fn, item, pure=False)
+        future = self._client.submit(_announced, fn, item, pure=False)
+        self._mine.add(future.key)
+        return future
+
+    def _forget(self, key: str) -> None:
+        self._mine.discard(key)
+        self._since.pop(key, None)
+        self._where.pop(key, None)
 
     def wait(self, handles: list[Any], timeout_s: float) -> list[Any]:
         """The futures done within ``timeout_s``."""
@@ -507,34 +567,31 @@ class DaskEvaluator(_Closing):
         if handle.status == "error":
             err = handle.exception()
             if isinstance(err, KilledWorker):
-                self._since.pop(handle.key, None)
+                self._forget(handle.key)
                 return False, "its Dask worker died"
         elif handle.status != "finished":  # cancelled, lost: the scheduler went away
             self.check()
+            self._forget(handle.key)
             return False, f"the scheduler dropped the task ({handle.status})"
-        self._since.pop(handle.key, None)
+        self._forget(handle.key)
         return True, handle.result()
 
     def running_since(self, handles: list[Any]) -> dict[Any, float]:
-        """When the scheduler was first seen to have each task on a worker."""
-        now = time.monotonic()
-        try:
-            processing = {k for keys in self._client.processing().values() for k in keys}
-        except OSError:
-            processing = set()
-        for h in handles:
-            if h.key in processing:
-                self._since.setdefault(h.key, now)
+        """When each task's start event reached this client; a task not yet started: absent."""
         return {h: self._since[h.key] for h in handles if h.key in self._since}
 
     def stop(self, handle: Any) -> None:
-        """Cancel the task and restart the worker that runs it (its nanny starts a new one)."""
-        self._since.pop(handle.key, None)
+        """Cancel the task and restart the worker that runs it (its nanny starts a new one).
+
+        A task waiting on that worker goes back to the scheduler, or is lost and submitted
+        again by the driver, unstarted, without counting as an attempt.
+        """
+        where = self._where.get(handle.key)
+        self._forget(handle.key)
         try:
-            where = [w for w, keys in self._client.processing().items() if handle.key in keys]
             self._client.cancel(handle)
             if where:
-                self._client.restart_workers(where, raise_for_error=False)
+                self._client.restart_workers([where], raise_for_error=False)
         except (OSError, KeyError):
             # The scheduler went away (check() says so), or the worker did (a KeyError
             # inside restart_workers): either way it no longer runs the task.
@@ -542,6 +599,8 @@ class DaskEvaluator(_Closing):
 
     def abandon(self, handles: list[Any]) -> None:
         """Cancel the tasks (a worker finishes a task it has started; the result is dropped)."""
+        for handle in handles:
+            self._forget(handle.key)
         if handles and self._client.status == "running":
             self._client.cancel(handles)
 
@@ -593,6 +652,15 @@ def connect(address: str, field: str) -> Any:
             f"no Dask scheduler answers at {address} ({field}) within {CONNECT_TIMEOUT_S:g} s "
             f"({err}); allowed: the address of a running scheduler, e.g. tcp://host:8786"
         ) from None
+
+
+def _announced(fn: Callable[[T], R], item: T) -> R:
+    """``fn(item)`` on a Dask worker, after telling the client that it starts now."""
+    from distributed import get_worker
+
+    worker = get_worker()
+    worker.log_event(START_TOPIC, {"key": worker.get_current_task(), "worker": worker.address})
+    return fn(item)
 
 
 def dask_setup(worker: object) -> None:

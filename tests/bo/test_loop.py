@@ -288,4 +288,3 @@ def test_a_kriging_believer_run_resumes_inside_a_batch_exactly():
     assert all(
         same_record(a, b) for a, b in zip(full.history[k:], resumed.history[k:], strict=True)
     )
-
