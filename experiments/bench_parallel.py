@@ -32,8 +32,8 @@
 
     .venv/bin/python experiments/bench_parallel.py [--out results/bench]
 
-Defaults (``--jobs 16 --repeats 3 --duration 120 --seeds 5 --n-init 20 --n-iter 40``): about
-13 min on an otherwise idle 2-core machine, most of it part 3's runs (their Monte-Carlo
+Defaults (``--jobs 16 --repeats 5 --duration 120 --seeds 5 --n-init 20 --n-iter 40``): about
+14 min on an otherwise idle 2-core machine, most of it part 3's runs (their Monte-Carlo
 batches' acquisition optimisation above all). A quick look that the script runs (about 2 min):
 ``--jobs 2 --repeats 1 --duration 5 --seeds 1 --n-init 4 --n-iter 4``.
 Writes ``parallel.txt`` (the report), ``parallel_throughput.csv`` and ``parallel_runs.csv``
@@ -267,7 +267,7 @@ def project(c: float, o: float, b: dict[int, float], workers: Iterable[int]) -> 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--jobs", type=int, default=16)
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--duration", type=float, default=120.0)
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--n-init", type=int, default=20)
