@@ -17,7 +17,7 @@ import pytest
 from procs import N_ROWS, fault_config
 
 from wm_bo.errors import FaultWarning
-from wm_bo.evaluators import WORKER_ENVIRON, DaskEvaluator
+from wm_bo.evaluators import WORKER_ENVIRON, WORKER_PROFILE, DaskEvaluator
 from wm_bo.experiment.config import load_config
 from wm_bo.experiment.runner import run_optimization
 from wm_bo.experiment.store import read_history
@@ -303,22 +303,27 @@ def test_a_study_with_no_scheduler_at_the_address_is_exit_2(tmp_path):
     assert len(lines) == 1 and lines[0].startswith(f"error: no Dask scheduler answers at {address}")
 
 
-def _worker_environ(client):
+def _worker_settings(client):
     def read():
-        return {k: os.environ.get(k) for k in WORKER_ENVIRON}
+        import dask
+
+        environ = {k: os.environ.get(k) for k in WORKER_ENVIRON}
+        return environ, dask.config.get("distributed.worker.profile.enabled")
 
     return list(client.run(read).values())
 
 
-def test_workers_get_the_malloc_thresholds_of_a_pool_worker(cluster):
+def test_workers_get_the_malloc_thresholds_of_a_pool_worker_and_no_profiler(cluster):
     """Dask's default MALLOC_TRIM_THRESHOLD_ costs each evaluation page faults (see
-    WORKER_ENVIRON); a local cluster and workers started as the README says both replace it."""
+    WORKER_ENVIRON), its profiler the GIL every 10 ms (WORKER_PROFILE); a local cluster and
+    workers started as the README says both replace them."""
     import yaml
 
     shipped = yaml.safe_load((DASK_CONFIG / "wm-bo.yaml").read_text())
     assert shipped["distributed"]["nanny"]["pre-spawn-environ"] == WORKER_ENVIRON
-    expected = {k: str(v) for k, v in WORKER_ENVIRON.items()}
+    assert shipped["distributed"]["worker"]["profile"]["enabled"] is WORKER_PROFILE is False
+    expected = ({k: str(v) for k, v in WORKER_ENVIRON.items()}, False)
     with DaskEvaluator(workers=1) as local:
-        assert _worker_environ(local._client) == [expected]
+        assert _worker_settings(local._client) == [expected]
     with distributed.Client(cluster.address, timeout=30) as client:
-        assert _worker_environ(client) == [expected] * 2
+        assert _worker_settings(client) == [expected] * 2

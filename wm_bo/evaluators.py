@@ -76,6 +76,13 @@ A bound, because a task whose worker dies within milliseconds of its start may d
 its start event leaves the worker, and would otherwise be resubmitted for ever."""
 START_TOPIC = "wm-bo-task-started"
 """The Dask event topic on which each task reports ``(key, worker address)`` as it starts."""
+WORKER_PROFILE = False
+"""``distributed.worker.profile.enabled`` for the workers: Dask's statistical profiler off.
+
+It samples the worker's stacks every 10 ms, each time taking the GIL from the evaluation: 16
+evaluations on a 1-worker local cluster took 5.6 % longer than serially with it and 1.5 %
+without it (medians of 4, side by side; slow outliers of up to 0.5 s against 0.31 s came
+with it). It feeds the dashboard's profile page only."""
 CONNECT_TIMEOUT_S = 10.0
 """How long (s) a Dask client tries to reach a scheduler before the address counts as wrong."""
 
@@ -469,6 +476,7 @@ class DaskEvaluator(_Closing):
                 # scheduler, not on a busy worker (the README's scheduler settings).
                 "distributed.scheduler.worker-saturation": 1.0,
                 "distributed.nanny.pre-spawn-environ": WORKER_ENVIRON,
+                "distributed.worker.profile.enabled": WORKER_PROFILE,
             }
             with dask.config.set(settings):
                 self._cluster = LocalCluster(

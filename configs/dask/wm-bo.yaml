@@ -6,7 +6,12 @@
 # 0.30 s evaluation). These are the thresholds glibc grows to in a process pool's worker; the
 # thread counts are Dask's own defaults. wm_bo.evaluators.WORKER_ENVIRON is the same table
 # for a local cluster (tests/test_dask.py checks that the two agree).
+# The worker's statistical profiler samples its stacks every 10 ms, taking the GIL from the
+# evaluation each time (about 4 % of the evaluations' time; wm_bo.evaluators.WORKER_PROFILE).
 distributed:
+  worker:
+    profile:
+      enabled: false
   nanny:
     pre-spawn-environ:
       MALLOC_MMAP_THRESHOLD_: 33554432

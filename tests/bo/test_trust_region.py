@@ -73,7 +73,8 @@ def test_a_trust_region_run_proposes_inside_its_box_and_resumes_exactly():
         ls = torch.tensor(run.history[k].lengthscales, dtype=torch.float64)
         box = tr.box(X[:k], y[:k], bounds, ls, length)
         assert ((X[k] >= box[0] - 1e-12) & (X[k] <= box[1] + 1e-12)).all(), k
-    # The same run resumed from its first 9 evaluations gives the same points.
+    # The same run resumed from its first 9 evaluations gives the same points (the region
+    # given as a dict of its fields, as a config's table gives it).
     again = minimize(
         f,
         bounds,
@@ -81,7 +82,7 @@ def test_a_trust_region_run_proposes_inside_its_box_and_resumes_exactly():
         n_iter=6,
         acquisition="logei",
         seed=1,
-        trust_region=tr,
+        trust_region={"length_init": 0.2, "length_min": 0.1},
         X_init=X[:9],
         y_init=y[:9],
         hyperparameters_init=[None] * 6 + [recorded_hyperparameters(r) for r in run.history[6:9]],

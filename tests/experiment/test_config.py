@@ -154,3 +154,28 @@ def test_the_batch_strategy_is_in_a_runs_config_only_when_not_the_default():
     assert "batch_strategy" not in config_from_dict(BASE).to_dict()["bo"]
     believer = config_from_dict(with_("bo.batch_strategy", "believer"))
     assert believer.to_dict()["bo"]["batch_strategy"] == "believer"
+
+
+def test_a_trust_region_is_true_or_a_table_of_its_fields():
+    assert config_from_dict(with_("bo.trust_region", True)).bo.trust_region is True
+    # An empty table is the defaults, written as a run made with `true` wrote them.
+    assert config_from_dict(with_("bo.trust_region", {})).bo.trust_region is True
+    tuned = config_from_dict(with_("bo.trust_region", {"failure_tolerance": 4, "length_init": 1}))
+    assert tuned.bo.trust_region == {"failure_tolerance": 4, "length_init": 1.0}
+    assert tuned.to_dict()["bo"]["trust_region"] == {"failure_tolerance": 4, "length_init": 1.0}
+    assert "trust_region" not in config_from_dict(BASE).to_dict()["bo"]
+
+
+@pytest.mark.parametrize(
+    "table, words",
+    [
+        ({"length": 0.5}, ["bo.trust_region.length", "failure_tolerance", "length_init"]),
+        ({"failure_tolerance": 1.5}, ["bo.trust_region.failure_tolerance", "wrong type"]),
+        ({"length_init": 2.0}, ["bo.trust_region", "min <= init <= max"]),
+        ({"success_tolerance": 0}, ["bo.trust_region", "tolerances must be >= 1"]),
+    ],
+)
+def test_a_bad_trust_region_table_names_the_key(table, words):
+    with pytest.raises(ConfigError) as err:
+        config_from_dict(with_("bo.trust_region", table))
+    assert all(word in str(err.value) for word in words), err.value

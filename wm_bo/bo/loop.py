@@ -644,6 +644,14 @@ def _believer(
     return torch.cat(points), torch.stack(values)
 
 
+def _trust_region(value: TrustRegion | Mapping[str, Any] | bool | None) -> TrustRegion | None:
+    if value is True:
+        return TrustRegion()
+    if isinstance(value, Mapping):
+        return TrustRegion(**value)
+    return value or None
+
+
 def _maximize(
     inputs: MinimizeInputs,
     acq: AcquisitionFunction,
@@ -767,7 +775,7 @@ def minimize(
     hyperparameters_init: Sequence[GPHyperparameters | None] | None = None,
     failure_policy: FailurePolicy = "worst",
     optimizer: Optimizer = "ga",
-    trust_region: TrustRegion | bool | None = None,
+    trust_region: TrustRegion | Mapping[str, Any] | bool | None = None,
     batch_strategy: BatchStrategy = "mc",
 ) -> BOResult:
     r"""Minimise a black-box function on a box by Bayesian optimisation.
@@ -814,7 +822,8 @@ def minimize(
             ``optimizer(acq_function, bounds, q, *, seed) -> (candidates, values)``
             returning ``q x d`` points (clamped to ``bounds``); see ``docs/extending.md``.
         trust_region: Maximise the acquisition in a TuRBO-1 trust region around the best
-            point (:class:`TrustRegion`; True for its defaults) instead of the whole box.
+            point instead of the whole box: a :class:`TrustRegion`, a dict of its fields, or
+            True for its defaults.
         batch_strategy: For ``q > 1``: ``"mc"``, the acquisition's Monte-Carlo batch form,
             or ``"believer"``, the Kriging believer (module docstring, "Batches").
 
@@ -843,7 +852,7 @@ def minimize(
         hyperparameters_init=hyperparameters_init,
         failure_policy=failure_policy,
         optimizer=optimizer,
-        trust_region=TrustRegion() if trust_region is True else trust_region or None,
+        trust_region=_trust_region(trust_region),
         batch_strategy=batch_strategy,
     )
     return _run(inputs)

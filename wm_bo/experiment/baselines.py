@@ -261,7 +261,8 @@ class Method:
         module: The module it is imported as.
         small_init: wm-bo only: start from :func:`small_init_size` LHS points instead of the
             problem's ``n_init``, at the same total budget.
-        trust_region: wm-bo only: maximise the acquisition in a TuRBO-1 trust region.
+        trust_region: wm-bo only: maximise the acquisition in a TuRBO-1 trust region; True
+            for ``wm_bo.bo.TrustRegion``'s defaults, or a mapping of its fields.
 
     """
 
@@ -274,7 +275,7 @@ class Method:
     package: str | None = None
     module: str | None = None
     small_init: bool = False
-    trust_region: bool = False
+    trust_region: bool | Mapping[str, Any] = False
 
     def initial_size(self, n_init: int, d: int) -> int:
         """The LHS size of this method on a problem whose own is ``n_init`` in ``d`` dims."""
@@ -299,7 +300,8 @@ class Method:
             if self.small_init:
                 out["small_init"] = True
             if self.trust_region:
-                out["trust_region"] = True
+                tr = self.trust_region
+                out["trust_region"] = dict(tr) if isinstance(tr, Mapping) else True
         if self.package is not None:
             out["version"] = metadata.version(self.package)
         return out

@@ -24,7 +24,9 @@ allowed. Layout (every table and key optional unless marked)::
     failure_policy = "worst"         # GP stand-in for failed runs: "worst" or "exclude"
     optimizer = "ga"                 # acquisition optimiser: "ga" or "lbfgsb"
     trust_region = false             # maximise the acquisition in a TuRBO-1 trust region
-                                     # around the best point (wm_bo.bo.TrustRegion)
+                                     # around the best point (wm_bo.bo.TrustRegion): true
+                                     # for its defaults, or a table of its fields,
+                                     # { failure_tolerance = 4, length_init = 0.4, ... }
     [bo.acquisition_options]         # keyword options of the acquisition (A = 2.0 for lb)
     [bo.ga]                          # wm_bo.bo.GAOptions fields (population_size = 50, ...)
     [bo.gp]                          # wm_bo.bo.GPOptions fields (prior = "gamma", ...)
@@ -73,7 +75,7 @@ if sys.version_info >= (3, 11):
 else:  # Python 3.10: the same parser, from PyPI
     import tomli as tomllib
 
-from wm_bo.bo import GAOptions, GPOptions, available_acquisitions, get_acquisition
+from wm_bo.bo import GAOptions, GPOptions, TrustRegion, available_acquisitions, get_acquisition
 from wm_bo.bo.loop import BatchStrategy, FailurePolicy, OptimizerName
 from wm_bo.design_space import DV_BY_NAME, DesignError, DesignSpace
 from wm_bo.errors import UserInputError
@@ -98,7 +100,7 @@ class BOConfig:
     include_standard: bool = False
     failure_policy: FailurePolicy = "worst"
     optimizer: OptimizerName = "ga"
-    trust_region: bool = False
+    trust_region: bool | dict[str, Any] = False
     batch_strategy: BatchStrategy = "mc"
     acquisition_options: dict[str, Any] = field(default_factory=dict)
     ga: dict[str, Any] = field(default_factory=dict)
@@ -401,7 +403,13 @@ def _design_table(table: Any) -> DesignSpace:
 
 def _bo_table(table: Any, space: DesignSpace) -> BOConfig:
     """``[bo]``: budget, acquisition and its options, GA and GP options."""
-    bo_hints = {**_hints(BOConfig), "acquisition_options": dict, "ga": dict, "gp": dict}
+    bo_hints = {
+        **_hints(BOConfig),
+        "trust_region": bool | dict,
+        "acquisition_options": dict,
+        "ga": dict,
+        "gp": dict,
+    }
     bo = _typed_table(table, bo_hints, "bo")
     for key in ("n_init", "n_iter"):
         if key not in bo:
@@ -441,6 +449,14 @@ def _bo_table(table: Any, space: DesignSpace) -> BOConfig:
                 options.sizes(space.dim)  # the elite must fit the population the GA will use
         except (ValueError, TypeError) as err:
             raise ConfigError(f"bo.{key}: {err}") from None
+    if isinstance(bo.get("trust_region"), dict):
+        region = _typed_table(bo["trust_region"], _hints(TrustRegion), "bo.trust_region")
+        try:
+            TrustRegion(**region)
+        except ValueError as err:
+            raise ConfigError(f"bo.trust_region: {err}") from None
+        # An empty table is the defaults: written as true, as a run made with true was.
+        bo["trust_region"] = region or True
 
     return BOConfig(**bo)
 

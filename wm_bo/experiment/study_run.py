@@ -22,7 +22,7 @@ import itertools
 import math
 import os
 import time
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, TypeVar
@@ -103,11 +103,12 @@ def wmbo_config(problem: Problem, method: Method, seed: int) -> Any:
     assert problem.config is not None and method.acquisition is not None
     config = problem.config
     n_init = method.initial_size(problem.n_init, problem.dim)
+    tr = method.trust_region
     bo = dataclasses.replace(
         config.bo,
         n_init=n_init,
         n_iter=problem.budget - n_init,
-        trust_region=method.trust_region,
+        trust_region=dict(tr) if isinstance(tr, Mapping) else tr,
         acquisition=method.acquisition,
         q=method.q,
         acquisition_options=dict(method.acq_options),

@@ -1,0 +1,130 @@
+"""Tune the recommended 9-DV config's trust region, on seeds the committed study does not use.
+
+``results/study`` found ``wmbo_logei_tr`` (LogEI after 10 LHS points, maximised in a TuRBO-1
+trust region with the tutorial's schedule) the best method on the 9-DV washer, but with its
+median 1.4 % above the best known design: the runs that come within 1 % do so only in their
+last 20 evaluations. This script varies the trust region's schedule (``wm_bo.bo.TrustRegion``
+fields, ``VARIANTS``) on ``configs/recommended_9dv.toml`` at its budget (10 + 110), on seeds
+100 and up (``--seeds``), so that the choice is not made on the seeds that then judge it.
+
+Each (variant, seed) is an ordinary run folder, ``OUT/VARIANT/seed_N`` (``history.csv``,
+``summary.json``): a complete one is reused, an interrupted one resumed. ``--jobs`` runs go
+at a time, each on one core (its simulations serial). Writes ``OUT/tuning.csv`` (one row per
+run: variant, seed, final best, evaluations to within 1 % of the best known) and
+``OUT/tuning.txt`` (per variant: median final best, its gap to the best known, runs within
+1 %).
+
+    .venv/bin/python experiments/tune_trust_region.py --out results/tuning --jobs 2
+
+At the defaults (4 variants x 8 seeds, 120 evaluations of 120 s each): about 25 min on an
+otherwise idle 2-core machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import multiprocessing
+import statistics
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from wm_bo.evaluators import SerialEvaluator
+from wm_bo.experiment.config import load_config
+from wm_bo.experiment.runner import run_optimization
+from wm_bo.experiment.store import read_history
+
+REPO = Path(__file__).resolve().parents[1]
+CONFIG = REPO / "configs" / "recommended_9dv.toml"
+BEST_KNOWN = REPO / "results" / "best_known.json"
+VARIANTS: dict[str, dict[str, Any]] = {
+    # TuRBO's tutorial: start at 0.8, halve after ceil(max(4, d)) = 9 failures in a row.
+    "tutorial": {},
+    # Halve after 4 failures in a row: the box shrinks onto the incumbent sooner.
+    "fail4": {"failure_tolerance": 4},
+    # Start at half the tutorial's side: local from the first infill on.
+    "start0.4": {"length_init": 0.4},
+    "fail4_start0.4": {"failure_tolerance": 4, "length_init": 0.4},
+}
+"""Variant name to ``TrustRegion`` fields (``[bo.trust_region]`` of a config)."""
+
+
+def run_one(task: tuple[str, int, Path]) -> dict[str, Any]:
+    """Run (or resume, or reuse) one variant at one seed; its final best."""
+    variant, seed, out = task
+    base = load_config(CONFIG)
+    bo = dataclasses.replace(base.bo, trust_region=VARIANTS[variant] or True)
+    config = dataclasses.replace(base, bo=bo, seed=seed, name=f"tune_{variant}_seed{seed}")
+    folder = out / variant / f"seed_{seed}"
+    summary = folder / "summary.json"
+    if not (summary.exists() and json.loads(summary.read_text()).get("complete")):
+        run_optimization(
+            config,
+            folder,
+            resume=(folder / "history.csv").exists(),
+            evaluator=SerialEvaluator(),
+            progress=False,
+        )
+    h = read_history(folder / "history.csv")
+    h = h[h["phase"] != "standard"]  # the budget's evaluations (iteration 1 on)
+    return {
+        "variant": variant,
+        "seed": seed,
+        "iteration": h["iteration"].tolist(),
+        "objective_mm": h["objective_mm"].tolist(),  # NaN where a simulation failed
+        "n_failed": int((h["status"] != "ok").sum()),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=Path("results/tuning"))
+    parser.add_argument("--seeds", type=int, nargs=2, default=(100, 108), metavar=("FIRST", "END"))
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--variants", nargs="*", default=list(VARIANTS), choices=list(VARIANTS))
+    args = parser.parse_args()
+    best_known = json.loads(BEST_KNOWN.read_text())["washer_9dv"]["value"]
+    target = 1.01 * best_known
+    tasks = [(v, s, args.out) for v in args.variants for s in range(*args.seeds)]
+    ctx = multiprocessing.get_context("spawn")
+    with ctx.Pool(args.jobs) as pool:
+        done = pool.map(run_one, tasks, chunksize=1)
+    rows = []
+    for r in done:
+        values = pd.Series(r["objective_mm"], index=r["iteration"]).cummin().ffill()
+        hit = values[values <= target]
+        rows.append(
+            {
+                "variant": r["variant"],
+                "seed": r["seed"],
+                "final_best_mm": float(values.iloc[-1]),
+                "evals_to_1pct": int(hit.index[0]) if len(hit) else None,
+                "n_failed": r["n_failed"],
+            }
+        )
+    table = pd.DataFrame(rows)
+    table.to_csv(args.out / "tuning.csv", index=False)
+    lines = [
+        f"tune_trust_region: {CONFIG.relative_to(REPO)}, seeds {args.seeds[0]}-"
+        f"{args.seeds[1] - 1}; best known {best_known:.4f} mm, 1 % target {target:.4f} mm",
+        f"  {'variant':<16} {'fields':<44} {'median':>8} {'gap %':>6} {'within 1 %':>10}",
+    ]
+    for variant in args.variants:
+        mine = table[table["variant"] == variant]
+        med = statistics.median(mine["final_best_mm"])
+        within = int((mine["final_best_mm"] <= target).sum())
+        fields = json.dumps(VARIANTS[variant]) if VARIANTS[variant] else "(defaults)"
+        lines.append(
+            f"  {variant:<16} {fields:<44} {med:>8.4f} {100 * (med / best_known - 1):>6.2f} "
+            f"{within:>6}/{len(mine)}"
+        )
+    text = "\n".join(lines) + "\n"
+    (args.out / "tuning.txt").write_text(text)
+    print(text, end="")
+
+
+if __name__ == "__main__":
+    main()
