@@ -122,6 +122,32 @@ def test_a_torn_last_row_is_dropped_with_a_warning_and_redone(
     pd.testing.assert_frame_equal(procs.history(out), reference)
 
 
+@pytest.mark.parametrize("tear", ["empty", "cut", "nul"])
+def test_a_torn_header_is_written_again_with_a_warning(reference_run, reference, tmp_path, tear):
+    """Power lost as the run wrote its first line: no row was written, so nothing is lost."""
+    out = tmp_path / "run"
+    config = fault_config(tmp_path / "c.toml", "serial")
+    path = _partial_copy(reference_run, out, 0)
+    header = path.read_bytes()
+    cut = header[: len(header) // 2]
+    torn = {"empty": b"", "cut": cut, "nul": cut + b"\0" * (len(header) - len(cut))}[tear]
+    path.write_bytes(torn)
+    status, _, err = procs.finish(procs.start("optimize", config, "--out", out, "--resume"))
+    assert status == 0, err
+    warnings = [line for line in err.splitlines() if line.startswith("warning: ")]
+    assert len(warnings) == 1 and "the header is torn" in warnings[0], err
+    pd.testing.assert_frame_equal(procs.history(out), reference)
+
+
+def test_another_runs_header_is_refused(reference_run, tmp_path):
+    out = tmp_path / "run"
+    config = fault_config(tmp_path / "c.toml", "serial")
+    path = _partial_copy(reference_run, out, 0)
+    path.write_text("iteration,phase,X1\n")
+    status, _, err = procs.finish(procs.start("optimize", config, "--out", out, "--resume"))
+    assert status == 2 and "has columns" in err, err
+
+
 def test_a_torn_row_before_the_last_is_refused(reference_run, tmp_path):
     out = tmp_path / "run"
     config = fault_config(tmp_path / "c.toml", "serial")

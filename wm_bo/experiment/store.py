@@ -213,10 +213,21 @@ class RunStore:
         """Create the folder, the run config and an empty history with its header."""
         self.root.mkdir(parents=True, exist_ok=True)
         write_json(self.root / RUN_CONFIG, run_config)
+        self._write_header()
+
+    def _write_header(self) -> None:
         with open(self.history_path, "w", newline="") as fh:
             csv.writer(fh).writerow(self.columns)
             fh.flush()
             os.fsync(fh.fileno())
+
+    def _torn_header(self, text: str) -> bool:
+        """Whether ``text`` is this run's header cut short or NUL-padded, and nothing else."""
+        line = io.StringIO(newline="")
+        csv.writer(line).writerow(self.columns)
+        whole = line.getvalue()
+        kept = text.rstrip("\0")
+        return text != whole and "\n" not in kept[:-1] and whole.startswith(kept)
 
     def check(self, run_config: Mapping[str, Any]) -> None:
         """Refuse a folder whose run config or history columns differ from this run's.
@@ -240,8 +251,18 @@ class RunStore:
                 f"--resume: {self.root} was made with other settings ({'; '.join(diff)}); "
                 "allowed: the same config and seed, or a new --out"
             )
-        with open(self.history_path, newline="") as fh:
-            header = next(csv.reader(fh), [])
+        text = self.history_path.read_text(errors="replace")
+        if self._torn_header(text):
+            # Power lost while the run wrote its first line: no row was written yet.
+            warnings.warn(
+                f"{self.history_path}: the header is torn (the run stopped as it started); "
+                "it is written again, and no row was lost",
+                FaultWarning,
+                stacklevel=2,
+            )
+            self._write_header()
+            return
+        header = next(csv.reader(io.StringIO(text, newline="")), [])
         if header != self.columns:
             raise RunMismatchError(
                 f"--resume: {self.history_path} has columns {header}, this run writes "
