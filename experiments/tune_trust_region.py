@@ -16,8 +16,8 @@ run: variant, seed, final best, evaluations to within 1 % of the best known) and
 
     .venv/bin/python experiments/tune_trust_region.py --out results/tuning --jobs 2
 
-At the defaults (4 variants x 8 seeds, 120 evaluations of 120 s each): about 25 min on an
-otherwise idle 2-core machine.
+At the defaults (3 variants x 8 seeds, 120 evaluations of 120 s each): about 45 min on an
+otherwise idle 2-core machine (a run takes 3-5 min on one core).
 """
 
 from __future__ import annotations
@@ -45,9 +45,10 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "tutorial": {},
     # Halve after 4 failures in a row: the box shrinks onto the incumbent sooner.
     "fail4": {"failure_tolerance": 4},
-    # Start at half the tutorial's side: local from the first infill on.
-    "start0.4": {"length_init": 0.4},
-    "fail4_start0.4": {"failure_tolerance": 4, "length_init": 0.4},
+    # The tutorial's schedule, every 4th infill maximised over the whole box: the runs that
+    # end far above the best known sit in another basin (spin speed high, the spring angle
+    # off its lower bound), which a box around the incumbent does not leave.
+    "global4": {"global_every": 4},
 }
 """Variant name to ``TrustRegion`` fields (``[bo.trust_region]`` of a config)."""
 

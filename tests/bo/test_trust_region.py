@@ -91,3 +91,29 @@ def test_a_trust_region_run_proposes_inside_its_box_and_resumes_exactly():
     # Without the trust region the run differs (the option is used).
     plain = minimize(f, bounds, n_init=6, n_iter=6, acquisition="logei", seed=1)
     assert not torch.equal(plain.X[6:], X[6:])
+
+
+def test_every_global_every_th_batch_searches_the_whole_box():
+    bounds = torch.tensor([[0.0] * 4, [1.0] * 4], dtype=torch.float64)
+
+    def f(X):
+        return ((X - 0.3) ** 2).sum(-1) + 0.1 * torch.sin(20 * X).sum(-1)
+
+    tr = TrustRegion(length_init=0.1, length_min=0.05, global_every=3)
+    assert [tr.is_global(b) for b in range(6)] == [False, False, True, False, False, True]
+    run = minimize(f, bounds, n_init=6, n_iter=9, acquisition="logei", seed=1, trust_region=tr)
+    X, y = run.X, run.y
+    outside = []
+    for k in range(6, 15):
+        length = tr.length(y[:k], 6, 1, 4)
+        ls = torch.tensor(run.history[k].lengthscales, dtype=torch.float64)
+        box = tr.box(X[:k], y[:k], bounds, ls, length)
+        inside = bool(((X[k] >= box[0] - 1e-12) & (X[k] <= box[1] + 1e-12)).all())
+        if not tr.is_global(k - 6):
+            assert inside, k
+        else:
+            outside.append(not inside)
+    # A box of side 0.1 holds little of the unit cube: the global batches leave it.
+    assert any(outside), outside
+    with pytest.raises(ValueError, match="global_every"):
+        TrustRegion(global_every=1)

@@ -234,7 +234,9 @@ class TrustRegion:
     ``failure_tolerance`` batches without one, and reset to ``length_init`` once below
     ``length_min`` (the data are kept; TuRBO's restart draws a new design instead). The GP is
     still fitted to all the data. The length is a function of the values so far alone
-    (:meth:`length`), so a resumed run finds the same box.
+    (:meth:`length`), so a resumed run finds the same box. With ``global_every``, every
+    ``global_every``-th infill batch is maximised over the whole box instead (not TuRBO's: a
+    way out of the incumbent's basin); its result counts towards the length like any other.
 
     Attributes:
         length_init: Side length after the initial design (unit cube).
@@ -243,6 +245,8 @@ class TrustRegion:
         success_tolerance: Improving batches in a row that double the length.
         failure_tolerance: Batches in a row without improvement that halve it; None:
             ``ceil(max(4 / q, d / q))``, the tutorial's.
+        global_every: Maximise every ``global_every``-th infill batch (the 1st is batch 1)
+            over the whole box; None: never.
 
     """
 
@@ -251,6 +255,7 @@ class TrustRegion:
     length_max: float = 1.6
     success_tolerance: int = 3
     failure_tolerance: int | None = None
+    global_every: int | None = None
 
     def __post_init__(self) -> None:
         if not 0 < self.length_min <= self.length_init <= self.length_max:
@@ -259,6 +264,12 @@ class TrustRegion:
             self.failure_tolerance is not None and self.failure_tolerance < 1
         ):
             raise ValueError("trust region tolerances must be >= 1")
+        if self.global_every is not None and self.global_every < 2:
+            raise ValueError("trust region global_every must be >= 2 (or None)")
+
+    def is_global(self, batch: int) -> bool:
+        """Whether infill batch ``batch`` (0-based) searches the whole box."""
+        return self.global_every is not None and (batch + 1) % self.global_every == 0
 
     def length(self, y: Tensor, n_init: int, q: int, d: int) -> float:
         """The side length for the next batch, replayed over the batches after ``n_init``.
@@ -712,7 +723,7 @@ def _infill(inputs: MinimizeInputs, recorder: _Recorder) -> None:
     region = inputs.trust_region
     length = (
         None
-        if region is None
+        if region is None or region.is_global(batch)
         else region.length(recorder.run.y[:start], inputs.n_init, inputs.q, inputs.box.shape[-1])
     )
     with torch.random.fork_rng():
