@@ -12,7 +12,8 @@ Each (variant, seed) is an ordinary run folder, ``OUT/VARIANT/seed_N`` (``histor
 at a time, each on one core (its simulations serial). Writes ``OUT/tuning.csv`` (one row per
 run: variant, seed, final best, evaluations to within 1 % of the best known) and
 ``OUT/tuning.txt`` (per variant: median final best, its gap to the best known, runs within
-1 %).
+1 %). Only ``history.csv``, ``config.json`` and ``summary.json`` of each run are committed
+(``results/tuning``); the time series are left out (60 MB) and are not needed for a reuse.
 
     .venv/bin/python experiments/tune_trust_region.py --out results/tuning --jobs 2
 
@@ -27,6 +28,7 @@ import dataclasses
 import json
 import multiprocessing
 import statistics
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +36,7 @@ import pandas as pd
 
 from wm_bo.evaluators import SerialEvaluator
 from wm_bo.experiment.config import load_config
+from wm_bo.experiment.paper import code_version
 from wm_bo.experiment.runner import run_optimization
 from wm_bo.experiment.store import read_history
 
@@ -107,9 +110,12 @@ def main() -> None:
             }
         )
     table = pd.DataFrame(rows)
+    table["evals_to_1pct"] = table["evals_to_1pct"].astype("Int64")  # empty: never within 1 %
     table.to_csv(args.out / "tuning.csv", index=False)
     lines = [
-        f"tune_trust_region: {CONFIG.relative_to(REPO)}, seeds {args.seeds[0]}-"
+        "python experiments/tune_trust_region.py " + " ".join(sys.argv[1:]),
+        f"code: {code_version()}",
+        f"{CONFIG.relative_to(REPO)}, seeds {args.seeds[0]}-"
         f"{args.seeds[1] - 1}; best known {best_known:.4f} mm, 1 % target {target:.4f} mm",
         f"  {'variant':<16} {'fields':<44} {'median':>8} {'gap %':>6} {'within 1 %':>10}",
     ]
