@@ -496,7 +496,11 @@ class DaskEvaluator(_Closing):
         self._mine: set[str] = set()  # keys of the tasks in flight
         self._since: dict[str, float] = {}  # task key: when its start event arrived
         self._where: dict[str, str] = {}  # task key: the worker that runs it
-        self._listen()
+        try:
+            self._listen()
+        except BaseException:
+            self.close()  # no client or local cluster left behind
+            raise
 
     def _listen(self) -> None:
         """Subscribe to the tasks' start events, and wait until the scheduler forwards them.
@@ -524,7 +528,10 @@ class DaskEvaluator(_Closing):
                     f"the Dask scheduler at {self.address} did not forward events within "
                     f"{CONNECT_TIMEOUT_S:g} s"
                 )
-            self._client.log_event(START_TOPIC, {"probe": self._client.id})
+            try:
+                self._client.log_event(START_TOPIC, {"probe": self._client.id})
+            except OSError as err:  # the scheduler went away meanwhile
+                raise RunStoppedError(f"lost the Dask scheduler at {self.address}: {err}") from None
             heard.wait(0.05)
 
     # --- the driver's backend ---
