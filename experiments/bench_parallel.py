@@ -36,7 +36,8 @@ Defaults (``--jobs 16 --repeats 5 --duration 120 --seeds 5 --n-init 20 --n-iter 
 14 min on an otherwise idle 2-core machine, most of it part 3's runs (their Monte-Carlo
 batches' acquisition optimisation above all). A quick look that the script runs (about 2 min):
 ``--jobs 2 --repeats 1 --duration 5 --seeds 1 --n-init 4 --n-iter 4``.
-Writes ``parallel.txt`` (the report), ``parallel_throughput.csv`` and ``parallel_runs.csv``
+``--throughput-only`` runs parts 1 and 2 alone (about 4 min at 5 repeats), for more repeats
+of the noisy wall-clock measure. Writes ``parallel.txt`` (the report), ``parallel_throughput.csv`` and ``parallel_runs.csv``
 (one row per evaluation of part 3: q, seed, time, best so far).
 """
 
@@ -279,6 +280,9 @@ def main() -> None:
         default="ga",
         help="acquisition optimiser of part 3 (case2_9dv_ei's is the GA)",
     )
+    parser.add_argument(
+        "--throughput-only", action="store_true", help="parts 1 and 2 only (no batch BO runs)"
+    )
     parser.add_argument("--out", type=Path, default=Path("results/bench"))
     args = parser.parse_args()
     # qEI (what "ei" is for q > 1) warns about its numerics on every batch; the config asks
@@ -292,18 +296,21 @@ def main() -> None:
         lines.append(text)
 
     say(
-        f"bench_parallel: --jobs {args.jobs} --repeats {args.repeats} --duration "
+        f"bench_parallel: {'--throughput-only ' * args.throughput_only}--jobs {args.jobs} "
+        f"--repeats {args.repeats} --duration "
         f"{args.duration:g} --seeds {args.seeds} --n-init {args.n_init} --n-iter {args.n_iter} "
         f"--workers {args.workers} --optimizer {args.optimizer}"
     )
     # 1, 2: every repeat runs every evaluator, so that load changes hit all of them alike.
     times: dict[tuple[str, int], list[float]] = {k: [] for k in KINDS}
     idle: dict[tuple[str, int], list[float]] = {k: [] for k in KINDS}
+    compute: dict[tuple[str, int], list[float]] = {k: [] for k in KINDS}
     for _ in range(args.repeats):
         for kind, workers in KINDS:
             wall, busy = throughput_s(kind, workers, args.jobs, args.duration)
             times[(kind, workers)].append(wall)
             idle[(kind, workers)].append((workers * wall - busy) / args.jobs)
+            compute[(kind, workers)].append(busy / args.jobs)
     med = {k: statistics.median(v) for k, v in times.items()}
     gap = {k: statistics.median(v) for k, v in idle.items()}
     serial = med[("serial", 1)]
@@ -338,6 +345,18 @@ def main() -> None:
         f"{o_wall * 1e3:.1f} ms = {100 * o_wall / per_eval:.1f} %. Empty-task round trip "
         f"{noop * 1e3:.1f} ms"
     )
+    # The wall measure's difference to the idle time is the worker process computing slower
+    # (or faster) than the serial run did in the same rounds.
+    say(
+        "  compute per evaluation (median): "
+        + ", ".join(
+            f"{kind} {workers}: {statistics.median(compute[(kind, workers)]):.4f} s"
+            for kind, workers in KINDS
+        )
+    )
+    if args.throughput_only:
+        (args.out / "parallel.txt").write_text("\n".join(lines) + "\n")
+        return
 
     say(
         f"\n3. best-so-far (mm, median of {args.seeds} seeds) against wall time, 9 DVs, "
