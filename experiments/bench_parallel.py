@@ -37,8 +37,9 @@ Defaults (``--jobs 16 --repeats 5 --duration 120 --seeds 5 --n-init 20 --n-iter 
 batches' acquisition optimisation above all). A quick look that the script runs (about 2 min):
 ``--jobs 2 --repeats 1 --duration 5 --seeds 1 --n-init 4 --n-iter 4``.
 ``--throughput-only`` runs parts 1 and 2 alone (about 4 min at 5 repeats), for more repeats
-of the noisy wall-clock measure. Writes ``parallel.txt`` (the report), ``parallel_throughput.csv`` and ``parallel_runs.csv``
-(one row per evaluation of part 3: q, seed, time, best so far).
+of the noisy wall-clock measure. Writes ``parallel.txt`` (the report),
+``parallel_throughput.csv`` and ``parallel_runs.csv`` (one row per evaluation of part 3: q,
+seed, time, best so far).
 """
 
 from __future__ import annotations
