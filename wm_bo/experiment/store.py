@@ -251,7 +251,8 @@ class RunStore:
                 f"--resume: {self.root} was made with other settings ({'; '.join(diff)}); "
                 "allowed: the same config and seed, or a new --out"
             )
-        text = self.history_path.read_text(errors="replace")
+        with open(self.history_path, newline="", errors="replace") as fh:
+            text = fh.read()  # line ends as written (csv's \r\n), for _torn_header
         if self._torn_header(text):
             # Power lost while the run wrote its first line: no row was written yet.
             warnings.warn(
