@@ -158,6 +158,11 @@ class DesignSpace:
         if not names:
             raise DesignError("dvs: at least one design variable must be varied")
         for n in names:
+            if not isinstance(n, str):
+                raise DesignError(
+                    f"dvs: {n!r} is not a design variable name; allowed: names from "
+                    f"{_allowed_names()}"
+                )
             get_dv(n)
         if len(set(names)) != len(names):
             raise DesignError(f"dvs: repeated design variable in {list(names)}")

@@ -179,3 +179,11 @@ def test_a_bad_trust_region_table_names_the_key(table, words):
     with pytest.raises(ConfigError) as err:
         config_from_dict(with_("bo.trust_region", table))
     assert all(word in str(err.value) for word in words), err.value
+
+
+@pytest.mark.parametrize("dvs", [[[]], ["K", 3], [{"K": 1}]])
+def test_a_dv_list_entry_that_is_not_a_name_is_refused_with_the_allowed_names(dvs):
+    # Found by tests/test_fuzz.py: a list inside design.dvs was a bare "unhashable type".
+    with pytest.raises(ConfigError) as err:
+        config_from_dict(with_("design.dvs", dvs))
+    assert "dvs" in str(err.value) and "allowed: names from W, K" in str(err.value)
