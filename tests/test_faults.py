@@ -101,6 +101,15 @@ def test_ctrl_c_stops_cleanly_and_the_run_resumes(reference, tmp_path, kind):
     pd.testing.assert_frame_equal(procs.history(out), reference)
 
 
+def _resumes_with_one_warning(config, out, reference, warning):
+    """``--resume`` in ``out`` succeeds with one ``warning:`` line, and the reference history."""
+    status, _, err = procs.finish(procs.start("optimize", config, "--out", out, "--resume"))
+    assert status == 0, err
+    warnings = [line for line in err.splitlines() if line.startswith("warning: ")]
+    assert len(warnings) == 1 and warning in warnings[0], err
+    pd.testing.assert_frame_equal(procs.history(out), reference)
+
+
 @pytest.mark.parametrize("tear", ["cut", "nul"])
 def test_a_torn_last_row_is_dropped_with_a_warning_and_redone(
     reference_run, reference, tmp_path, tear
@@ -115,11 +124,7 @@ def test_a_torn_last_row_is_dropped_with_a_warning_and_redone(
     # NUL bytes; either way the file's last line is not a row.
     torn = text[:cut] if tear == "cut" else text[:cut] + "\0" * (len(text) - cut)
     path.write_text(torn)
-    status, _, err = procs.finish(procs.start("optimize", config, "--out", out, "--resume"))
-    assert status == 0, err
-    warnings = [line for line in err.splitlines() if line.startswith("warning: ")]
-    assert len(warnings) == 1 and "the last row (5) is torn" in warnings[0], err
-    pd.testing.assert_frame_equal(procs.history(out), reference)
+    _resumes_with_one_warning(config, out, reference, "the last row (5) is torn")
 
 
 @pytest.mark.parametrize("tear", ["empty", "cut", "nul"])
@@ -132,11 +137,7 @@ def test_a_torn_header_is_written_again_with_a_warning(reference_run, reference,
     cut = header[: len(header) // 2]
     torn = {"empty": b"", "cut": cut, "nul": cut + b"\0" * (len(header) - len(cut))}[tear]
     path.write_bytes(torn)
-    status, _, err = procs.finish(procs.start("optimize", config, "--out", out, "--resume"))
-    assert status == 0, err
-    warnings = [line for line in err.splitlines() if line.startswith("warning: ")]
-    assert len(warnings) == 1 and "the header is torn" in warnings[0], err
-    pd.testing.assert_frame_equal(procs.history(out), reference)
+    _resumes_with_one_warning(config, out, reference, "the header is torn")
 
 
 def test_another_runs_header_is_refused(reference_run, tmp_path):
