@@ -5,13 +5,17 @@
    pool on 1 and 2 workers, a Dask ``LocalCluster`` on 1 and 2 workers. Medians of
    ``--repeats``; evaluations per minute and the ratio to serial. Goal: 2 workers give at
    least 1.7x serial, for the pool and for Dask.
-2. **Dask's overhead per evaluation**: the time a 1-worker Dask cluster's worker is not
-   evaluating, per evaluation (wall time minus the evaluations' own compute time, which each
-   task measures on its worker: dispatch, the result's way back, the start event), beside
-   the same for the process pool; also the older measure, wall time per evaluation on 1 Dask
-   worker minus the serial one, which mixes in how fast each worker process happens to
-   compute (a few % from one process to the next, either way); and, as a control, the round
-   trip of an empty task. Goal: under 5 % of one evaluation.
+2. **Dask's overhead per evaluation**, 1 Dask worker against serial, *interleaved*: both
+   evaluators stay open, and each of ``--rounds`` rounds runs ``--round-size`` evaluations
+   on each, in alternating order; the overhead is the median over rounds of Dask's wall
+   time over serial's, minus 1 (the host's speed drifts by tens of % within minutes, more
+   than the overhead sought, so evaluators timed minutes apart cannot be compared). Beside
+   it: the time a worker is not evaluating, per evaluation, from part 1 (wall time minus the
+   evaluations' own compute time, which each task measures on its worker: dispatch, the
+   result's way back, the start event), for Dask and the pool; how much longer the
+   evaluating thread is off the CPU in a Dask worker than serially (its event loop taking
+   the GIL); and, as a control, the round trip of an empty task. Goal: under 5 % of one
+   evaluation.
 3. **Best-so-far against wall time** for q = 1, 2, 4 on the 9-DV washer (``case2_9dv_ei``'s
    acquisition, GA and GP settings; ``--n-init`` LHS points + ``--n-iter`` infills, the same
    budget for every q), ``--seeds`` seeds each, on a process pool of ``--workers`` workers;
@@ -36,10 +40,9 @@ Defaults (``--jobs 16 --repeats 5 --duration 120 --seeds 5 --n-init 20 --n-iter 
 14 min on an otherwise idle 2-core machine, most of it part 3's runs (their Monte-Carlo
 batches' acquisition optimisation above all). A quick look that the script runs (about 2 min):
 ``--jobs 2 --repeats 1 --duration 5 --seeds 1 --n-init 4 --n-iter 4``.
-``--throughput-only`` runs parts 1 and 2 alone (about 4 min at 5 repeats), for more repeats
-of the noisy wall-clock measure. Writes ``parallel.txt`` (the report),
-``parallel_throughput.csv`` and ``parallel_runs.csv`` (one row per evaluation of part 3: q,
-seed, time, best so far).
+``--throughput-only`` runs parts 1 and 2 alone (about 5 min at 5 repeats). Writes
+``parallel.txt`` (the report), ``parallel_throughput.csv`` and ``parallel_runs.csv`` (one row
+per evaluation of part 3: q, seed, time, best so far).
 """
 
 from __future__ import annotations
@@ -54,7 +57,7 @@ import warnings
 from collections.abc import Callable, Iterable, Iterator
 from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import pandas as pd
@@ -70,7 +73,13 @@ from wm_bo.washer.simulate import SimulationSettings
 REPO = Path(__file__).resolve().parents[1]
 CASE2 = REPO / "configs" / "case2_9dv_ei.toml"
 QS = (1, 2, 4)
-SERIES = ((1, "mc"), (2, "mc"), (4, "mc"), (2, "believer"), (4, "believer"))
+SERIES: tuple[tuple[int, Literal["mc", "believer"]], ...] = (
+    (1, "mc"),
+    (2, "mc"),
+    (4, "mc"),
+    (2, "believer"),
+    (4, "believer"),
+)
 """Part 3's runs: (q, batch strategy); at q = 1 both strategies are the same run."""
 
 
@@ -85,11 +94,15 @@ KINDS = (("serial", 1), ("process", 1), ("process", 2), ("dask", 1), ("dask", 2)
 # --- 1, 2: throughput and Dask's overhead ----------------------------------------------------
 
 
-def stamped(design: Any, duration: float) -> tuple[Evaluation, float]:
-    """One evaluation, and how long (s) it computed on its worker."""
-    start = time.perf_counter()
+def stamped(design: Any, duration: float) -> tuple[Evaluation, float, float]:
+    """One evaluation, how long (s) it took on its worker, and its thread's CPU time (s) in it.
+
+    The two times differ by what took the evaluating thread off the CPU while it ran: other
+    threads holding the GIL (a Dask worker's event loop), other processes.
+    """
+    start, cpu = time.perf_counter(), time.thread_time()
     result = evaluate_design(design, settings=SimulationSettings(duration=duration))
-    return result, time.perf_counter() - start
+    return result, time.perf_counter() - start, time.thread_time() - cpu
 
 
 def throughput_s(kind: str, workers: int, jobs: int, duration: float) -> tuple[float, float]:
@@ -107,8 +120,49 @@ def throughput_s(kind: str, workers: int, jobs: int, duration: float) -> tuple[f
         start = time.perf_counter()
         results = list(ev.imap(fn, designs))
         elapsed = time.perf_counter() - start
-    assert all(r.status == "ok" for r, _ in results), [r.reason for r, _ in results]
-    return elapsed, sum(busy for _, busy in results)
+    assert all(r.status == "ok" for r, _, _ in results), [r.reason for r, _, _ in results]
+    return elapsed, sum(busy for _, busy, _ in results)
+
+
+def paired_overhead(rounds: int, batch: int, duration: float) -> dict[str, float]:
+    """Dask's overhead against serial, measured in interleaved rounds on the same clock.
+
+    A 1-worker Dask ``LocalCluster`` and the serial evaluator stay open side by side; each
+    round runs ``batch`` evaluations on each, in alternating order. The host's speed drifts
+    by tens of % within minutes (noisy neighbours on a shared machine), so two runs minutes
+    apart differ by more than the overhead sought; a round's two halves are seconds apart.
+
+    Args:
+        rounds: Number of rounds.
+        batch: Evaluations per evaluator per round (the Dask driver keeps two in flight, as
+            in a run).
+        duration: Simulated spin-up (s) of each evaluation.
+
+    Returns:
+        ``median`` and the quartiles ``q1``, ``q3`` of the per-round ratio of Dask's wall
+        time to serial's, minus 1; ``stolen_s``: the median time per evaluation that the
+        evaluating thread spent off the CPU (wall minus thread CPU time in the task), Dask's
+        minus serial's.
+
+    """
+    fn = partial(stamped, duration=duration)
+    designs = [nominal_design()] * batch
+    ratios: list[float] = []
+    off_cpu: dict[str, list[float]] = {"serial": [], "dask": []}
+    with make_evaluator("serial") as serial, make_evaluator("dask", 1) as dask:
+        evaluators = {"serial": serial, "dask": dask}
+        list(dask.imap(fn, designs[:1]))  # start the worker
+        for i in range(rounds):
+            wall: dict[str, float] = {}
+            for name in ("serial", "dask") if i % 2 == 0 else ("dask", "serial"):
+                start = time.perf_counter()
+                results = list(evaluators[name].imap(fn, designs))
+                wall[name] = time.perf_counter() - start
+                off_cpu[name] += [busy - cpu for _, busy, cpu in results]
+            ratios.append(wall["dask"] / wall["serial"] - 1)
+    q1, median, q3 = statistics.quantiles(ratios, n=4)
+    stolen = statistics.median(off_cpu["dask"]) - statistics.median(off_cpu["serial"])
+    return {"median": median, "q1": q1, "q3": q3, "stolen_s": stolen}
 
 
 def noop_round_trip_s(repeats: int = 50) -> float:
@@ -270,6 +324,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--jobs", type=int, default=16)
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument(
+        "--rounds", type=int, default=16, help="interleaved rounds of part 2's paired measure"
+    )
+    parser.add_argument(
+        "--round-size", type=int, default=8, help="evaluations per evaluator and round"
+    )
     parser.add_argument("--duration", type=float, default=120.0)
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--n-init", type=int, default=20)
@@ -298,9 +358,9 @@ def main() -> None:
 
     say(
         f"bench_parallel: {'--throughput-only ' * args.throughput_only}--jobs {args.jobs} "
-        f"--repeats {args.repeats} --duration "
-        f"{args.duration:g} --seeds {args.seeds} --n-init {args.n_init} --n-iter {args.n_iter} "
-        f"--workers {args.workers} --optimizer {args.optimizer}"
+        f"--repeats {args.repeats} --rounds {args.rounds} --round-size {args.round_size} "
+        f"--duration {args.duration:g} --seeds {args.seeds} --n-init {args.n_init} "
+        f"--n-iter {args.n_iter} --workers {args.workers} --optimizer {args.optimizer}"
     )
     # 1, 2: every repeat runs every evaluator, so that load changes hit all of them alike.
     times: dict[tuple[str, int], list[float]] = {k: [] for k in KINDS}
@@ -337,19 +397,22 @@ def main() -> None:
         )
     pd.DataFrame(rows).to_csv(args.out / "parallel_throughput.csv", index=False)
     o = gap[("dask", 1)]
-    o_wall = (med[("dask", 1)] - serial) / args.jobs  # mixes in the process's speed: noisy
     noop = noop_round_trip_s()
+    paired = paired_overhead(args.rounds, args.round_size, args.duration)
     say(
-        f"\n2. Dask overhead per evaluation (1 worker's idle time): {o * 1e3:.1f} ms = "
-        f"{100 * o / per_eval:.1f} % of one evaluation ({per_eval:.3f} s); the process pool's "
-        f"{gap[('process', 1)] * 1e3:.1f} ms. Against the serial wall time instead: "
-        f"{o_wall * 1e3:.1f} ms = {100 * o_wall / per_eval:.1f} %. Empty-task round trip "
-        f"{noop * 1e3:.1f} ms"
+        f"\n2. Dask overhead per evaluation, 1 worker against serial, interleaved in "
+        f"{args.rounds} rounds of {args.round_size} evaluations each: median "
+        f"{100 * paired['median']:.1f} % (quartiles {100 * paired['q1']:.1f} to "
+        f"{100 * paired['q3']:.1f} %); of it, the evaluating thread off the CPU "
+        f"{paired['stolen_s'] * 1e3:.1f} ms per evaluation more than serially. A worker's "
+        f"idle time per evaluation (part 1): {o * 1e3:.1f} ms = {100 * o / per_eval:.1f} % of "
+        f"one evaluation ({per_eval:.3f} s); the process pool's "
+        f"{gap[('process', 1)] * 1e3:.1f} ms. Empty-task round trip {noop * 1e3:.1f} ms"
     )
-    # The wall measure's difference to the idle time is the worker process computing slower
-    # (or faster) than the serial run did in the same rounds.
+    # Part 1's evaluators run minutes apart, so their compute times differ by how fast the
+    # host was then (and how fast each worker process happens to be), not by the evaluator.
     say(
-        "  compute per evaluation (median): "
+        "  compute per evaluation in part 1 (median; not side by side): "
         + ", ".join(
             f"{kind} {workers}: {statistics.median(compute[(kind, workers)]):.4f} s"
             for kind, workers in KINDS
