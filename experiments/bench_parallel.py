@@ -7,15 +7,16 @@
    least 1.7x serial, for the pool and for Dask.
 2. **Dask's overhead per evaluation**, 1 Dask worker against serial, *interleaved*: both
    evaluators stay open, and each of ``--rounds`` rounds runs ``--round-size`` evaluations
-   on each, in alternating order; the overhead is the median over rounds of Dask's wall
-   time over serial's, minus 1 (the host's speed drifts by tens of % within minutes, more
-   than the overhead sought, so evaluators timed minutes apart cannot be compared). Beside
-   it: the time a worker is not evaluating, per evaluation, from part 1 (wall time minus the
-   evaluations' own compute time, which each task measures on its worker: dispatch, the
-   result's way back, the start event), for Dask and the pool; how much longer the
-   evaluating thread is off the CPU in a Dask worker than serially (its event loop taking
-   the GIL); and, as a control, the round trip of an empty task. Goal: under 5 % of one
-   evaluation.
+   on each, in alternating order; the end-to-end overhead is the median over rounds of
+   Dask's wall time over serial's, minus 1, with a bootstrap interval (the host's speed
+   drifts by tens of % within minutes, more than the overhead sought, so evaluators timed
+   minutes apart cannot be compared, and even interleaved rounds scatter by about +-12 %).
+   Measured directly, with far less scatter: the time a worker is not evaluating, per
+   evaluation, from part 1 (wall time minus the evaluations' own compute time, which each
+   task measures on its worker: dispatch, the result's way back, the start event), plus how
+   much longer the evaluating thread is off the CPU in a Dask worker than serially (its
+   event loop taking the GIL); and, as a control, the round trip of an empty task. Goal:
+   under 5 % of one evaluation.
 3. **Best-so-far against wall time** for q = 1, 2, 4 on the 9-DV washer (``case2_9dv_ei``'s
    acquisition, GA and GP settings; ``--n-init`` LHS points + ``--n-iter`` infills, the same
    budget for every q), ``--seeds`` seeds each, on a process pool of ``--workers`` workers;
@@ -37,10 +38,10 @@
     .venv/bin/python experiments/bench_parallel.py [--out results/bench]
 
 Defaults (``--jobs 16 --repeats 5 --duration 120 --seeds 5 --n-init 20 --n-iter 40``): about
-14 min on an otherwise idle 2-core machine, most of it part 3's runs (their Monte-Carlo
+17 min on an otherwise idle 2-core machine, most of it part 3's runs (their Monte-Carlo
 batches' acquisition optimisation above all). A quick look that the script runs (about 2 min):
 ``--jobs 2 --repeats 1 --duration 5 --seeds 1 --n-init 4 --n-iter 4``.
-``--throughput-only`` runs parts 1 and 2 alone (about 5 min at 5 repeats). Writes
+``--throughput-only`` runs parts 1 and 2 alone (about 7 min at 5 repeats). Writes
 ``parallel.txt`` (the report), ``parallel_throughput.csv`` and ``parallel_runs.csv`` (one row
 per evaluation of part 3: q, seed, time, best so far).
 """
@@ -139,10 +140,10 @@ def paired_overhead(rounds: int, batch: int, duration: float) -> dict[str, float
         duration: Simulated spin-up (s) of each evaluation.
 
     Returns:
-        ``median`` and the quartiles ``q1``, ``q3`` of the per-round ratio of Dask's wall
-        time to serial's, minus 1; ``stolen_s``: the median time per evaluation that the
-        evaluating thread spent off the CPU (wall minus thread CPU time in the task), Dask's
-        minus serial's.
+        ``median``, the per-round ratio of Dask's wall time to serial's, minus 1, with
+        ``ci_low`` and ``ci_high``, its 95 % percentile bootstrap interval (over rounds);
+        ``stolen_s``: the median time per evaluation that the evaluating thread spent off
+        the CPU (wall minus thread CPU time in the task), Dask's minus serial's.
 
     """
     fn = partial(stamped, duration=duration)
@@ -160,9 +161,16 @@ def paired_overhead(rounds: int, batch: int, duration: float) -> dict[str, float
                 wall[name] = time.perf_counter() - start
                 off_cpu[name] += [busy - cpu for _, busy, cpu in results]
             ratios.append(wall["dask"] / wall["serial"] - 1)
-    q1, median, q3 = statistics.quantiles(ratios, n=4)
+    r = np.asarray(ratios)
+    rng = np.random.default_rng(0)
+    boot = np.median(rng.choice(r, size=(10_000, r.size)), axis=1)
     stolen = statistics.median(off_cpu["dask"]) - statistics.median(off_cpu["serial"])
-    return {"median": median, "q1": q1, "q3": q3, "stolen_s": stolen}
+    return {
+        "median": float(np.median(r)),
+        "ci_low": float(np.quantile(boot, 0.025)),
+        "ci_high": float(np.quantile(boot, 0.975)),
+        "stolen_s": stolen,
+    }
 
 
 def noop_round_trip_s(repeats: int = 50) -> float:
@@ -325,10 +333,10 @@ def main() -> None:
     parser.add_argument("--jobs", type=int, default=16)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument(
-        "--rounds", type=int, default=16, help="interleaved rounds of part 2's paired measure"
+        "--rounds", type=int, default=60, help="interleaved rounds of part 2's paired measure"
     )
     parser.add_argument(
-        "--round-size", type=int, default=8, help="evaluations per evaluator and round"
+        "--round-size", type=int, default=4, help="evaluations per evaluator and round"
     )
     parser.add_argument("--duration", type=float, default=120.0)
     parser.add_argument("--seeds", type=int, default=5)
@@ -399,15 +407,16 @@ def main() -> None:
     o = gap[("dask", 1)]
     noop = noop_round_trip_s()
     paired = paired_overhead(args.rounds, args.round_size, args.duration)
+    stolen = paired["stolen_s"]
     say(
-        f"\n2. Dask overhead per evaluation, 1 worker against serial, interleaved in "
-        f"{args.rounds} rounds of {args.round_size} evaluations each: median "
-        f"{100 * paired['median']:.1f} % (quartiles {100 * paired['q1']:.1f} to "
-        f"{100 * paired['q3']:.1f} %); of it, the evaluating thread off the CPU "
-        f"{paired['stolen_s'] * 1e3:.1f} ms per evaluation more than serially. A worker's "
-        f"idle time per evaluation (part 1): {o * 1e3:.1f} ms = {100 * o / per_eval:.1f} % of "
-        f"one evaluation ({per_eval:.3f} s); the process pool's "
-        f"{gap[('process', 1)] * 1e3:.1f} ms. Empty-task round trip {noop * 1e3:.1f} ms"
+        f"\n2. Dask overhead per evaluation, 1 worker against serial. Directly: the worker's "
+        f"idle time {o * 1e3:.1f} ms (part 1; the process pool's {gap[('process', 1)] * 1e3:.1f}"
+        f" ms) + the evaluating thread off the CPU {stolen * 1e3:.1f} ms more than serially "
+        f"(Dask's threads taking the GIL) = {100 * (o + stolen) / per_eval:.1f} % of one "
+        f"evaluation ({per_eval:.3f} s). End to end, interleaved in {args.rounds} rounds of "
+        f"{args.round_size} evaluations each: Dask's wall time {100 * paired['median']:+.1f} % "
+        f"against serial (median; 95 % CI {100 * paired['ci_low']:+.1f} to "
+        f"{100 * paired['ci_high']:+.1f} %). Empty-task round trip {noop * 1e3:.1f} ms"
     )
     # Part 1's evaluators run minutes apart, so their compute times differ by how fast the
     # host was then (and how fast each worker process happens to be), not by the evaluator.
