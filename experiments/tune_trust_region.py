@@ -4,8 +4,9 @@
 trust region with the tutorial's schedule) the best method on the 9-DV washer, but with its
 median 1.4 % above the best known design: the runs that come within 1 % do so only in their
 last 20 evaluations. This script varies the trust region's schedule (``wm_bo.bo.TrustRegion``
-fields, ``VARIANTS``) on ``configs/recommended_9dv.toml`` at its budget (10 + 110), on seeds
-100 and up (``--seeds``), so that the choice is not made on the seeds that then judge it.
+fields), the acquisition and the LHS/infill split (``VARIANTS``) of
+``configs/recommended_9dv.toml`` at its budget of 120 evaluations, on seeds 100 and up
+(``--seeds``), so that the choice is not made on the seeds that then judge it.
 
 Each (variant, seed) is an ordinary run folder, ``OUT/VARIANT/seed_N`` (``history.csv``,
 ``summary.json``): a complete one is reused, an interrupted one resumed. ``--jobs`` runs go
@@ -17,8 +18,8 @@ run: variant, seed, final best, evaluations to within 1 % of the best known) and
 
     .venv/bin/python experiments/tune_trust_region.py --out results/tuning --jobs 2
 
-At the defaults (3 variants x 8 seeds, 120 evaluations of 120 s each): about 45 min on an
-otherwise idle 2-core machine (a run takes 3-5 min on one core).
+At the defaults (5 variants x 8 seeds, 120 evaluations of 120 s each): about 75 min on an
+otherwise idle 2-core machine (a run takes 3-5 min on one core); ``--variants`` picks some.
 """
 
 from __future__ import annotations
@@ -47,20 +48,27 @@ VARIANTS: dict[str, dict[str, Any]] = {
     # TuRBO's tutorial: start at 0.8, halve after ceil(max(4, d)) = 9 failures in a row.
     "tutorial": {},
     # Halve after 4 failures in a row: the box shrinks onto the incumbent sooner.
-    "fail4": {"failure_tolerance": 4},
+    "fail4": {"trust_region": {"failure_tolerance": 4}},
     # The tutorial's schedule, every 4th infill maximised over the whole box: the runs that
     # end far above the best known sit in another basin (spin speed high, the spring angle
     # off its lower bound), which a box around the incumbent does not leave.
-    "global4": {"global_every": 4},
+    "global4": {"trust_region": {"global_every": 4}},
+    # The paper's lower bound (A = 2) in the box: the runs near the best known still improve
+    # in their last 20 evaluations, and LB, which did best on the 5-DV washer (results/study),
+    # exploits the model's mean more directly than LogEI's improvement over the incumbent.
+    "lb": {"acquisition": "lb"},
+    # Twice the LHS (20 + 100): more starting points to find the best known's basin from.
+    "init20": {"n_init": 20, "n_iter": 100},
 }
-"""Variant name to ``TrustRegion`` fields (``[bo.trust_region]`` of a config)."""
+"""Variant name to the ``[bo]`` fields it changes in the recommended config (whose
+``trust_region = true`` a variant's ``trust_region`` table replaces)."""
 
 
 def run_one(task: tuple[str, int, Path]) -> dict[str, Any]:
     """Run (or resume, or reuse) one variant at one seed; its final best."""
     variant, seed, out = task
     base = load_config(CONFIG)
-    bo = dataclasses.replace(base.bo, trust_region=VARIANTS[variant] or True)
+    bo = dataclasses.replace(base.bo, **VARIANTS[variant])
     config = dataclasses.replace(base, bo=bo, seed=seed, name=f"tune_{variant}_seed{seed}")
     folder = out / variant / f"seed_{seed}"
     summary = folder / "summary.json"

@@ -17,7 +17,7 @@ import pytest
 from procs import N_ROWS, fault_config
 
 from wm_bo.errors import FaultWarning
-from wm_bo.evaluators import WORKER_ENVIRON, WORKER_PROFILE, DaskEvaluator
+from wm_bo.evaluators import WORKER_ENVIRON, WORKER_INTERVALS, WORKER_PROFILE, DaskEvaluator
 from wm_bo.experiment.config import load_config
 from wm_bo.experiment.runner import run_optimization
 from wm_bo.experiment.store import read_history
@@ -308,21 +308,28 @@ def _worker_settings(client):
         import dask
 
         environ = {k: os.environ.get(k) for k in WORKER_ENVIRON}
-        return environ, dask.config.get("distributed.worker.profile.enabled")
+        intervals = {k: dask.config.get(k) for k in WORKER_INTERVALS}
+        return environ, dask.config.get("distributed.worker.profile.enabled"), intervals
 
     return list(client.run(read).values())
 
 
 def test_workers_get_the_malloc_thresholds_of_a_pool_worker_and_no_profiler(cluster):
     """Dask's default MALLOC_TRIM_THRESHOLD_ costs each evaluation page faults (see
-    WORKER_ENVIRON), its profiler the GIL every 10 ms (WORKER_PROFILE); a local cluster and
-    workers started as the README says both replace them."""
+    WORKER_ENVIRON), its profiler the GIL every 10 ms (WORKER_PROFILE), its periodic checks
+    CPU (WORKER_INTERVALS); a local cluster and workers started as the README says both
+    replace them."""
     import yaml
 
     shipped = yaml.safe_load((DASK_CONFIG / "wm-bo.yaml").read_text())
     assert shipped["distributed"]["nanny"]["pre-spawn-environ"] == WORKER_ENVIRON
     assert shipped["distributed"]["worker"]["profile"]["enabled"] is WORKER_PROFILE is False
-    expected = ({k: str(v) for k, v in WORKER_ENVIRON.items()}, False)
+    for key, value in WORKER_INTERVALS.items():
+        node = shipped
+        for part in key.split("."):
+            node = node[part]
+        assert node == value, key
+    expected = ({k: str(v) for k, v in WORKER_ENVIRON.items()}, False, WORKER_INTERVALS)
     with DaskEvaluator(workers=1) as local:
         assert _worker_settings(local._client) == [expected]
     with distributed.Client(cluster.address, timeout=30) as client:

@@ -9,6 +9,7 @@ same config and seed.
 
 import os
 import signal
+import time
 
 import pandas as pd
 import procs
@@ -205,6 +206,22 @@ def test_a_folder_another_run_is_writing_is_refused(tmp_path):
     # Released with its holder: a run now starts there.
     status, _, err = procs.finish(procs.start("optimize", SMOKE, "--out", out))
     assert status == 0, err
+
+
+def test_a_fresh_pool_workers_imports_do_not_count_against_the_timeout():
+    # Each call imports a module that takes 2 s to import in a worker, under a 1 s limit: the
+    # first call on a fresh worker, and the one after a worker's death, on its replacement.
+    import slow_import
+
+    from wm_bo.evaluators import make_evaluator
+
+    with make_evaluator("process", 1, retries=1, timeout_s=1.0) as evaluator:
+        assert list(evaluator.imap(slow_import.double, [1.0, 2.0])) == [2.0, 4.0]
+        first = evaluator.pids()
+        os.kill(first[0], signal.SIGKILL)  # idle: its pool may learn of it only at the next call
+        time.sleep(0.5)
+        assert list(evaluator.imap(slow_import.double, [3.0])) == [6.0]
+        assert evaluator.pids() != first
 
 
 def test_a_sweep_records_a_hung_simulation_as_failed_and_goes_on(tmp_path):

@@ -83,6 +83,20 @@ It samples the worker's stacks every 10 ms, each time taking the GIL from the ev
 evaluations on a 1-worker local cluster took 5.6 % longer than serially with it and 1.5 %
 without it (medians of 4, side by side; slow outliers of up to 0.5 s against 0.31 s came
 with it). It feeds the dashboard's profile page only."""
+WORKER_INTERVALS = {
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
+"""Periodic checks of Dask's servers, at longer intervals than Dask's (20 ms, 0.5 s, 0.1 s).
+
+Every Dask process (worker, nanny, scheduler) wakes its event loop at these intervals: to
+measure how late its own tick is, to sample the system's CPU and memory for the dashboard,
+to check the worker's memory against its limit. At Dask's intervals that cost 37-44 ms of
+CPU per evaluation on a 2-worker local cluster (the worker processes' CPU beyond the
+evaluations', plus the scheduler's and client's), 25-31 ms at these (4 interleaved pairs of
+24 evaluations on 2 cores, one-off), CPU that a machine whose cores all evaluate takes from
+the evaluations. A memory limit is then enforced within a second instead of 0.1 s."""
 CONNECT_TIMEOUT_S = 10.0
 """How long (s) a Dask client tries to reach a scheduler before the address counts as wrong."""
 
@@ -262,6 +276,10 @@ def _drive(
         backend.abandon(list(running))
 
 
+def _loaded(fn: Callable[[Any], Any], item: Any) -> None:
+    """Nothing: its arguments' unpickling is the point (:meth:`_PoolWorker.load`)."""
+
+
 def _ignore_sigint() -> None:
     # Ctrl-C reaches the whole process group: the parent stops the run (and these workers);
     # a worker's own KeyboardInterrupt would only print a traceback per worker.
@@ -284,6 +302,14 @@ class _PoolWorker:
     def pid(self) -> int:
         """The worker's process id (waits for it to start)."""
         return self._pid.result()
+
+    def load(self, fn: Callable[[Any], Any], item: Any) -> None:
+        """Unpickle ``fn`` and ``item`` in the worker once, importing their modules.
+
+        A fresh worker's first call would otherwise spend its imports (torch, MuJoCo: seconds)
+        inside the evaluation's time limit.
+        """
+        self.pool.submit(_loaded, fn, item).result()
 
     def kill(self) -> None:
         """Kill the process (whatever it is doing) and release the pool."""
@@ -337,22 +363,29 @@ class ProcessEvaluator(_Closing):
         """Start ``fn(item)`` on an idle worker (a fresh one if none is idle)."""
         if not self._idle:
             # Start every missing worker at once, so that their start-ups overlap, and wait
-            # for them: the timeout is to count the evaluation, not a worker's imports.
+            # for them and their imports: the timeout is to count the evaluation alone.
             missing = self.workers - len(self._busy)
             self._idle = [_PoolWorker() for _ in range(max(1, missing))]
             for started in self._idle:
-                _ = started.pid
+                self._load(started, fn, item)
         worker = self._idle.pop()
         try:
             future = worker.pool.submit(fn, item)
         except BrokenProcessPool:  # it died while idle
             worker.kill()
             worker = _PoolWorker()
-            _ = worker.pid
+            self._load(worker, fn, item)
             future = worker.pool.submit(fn, item)
         self._busy[future] = worker
         self._since[future] = time.monotonic()  # the worker is up: it starts at once
         return future
+
+    def _load(self, worker: _PoolWorker, fn: Callable[[Any], Any], item: Any) -> None:
+        """Have a fresh worker import what ``fn(item)`` needs (see :meth:`_PoolWorker.load`)."""
+        try:
+            worker.load(fn, item)
+        except Exception:  # a dead worker, a bad pickle: the item's own call reports it
+            pass
 
     def wait(self, handles: list[Future[Any]], timeout_s: float) -> list[Future[Any]]:
         """The futures done within ``timeout_s``."""
@@ -477,6 +510,7 @@ class DaskEvaluator(_Closing):
                 "distributed.scheduler.worker-saturation": 1.0,
                 "distributed.nanny.pre-spawn-environ": WORKER_ENVIRON,
                 "distributed.worker.profile.enabled": WORKER_PROFILE,
+                **WORKER_INTERVALS,
             }
             with dask.config.set(settings):
                 self._cluster = LocalCluster(

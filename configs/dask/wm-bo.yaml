@@ -8,10 +8,22 @@
 # for a local cluster (tests/test_dask.py checks that the two agree).
 # The worker's statistical profiler samples its stacks every 10 ms, taking the GIL from the
 # evaluation each time (about 4 % of the evaluations' time; wm_bo.evaluators.WORKER_PROFILE).
+# Every Dask process wakes its event loop every 20 ms to time its own tick, every 0.5 s to
+# sample the system for the dashboard, every 0.1 s to check a worker's memory: on a 2-worker
+# local cluster that took 37-44 ms of CPU per evaluation beyond the evaluations' own, 25-31 ms
+# at the intervals below (wm_bo.evaluators.WORKER_INTERVALS). Start the scheduler with this
+# file too (DASK_CONFIG=configs/dask) for its share.
 distributed:
+  admin:
+    tick:
+      interval: 1s
+    system-monitor:
+      interval: 5s
   worker:
     profile:
       enabled: false
+    memory:
+      monitor-interval: 1s
   nanny:
     pre-spawn-environ:
       MALLOC_MMAP_THRESHOLD_: 33554432
