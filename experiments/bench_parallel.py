@@ -67,6 +67,7 @@ from botorch.exceptions.warnings import NumericsWarning
 from wm_bo.design_space import nominal_design
 from wm_bo.evaluators import Failed, make_evaluator
 from wm_bo.experiment.config import load_config
+from wm_bo.experiment.paper import code_version
 from wm_bo.experiment.runner import run_optimization
 from wm_bo.objective import Evaluation, evaluate_design
 from wm_bo.washer.simulate import SimulationSettings
@@ -370,6 +371,7 @@ def main() -> None:
         f"--duration {args.duration:g} --seeds {args.seeds} --n-init {args.n_init} "
         f"--n-iter {args.n_iter} --workers {args.workers} --optimizer {args.optimizer}"
     )
+    say(f"code: {code_version()}")
     # 1, 2: every repeat runs every evaluator, so that load changes hit all of them alike.
     times: dict[tuple[str, int], list[float]] = {k: [] for k in KINDS}
     idle: dict[tuple[str, int], list[float]] = {k: [] for k in KINDS}
