@@ -303,13 +303,14 @@ class _PoolWorker:
         """The worker's process id (waits for it to start)."""
         return self._pid.result()
 
-    def load(self, fn: Callable[[Any], Any], item: Any) -> None:
+    def load(self, fn: Callable[[Any], Any], item: Any, timeout_s: float | None) -> None:
         """Unpickle ``fn`` and ``item`` in the worker once, importing their modules.
 
         A fresh worker's first call would otherwise spend its imports (torch, MuJoCo: seconds)
-        inside the evaluation's time limit.
+        inside the evaluation's time limit. Waits at most ``timeout_s`` (s), so that an import
+        that hangs still ends in the evaluation's timeout.
         """
-        self.pool.submit(_loaded, fn, item).result()
+        self.pool.submit(_loaded, fn, item).result(timeout=timeout_s)
 
     def kill(self) -> None:
         """Kill the process (whatever it is doing) and release the pool."""
@@ -383,8 +384,8 @@ class ProcessEvaluator(_Closing):
     def _load(self, worker: _PoolWorker, fn: Callable[[Any], Any], item: Any) -> None:
         """Have a fresh worker import what ``fn(item)`` needs (see :meth:`_PoolWorker.load`)."""
         try:
-            worker.load(fn, item)
-        except Exception:  # a dead worker, a bad pickle: the item's own call reports it
+            worker.load(fn, item, self.timeout_s)
+        except Exception:  # a dead worker, a bad pickle, a hung import: the call reports it
             pass
 
     def wait(self, handles: list[Future[Any]], timeout_s: float) -> list[Future[Any]]:
