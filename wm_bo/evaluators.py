@@ -69,6 +69,9 @@ threshold at 128 KiB: every array of an evaluation's time series (MBs) is then a
 side by side with and without the variable). These values are the ones glibc's dynamic
 thresholds grow to in a process pool's worker (32 MiB, twice that to trim); the thread counts
 are Dask's own. The README gives them for workers started by hand."""
+LOAD_TIMEOUT_S = 60.0
+"""How long (s) a fresh pool worker may take to import what an evaluation needs (torch and
+MuJoCo take a few seconds) before the evaluation's own ``timeout_s`` starts anyway."""
 UNSTARTED_LOSSES = 3
 """How often an item may be lost before it started without that counting as an attempt.
 
@@ -307,8 +310,8 @@ class _PoolWorker:
         """Unpickle ``fn`` and ``item`` in the worker once, importing their modules.
 
         A fresh worker's first call would otherwise spend its imports (torch, MuJoCo: seconds)
-        inside the evaluation's time limit. Waits at most ``timeout_s`` (s), so that an import
-        that hangs still ends in the evaluation's timeout.
+        inside the evaluation's time limit. Waits at most ``timeout_s`` (s; None: no limit), so
+        that an import that hangs still ends in the evaluation's timeout.
         """
         self.pool.submit(_loaded, fn, item).result(timeout=timeout_s)
 
@@ -384,7 +387,8 @@ class ProcessEvaluator(_Closing):
     def _load(self, worker: _PoolWorker, fn: Callable[[Any], Any], item: Any) -> None:
         """Have a fresh worker import what ``fn(item)`` needs (see :meth:`_PoolWorker.load`)."""
         try:
-            worker.load(fn, item, self.timeout_s)
+            limit = None if self.timeout_s is None else max(self.timeout_s, LOAD_TIMEOUT_S)
+            worker.load(fn, item, limit)
         except Exception:  # a dead worker, a bad pickle, a hung import: the call reports it
             pass
 
