@@ -18,7 +18,7 @@ run: variant, seed, final best, evaluations to within 1 % of the best known) and
 
     .venv/bin/python experiments/tune_trust_region.py --out results/tuning --jobs 2
 
-At the defaults (5 variants x 8 seeds, 120 evaluations of 120 s each): about 75 min on an
+At the defaults (6 variants x 8 seeds, 120 evaluations of 120 s each): about 90 min on an
 otherwise idle 2-core machine (a run takes 3-5 min on one core); ``--variants`` picks some.
 """
 
@@ -53,6 +53,12 @@ VARIANTS: dict[str, dict[str, Any]] = {
     # end far above the best known sit in another basin (spin speed high, the spring angle
     # off its lower bound), which a box around the incumbent does not leave.
     "global4": {"trust_region": {"global_every": 4}},
+    # Halve after 18 failures in a row: the box stays wider for longer. The runs that end 1-2 %
+    # above the best known lie on a slope towards it, not in another minimum (the straight
+    # line from one such run's best to the best known descends all the way), at 0.4 (unit
+    # cube) from any point evaluated, where the GP predicts worse values: a box of side 0.025,
+    # where the tutorial's schedule ends, cannot reach that far.
+    "fail18": {"trust_region": {"failure_tolerance": 18}},
     # The paper's lower bound (A = 2) in the box: the runs near the best known still improve
     # in their last 20 evaluations, and LB, which did best on the 5-DV washer (results/study),
     # exploits the model's mean more directly than LogEI's improvement over the incumbent.
