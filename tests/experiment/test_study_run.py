@@ -101,6 +101,12 @@ def test_a_small_init_method_keeps_the_budget_and_draws_its_own_lhs(tmp_path):
     assert (five.bo.n_init, five.bo.n_iter) == (6, 64)
     paper = wmbo_config(builtin_problem("washer_9dv"), METHODS["wmbo_logei"], 0)
     assert (paper.bo.n_init, paper.bo.n_iter) == (50, 70)
+    double = METHODS["wmbo_logei_tr_2lhs"]
+    twice = wmbo_config(builtin_problem("washer_9dv"), double, 0)
+    assert (twice.bo.n_init, twice.bo.n_iter, twice.bo.trust_region) == (20, 100, True)
+    # The factor is part of the run's fingerprint, and absent where it is 1 (older runs).
+    assert double.fingerprint()["small_init_factor"] == 2
+    assert "small_init_factor" not in METHODS["wmbo_logei_tr"].fingerprint()
 
 
 def test_a_baseline_on_the_washer_writes_the_same_columns(tmp_path):

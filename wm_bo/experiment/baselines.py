@@ -20,6 +20,7 @@ wmbo_logei_small          wm-bo, LogEI after a small LHS: max(5, d + 1) points, 
                           budget as infills (Ax's default starts from 5 points whatever d)
 wmbo_logei_tr             as wmbo_logei_small, the acquisition maximised in a TuRBO-1 trust
                           region around the best point (``wm_bo.bo.TrustRegion``)
+wmbo_logei_tr_2lhs        as wmbo_logei_tr after an LHS twice as large, 2 max(5, d + 1) points
 random                    uniform random search (no initial design)
 lhs                       one Latin hypercube of the whole budget
 ga_direct                 our GA (``wm_bo.bo.ga_maximize``) on the objective itself, no surrogate
@@ -261,6 +262,7 @@ class Method:
         module: The module it is imported as.
         small_init: wm-bo only: start from :func:`small_init_size` LHS points instead of the
             problem's ``n_init``, at the same total budget.
+        small_init_factor: With ``small_init``: this many times :func:`small_init_size`.
         trust_region: wm-bo only: maximise the acquisition in a TuRBO-1 trust region; True
             for ``wm_bo.bo.TrustRegion``'s defaults, or a mapping of its fields.
 
@@ -275,11 +277,17 @@ class Method:
     package: str | None = None
     module: str | None = None
     small_init: bool = False
+    small_init_factor: int = 1
     trust_region: bool | Mapping[str, Any] = False
 
-    def initial_size(self, n_init: int, d: int) -> int:
-        """The LHS size of this method on a problem whose own is ``n_init`` in ``d`` dims."""
-        return small_init_size(d) if self.small_init else n_init
+    def initial_size(self, n_init: int, d: int, budget: int) -> int:
+        """The LHS size of this method on a problem whose own is ``n_init`` in ``d`` dims.
+
+        At most ``budget`` points (the problem's total): a quick study's tiny budgets.
+        """
+        if not self.small_init:
+            return n_init
+        return min(self.small_init_factor * small_init_size(d), budget)
 
     @property
     def is_wmbo(self) -> bool:
@@ -299,6 +307,8 @@ class Method:
             out.update(acquisition=self.acquisition, q=self.q, acq_options=dict(self.acq_options))
             if self.small_init:
                 out["small_init"] = True
+            if self.small_init_factor != 1:  # absent at 1, so that older runs still resume
+                out["small_init_factor"] = self.small_init_factor
             if self.trust_region:
                 tr = self.trust_region
                 out["trust_region"] = dict(tr) if isinstance(tr, Mapping) else True
@@ -343,6 +353,14 @@ METHODS: dict[str, Method] = {
             "wm-bo, LogEI in a TuRBO-1 trust region after a small LHS",
             **_wmbo("logei"),
             small_init=True,
+            trust_region=True,
+        ),
+        Method(
+            "wmbo_logei_tr_2lhs",
+            "wm-bo, LogEI in a TuRBO-1 trust region after twice the small LHS",
+            **_wmbo("logei"),
+            small_init=True,
+            small_init_factor=2,
             trust_region=True,
         ),
         Method("random", "random search", run_random),

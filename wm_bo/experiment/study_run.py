@@ -102,7 +102,7 @@ def wmbo_config(problem: Problem, method: Method, seed: int) -> Any:
     """The case-study config of a wm-bo method on a washer problem."""
     assert problem.config is not None and method.acquisition is not None
     config = problem.config
-    n_init = method.initial_size(problem.n_init, problem.dim)
+    n_init = method.initial_size(problem.n_init, problem.dim, problem.budget)
     tr = method.trust_region
     bo = dataclasses.replace(
         config.bo,
@@ -245,7 +245,7 @@ def _run_wmbo_function(recorder: Recorder, problem: Problem, method: Method, see
         phase = "initial" if next(calls) == 0 else "infill"
         return torch.as_tensor(recorder(U.numpy(), phase, commit=False))
 
-    n_init = method.initial_size(problem.n_init, problem.dim)
+    n_init = method.initial_size(problem.n_init, problem.dim, problem.budget)
     minimize(
         f,
         unit_bounds(problem.dim),
