@@ -5,8 +5,9 @@ trust region with the tutorial's schedule) the best method on the 9-DV washer, b
 median 1.4 % above the best known design: the runs that come within 1 % do so only in their
 last 20 evaluations. This script varies the trust region's schedule (``wm_bo.bo.TrustRegion``
 fields), the acquisition and the LHS/infill split (``VARIANTS``) of
-``configs/recommended_9dv.toml`` at its budget of 120 evaluations, on seeds 100 and up
-(``--seeds``), so that the choice is not made on the seeds that then judge it.
+``configs/recommended_9dv.toml`` as it was then (10 + 110, ``BASE``) at its budget of 120
+evaluations, on seeds 100 and up (``--seeds``), so that the choice is not made on the seeds
+that then judge it.
 
 Each (variant, seed) is an ordinary run folder, ``OUT/VARIANT/seed_N`` (``history.csv``,
 ``summary.json``): a complete one is reused, an interrupted one resumed. ``--jobs`` runs go
@@ -66,15 +67,18 @@ VARIANTS: dict[str, dict[str, Any]] = {
     # Twice the LHS (20 + 100): more starting points to find the best known's basin from.
     "init20": {"n_init": 20, "n_iter": 100},
 }
-"""Variant name to the ``[bo]`` fields it changes in the recommended config (whose
-``trust_region = true`` a variant's ``trust_region`` table replaces)."""
+"""Variant name to the ``[bo]`` fields it changes in ``BASE`` (whose ``trust_region = true`` a
+variant's ``trust_region`` table replaces)."""
+BASE = {"n_init": 10, "n_iter": 110}
+"""The recommended config's budget split when this tuning ran (the study's ``wmbo_logei_tr``);
+the recommended config now has ``init20``'s 20 + 100, the winner here."""
 
 
 def run_one(task: tuple[str, int, Path]) -> dict[str, Any]:
     """Run (or resume, or reuse) one variant at one seed; its final best."""
     variant, seed, out = task
     base = load_config(CONFIG)
-    bo = dataclasses.replace(base.bo, **VARIANTS[variant])
+    bo = dataclasses.replace(base.bo, **{**BASE, **VARIANTS[variant]})
     config = dataclasses.replace(base, bo=bo, seed=seed, name=f"tune_{variant}_seed{seed}")
     folder = out / variant / f"seed_{seed}"
     summary = folder / "summary.json"

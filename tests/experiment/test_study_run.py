@@ -137,14 +137,14 @@ def test_shifted_functions_move_the_optimum_off_the_centre():
 
 
 def test_the_recommended_config_is_the_studys_trust_region_method():
-    # `wm-bo optimize configs/recommended_9dv.toml` is the study's wmbo_logei_tr run of seed 0
-    # on washer_9dv, setting for setting (so results/study/ is the evidence for it).
+    # `wm-bo optimize configs/recommended_9dv.toml` is the study's wmbo_logei_tr_2lhs run of
+    # seed 0 on washer_9dv, setting for setting (so results/study/ is the evidence for it).
     from pathlib import Path
 
     from wm_bo.experiment.config import load_config
 
     path = Path(__file__).parents[2] / "configs" / "recommended_9dv.toml"
     config = load_config(path)
-    study = wmbo_config(builtin_problem("washer_9dv"), METHODS["wmbo_logei_tr"], 0)
+    study = wmbo_config(builtin_problem("washer_9dv"), METHODS["wmbo_logei_tr_2lhs"], 0)
     assert config.result_fields() == study.result_fields()
-    assert config.bo.trust_region and (config.bo.n_init, config.bo.n_iter) == (10, 110)
+    assert config.bo.trust_region and (config.bo.n_init, config.bo.n_iter) == (20, 100)
