@@ -133,7 +133,7 @@ def main() -> None:
     lines = [
         "python experiments/tune_trust_region.py " + " ".join(sys.argv[1:]),
         f"code: {code_version()}",
-        f"{CONFIG.relative_to(REPO)}, seeds {args.seeds[0]}-"
+        f"{CONFIG.relative_to(REPO)} with {json.dumps(BASE)}, seeds {args.seeds[0]}-"
         f"{args.seeds[1] - 1}; best known {best_known:.4f} mm, 1 % target {target:.4f} mm",
         f"  {'variant':<16} {'fields':<44} {'median':>8} {'gap %':>6} {'within 1 %':>10}",
     ]
