@@ -11,8 +11,7 @@
 # Every Dask process wakes its event loop every 20 ms to time its own tick, every 0.5 s to
 # sample the system for the dashboard, every 0.1 s to check a worker's memory: on a 2-worker
 # local cluster that took 37-44 ms of CPU per evaluation beyond the evaluations' own, 25-31 ms
-# at the intervals below (wm_bo.evaluators.WORKER_INTERVALS). Start the scheduler with this
-# file too (DASK_CONFIG=configs/dask) for its share.
+# at the intervals below (wm_bo.evaluators.WORKER_INTERVALS).
 distributed:
   admin:
     tick:
