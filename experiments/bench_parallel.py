@@ -62,6 +62,7 @@ from typing import Any, Literal
 
 import numpy as np
 import pandas as pd
+import scipy.stats
 from botorch.exceptions.warnings import NumericsWarning
 
 from wm_bo.design_space import nominal_design
@@ -163,13 +164,14 @@ def paired_overhead(rounds: int, batch: int, duration: float) -> dict[str, float
                 off_cpu[name] += [busy - cpu for _, busy, cpu in results]
             ratios.append(wall["dask"] / wall["serial"] - 1)
     r = np.asarray(ratios)
-    rng = np.random.default_rng(0)
-    boot = np.median(rng.choice(r, size=(10_000, r.size)), axis=1)
+    ci = scipy.stats.bootstrap(
+        (r,), np.median, method="percentile", n_resamples=10_000, rng=np.random.default_rng(0)
+    ).confidence_interval
     stolen = statistics.median(off_cpu["dask"]) - statistics.median(off_cpu["serial"])
     return {
         "median": float(np.median(r)),
-        "ci_low": float(np.quantile(boot, 0.025)),
-        "ci_high": float(np.quantile(boot, 0.975)),
+        "ci_low": float(ci.low),
+        "ci_high": float(ci.high),
         "stolen_s": stolen,
     }
 
