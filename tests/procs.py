@@ -15,6 +15,8 @@ from wm_bo.experiment.store import read_history
 REPO = Path(__file__).resolve().parents[1]
 SMOKE = REPO / "configs" / "smoke.toml"
 N_ROWS = 1 + 4 + 2
+SHORT_S = 20.0
+"""Simulated time (s) of the torn-file tests' runs: they hit no worker, so need no long ones."""
 """Rows of a :func:`fault_config` run: the standard design, 4 LHS points, 2 infills."""
 WM_BO = str(Path(sys.executable).with_name("wm-bo"))
 DASK = str(Path(sys.executable).with_name("dask"))
@@ -164,17 +166,18 @@ def history(out, drop=("sim_time_s", "fit_time_s", "acq_time_s")):
     return read_history(Path(out) / "history.csv").drop(columns=list(drop))
 
 
-def fault_config(path, kind="process", **evaluator):
+def fault_config(path, kind="process", duration=200.0, **evaluator):
     """The smoke study with 200 s runs (0.3-0.6 s each at RK4 4 ms) and 2 infills, on ``kind``.
 
     An evaluation lasts several times :func:`busy_worker`'s look even on a fast machine, so a
-    worker found computing is still computing when it is hit.
+    worker found computing is still computing when it is hit. The tests of torn files, which
+    hit no worker, pass a shorter ``duration`` (s).
     """
     table = {"kind": kind, "workers": 2, **evaluator}
     text = (
         SMOKE.read_text()
         .replace("n_iter = 3", "n_iter = 2")
-        .replace("duration = 20.0", "duration = 200.0")
+        .replace("duration = 20.0", f"duration = {duration!r}")
         .replace('[evaluator]\nkind = "serial"', "[evaluator]\n" + _toml(table))
     )
     path.write_text(text)

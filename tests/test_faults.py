@@ -14,7 +14,7 @@ import time
 import pandas as pd
 import procs
 import pytest
-from procs import N_ROWS, SMOKE, fault_config
+from procs import N_ROWS, SHORT_S, SMOKE, fault_config
 
 from wm_bo.experiment.store import read_history
 
@@ -102,22 +102,20 @@ def test_ctrl_c_stops_cleanly_and_the_run_resumes(reference, tmp_path, kind):
     pd.testing.assert_frame_equal(procs.history(out), reference)
 
 
-def _resumes_with_one_warning(config, out, reference, warning):
-    """``--resume`` in ``out`` succeeds with one ``warning:`` line, and the reference history."""
+def _resumes_with_one_warning(config, out, expected, warning):
+    """``--resume`` in ``out`` succeeds with one ``warning:`` line, and history ``expected``."""
     status, _, err = procs.finish(procs.start("optimize", config, "--out", out, "--resume"))
     assert status == 0, err
     warnings = [line for line in err.splitlines() if line.startswith("warning: ")]
     assert len(warnings) == 1 and warning in warnings[0], err
-    pd.testing.assert_frame_equal(procs.history(out), reference)
+    pd.testing.assert_frame_equal(procs.history(out), expected)
 
 
 @pytest.mark.parametrize("tear", ["cut", "nul"])
-def test_a_torn_last_row_is_dropped_with_a_warning_and_redone(
-    reference_run, reference, tmp_path, tear
-):
+def test_a_torn_last_row_is_dropped_with_a_warning_and_redone(short_run, short, tmp_path, tear):
     out = tmp_path / "run"
-    config = fault_config(tmp_path / "c.toml", "serial")
-    path = _partial_copy(reference_run, out, 5)
+    config = fault_config(tmp_path / "c.toml", "serial", SHORT_S)
+    path = _partial_copy(short_run, out, 5)
     text = path.read_text()
     last = text.rstrip("\n").rfind("\n") + 1
     cut = last + (len(text) - last) // 2
@@ -125,35 +123,35 @@ def test_a_torn_last_row_is_dropped_with_a_warning_and_redone(
     # NUL bytes; either way the file's last line is not a row.
     torn = text[:cut] if tear == "cut" else text[:cut] + "\0" * (len(text) - cut)
     path.write_text(torn)
-    _resumes_with_one_warning(config, out, reference, "the last row (5) is torn")
+    _resumes_with_one_warning(config, out, short, "the last row (5) is torn")
 
 
 @pytest.mark.parametrize("tear", ["empty", "cut", "nul"])
-def test_a_torn_header_is_written_again_with_a_warning(reference_run, reference, tmp_path, tear):
+def test_a_torn_header_is_written_again_with_a_warning(short_run, short, tmp_path, tear):
     """Power lost as the run wrote its first line: no row was written, so nothing is lost."""
     out = tmp_path / "run"
-    config = fault_config(tmp_path / "c.toml", "serial")
-    path = _partial_copy(reference_run, out, 0)
+    config = fault_config(tmp_path / "c.toml", "serial", SHORT_S)
+    path = _partial_copy(short_run, out, 0)
     header = path.read_bytes()
     cut = header[: len(header) // 2]
     torn = {"empty": b"", "cut": cut, "nul": cut + b"\0" * (len(header) - len(cut))}[tear]
     path.write_bytes(torn)
-    _resumes_with_one_warning(config, out, reference, "the header is torn")
+    _resumes_with_one_warning(config, out, short, "the header is torn")
 
 
-def test_another_runs_header_is_refused(reference_run, tmp_path):
+def test_another_runs_header_is_refused(short_run, tmp_path):
     out = tmp_path / "run"
-    config = fault_config(tmp_path / "c.toml", "serial")
-    path = _partial_copy(reference_run, out, 0)
+    config = fault_config(tmp_path / "c.toml", "serial", SHORT_S)
+    path = _partial_copy(short_run, out, 0)
     path.write_text("iteration,phase,X1\n")
     status, _, err = procs.finish(procs.start("optimize", config, "--out", out, "--resume"))
     assert status == 2 and "has columns" in err, err
 
 
-def test_a_torn_row_before_the_last_is_refused(reference_run, tmp_path):
+def test_a_torn_row_before_the_last_is_refused(short_run, tmp_path):
     out = tmp_path / "run"
-    config = fault_config(tmp_path / "c.toml", "serial")
-    path = _partial_copy(reference_run, out, 3)
+    config = fault_config(tmp_path / "c.toml", "serial", SHORT_S)
+    path = _partial_copy(short_run, out, 3)
     lines = path.read_text().splitlines(keepends=True)
     lines[1] = lines[1][:20] + "\n"
     path.write_text("".join(lines))

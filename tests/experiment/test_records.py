@@ -2,6 +2,7 @@
 
 import json
 import math
+import re
 from pathlib import Path
 
 import pytest
@@ -28,7 +29,19 @@ RESULTS = REPO / "results"
 RUN_SUMMARIES = sorted(
     p for p in RESULTS.glob("**/summary.json") if (p.parent / "history.csv").exists()
 )
-HISTORIES = sorted(RESULTS.glob("**/history.csv"))
+
+
+def _first_seed_of_each_kind(paths):
+    """Of runs that differ only in their seed, the first: they share columns and writer."""
+    kinds: dict[str, Path] = {}
+    for p in paths:
+        kinds.setdefault(re.sub(r"seed_?\d+", "seed", str(p.parent)), p)
+    return list(kinds.values())
+
+
+# Writing a history back row by row costs 40 ms (every row is fsync'ed as a run does),
+# so the byte-for-byte check takes one seed of each kind of run, not all 600 histories.
+HISTORIES = _first_seed_of_each_kind(sorted(RESULTS.glob("**/history.csv")))
 CASE1 = RESULTS / "paper" / "case1_5dv_ei"
 
 

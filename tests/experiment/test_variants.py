@@ -11,7 +11,7 @@ from wm_bo.washer.parameters import DEFAULT_PARAMETERS
 
 def test_variants_command_writes_tables_and_a_report_of_its_own_numbers(tmp_path, capsys):
     out = tmp_path / "variants"
-    args = ["variants", "--out", str(out), "--duration", "25", "--workers", "2"]
+    args = ["variants", "--out", str(out), "--duration", "12", "--workers", "2"]
     args += ["--n-init", "3", "--n-iter", "1", "--variant", "default", "--variant", "friction"]
     assert main([*args, "--quiet"]) == 0
     table = pd.read_csv(out / "variants.csv", index_col=0)
