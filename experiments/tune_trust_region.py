@@ -19,7 +19,7 @@ run: variant, seed, final best, evaluations to within 1 % of the best known) and
 
     .venv/bin/python experiments/tune_trust_region.py --out results/tuning --jobs 2
 
-At the defaults (6 variants x 8 seeds, 120 evaluations of 120 s each): about 90 min on an
+At the defaults (8 variants x 8 seeds, 120 evaluations of 120 s each): about 2 h on an
 otherwise idle 2-core machine (a run takes 3-5 min on one core); ``--variants`` picks some.
 """
 
@@ -66,6 +66,13 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "lb": {"acquisition": "lb"},
     # Twice the LHS (20 + 100): more starting points to find the best known's basin from.
     "init20": {"n_init": 20, "n_iter": 100},
+    # Thompson sampling in the box, TuRBO's own acquisition: a posterior draw's minimiser. The
+    # runs 1-2 % above the best known stop where their GP's mean rises although the objective
+    # descends; a draw's minimiser lies wherever the posterior's spread lets a draw descend,
+    # which reaches farther than LogEI's improvement over the incumbent.
+    "ts": {"acquisition": "ts"},
+    # The same after init20's 20 + 100.
+    "init20_ts": {"n_init": 20, "n_iter": 100, "acquisition": "ts"},
 }
 """Variant name to the ``[bo]`` fields it changes in ``BASE`` (whose ``trust_region = true`` a
 variant's ``trust_region`` table replaces)."""
@@ -135,7 +142,7 @@ def main() -> None:
         f"code: {code_version()}",
         f"{CONFIG.relative_to(REPO)} with {json.dumps(BASE)}, seeds {args.seeds[0]}-"
         f"{args.seeds[1] - 1}; best known {best_known:.4f} mm, 1 % target {target:.4f} mm",
-        f"  {'variant':<16} {'fields':<44} {'median':>8} {'gap %':>6} {'within 1 %':>10}",
+        f"  {'variant':<16} {'fields':<52} {'median':>8} {'gap %':>6} {'within 1 %':>10}",
     ]
     for variant in args.variants:
         mine = table[table["variant"] == variant]
@@ -143,7 +150,7 @@ def main() -> None:
         within = int((mine["final_best_mm"] <= target).sum())
         fields = json.dumps(VARIANTS[variant]) if VARIANTS[variant] else "(defaults)"
         lines.append(
-            f"  {variant:<16} {fields:<44} {med:>8.4f} {100 * (med / best_known - 1):>6.2f} "
+            f"  {variant:<16} {fields:<52} {med:>8.4f} {100 * (med / best_known - 1):>6.2f} "
             f"{within:>6}/{len(mine)}"
         )
     text = "\n".join(lines) + "\n"

@@ -134,3 +134,44 @@ def test_a_taken_name_needs_replace(registry):
     assert get_acquisition("lb") is lb
     assert register_acquisition("lb", other, replace=True) is other
     assert get_acquisition("lb") is other
+
+
+def test_thompson_sampling_draws_are_posterior_samples(context, points):
+    """Over many draws, the values at fixed points have the posterior's mean and covariance."""
+    X = points[:12]
+    with torch.no_grad():
+        post = context.model.posterior(X)
+        mean, cov = post.mean.squeeze(-1), post.covariance_matrix
+        torch.manual_seed(0)
+        n = 200  # each draw builds its path (50 ms)
+        draws = torch.stack([-build_acquisition("ts", context)(X.unsqueeze(1)) for _ in range(n)])
+    sd = cov.diagonal().sqrt()
+    # The sample mean's standard error is sd / sqrt(n); 5 of them bound 12 points' errors.
+    assert ((draws.mean(0) - mean).abs() / sd).max() < 5 / n**0.5
+    # A sample correlation's standard error is at most 1 / sqrt(n) = 0.07; the paths' prior is
+    # a random Fourier approximation of the Matérn kernel, drawn afresh per path, which adds
+    # less than that.
+    sample = torch.cov(draws.T)
+    assert ((sample - cov).abs() / (sd[:, None] * sd[None, :])).max() < 4 / n**0.5
+    corr = cov / (sd[:, None] * sd[None, :])
+    assert (corr.abs() > 0.3).sum() > 12, "the points must be correlated for this to test it"
+
+
+def test_a_thompson_draw_is_one_fixed_function_and_the_seed_fixes_it(context, points):
+    X = points.unsqueeze(1)
+    with torch.no_grad():
+        torch.manual_seed(3)
+        acq = build_acquisition("ts", context)
+        first, second = acq(X), acq(X)
+        torch.manual_seed(3)
+        again = build_acquisition("ts", context)(X)
+        torch.manual_seed(4)
+        other = build_acquisition("ts", context)(X)
+    assert torch.equal(first, second) and torch.equal(first, again)
+    assert not torch.allclose(first, other)
+
+
+def test_thompson_sampling_takes_one_point_at_a_time(context):
+    batch = AcquisitionContext(**{**context.__dict__, "q": 2})
+    with pytest.raises(ValueError, match="one point at a time; for q > 1 set batch_strategy"):
+        build_acquisition("ts", batch)

@@ -288,3 +288,22 @@ def test_a_kriging_believer_run_resumes_inside_a_batch_exactly():
     assert all(
         same_record(a, b) for a, b in zip(full.history[k:], resumed.history[k:], strict=True)
     )
+
+
+def test_thompson_batches_need_the_believer_and_then_draw_a_path_per_point():
+    fn, bounds = branin()
+    calls = []
+
+    def counted(X):
+        calls.append(X.shape[0])
+        return fn(X)
+
+    with pytest.raises(ValueError, match="'ts' takes one point at a time; for q > 1 use"):
+        minimize(counted, bounds, n_init=4, n_iter=4, q=2, acquisition="ts")
+    assert calls == [], "the check comes before any evaluation"
+    run = minimize(
+        fn, bounds, n_init=4, n_iter=4, q=2, acquisition="ts", batch_strategy="believer", seed=2
+    )
+    infill = run.X[4:]
+    assert infill.shape == (4, 2) and torch.unique(infill, dim=0).shape[0] == 4
+    assert all(r.acquisition == "ts" and math.isfinite(r.acq_value) for r in run.history[4:])

@@ -58,14 +58,17 @@ def test_box_is_centred_on_the_best_point_shaped_by_the_lengthscales_and_clipped
     assert box[1, 1] == 20.0 and box[0, 0] < 0.2 < box[1, 0]
 
 
-def test_a_trust_region_run_proposes_inside_its_box_and_resumes_exactly():
+# Thompson sampling is TuRBO's own acquisition: its draw comes from torch's generator, which
+# the loop seeds per batch, so a resumed run draws the same path.
+@pytest.mark.parametrize("acquisition", ["logei", "ts"])
+def test_a_trust_region_run_proposes_inside_its_box_and_resumes_exactly(acquisition):
     bounds = torch.tensor([[0.0] * 4, [1.0] * 4], dtype=torch.float64)
 
     def f(X):
         return ((X - 0.3) ** 2).sum(-1) + 0.1 * torch.sin(20 * X).sum(-1)
 
     tr = TrustRegion(length_init=0.2, length_min=0.1)
-    run = minimize(f, bounds, n_init=6, n_iter=6, acquisition="logei", seed=1, trust_region=tr)
+    run = minimize(f, bounds, n_init=6, n_iter=6, acquisition=acquisition, seed=1, trust_region=tr)
     X, y = run.X, run.y
     for k in range(6, 12):
         # Each infill point lies in the box the data before it define.
@@ -80,7 +83,7 @@ def test_a_trust_region_run_proposes_inside_its_box_and_resumes_exactly():
         bounds,
         n_init=6,
         n_iter=6,
-        acquisition="logei",
+        acquisition=acquisition,
         seed=1,
         trust_region={"length_init": 0.2, "length_min": 0.1},
         X_init=X[:9],
@@ -89,7 +92,7 @@ def test_a_trust_region_run_proposes_inside_its_box_and_resumes_exactly():
     )
     assert torch.equal(again.X, X)
     # Without the trust region the run differs (the option is used).
-    plain = minimize(f, bounds, n_init=6, n_iter=6, acquisition="logei", seed=1)
+    plain = minimize(f, bounds, n_init=6, n_iter=6, acquisition=acquisition, seed=1)
     assert not torch.equal(plain.X[6:], X[6:])
 
 

@@ -187,3 +187,15 @@ def test_a_dv_list_entry_that_is_not_a_name_is_refused_with_the_allowed_names(dv
     with pytest.raises(ConfigError) as err:
         config_from_dict(with_("design.dvs", dvs))
     assert "dvs" in str(err.value) and "allowed: names from W, K" in str(err.value)
+
+
+def test_thompson_batches_must_take_the_believer():
+    batch = with_("bo.q", 2)
+    batch["bo"]["acquisition"] = "ts"
+    batch["bo"].pop("acquisition_options", None)  # BASE's A is LB's
+    with pytest.raises(ConfigError) as err:
+        config_from_dict(batch)
+    message = str(err.value)
+    assert "bo.acquisition = 'ts'" in message and "bo.batch_strategy = 'believer'" in message
+    batch["bo"]["batch_strategy"] = "believer"
+    assert config_from_dict(batch).bo.acquisition == "ts"

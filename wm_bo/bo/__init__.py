@@ -5,6 +5,7 @@ Knows nothing of washing machines: ``minimize(f, bounds, ...)`` works on any fun
 """
 
 from wm_bo.bo.acquisition import (
+    ONE_POINT_ACQUISITIONS,
     AcquisitionContext,
     AcquisitionFactory,
     available_acquisitions,
@@ -33,6 +34,7 @@ from wm_bo.bo.surrogate import (
 )
 
 __all__ = [
+    "ONE_POINT_ACQUISITIONS",
     "TrustRegion",
     "AcquisitionContext",
     "AcquisitionFactory",

@@ -14,6 +14,10 @@ Built-in names (``q`` is the batch size the loop asks for):
 - ``"logei"``: log of EI, same maximiser, numerically stable where EI underflows
   (``LogExpectedImprovement``); ``qLogExpectedImprovement`` for q > 1.
 - ``"qlb"``, ``"qei"``, ``"qlogei"``: the Monte-Carlo versions for any q.
+- ``"ts"``: Thompson sampling, one draw of the GP posterior as a function (BoTorch's
+  ``PathwiseThompsonSampling``, a Matheron-rule path), negated; maximising it gives the draw's
+  minimiser. TuRBO's own acquisition (Eriksson et al. 2019). q = 1; a batch takes the Kriging
+  believer (``batch_strategy = "believer"``), a fresh draw per point.
 
 A researcher adds one with :func:`register_acquisition`; see ``docs/extending.md``.
 """
@@ -38,6 +42,7 @@ from botorch.acquisition import (
     qUpperConfidenceBound,
 )
 from botorch.acquisition.objective import GenericMCObjective
+from botorch.acquisition.thompson_sampling import PathwiseThompsonSampling
 from botorch.exceptions.warnings import NumericsWarning
 from botorch.models.model import Model
 from botorch.sampling import SobolQMCNormalSampler
@@ -228,14 +233,46 @@ def expected_improvement(
     return cls(context.model, best_f=-context.best_f, **_mc_kwargs(context, mc_samples))
 
 
+def thompson_sampling(context: AcquisitionContext) -> AcquisitionFunction:
+    """Thompson sampling: one posterior draw of the objective, negated, to maximise.
+
+    The draw is a function of ``x`` (a Matheron-rule path: random Fourier features of the
+    prior plus the data's update), so the GA can maximise it like any acquisition; its
+    maximiser is a sample of the posterior's minimiser. The draw is taken on the first call
+    from torch's global generator, which the loop seeds per batch, so a resumed run draws the
+    same one.
+
+    Args:
+        context: Model and data of the iteration (``q`` must be 1).
+
+    Returns:
+        ``PathwiseThompsonSampling`` on the negated objective: ``b x 1 x d`` -> ``b``.
+
+    Raises:
+        ValueError: If ``context.q > 1`` (the joint form sums q draws and cannot score the
+            points one by one; a believer batch asks for q = 1 per point).
+
+    """
+    if context.q != 1:
+        raise ValueError(
+            "acquisition 'ts' takes one point at a time; for q > 1 set batch_strategy = 'believer'"
+        )
+    return PathwiseThompsonSampling(context.model, objective=GenericMCObjective(_negate))
+
+
 register_acquisition("lb", lower_bound)
 register_acquisition("qlb", partial(lower_bound, mc=True))
 register_acquisition("ei", expected_improvement)
 register_acquisition("qei", partial(expected_improvement, mc=True))
 register_acquisition("logei", partial(expected_improvement, log=True))
 register_acquisition("qlogei", partial(expected_improvement, log=True, mc=True))
+register_acquisition("ts", thompson_sampling)
+
+ONE_POINT_ACQUISITIONS = frozenset({"ts"})
+"""Built-in names with no joint q > 1 form: a batch of them needs the Kriging believer."""
 
 __all__ = [
+    "ONE_POINT_ACQUISITIONS",
     "AcquisitionContext",
     "AcquisitionFactory",
     "available_acquisitions",
@@ -244,4 +281,5 @@ __all__ = [
     "get_acquisition",
     "lower_bound",
     "register_acquisition",
+    "thompson_sampling",
 ]

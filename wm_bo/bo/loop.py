@@ -50,7 +50,12 @@ from botorch.acquisition import AcquisitionFunction
 from botorch.optim import optimize_acqf
 from torch import Tensor
 
-from wm_bo.bo.acquisition import AcquisitionContext, AcquisitionFactory, build_acquisition
+from wm_bo.bo.acquisition import (
+    ONE_POINT_ACQUISITIONS,
+    AcquisitionContext,
+    AcquisitionFactory,
+    build_acquisition,
+)
 from wm_bo.bo.ga import GAOptions, optimize_acqf_ga
 from wm_bo.bo.initial import latin_hypercube
 from wm_bo.bo.surrogate import CachedMoments, FittedGP, GPHyperparameters, GPOptions, fit_gp
@@ -340,7 +345,8 @@ class MinimizeInputs:
             lower, a count or the seed is out of range, ``X_init`` leaves the box,
             ``y_init`` or ``hyperparameters_init`` do not have one entry per row of
             ``X_init``, ``hyperparameters_init`` comes without ``y_init``, or
-            ``failure_policy``, ``optimizer`` or ``batch_strategy`` is not known.
+            ``failure_policy``, ``optimizer`` or ``batch_strategy`` is not known, or a
+            one-point acquisition (``"ts"``) is asked for Monte-Carlo batches of q > 1.
         TypeError: On construction, if the GA or GP options are neither options, a mapping
             nor None.
 
@@ -378,6 +384,12 @@ class MinimizeInputs:
         if self.batch_strategy not in get_args(BatchStrategy):
             raise ValueError(
                 f"batch_strategy must be 'mc' or 'believer', got {self.batch_strategy!r}"
+            )
+        one_point = self.acquisition in ONE_POINT_ACQUISITIONS
+        if one_point and self.q > 1 and self.batch_strategy == "mc":
+            raise ValueError(
+                f"acquisition {self.acquisition!r} takes one point at a time; for q > 1 use "
+                "batch_strategy='believer'"
             )
         if not (callable(self.optimizer) or self.optimizer in get_args(OptimizerName)):
             raise ValueError(

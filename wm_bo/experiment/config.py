@@ -75,7 +75,14 @@ if sys.version_info >= (3, 11):
 else:  # Python 3.10: the same parser, from PyPI
     import tomli as tomllib
 
-from wm_bo.bo import GAOptions, GPOptions, TrustRegion, available_acquisitions, get_acquisition
+from wm_bo.bo import (
+    ONE_POINT_ACQUISITIONS,
+    GAOptions,
+    GPOptions,
+    TrustRegion,
+    available_acquisitions,
+    get_acquisition,
+)
 from wm_bo.bo.loop import BatchStrategy, FailurePolicy, OptimizerName
 from wm_bo.design_space import DV_BY_NAME, DesignError, DesignSpace
 from wm_bo.errors import UserInputError
@@ -435,6 +442,12 @@ def _bo_table(table: Any, space: DesignSpace) -> BOConfig:
             "bo.acquisition",
             acquisition,
             [*available_acquisitions(), "or 'package.module:attribute'"],
+        )
+    q, strategy = bo.get("q", 1), bo.get("batch_strategy", "mc")
+    if acquisition in ONE_POINT_ACQUISITIONS and q > 1 and strategy == "mc":
+        raise ConfigError(
+            f"bo.acquisition = {acquisition!r} takes one point at a time, but bo.q = {q} with "
+            "bo.batch_strategy = 'mc'; allowed: bo.batch_strategy = 'believer' (or q = 1)"
         )
     bo["acquisition_options"] = _typed_table(
         bo.get("acquisition_options", {}),
