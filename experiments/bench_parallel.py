@@ -2,9 +2,13 @@
 
 1. **Throughput.** ``--jobs`` evaluations of the standard design (``--duration`` s of spin-up)
    through each evaluator, after a warm-up batch that starts the workers: serial, the process
-   pool on 1 and 2 workers, a Dask ``LocalCluster`` on 1 and 2 workers. Medians of
-   ``--repeats``; evaluations per minute and the ratio to serial. Goal: 2 workers give at
-   least 1.7x serial, for the pool and for Dask.
+   pool on 1 and 2 workers, a Dask ``LocalCluster`` on 1 and 2 workers, and as the ceiling
+   two bare processes with no evaluator (each handed half the evaluations at once).
+   ``--repeats`` repeats, each running every evaluator; the ratio to serial is taken within
+   a repeat (the host's speed drifts between repeats) and its median reported, with the
+   compute time per evaluation against serial's (on a shared host two busy cores slow each
+   other down, which caps every evaluator alike). Goal: 2 workers give at least 1.7x
+   serial, for the pool and for Dask.
 2. **Dask's overhead per evaluation**, 1 Dask worker against serial, *interleaved*: both
    evaluators stay open, and each of ``--rounds`` rounds runs ``--round-size`` evaluations
    on each, in alternating order; the end-to-end overhead is the median over rounds of
@@ -51,6 +55,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+import multiprocessing
 import statistics
 import tempfile
 import time
@@ -91,7 +96,8 @@ def label(q: int, strategy: str) -> str:
     return f"q={q}" + (" KB" if strategy == "believer" else "")
 
 
-KINDS = (("serial", 1), ("process", 1), ("process", 2), ("dask", 1), ("dask", 2))
+KINDS = (("serial", 1), ("process", 1), ("process", 2), ("dask", 1), ("dask", 2), ("bare", 2))
+"""Part 1's evaluators and worker counts; ``bare``: processes with no evaluator (the ceiling)."""
 
 
 # --- 1, 2: throughput and Dask's overhead ----------------------------------------------------
@@ -125,6 +131,38 @@ def throughput_s(kind: str, workers: int, jobs: int, duration: float) -> tuple[f
         elapsed = time.perf_counter() - start
     assert all(r.status == "ok" for r, _, _ in results), [r.reason for r, _, _ in results]
     return elapsed, sum(busy for _, busy, _ in results)
+
+
+def _bare_worker(n: int, duration: float, ready: Any, go: Any, out: Any) -> None:
+    """Evaluate once (imports, warm-up), wait for ``go``, evaluate ``n`` times, send the times."""
+    stamped(nominal_design(), duration)
+    ready.put(None)
+    go.wait()
+    out.put([stamped(nominal_design(), duration)[1] for _ in range(n)])
+
+
+def bare_s(workers: int, jobs: int, duration: float) -> tuple[float, float]:
+    """Like :func:`throughput_s`, on ``workers`` bare processes with no evaluator between.
+
+    Each process gets ``jobs / workers`` evaluations at once and runs them in a loop: no
+    dispatch, no result messages while they run. What this reaches is what the host gives
+    ``workers`` processes that compute side by side, the ceiling of any evaluator on it.
+    """
+    ctx = multiprocessing.get_context("spawn")
+    ready, out, go = ctx.Queue(), ctx.Queue(), ctx.Event()
+    shares = [jobs // workers + (i < jobs % workers) for i in range(workers)]
+    procs = [ctx.Process(target=_bare_worker, args=(n, duration, ready, go, out)) for n in shares]
+    for p in procs:
+        p.start()
+    for _ in procs:
+        ready.get()
+    start = time.perf_counter()
+    go.set()
+    busy = [t for _ in procs for t in out.get()]
+    elapsed = time.perf_counter() - start
+    for p in procs:
+        p.join()
+    return elapsed, sum(busy)
 
 
 def paired_overhead(rounds: int, batch: int, duration: float) -> dict[str, float]:
@@ -374,13 +412,18 @@ def main() -> None:
         f"--n-iter {args.n_iter} --workers {args.workers} --optimizer {args.optimizer}"
     )
     say(f"code: {code_version()}")
-    # 1, 2: every repeat runs every evaluator, so that load changes hit all of them alike.
+    # 1, 2: every repeat runs every evaluator, so that load changes hit all of them alike, and
+    # the ratios to serial are taken within a repeat (minutes apart the host's speed differs
+    # by more than what separates the evaluators).
     times: dict[tuple[str, int], list[float]] = {k: [] for k in KINDS}
     idle: dict[tuple[str, int], list[float]] = {k: [] for k in KINDS}
     compute: dict[tuple[str, int], list[float]] = {k: [] for k in KINDS}
     for _ in range(args.repeats):
         for kind, workers in KINDS:
-            wall, busy = throughput_s(kind, workers, args.jobs, args.duration)
+            if kind == "bare":
+                wall, busy = bare_s(workers, args.jobs, args.duration)
+            else:
+                wall, busy = throughput_s(kind, workers, args.jobs, args.duration)
             times[(kind, workers)].append(wall)
             idle[(kind, workers)].append((workers * wall - busy) / args.jobs)
             compute[(kind, workers)].append(busy / args.jobs)
@@ -388,25 +431,54 @@ def main() -> None:
     gap = {k: statistics.median(v) for k, v in idle.items()}
     serial = med[("serial", 1)]
     per_eval = serial / args.jobs
+
+    def per_repeat(values: dict[tuple[str, int], list[float]], k: tuple[str, int]) -> list[float]:
+        """Per repeat, serial's value over ``k``'s (times: speed-up; compute: 1 / slowdown)."""
+        return [a / b for a, b in zip(values[("serial", 1)], values[k], strict=True)]
+
     say(
-        f"\n1. throughput, {args.jobs} evaluations of {args.duration:g} s, "
-        f"medians of {args.repeats}; idle: a worker's time not evaluating, per evaluation"
+        f"\n1. throughput, {args.jobs} evaluations of {args.duration:g} s, {args.repeats} "
+        "repeats; x serial: median (min-max) of the per-repeat ratios; compute: an evaluation's "
+        "compute time against serial's in the same repeat (above 1: the cores slow each other "
+        "down); idle: a worker's time not evaluating, per evaluation; bare: processes with no "
+        "evaluator, each handed its share at once (what the host gives, the ceiling)"
     )
-    say(f"  {'evaluator':<10} {'workers':>7} {'evals/min':>10} {'x serial':>9} {'idle ms':>8}")
+    say(
+        f"  {'evaluator':<10} {'workers':>7} {'evals/min':>10} {'x serial':>9} {'(range)':>12} "
+        f"{'compute':>8} {'idle ms':>8}"
+    )
     rows = []
+    speedup: dict[tuple[str, int], float] = {}
     for (kind, workers), t in med.items():
         rate = 60 * args.jobs / t
+        ratios = per_repeat(times, (kind, workers))
+        speedup[(kind, workers)] = statistics.median(ratios)
+        slowdown = statistics.median(1 / r for r in per_repeat(compute, (kind, workers)))
         g = gap[(kind, workers)]
-        say(f"  {kind:<10} {workers:>7} {rate:>10.1f} {serial / t:>9.2f} {g * 1e3:>8.1f}")
+        span = f"({min(ratios):.2f}-{max(ratios):.2f})"
+        say(
+            f"  {kind:<10} {workers:>7} {rate:>10.1f} {speedup[(kind, workers)]:>9.2f} "
+            f"{span:>12} {slowdown:>8.3f} {g * 1e3:>8.1f}"
+        )
         rows.append(
             {
                 "evaluator": kind,
                 "workers": workers,
                 "wall_s": t,
                 "evals_per_min": rate,
+                "x_serial": speedup[(kind, workers)],
+                "x_serial_min": min(ratios),
+                "x_serial_max": max(ratios),
+                "compute_x_serial": slowdown,
                 "idle_s_per_eval": g,
             }
         )
+    ceiling = speedup[("bare", 2)]
+    say(
+        f"  2 workers against the host's ceiling (2 bare processes, {ceiling:.2f}x): process "
+        f"pool {100 * speedup[('process', 2)] / ceiling:.0f} %, Dask "
+        f"{100 * speedup[('dask', 2)] / ceiling:.0f} %"
+    )
     pd.DataFrame(rows).to_csv(args.out / "parallel_throughput.csv", index=False)
     o = gap[("dask", 1)]
     noop = noop_round_trip_s()
@@ -422,10 +494,9 @@ def main() -> None:
         f"against serial (median; 95 % CI {100 * paired['ci_low']:+.1f} to "
         f"{100 * paired['ci_high']:+.1f} %). Empty-task round trip {noop * 1e3:.1f} ms"
     )
-    # Part 1's evaluators run minutes apart, so their compute times differ by how fast the
-    # host was then (and how fast each worker process happens to be), not by the evaluator.
+    # The absolute times, for the projection's c and o; across repeats they follow the host.
     say(
-        "  compute per evaluation in part 1 (median; not side by side): "
+        "  compute per evaluation in part 1 (median, s): "
         + ", ".join(
             f"{kind} {workers}: {statistics.median(compute[(kind, workers)]):.4f} s"
             for kind, workers in KINDS
