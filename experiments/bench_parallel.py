@@ -46,7 +46,8 @@ Defaults (``--jobs 16 --repeats 5 --duration 120 --seeds 5 --n-init 20 --n-iter 
 batches' acquisition optimisation above all). A quick look that the script runs (about 2 min):
 ``--jobs 2 --repeats 1 --duration 5 --seeds 1 --n-init 4 --n-iter 4``.
 ``--throughput-only`` runs parts 1 and 2 alone (about 7 min at 5 repeats). Writes
-``parallel.txt`` (the report), ``parallel_throughput.csv`` and ``parallel_runs.csv`` (one row
+``parallel.txt`` (the report), ``parallel_throughput.csv``, ``parallel_repeats.csv`` (part 1,
+one row per evaluator and repeat, in the order they ran) and ``parallel_runs.csv`` (one row
 per evaluation of part 3: q, seed, time, best so far).
 """
 
@@ -98,6 +99,9 @@ def label(q: int, strategy: str) -> str:
 
 KINDS = (("serial", 1), ("process", 1), ("process", 2), ("dask", 1), ("dask", 2), ("bare", 2))
 """Part 1's evaluators and worker counts; ``bare``: processes with no evaluator (the ceiling)."""
+SETTLE_S = 2.0
+"""Pause (s) between an evaluator's warm-up and its timed evaluations: the previous
+evaluator's processes may still be exiting (a Dask cluster's nannies take a second or two)."""
 
 
 # --- 1, 2: throughput and Dask's overhead ----------------------------------------------------
@@ -126,6 +130,7 @@ def throughput_s(kind: str, workers: int, jobs: int, duration: float) -> tuple[f
     designs = [nominal_design()] * jobs
     with make_evaluator(kind, workers) as ev:
         list(ev.imap(fn, designs[:workers]))  # start the workers
+        time.sleep(SETTLE_S)
         start = time.perf_counter()
         results = list(ev.imap(fn, designs))
         elapsed = time.perf_counter() - start
@@ -156,6 +161,7 @@ def bare_s(workers: int, jobs: int, duration: float) -> tuple[float, float]:
         p.start()
     for _ in procs:
         ready.get()
+    time.sleep(SETTLE_S)
     start = time.perf_counter()
     go.set()
     busy = [t for _ in procs for t in out.get()]
@@ -418,8 +424,11 @@ def main() -> None:
     times: dict[tuple[str, int], list[float]] = {k: [] for k in KINDS}
     idle: dict[tuple[str, int], list[float]] = {k: [] for k in KINDS}
     compute: dict[tuple[str, int], list[float]] = {k: [] for k in KINDS}
-    for _ in range(args.repeats):
-        for kind, workers in KINDS:
+    measured: list[dict[str, Any]] = []
+    for repeat in range(args.repeats):
+        # Each repeat starts one evaluator later in the list, so that none always follows the
+        # same one (whose shutdown may overlap its start) or sits at the same point of a drift.
+        for kind, workers in KINDS[repeat % len(KINDS) :] + KINDS[: repeat % len(KINDS)]:
             if kind == "bare":
                 wall, busy = bare_s(workers, args.jobs, args.duration)
             else:
@@ -427,6 +436,16 @@ def main() -> None:
             times[(kind, workers)].append(wall)
             idle[(kind, workers)].append((workers * wall - busy) / args.jobs)
             compute[(kind, workers)].append(busy / args.jobs)
+            measured.append(
+                {
+                    "repeat": repeat,
+                    "evaluator": kind,
+                    "workers": workers,
+                    "wall_s": wall,
+                    "compute_s_per_eval": busy / args.jobs,
+                }
+            )
+    pd.DataFrame(measured).to_csv(args.out / "parallel_repeats.csv", index=False)
     med = {k: statistics.median(v) for k, v in times.items()}
     gap = {k: statistics.median(v) for k, v in idle.items()}
     serial = med[("serial", 1)]
