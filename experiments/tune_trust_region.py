@@ -19,7 +19,7 @@ run: variant, seed, final best, evaluations to within 1 % of the best known) and
 
     .venv/bin/python experiments/tune_trust_region.py --out results/tuning --jobs 2
 
-At the defaults (8 variants x 8 seeds, 120 evaluations of 120 s each): about 2 h on an
+At the defaults (9 variants x 8 seeds, 120 evaluations of 120 s each): about 2 h on an
 otherwise idle 2-core machine (a run takes 3-5 min on one core); ``--variants`` picks some.
 """
 
@@ -73,6 +73,9 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "ts": {"acquisition": "ts"},
     # The same after init20's 20 + 100.
     "init20_ts": {"n_init": 20, "n_iter": 100, "acquisition": "ts"},
+    # A larger LHS still (30 + 90): init20 beat 10 points mostly by finding the best known's
+    # basin (spring angle at its lower bound, low spin speed) more often.
+    "init30": {"n_init": 30, "n_iter": 90},
 }
 """Variant name to the ``[bo]`` fields it changes in ``BASE`` (whose ``trust_region = true`` a
 variant's ``trust_region`` table replaces)."""
