@@ -19,8 +19,9 @@ run: variant, seed, final best, evaluations to within 1 % of the best known) and
 
     .venv/bin/python experiments/tune_trust_region.py --out results/tuning --jobs 2
 
-At the defaults (9 variants x 8 seeds, 120 evaluations of 120 s each): about 2 h on an
-otherwise idle 2-core machine (a run takes 3-5 min on one core); ``--variants`` picks some.
+At the defaults (8 variants x 8 seeds, 120 evaluations of 120 s each): about 2 h on an
+otherwise idle 2-core machine (a run takes 3-5 min on one core,
+``init20_ts`` about 10); ``--variants`` picks some.
 """
 
 from __future__ import annotations
@@ -66,12 +67,10 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "lb": {"acquisition": "lb"},
     # Twice the LHS (20 + 100): more starting points to find the best known's basin from.
     "init20": {"n_init": 20, "n_iter": 100},
-    # Thompson sampling in the box, TuRBO's own acquisition: a posterior draw's minimiser. The
-    # runs 1-2 % above the best known stop where their GP's mean rises although the objective
-    # descends; a draw's minimiser lies wherever the posterior's spread lets a draw descend,
-    # which reaches farther than LogEI's improvement over the incumbent.
-    "ts": {"acquisition": "ts"},
-    # The same after init20's 20 + 100.
+    # init20 with Thompson sampling in the box, TuRBO's own acquisition: a posterior draw's
+    # minimiser. The runs 1-2 % above the best known stop where their GP's mean rises although
+    # the objective descends; a draw's minimiser lies wherever the posterior's spread lets a
+    # draw descend, which reaches farther than LogEI's improvement over the incumbent.
     "init20_ts": {"n_init": 20, "n_iter": 100, "acquisition": "ts"},
     # A larger LHS still (30 + 90): init20 beat 10 points mostly by finding the best known's
     # basin (spring angle at its lower bound, low spin speed) more often.
