@@ -203,19 +203,6 @@ def test_the_timeout_counts_from_a_tasks_start_not_from_its_wait():
     assert out[3] == 0.1
 
 
-def test_no_scheduler_at_the_address_is_exit_2(tmp_path):
-    address = f"tcp://127.0.0.1:{procs.free_port()}"
-    run = subprocess.run(
-        [procs.WM_BO, "optimize", fault_config(tmp_path / "c.toml"), "--out", tmp_path / "o"]
-        + ["--scheduler", address],
-        capture_output=True,
-        text=True,
-    )
-    assert run.returncode == 2
-    lines = run.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith(f"error: no Dask scheduler answers at {address}")
-
-
 # --- a study's runs on the cluster (wm-bo study --scheduler) ---
 
 DASK_STUDY = """name = "on_dask"
@@ -293,14 +280,31 @@ def test_a_study_run_whose_dask_worker_dies_resumes_on_another(cluster, pool_stu
         client.wait_for_workers(2, timeout=60)  # the nanny replaced it
 
 
-def test_a_study_with_no_scheduler_at_the_address_is_exit_2(tmp_path):
-    address = f"tcp://127.0.0.1:{procs.free_port()}"
-    run = subprocess.run(
-        _study(tmp_path, tmp_path / "out", "--scheduler", address), capture_output=True, text=True
-    )
-    assert run.returncode == 2, run.stderr
-    lines = run.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith(f"error: no Dask scheduler answers at {address}")
+def test_no_scheduler_at_the_address_is_exit_2_for_a_run_and_a_study(tmp_path):
+    """Each command waits ``CONNECT_TIMEOUT_S`` for the scheduler; side by side they wait once."""
+    config = fault_config(tmp_path / "c.toml")
+    commands = {
+        "optimize": [procs.WM_BO, "optimize", config, "--out", tmp_path / "o"],
+        "study": _study(tmp_path, tmp_path / "out"),
+    }
+    started = {}
+    for name, command in commands.items():
+        address = f"tcp://127.0.0.1:{procs.free_port()}"
+        started[name] = (
+            address,
+            subprocess.Popen(
+                [*command, "--scheduler", address],
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                text=True,
+            ),
+        )
+    for name, (address, proc) in started.items():
+        _, err = proc.communicate(timeout=120)
+        assert proc.returncode == 2, (name, err)
+        lines = err.strip().splitlines()
+        assert len(lines) == 1, (name, err)
+        assert lines[0].startswith(f"error: no Dask scheduler answers at {address}"), (name, err)
 
 
 def _worker_settings(client):

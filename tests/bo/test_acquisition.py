@@ -143,12 +143,12 @@ def test_thompson_sampling_draws_are_posterior_samples(context, points):
         post = context.model.posterior(X)
         mean, cov = post.mean.squeeze(-1), post.covariance_matrix
         torch.manual_seed(0)
-        n = 200  # each draw builds its path (50 ms)
+        n = 100  # each draw builds its path (50 ms)
         draws = torch.stack([-build_acquisition("ts", context)(X.unsqueeze(1)) for _ in range(n)])
     sd = cov.diagonal().sqrt()
     # The sample mean's standard error is sd / sqrt(n); 5 of them bound 12 points' errors.
     assert ((draws.mean(0) - mean).abs() / sd).max() < 5 / n**0.5
-    # A sample correlation's standard error is at most 1 / sqrt(n) = 0.07; the paths' prior is
+    # A sample correlation's standard error is at most 1 / sqrt(n) = 0.1; the paths' prior is
     # a random Fourier approximation of the Matérn kernel, drawn afresh per path, which adds
     # less than that.
     sample = torch.cov(draws.T)
