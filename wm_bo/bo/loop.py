@@ -385,7 +385,7 @@ class MinimizeInputs:
             raise ValueError(
                 f"batch_strategy must be 'mc' or 'believer', got {self.batch_strategy!r}"
             )
-        one_point = self.acquisition in ONE_POINT_ACQUISITIONS
+        one_point = isinstance(self.acquisition, str) and self.acquisition in ONE_POINT_ACQUISITIONS
         if one_point and self.q > 1 and self.batch_strategy == "mc":
             raise ValueError(
                 f"acquisition {self.acquisition!r} takes one point at a time; for q > 1 use "
