@@ -15,9 +15,9 @@ from wm_bo.experiment.store import read_history
 REPO = Path(__file__).resolve().parents[1]
 SMOKE = REPO / "configs" / "smoke.toml"
 N_ROWS = 1 + 4 + 2
+"""Rows of a :func:`fault_config` run: the standard design, 4 LHS points, 2 infills."""
 SHORT_S = 20.0
 """Simulated time (s) of the torn-file tests' runs: they hit no worker, so need no long ones."""
-"""Rows of a :func:`fault_config` run: the standard design, 4 LHS points, 2 infills."""
 WM_BO = str(Path(sys.executable).with_name("wm-bo"))
 DASK = str(Path(sys.executable).with_name("dask"))
 
