@@ -75,6 +75,13 @@ VARIANTS: dict[str, dict[str, Any]] = {
     # A larger LHS still (30 + 90): init20 beat 10 points mostly by finding the best known's
     # basin (spring angle at its lower bound, low spin speed) more often.
     "init30": {"n_init": 30, "n_iter": 90},
+    # init20 with the objective modelled as the max of its six 20 s window peaks (a GP per
+    # window, LogEI of the max of their samples: bo.composite). The runs 1-2 % above the best
+    # known sit at a kink, where the peak that sets the max moves from one time to another
+    # (about 37 s and 100 s): along the spin speed from seed 3's best, the objective falls
+    # 0.5 % to the bound while one GP of the max predicts a 7 % rise, and the window GPs
+    # predict each window's peak there within 0.01 mm.
+    "init20_composite": {"n_init": 20, "n_iter": 100, "composite": True},
 }
 """Variant name to the ``[bo]`` fields it changes in ``BASE`` (whose ``trust_region = true`` a
 variant's ``trust_region`` table replaces)."""

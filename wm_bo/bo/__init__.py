@@ -5,6 +5,7 @@ Knows nothing of washing machines: ``minimize(f, bounds, ...)`` works on any fun
 """
 
 from wm_bo.bo.acquisition import (
+    COMPOSITE_ACQUISITIONS,
     ONE_POINT_ACQUISITIONS,
     AcquisitionContext,
     AcquisitionFactory,
@@ -19,6 +20,7 @@ from wm_bo.bo.loop import (
     BOResult,
     EvaluationRecord,
     TrustRegion,
+    composite_value,
     derive_seed,
     minimize,
     recorded_hyperparameters,
@@ -34,6 +36,7 @@ from wm_bo.bo.surrogate import (
 )
 
 __all__ = [
+    "COMPOSITE_ACQUISITIONS",
     "ONE_POINT_ACQUISITIONS",
     "TrustRegion",
     "AcquisitionContext",
@@ -49,6 +52,7 @@ __all__ = [
     "available_acquisitions",
     "build_acquisition",
     "build_gp",
+    "composite_value",
     "derive_seed",
     "fit_gp",
     "ga_maximize",

@@ -14,6 +14,10 @@ Built-in names (``q`` is the batch size the loop asks for):
 - ``"logei"``: log of EI, same maximiser, numerically stable where EI underflows
   (``LogExpectedImprovement``); ``qLogExpectedImprovement`` for q > 1.
 - ``"qlb"``, ``"qei"``, ``"qlogei"``: the Monte-Carlo versions for any q.
+- With ``composite="max"`` (the objective is the largest of several modelled outputs,
+  Astudillo & Frazier, "Bayesian Optimization of Composite Functions", ICML 2019), ``lb``,
+  ``ei`` and ``logei`` take their Monte-Carlo forms on the max of the outputs' samples
+  (:data:`COMPOSITE_ACQUISITIONS`); a factory of one's own uses ``context.mc_objective``.
 - ``"ts"``: Thompson sampling, one draw of the GP posterior as a function (BoTorch's
   ``PathwiseThompsonSampling``, a Matheron-rule path), negated; maximising it gives the draw's
   minimiser. TuRBO's own acquisition (Eriksson et al. 2019). q = 1; a batch takes the Kriging
@@ -62,6 +66,10 @@ class AcquisitionContext:
         q: Number of points the loop will ask for jointly.
         seed: Seed for this iteration's Monte-Carlo samplers (derived from the run seed
             and the iteration, so a resumed run draws the same samples).
+        composite: The objective is the largest of the model's outputs (``minimize(...,
+            composite="max")``): ``model`` has one output per part, ``train_y`` and
+            ``best_f`` are of the objective itself. Only Monte-Carlo acquisitions can take
+            the max of several outputs; :attr:`mc_objective` is the one to use.
 
     """
 
@@ -72,6 +80,17 @@ class AcquisitionContext:
     bounds: Tensor
     q: int
     seed: int
+    composite: bool = False
+
+    @property
+    def mc_objective(self) -> GenericMCObjective:
+        """The MC objective to maximise: the objective negated (of the max of the outputs)."""
+        return GenericMCObjective(_negate_max if self.composite else _negate)
+
+    @property
+    def analytic(self) -> bool:
+        """Whether a closed form applies: one point, one output."""
+        return self.q == 1 and not self.composite
 
 
 AcquisitionFactory = Callable[..., AcquisitionFunction]
@@ -178,10 +197,15 @@ def _negate(samples: Tensor, X: Tensor | None = None) -> Tensor:
     return -samples[..., 0]
 
 
+def _negate_max(samples: Tensor, X: Tensor | None = None) -> Tensor:
+    """MC objective of a composite: the largest output is the objective, negated."""
+    return -samples.amax(dim=-1)
+
+
 def _mc_kwargs(context: AcquisitionContext, mc_samples: int) -> dict[str, Any]:
     return {
         "sampler": SobolQMCNormalSampler(sample_shape=torch.Size([mc_samples]), seed=context.seed),
-        "objective": GenericMCObjective(_negate),
+        "objective": context.mc_objective,
     }
 
 
@@ -197,11 +221,11 @@ def lower_bound(
         mc_samples: Number of quasi-MC samples of the batch version.
 
     Returns:
-        ``UpperConfidenceBound(beta=A**2, maximize=False)`` for q = 1, else
+        ``UpperConfidenceBound(beta=A**2, maximize=False)`` for q = 1 and one output, else
         ``qUpperConfidenceBound(beta=A**2)`` on the negated objective.
 
     """
-    if context.q == 1 and not mc:
+    if context.analytic and not mc:
         return UpperConfidenceBound(context.model, beta=A**2, maximize=False)
     return qUpperConfidenceBound(context.model, beta=A**2, **_mc_kwargs(context, mc_samples))
 
@@ -218,11 +242,12 @@ def expected_improvement(
         mc_samples: Number of quasi-MC samples of the batch version.
 
     Returns:
-        ``(Log)ExpectedImprovement(best_f=y_min, maximize=False)`` for q = 1, else
+        ``(Log)ExpectedImprovement(best_f=y_min, maximize=False)`` for q = 1 and one
+        output, else
         ``q(Log)ExpectedImprovement(best_f=-y_min)`` on the negated objective.
 
     """
-    if context.q == 1 and not mc:
+    if context.analytic and not mc:
         if log:
             return LogExpectedImprovement(context.model, best_f=context.best_f, maximize=False)
         with warnings.catch_warnings():
@@ -257,6 +282,8 @@ def thompson_sampling(context: AcquisitionContext) -> AcquisitionFunction:
         raise ValueError(
             "acquisition 'ts' takes one point at a time; for q > 1 set batch_strategy = 'believer'"
         )
+    if context.composite:
+        raise ValueError("acquisition 'ts' draws one output; it does not take composite='max'")
     return PathwiseThompsonSampling(context.model, objective=GenericMCObjective(_negate))
 
 
@@ -271,7 +298,11 @@ register_acquisition("ts", thompson_sampling)
 ONE_POINT_ACQUISITIONS = frozenset({"ts"})
 """Built-in names with no joint q > 1 form: a batch of them needs the Kriging believer."""
 
+COMPOSITE_ACQUISITIONS = frozenset({"lb", "qlb", "ei", "qei", "logei", "qlogei"})
+"""Built-in names that take ``composite="max"`` (their Monte-Carlo forms on the max)."""
+
 __all__ = [
+    "COMPOSITE_ACQUISITIONS",
     "ONE_POINT_ACQUISITIONS",
     "AcquisitionContext",
     "AcquisitionFactory",

@@ -66,7 +66,12 @@ from botorch.exceptions.warnings import OptimizationWarning
 from botorch.generation.gen import gen_candidates_scipy
 from torch import Tensor
 
-from wm_bo.bo.surrogate import CachedMoments, supports_cached_moments
+from wm_bo.bo.surrogate import (
+    CachedMoments,
+    CachedMomentsList,
+    supports_cached_moments,
+    supports_cached_moments_list,
+)
 
 POLISHED_STALL_GENERATIONS = 20
 """Default stall window when L-BFGS-B polishes the GA's result (``docs/bo.md`` section 7.1)."""
@@ -292,18 +297,23 @@ def _fast_moments(acq_function: AcquisitionFunction, q: int) -> Iterator[None]:
     """
     model = getattr(acq_function, "model", None)
     analytic = q == 1 and isinstance(acq_function, AnalyticAcquisitionFunction)
-    if not (
-        (analytic or type(acq_function) in FAST_MC_ACQUISITIONS) and supports_cached_moments(model)
-    ):
+    fast_mc = type(acq_function) in FAST_MC_ACQUISITIONS
+    stand_in: torch.nn.Module
+    if (analytic or fast_mc) and supports_cached_moments(model):
+        stand_in = CachedMoments(model)
+    elif q == 1 and fast_mc and supports_cached_moments_list(model):
+        # A composite's outputs at one point: independent normals (CachedMomentsList).
+        stand_in = CachedMomentsList(model)
+    else:
         yield
         return
     # A stand-in, not a ``Model`` subclass: Model's own properties would shadow what
     # CachedMoments takes from the model it wraps.
-    acq_function.model = CachedMoments(model)  # type: ignore[assignment]
+    acq_function.model = stand_in  # type: ignore[assignment]
     try:
         yield
     finally:
-        acq_function.model = model
+        acq_function.model = model  # type: ignore[assignment]
 
 
 def _acquisition_ga(

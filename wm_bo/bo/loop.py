@@ -28,6 +28,16 @@ acquisition (analytic EI for ``"ei"``) of the GP conditioned on the points befor
 predicted mean, with the hyperparameters kept; cheaper per point than a Monte-Carlo batch, so a
 batch spends less time in BO overhead while the workers wait (``experiments/bench_parallel.py``).
 
+Composite objectives (``composite="max"``): ``f`` returns ``n x m`` outputs and the
+objective is the largest of them (a maximum over parts, as a peak over time windows is).
+Astudillo and Frazier, "Bayesian Optimization of Composite Functions" (ICML 2019): a GP per
+output, each smooth where the max has a kink (where two parts are equal), and a Monte-Carlo
+acquisition of the max of their samples; analytic EI of one GP on the max cannot see that the
+parts below the max may fall. The fits start cold each batch (no warm start), so a resumed run
+needs only the points and their outputs (``y_init`` ``k x m``); the records carry the
+hyperparameters of the output that is the max at the best point, and the trust region is
+shaped by its lengthscales.
+
 Structure: :func:`minimize` checks its arguments once (:class:`MinimizeInputs`), then runs the
 loop (``_run``): the given points and the initial design (``_start``), then one infill batch
 at a time (``_infill``: fit, propose, evaluate), each evaluation appended by a ``_Recorder``
@@ -40,17 +50,20 @@ import math
 import time
 import warnings
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import Any, Literal, get_args
 
 import numpy as np
 import torch
 from botorch.acquisition import AcquisitionFunction
+from botorch.models import ModelListGP
+from botorch.models.model import Model
 from botorch.optim import optimize_acqf
 from torch import Tensor
 
 from wm_bo.bo.acquisition import (
+    COMPOSITE_ACQUISITIONS,
     ONE_POINT_ACQUISITIONS,
     AcquisitionContext,
     AcquisitionFactory,
@@ -71,6 +84,8 @@ OptimizerName = Literal["ga", "lbfgsb"]
 """The built-in acquisition optimisers, by name."""
 Optimizer = OptimizerName | AcqOptimizer
 Callback = Callable[["EvaluationRecord"], bool | None]
+Composite = Literal["max"]
+"""How ``f``'s outputs make the objective (module docstring, "Composite objectives")."""
 
 INFEASIBLE_VALUE = -1e12
 """Acquisition value where ``failure_policy="exclude"`` predicts failure: below any real
@@ -106,6 +121,8 @@ class EvaluationRecord:
         fit_time_s: GP fit wall time, seconds.
         acq_time_s: Acquisition optimisation wall time, seconds.
         eval_time_s: Wall time of the ``f`` call that evaluated the point's batch, seconds.
+        outputs: With ``composite``, the ``m`` outputs ``f`` returned (``y`` is their max);
+            None otherwise.
 
     """
 
@@ -124,6 +141,7 @@ class EvaluationRecord:
     fit_time_s: float = 0.0
     acq_time_s: float = 0.0
     eval_time_s: float = 0.0
+    outputs: tuple[float, ...] | None = None
 
 
 @dataclass
@@ -134,12 +152,14 @@ class BOResult:
         X: ``n x d`` evaluated points, in order.
         y: ``n`` objective values (non-finite where an evaluation failed).
         history: One record per evaluation.
+        Y: With ``composite``, ``n x m`` outputs (``y`` is their max per row); else None.
 
     """
 
     X: Tensor
     y: Tensor
     history: list[EvaluationRecord] = field(default_factory=list)
+    Y: Tensor | None = None
 
     @property
     def best_index(self) -> int | None:
@@ -204,15 +224,36 @@ def training_data(X: Tensor, y: Tensor, policy: FailurePolicy = "worst") -> tupl
     raise ValueError(f"failure_policy must be 'worst' or 'exclude', got {policy!r}")
 
 
-def _evaluate(f: Callable[[Tensor], Any], X: Tensor, dtype: torch.dtype) -> tuple[Tensor, float]:
-    """``f`` at ``X`` (float64), called in ``dtype``; values as ``dtype`` holds them, float64."""
+def _evaluate(
+    f: Callable[[Tensor], Any], X: Tensor, dtype: torch.dtype, composite: Composite | None = None
+) -> tuple[Tensor, Tensor | None, float]:
+    """``f`` at ``X`` (float64), called in ``dtype``; values as ``dtype`` holds them, float64.
+
+    Returns the ``n`` values, with ``composite`` also the ``n x m`` outputs they are the max
+    of (else None), and the call's wall time.
+    """
     start = time.perf_counter()
     values = f(X.to(dtype=dtype, copy=True))
     seconds = time.perf_counter() - start
-    y = torch.as_tensor(values, dtype=X.dtype, device=X.device).detach().reshape(-1)
-    if y.numel() != X.shape[0]:
-        raise ValueError(f"f returned {y.numel()} values for {X.shape[0]} points")
-    return y.to(dtype).to(X.dtype), seconds
+    out = torch.as_tensor(values, dtype=X.dtype, device=X.device).detach()
+    n = X.shape[0]
+    if composite is None:
+        y = out.reshape(-1)
+        if y.numel() != n:
+            raise ValueError(f"f returned {y.numel()} values for {n} points")
+        return y.to(dtype).to(X.dtype), None, seconds
+    if out.ndim != 2 or out.shape[0] != n or out.shape[1] < 1:
+        raise ValueError(
+            f"with composite={composite!r}, f must return {n} x m outputs, got {tuple(out.shape)}"
+        )
+    Y = out.to(dtype).to(X.dtype)
+    return composite_value(Y), Y, seconds
+
+
+def composite_value(Y: Tensor) -> Tensor:
+    """The objective of ``n x m`` outputs: their max per row, non-finite if any output is."""
+    y = Y.amax(dim=-1)
+    return torch.where(torch.isfinite(Y).all(dim=-1), y, torch.full_like(y, math.nan))
 
 
 def _options(cls: type, options: Any) -> Any:
@@ -345,8 +386,10 @@ class MinimizeInputs:
             lower, a count or the seed is out of range, ``X_init`` leaves the box,
             ``y_init`` or ``hyperparameters_init`` do not have one entry per row of
             ``X_init``, ``hyperparameters_init`` comes without ``y_init``, or
-            ``failure_policy``, ``optimizer`` or ``batch_strategy`` is not known, or a
-            one-point acquisition (``"ts"``) is asked for Monte-Carlo batches of q > 1.
+            ``failure_policy``, ``optimizer`` or ``batch_strategy`` is not known, a
+            one-point acquisition (``"ts"``) is asked for Monte-Carlo batches of q > 1, or
+            ``composite`` is not known, comes with the believer or with a built-in
+            acquisition that has no Monte-Carlo form, or ``y_init`` is not ``k x m`` with it.
         TypeError: On construction, if the GA or GP options are neither options, a mapping
             nor None.
 
@@ -370,6 +413,7 @@ class MinimizeInputs:
     optimizer: Optimizer = "ga"
     trust_region: TrustRegion | None = None
     batch_strategy: BatchStrategy = "mc"
+    composite: Composite | None = None
 
     def __post_init__(self) -> None:
         box = self.box
@@ -391,6 +435,8 @@ class MinimizeInputs:
                 f"acquisition {self.acquisition!r} takes one point at a time; for q > 1 use "
                 "batch_strategy='believer'"
             )
+        if self.composite is not None:
+            self._check_composite()
         if not (callable(self.optimizer) or self.optimizer in get_args(OptimizerName)):
             raise ValueError(
                 f"optimizer must be 'ga', 'lbfgsb' or a callable, got {self.optimizer!r}"
@@ -405,10 +451,26 @@ class MinimizeInputs:
             if self.hyperparameters_init is not None:
                 raise ValueError("hyperparameters_init needs y_init (evaluated points)")
             return
+        if self.composite is not None and (
+            self.Y_given is None or self.Y_given.ndim != 2 or self.Y_given.shape[0] != X.shape[0]
+        ):
+            raise ValueError("with composite, y_init must be k x m: the outputs of X_init's rows")
         if self.y_given is None or self.y_given.numel() != X.shape[0]:
             raise ValueError("y_init must have one value per row of X_init")
         if len(self.hyper_given) != X.shape[0]:
             raise ValueError("hyperparameters_init must have one entry per row of X_init")
+
+    def _check_composite(self) -> None:
+        if self.composite not in get_args(Composite):
+            raise ValueError(f"composite must be 'max' or None, got {self.composite!r}")
+        if self.batch_strategy == "believer":
+            raise ValueError("composite='max' takes batch_strategy='mc' (the believer is one GP's)")
+        acq = self.acquisition
+        if isinstance(acq, str) and ":" not in acq and acq not in COMPOSITE_ACQUISITIONS:
+            raise ValueError(
+                f"acquisition {acq!r} has no Monte-Carlo form for composite='max'; allowed: "
+                f"{', '.join(sorted(COMPOSITE_ACQUISITIONS))} or a factory"
+            )
 
     @cached_property
     def dtype(self) -> torch.dtype:
@@ -446,10 +508,24 @@ class MinimizeInputs:
         return _held(X.reshape(-1, self.box.shape[-1]), self.dtype)
 
     @cached_property
+    def Y_given(self) -> Tensor | None:
+        """With ``composite``, ``k x m`` float64 ``y_init`` as ``dtype`` holds it; else None."""
+        if self.X_init is None or self.y_init is None or self.composite is None:
+            return None
+        Y = torch.as_tensor(self.y_init, dtype=torch.float64, device=self.box.device)
+        return _held(Y, self.dtype)
+
+    @cached_property
     def y_given(self) -> Tensor | None:
-        """``k`` float64 ``y_init`` as ``dtype`` holds it; None: ``X_init`` is evaluated."""
+        """``k`` float64 ``y_init`` as ``dtype`` holds it; None: ``X_init`` is evaluated.
+
+        With ``composite``, the max of each row of :attr:`Y_given`.
+        """
         if self.X_init is None or self.y_init is None:
             return None
+        if self.composite is not None:
+            Y = self.Y_given
+            return None if Y is None or Y.ndim != 2 else composite_value(Y)
         y = torch.as_tensor(self.y_init, dtype=torch.float64, device=self.box.device)
         return _held(y.reshape(-1), self.dtype)
 
@@ -479,7 +555,15 @@ class _Recorder:
         """Number of evaluations recorded."""
         return self.run.X.shape[0]
 
-    def record(self, X: Tensor, y: Tensor, phase: Phase, iteration: int, **fields: Any) -> None:
+    def record(
+        self,
+        X: Tensor,
+        y: Tensor,
+        phase: Phase,
+        iteration: int,
+        Y: Tensor | None = None,
+        **fields: Any,
+    ) -> None:
         """Append ``X`` (``m x d``) and ``y`` (``m``) as ``m`` records.
 
         Args:
@@ -487,6 +571,7 @@ class _Recorder:
             y: Their values.
             phase: The records' phase.
             iteration: The records' iteration.
+            Y: With a composite objective, the points' ``m x p`` outputs.
             **fields: Other ``EvaluationRecord`` fields; a list gives one value per point,
                 anything else is the same on every record.
 
@@ -495,6 +580,8 @@ class _Recorder:
         for i in range(X.shape[0]):
             run.X = torch.cat([run.X, X[i : i + 1]])
             run.y = torch.cat([run.y, y[i : i + 1]])
+            if Y is not None:
+                run.Y = Y[i : i + 1] if run.Y is None else torch.cat([run.Y, Y[i : i + 1]])
             rec = EvaluationRecord(
                 index=run.X.shape[0] - 1,
                 iteration=iteration,
@@ -502,6 +589,7 @@ class _Recorder:
                 x=X[i].to(self.dtype),
                 y=float(y[i]),
                 best_so_far=run.best_y,
+                outputs=None if Y is None else tuple(Y[i].tolist()),
                 **{k: v[i] if isinstance(v, list) else v for k, v in fields.items()},
             )
             run.history.append(rec)
@@ -514,7 +602,8 @@ class _Recorder:
     def result(self) -> BOResult:
         """The run in the result's dtype."""
         run = self.run
-        return BOResult(X=run.X.to(self.dtype), y=run.y.to(self.dtype), history=run.history)
+        Y = None if run.Y is None else run.Y.to(self.dtype)
+        return BOResult(X=run.X.to(self.dtype), y=run.y.to(self.dtype), history=run.history, Y=Y)
 
 
 class _PredictedFeasible(AcquisitionFunction):
@@ -558,11 +647,13 @@ def _propose(
     iteration_seed: int,
     gp_start: GPHyperparameters | None,
     region_length: float | None = None,
+    Y: Tensor | None = None,
 ) -> _Proposal:
     """Fit the GP to the data ``X``, ``y`` and pick ``n`` new points (one infill batch).
 
     With ``region_length`` (a trust region's side), the acquisition is maximised in the
-    trust region's box around the best point instead of the whole box.
+    trust region's box around the best point instead of the whole box. With a composite
+    objective, ``Y`` holds the outputs (``n x m``) and a GP is fitted to each.
     """
     bounds = inputs.box
     train_X, train_y = training_data(X, y, inputs.failure_policy)
@@ -580,15 +671,20 @@ def _propose(
             0.0,
         )
     gp_options = inputs.gp
-    fit = fit_gp(train_X, train_y, bounds, gp_options, seed=iteration_seed, start=gp_start)
+    if Y is None:
+        fit = fit_gp(train_X, train_y, bounds, gp_options, seed=iteration_seed, start=gp_start)
+        model: Model = fit.model
+    else:
+        fit, model = _fit_outputs(inputs, X, y, Y, iteration_seed)
     context = AcquisitionContext(
-        model=fit.model,
+        model=model,
         train_X=train_X,
         train_y=train_y,
         best_f=float(y[torch.isfinite(y)].min()),
         bounds=bounds,
         q=inputs.q,
         seed=iteration_seed,
+        composite=Y is not None,
     )
     # A believer batch asks the q = 1 acquisition for every point, the last short batch too.
     believer = inputs.batch_strategy == "believer"
@@ -626,6 +722,25 @@ def _propose(
         with torch.no_grad():
             values = acq(candidates.unsqueeze(-2)).reshape(-1)
     return _Proposal(candidates.detach(), values, fit, acq_time)
+
+
+def _fit_outputs(
+    inputs: MinimizeInputs, X: Tensor, y: Tensor, Y: Tensor, iteration_seed: int
+) -> tuple[FittedGP, ModelListGP]:
+    """A GP per output of a composite, each on the points the failure policy keeps.
+
+    Returns the GP of the output that is the max at the best point (what the records carry
+    and the trust region's shape follows), its fit time the sum of all fits, and the list
+    of all.
+    """
+    fits = []
+    for k in range(Y.shape[-1]):
+        train_X, train_yk = training_data(X, Y[:, k], inputs.failure_policy)
+        fits.append(fit_gp(train_X, train_yk, inputs.box, inputs.gp, seed=iteration_seed))
+    finite = torch.where(torch.isfinite(y), y, torch.full_like(y, math.inf))
+    active = int(torch.argmax(Y[int(torch.argmin(finite))]))
+    fit = replace(fits[active], fit_time_s=sum(f.fit_time_s for f in fits))
+    return fit, ModelListGP(*(f.model for f in fits))
 
 
 def _believer(
@@ -699,8 +814,8 @@ def _start(inputs: MinimizeInputs, recorder: _Recorder) -> None:
     """Record the given points (or evaluate the user's design), then the rest of the LHS."""
     X, y = inputs.X_given, inputs.y_given
     if X is not None and y is None:
-        y, seconds = _evaluate(inputs.f, X, inputs.dtype)
-        recorder.record(X, y, "initial", 0, eval_time_s=seconds)
+        y, Y, seconds = _evaluate(inputs.f, X, inputs.dtype, inputs.composite)
+        recorder.record(X, y, "initial", 0, Y, eval_time_s=seconds)
     elif X is not None and y is not None:
         hyper = inputs.hyper_given
         recorder.record(
@@ -708,6 +823,7 @@ def _start(inputs: MinimizeInputs, recorder: _Recorder) -> None:
             y,
             "given",
             0,
+            inputs.Y_given,
             lengthscales=[None if h is None else tuple(h.lengthscales) for h in hyper],
             outputscale=[math.nan if h is None else h.outputscale for h in hyper],
             noise=[math.nan if h is None else h.noise for h in hyper],
@@ -716,8 +832,8 @@ def _start(inputs: MinimizeInputs, recorder: _Recorder) -> None:
     if n_done < inputs.n_init and not recorder.stop:
         design = latin_hypercube(inputs.n_init, inputs.box, seed=derive_seed(inputs.seed, 0))
         design = _held(design[n_done:], inputs.dtype)
-        y, seconds = _evaluate(inputs.f, design, inputs.dtype)
-        recorder.record(design, y, "initial", 0, eval_time_s=seconds)
+        y, Y, seconds = _evaluate(inputs.f, design, inputs.dtype, inputs.composite)
+        recorder.record(design, y, "initial", 0, Y, eval_time_s=seconds)
 
 
 def _infill(inputs: MinimizeInputs, recorder: _Recorder) -> None:
@@ -730,7 +846,8 @@ def _infill(inputs: MinimizeInputs, recorder: _Recorder) -> None:
     start = n_done - offset
     n = min(inputs.q, total - start)
     iteration_seed = derive_seed(inputs.seed, 1, batch)
-    warm = inputs.gp.warm_starts
+    # A composite's fits start cold (module docstring): the records hold one output's GP.
+    warm = inputs.gp.warm_starts and inputs.composite is None
     gp_start = _warm_start(recorder.run.history, start) if warm else None
     region = inputs.trust_region
     length = (
@@ -748,15 +865,17 @@ def _infill(inputs: MinimizeInputs, recorder: _Recorder) -> None:
             iteration_seed,
             gp_start,
             length,
+            None if recorder.run.Y is None else recorder.run.Y[:start],
         )
     X_new = _held(proposal.X[offset:], inputs.dtype)
-    y_new, seconds = _evaluate(inputs.f, X_new, inputs.dtype)
+    y_new, Y_new, seconds = _evaluate(inputs.f, X_new, inputs.dtype, inputs.composite)
     fit = proposal.fit
     recorder.record(
         X_new,
         y_new,
         "infill",
         batch + 1,
+        Y_new,
         acquisition=inputs.acq_name,
         acq_value=proposal.acq_values[offset:].tolist(),
         lengthscales=None if fit is None else fit.lengthscales,
@@ -800,6 +919,7 @@ def minimize(
     optimizer: Optimizer = "ga",
     trust_region: TrustRegion | Mapping[str, Any] | bool | None = None,
     batch_strategy: BatchStrategy = "mc",
+    composite: Composite | None = None,
 ) -> BOResult:
     r"""Minimise a black-box function on a box by Bayesian optimisation.
 
@@ -849,6 +969,10 @@ def minimize(
             True for its defaults.
         batch_strategy: For ``q > 1``: ``"mc"``, the acquisition's Monte-Carlo batch form,
             or ``"believer"``, the Kriging believer (module docstring, "Batches").
+        composite: ``"max"``: ``f`` returns ``n x m`` outputs (non-finite for a failed
+            point) and the objective is their max per point; a GP per output, the
+            acquisition on the max of their samples (module docstring, "Composite
+            objectives"). ``y_init`` is then ``k x m``. None: ``f`` returns the objective.
 
     Returns:
         The evaluations and their history, in the dtype and on the device of ``bounds``.
@@ -877,5 +1001,6 @@ def minimize(
         optimizer=optimizer,
         trust_region=_trust_region(trust_region),
         batch_strategy=batch_strategy,
+        composite=composite,
     )
     return _run(inputs)

@@ -25,7 +25,7 @@ from typing import Any, Literal, TypeGuard
 import torch
 from botorch.acquisition.objective import PosteriorTransform
 from botorch.fit import fit_gpytorch_mll
-from botorch.models import SingleTaskGP
+from botorch.models import ModelListGP, SingleTaskGP
 from botorch.models.transforms.input import Normalize
 from botorch.models.transforms.outcome import Standardize
 from botorch.models.utils.gpytorch_modules import (
@@ -519,6 +519,117 @@ class CachedMoments(torch.nn.Module):
     def _distribution(self, X: Tensor, mean: Tensor, variance: Tensor) -> MultivariateNormal:
         """The exact posterior distribution of one point per batch: a normal of its moments."""
         return MultivariateNormal(mean.squeeze(-1), DiagLinearOperator(variance.squeeze(-1)))
+
+
+class _IndependentMoments(Posterior):
+    """Independent normal outputs at one point per batch: ``... x 1 x m`` means, variances.
+
+    What a list of independent GPs gives at a single point: the outputs' joint is the product
+    of their marginals, so a sample is ``mean + sqrt(variance) * z`` for standard normal
+    ``z`` of the same shape (base samples of the ``... x 1 x m`` event, t-batches collapsed as
+    for a ``GPyTorchPosterior``).
+    """
+
+    def __init__(self, mean: Tensor, variance: Tensor):
+        self._mean = mean
+        self._variance = variance
+
+    @property
+    def mean(self) -> Tensor:
+        """``... x 1 x m`` posterior means."""
+        return self._mean
+
+    @property
+    def variance(self) -> Tensor:
+        """``... x 1 x m`` posterior variances."""
+        return self._variance
+
+    @property
+    def device(self) -> torch.device:  # noqa: D102
+        return self._mean.device
+
+    @property
+    def dtype(self) -> torch.dtype:  # noqa: D102
+        return self._mean.dtype
+
+    @property
+    def base_sample_shape(self) -> torch.Size:  # noqa: D102
+        return self._mean.shape
+
+    @property
+    def batch_range(self) -> tuple[int, int]:  # noqa: D102
+        return (0, -2)
+
+    def _extended_shape(self, sample_shape: torch.Size = torch.Size()) -> torch.Size:  # noqa: B008
+        return torch.Size(sample_shape) + self._mean.shape
+
+    def rsample_from_base_samples(self, sample_shape: torch.Size, base_samples: Tensor) -> Tensor:
+        """``sample_shape x ... x 1 x m`` samples from standard normal ``base_samples``."""
+        return self._mean + self._variance.sqrt() * base_samples
+
+    def rsample(self, sample_shape: torch.Size | None = None) -> Tensor:
+        """Samples drawn from torch's global generator."""
+        shape = self._extended_shape(sample_shape or torch.Size([1]))
+        z = torch.randn(shape, dtype=self.dtype, device=self.device)
+        return self.rsample_from_base_samples(shape[: -self._mean.ndim], z)
+
+
+class CachedMomentsList(torch.nn.Module):
+    """:class:`CachedMoments` of each GP of a ``ModelListGP``: the outputs at one point.
+
+    A composite objective's acquisition (``minimize(..., composite="max")``) samples every
+    output at each candidate; BoTorch's ``ModelListGP`` forms each output's posterior through
+    GPyTorch, which in a GA costs about 40 times the objective's own acquisition. At one point
+    per batch the outputs are independent normals of their marginal moments
+    (:class:`_IndependentMoments`), which each output's cached factor gives directly. Several
+    points per batch, and any other argument, go to the model list.
+    """
+
+    def __init__(self, model: Any):
+        super().__init__()
+        object.__setattr__(self, "_model", model)
+        object.__setattr__(self, "_parts", [CachedMoments(m) for m in model.models])
+
+    def __getattr__(self, name: str) -> Any:
+        try:
+            return super().__getattr__(name)
+        except AttributeError:
+            if name.startswith("__"):
+                raise
+            return getattr(object.__getattribute__(self, "_model"), name)
+
+    def posterior(
+        self,
+        X: Tensor,
+        output_indices: list[int] | None = None,
+        observation_noise: bool | Tensor = False,
+        posterior_transform: PosteriorTransform | None = None,
+        **kwargs: Any,
+    ) -> Posterior:
+        """The outputs' posterior at ``... x q x d`` points, as ``ModelListGP`` gives it."""
+        if (
+            X.shape[-2] != 1
+            or output_indices is not None
+            or observation_noise is not False
+            or posterior_transform is not None
+            or kwargs
+        ):
+            return self._model.posterior(
+                X,
+                output_indices=output_indices,
+                observation_noise=observation_noise,
+                posterior_transform=posterior_transform,
+                **kwargs,
+            )
+        moments = [part.moments(X) for part in self._parts]
+        mean = torch.cat([m for m, _ in moments], dim=-1)
+        variance = torch.cat([v for _, v in moments], dim=-1)
+        return _IndependentMoments(mean, variance)
+
+
+def supports_cached_moments_list(model: object) -> bool:
+    """True for a ``ModelListGP`` of GPs that :func:`supports_cached_moments` accepts."""
+    return type(model) is ModelListGP and all(supports_cached_moments(m) for m in model.models)
 
 
 def _matern52(

@@ -76,6 +76,7 @@ else:  # Python 3.10: the same parser, from PyPI
     import tomli as tomllib
 
 from wm_bo.bo import (
+    COMPOSITE_ACQUISITIONS,
     ONE_POINT_ACQUISITIONS,
     GAOptions,
     GPOptions,
@@ -89,7 +90,7 @@ from wm_bo.errors import UserInputError
 from wm_bo.evaluators import EVALUATOR_KINDS
 from wm_bo.washer.model import INTEGRATORS, SolverSettings, build_model
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
-from wm_bo.washer.simulate import SimulationSettings
+from wm_bo.washer.simulate import X_PEAK_WINDOWS, SimulationSettings
 
 
 class ConfigError(UserInputError):
@@ -109,6 +110,7 @@ class BOConfig:
     optimizer: OptimizerName = "ga"
     trust_region: bool | dict[str, Any] = False
     batch_strategy: BatchStrategy = "mc"
+    composite: bool = False
     acquisition_options: dict[str, Any] = field(default_factory=dict)
     ga: dict[str, Any] = field(default_factory=dict)
     gp: dict[str, Any] = field(default_factory=dict)
@@ -256,7 +258,18 @@ class ExperimentConfig:
             del d["bo"]["trust_region"]
         if self.bo.batch_strategy == "mc":
             del d["bo"]["batch_strategy"]
+        if not self.bo.composite:
+            del d["bo"]["composite"]
         return d
+
+    @property
+    def n_outputs(self) -> int:
+        """Outputs per evaluation the BO models: the window peaks with ``bo.composite``, else 0.
+
+        0 means the objective alone (one GP); ``history.csv`` has an ``output_<k>`` column
+        for each output.
+        """
+        return X_PEAK_WINDOWS if self.bo.composite else 0
 
     def result_fields(self) -> dict[str, Any]:
         """The settings a history depends on (everything but names and the evaluator).
@@ -449,6 +462,17 @@ def _bo_table(table: Any, space: DesignSpace) -> BOConfig:
             f"bo.acquisition = {acquisition!r} takes one point at a time, but bo.q = {q} with "
             "bo.batch_strategy = 'mc'; allowed: bo.batch_strategy = 'believer' (or q = 1)"
         )
+    if bo.get("composite", False):
+        if strategy == "believer":
+            raise ConfigError(
+                "bo.composite = true takes bo.batch_strategy = 'mc'; allowed: 'mc' "
+                "(the Kriging believer conditions one GP, not one per output)"
+            )
+        if ":" not in acquisition and acquisition not in COMPOSITE_ACQUISITIONS:
+            raise ConfigError(
+                f"bo.composite = true needs a Monte-Carlo acquisition, but bo.acquisition = "
+                f"{acquisition!r}; allowed: {', '.join(sorted(COMPOSITE_ACQUISITIONS))}"
+            )
     bo["acquisition_options"] = _typed_table(
         bo.get("acquisition_options", {}),
         _acquisition_hints(acquisition),

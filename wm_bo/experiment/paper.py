@@ -27,8 +27,8 @@ from wm_bo.experiment.run_figures import figures_for_dir, iteration_text
 from wm_bo.experiment.runner import (
     BEST_TIMESERIES,
     STANDARD_TIMESERIES,
-    history_columns,
     package_versions,
+    run_columns,
     run_optimization,
 )
 from wm_bo.experiment.single import RESPONSE_PLOT, simulate_to_dir
@@ -91,7 +91,7 @@ def _case_study(config_path: Path, run_dir: Path, progress: bool) -> RunSummary:
 def _run_case(config: ExperimentConfig, run_dir: Path, progress: bool) -> RunSummary:
     if RunSummary.is_complete(run_dir / SUMMARY):
         # Reused only if made with these settings; otherwise RunMismatchError says which.
-        RunStore(run_dir, history_columns(config.space)).check(config.result_fields())
+        RunStore(run_dir, run_columns(config)).check(config.result_fields())
         return RunSummary.from_json(run_dir / SUMMARY)
     resume = (run_dir / HISTORY).exists()
     return run_optimization(config, run_dir, resume=resume, progress=progress)

@@ -28,6 +28,13 @@ STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 # failed with the warning's name, so the text adds nothing but noise under progress bars.
 mujoco.set_mju_user_warning(lambda _message: None)
 
+X_PEAK_WINDOWS = 6
+"""The run is cut into this many equal time windows (20 s each of a 120 s run), and
+``metrics`` holds the largest |X| in each (``max_abs_x_mm_window_<k>``). The objective is the
+largest of them; its peak moves between windows (the resonance passage early in the ramp, the
+ramp's end, the steady spin), which puts kinks in the objective where two window peaks are
+equal. A model of each window's peak is smooth there (``bo.composite``, ``docs/bo.md``)."""
+
 
 @dataclass(frozen=True)
 class SimulationSettings:
@@ -211,6 +218,13 @@ def _metrics(wm: WasherModel, sensordata: np.ndarray, disp_mm: np.ndarray) -> di
     metrics["peak_cabinet_dynamic_force_N"] = float(_row_norm(cabinet - cabinet[0]).max())
     metrics["peak_floor_force_N"] = float(_row_norm(floor).max())
     x = disp_mm[:, 0]
+    # Window k holds steps [k n / K, (k + 1) n / K): every step in exactly one window, so the
+    # largest window peak is max_abs_x_mm exactly. A window with no step (a run of fewer than
+    # K steps) has peak 0, the neutral value of a max of magnitudes.
+    edges = np.linspace(0, len(x), X_PEAK_WINDOWS + 1).round().astype(int)
+    for k in range(X_PEAK_WINDOWS):
+        window = np.abs(x[edges[k] : edges[k + 1]])
+        metrics[f"max_abs_x_mm_window_{k}"] = float(window.max()) if window.size else 0.0
     metrics["time_of_max_x_s"] = float(np.argmax(np.abs(x)) * wm.model.opt.timestep)
     # Quasi-steady amplitude: half the peak-to-peak X over the last 10 % of the run.
     tail = x[int(0.9 * len(x)) :]
@@ -241,7 +255,9 @@ def simulate(
         The result; ``metrics`` holds ``max_abs_x_mm``, ``max_abs_y_mm``, ``max_abs_z_mm``
         (the sensor's largest displacement from its start, mm), ``peak_<element>_force_N``
         (largest force magnitude of each spring on the cabinet and each damper on the floor),
-        ``peak_cabinet_dynamic_force_N``, ``peak_floor_force_N``, ``time_of_max_x_s``,
+        ``peak_cabinet_dynamic_force_N``, ``peak_floor_force_N``,
+        ``max_abs_x_mm_window_<k>`` (the largest |X| in each of :data:`X_PEAK_WINDOWS` equal
+        time windows; the largest of them is ``max_abs_x_mm``), ``time_of_max_x_s``,
         ``steady_x_amplitude_mm``, ``total_mass_kg`` and the dampers' floor-end Z (Table 3).
         A run that diverges is ``status="failed"`` with its reason and NaN objective.
 
