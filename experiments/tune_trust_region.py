@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 import pandas as pd
+import torch
 
 from wm_bo.evaluators import SerialEvaluator
 from wm_bo.experiment.config import load_config
@@ -128,7 +129,9 @@ def main() -> None:
     target = 1.01 * best_known
     tasks = [(v, s, args.out) for v in args.variants for s in range(*args.seeds)]
     ctx = multiprocessing.get_context("spawn")
-    with ctx.Pool(args.jobs) as pool:
+    # One torch thread per run, as the study's workers: two runs of two threads each on two
+    # cores spend most of a composite run's small tensor operations waiting for each other.
+    with ctx.Pool(args.jobs, initializer=torch.set_num_threads, initargs=(1,)) as pool:
         done = pool.map(run_one, tasks, chunksize=1)
     rows = []
     for r in done:

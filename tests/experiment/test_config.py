@@ -199,3 +199,30 @@ def test_thompson_batches_must_take_the_believer():
     assert "bo.acquisition = 'ts'" in message and "bo.batch_strategy = 'believer'" in message
     batch["bo"]["batch_strategy"] = "believer"
     assert config_from_dict(batch).bo.acquisition == "ts"
+
+
+def test_a_composite_takes_a_monte_carlo_acquisition_and_is_written_only_when_on():
+    plain = config_from_dict(with_("bo.q", 1))
+    assert not plain.bo.composite and plain.n_outputs == 0
+    assert "composite" not in plain.to_dict()["bo"]  # runs made before the option still match
+    on = copy.deepcopy(with_("bo.q", 1))
+    on["bo"]["composite"] = True
+    config = config_from_dict(on)
+    assert config.bo.composite and config.n_outputs == 6
+    assert config.to_dict()["bo"]["composite"] is True
+    for field, value, named in (
+        ("acquisition", "ts", "bo.acquisition = 'ts'"),
+        ("batch_strategy", "believer", "bo.batch_strategy = 'mc'"),
+    ):
+        bad = copy.deepcopy(on)
+        bad["bo"][field] = value
+        bad["bo"].pop("acquisition_options", None)
+        if field == "batch_strategy":
+            bad["bo"]["q"] = 2
+        with pytest.raises(ConfigError) as err:
+            config_from_dict(bad)
+        assert "bo.composite" in str(err.value) and named in str(err.value)
+    bad = copy.deepcopy(on)
+    bad["bo"]["composite"] = "yes"
+    with pytest.raises(ConfigError, match="bo.composite"):
+        config_from_dict(bad)

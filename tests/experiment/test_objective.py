@@ -55,3 +55,20 @@ def test_dask_is_optional():
     else:
         with DaskEvaluator(workers=1) as ev:
             assert list(ev.imap(abs, [-1, 2])) == [1, 2]
+
+
+def test_window_peaks_cover_the_run_and_their_max_is_the_objective():
+    # Sampled at every step, the time series is what the metrics see: each window's peak is
+    # the largest |X| of its sixth of the samples, computed here from the series itself.
+    from wm_bo.washer.simulate import X_PEAK_WINDOWS, simulate
+
+    settings = SimulationSettings(duration=3.0, output_interval=0.004)
+    result = simulate({"W": 900.0}, settings=settings)
+    assert result.status == "ok" and result.timeseries is not None
+    x = np.abs(result.timeseries["x_mm"].to_numpy())
+    assert len(x) == settings.nstep  # one sample per step
+    peaks = [result.metrics[f"max_abs_x_mm_window_{k}"] for k in range(X_PEAK_WINDOWS)]
+    for k, chunk in enumerate(np.array_split(x, X_PEAK_WINDOWS)):
+        assert peaks[k] == chunk.max()
+    assert max(peaks) == result.objective_mm  # exactly: every step lies in one window
+    assert len(set(peaks)) == X_PEAK_WINDOWS  # the windows differ: a real split

@@ -171,3 +171,27 @@ def test_user_acquisition_named_in_a_config_runs_end_to_end(tmp_path, monkeypatc
         config_from_dict({**raw, "bo": {**raw["bo"], "acquisition_options": {"B": 1.0}}})
     with pytest.raises(ConfigError, match="cannot be imported"):
         config_from_dict({**raw, "bo": {**raw["bo"], "acquisition": "nosuch_mod:f"}})
+
+
+def test_a_composite_run_records_its_window_peaks_and_resumes_exactly(smoke_config, tmp_path):
+    # bo.composite: a GP per 1/6 of the run's |X| peak; history.csv holds the six peaks
+    # (output_0 .. output_5), whose max is the objective, and a resume reads them back.
+    bo = dataclasses.replace(smoke_config.bo, composite=True, trust_region=True)
+    simulation = SimulationConfig.from_mapping({**smoke_config.simulation.values, "duration": 6.0})
+    config = dataclasses.replace(smoke_config, bo=bo, simulation=simulation)
+    whole, part = tmp_path / "whole", tmp_path / "part"
+    run_optimization(config, whole, progress=False)
+    n = len(read_history(whole / "history.csv"))
+    run_optimization(config, part, progress=False, stop_after=n - 2)
+    run_optimization(config, part, progress=False, resume=True)
+    history = read_history(whole / "history.csv")
+    outputs = [f"output_{k}" for k in range(6)]
+    assert list(history.columns) == history_columns(config.space, 6)
+    ok = history["status"] == "ok"
+    assert ok.all()
+    np.testing.assert_array_equal(history[outputs].max(axis=1), history["objective_mm"])
+    assert (history.loc[history["phase"] == "infill", "acquisition"] == config.bo.acquisition).all()
+    pd.testing.assert_frame_equal(
+        read_history(part / "history.csv").drop(columns=TIMING), history.drop(columns=TIMING)
+    )
+    assert json.loads((whole / "config.json").read_text())["bo"]["composite"] is True

@@ -351,3 +351,11 @@ def test_the_committed_best_known_values_apply_only_at_their_settings():
     short = study_from_dict(tomllib.loads(base + "duration = 5.0\n"))
     assert "washer_5dv" not in short.best_known and "washer_9dv" in short.best_known
     assert not {"washer_9dv", "washer_5dv"} & set(study.quick().best_known)
+
+
+def test_the_composite_method_is_refused_on_a_test_function(tmp_path):
+    raw = {"name": "s", "problems": {"branin": {"methods": ["wmbo_logei_tr_2lhs_composite"]}}}
+    with pytest.raises(ConfigError, match="problems.branin.methods.*washer problem only"):
+        study_from_dict(raw, tmp_path)
+    raw["problems"] = {"washer_5dv": {"methods": ["wmbo_logei_tr_2lhs_composite"]}}
+    assert study_from_dict(raw, tmp_path).methods["washer_5dv"] == ("wmbo_logei_tr_2lhs_composite",)

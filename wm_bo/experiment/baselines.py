@@ -21,6 +21,8 @@ wmbo_logei_small          wm-bo, LogEI after a small LHS: max(5, d + 1) points, 
 wmbo_logei_tr             as wmbo_logei_small, the acquisition maximised in a TuRBO-1 trust
                           region around the best point (``wm_bo.bo.TrustRegion``)
 wmbo_logei_tr_2lhs        as wmbo_logei_tr after an LHS twice as large, 2 max(5, d + 1) points
+wmbo_logei_tr_2lhs_       as wmbo_logei_tr_2lhs, the objective modelled as the max of its window
+composite                 peaks (a GP per sixth of the run's |X|, ``bo.composite``); washer only
 random                    uniform random search (no initial design)
 lhs                       one Latin hypercube of the whole budget
 ga_direct                 our GA (``wm_bo.bo.ga_maximize``) on the objective itself, no surrogate
@@ -265,6 +267,8 @@ class Method:
         small_init_factor: With ``small_init``: this many times :func:`small_init_size`.
         trust_region: wm-bo only: maximise the acquisition in a TuRBO-1 trust region; True
             for ``wm_bo.bo.TrustRegion``'s defaults, or a mapping of its fields.
+        composite: wm-bo on the washer only: model the objective as the max of its window
+            peaks (``bo.composite``); a test function has no parts to model.
 
     """
 
@@ -279,6 +283,7 @@ class Method:
     small_init: bool = False
     small_init_factor: int = 1
     trust_region: bool | Mapping[str, Any] = False
+    composite: bool = False
 
     def initial_size(self, n_init: int, d: int, budget: int) -> int:
         """The LHS size of this method on a problem whose own is ``n_init`` in ``d`` dims.
@@ -312,6 +317,8 @@ class Method:
             if self.trust_region:
                 tr = self.trust_region
                 out["trust_region"] = dict(tr) if isinstance(tr, Mapping) else True
+            if self.composite:
+                out["composite"] = True
         if self.package is not None:
             out["version"] = metadata.version(self.package)
         return out
@@ -362,6 +369,15 @@ METHODS: dict[str, Method] = {
             small_init=True,
             small_init_factor=2,
             trust_region=True,
+        ),
+        Method(
+            "wmbo_logei_tr_2lhs_composite",
+            "wm-bo, as wmbo_logei_tr_2lhs with a GP per 20 s window's X peak (bo.composite)",
+            **_wmbo("logei"),
+            small_init=True,
+            small_init_factor=2,
+            trust_region=True,
+            composite=True,
         ),
         Method("random", "random search", run_random),
         Method("lhs", "one LHS of the whole budget", run_lhs),

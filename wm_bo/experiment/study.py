@@ -300,6 +300,12 @@ def study_from_dict(raw: Mapping[str, Any], base: Path = Path(".")) -> Study:
             methods[problem_id] = default_methods
         else:
             raise ConfigError(f"problems.{problem_id}.methods is missing and so is study.methods")
+        composite = [m for m in methods[problem_id] if METHODS[m].composite]
+        if composite and not problem.is_washer:
+            raise ConfigError(
+                f"problems.{problem_id}.methods has {composite[0]!r}, which models the washer's "
+                "window peaks; allowed: it on a washer problem only"
+            )
         problems.append(problem)
     if "best_known" in raw:
         best_known = _best_known_file(base / raw["best_known"])

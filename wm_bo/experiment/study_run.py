@@ -44,6 +44,7 @@ from wm_bo.experiment.records import (
     best_of,
 )
 from wm_bo.experiment.runner import package_versions, run_optimization
+from wm_bo.experiment.runner import run_columns as runner_columns
 from wm_bo.experiment.store import HISTORY, SUMMARY, RunMismatchError, RunStore
 from wm_bo.objective import Evaluation
 
@@ -109,6 +110,7 @@ def wmbo_config(problem: Problem, method: Method, seed: int) -> Any:
         n_init=n_init,
         n_iter=problem.budget - n_init,
         trust_region=dict(tr) if isinstance(tr, Mapping) else tr,
+        composite=method.composite,
         acquisition=method.acquisition,
         q=method.q,
         acquisition_options=dict(method.acq_options),
@@ -132,7 +134,12 @@ def is_complete(run_dir: Path, problem: Problem, method: Method, seed: int) -> b
         if problem.is_washer and method.is_wmbo
         else run_fingerprint(problem, method, seed)
     )
-    RunStore(run_dir, run_columns(problem)).check(expected)
+    columns = (
+        runner_columns(wmbo_config(problem, method, seed))
+        if problem.is_washer and method.is_wmbo
+        else run_columns(problem)
+    )
+    RunStore(run_dir, columns).check(expected)
     return RunSummary.from_json(summary_path).complete
 
 
@@ -239,6 +246,8 @@ def _run_wmbo_function(recorder: Recorder, problem: Problem, method: Method, see
 
     ``minimize`` calls ``f`` first with its initial design, then once per infill batch.
     """
+    if method.composite:  # the study file's check makes this unreachable from a study
+        raise ValueError(f"{method.id} models the washer's window peaks; {problem.id} has none")
     calls = itertools.count()
 
     def f(U: torch.Tensor) -> torch.Tensor:
