@@ -22,6 +22,7 @@ from wm_bo.experiment.records import (
 )
 from wm_bo.experiment.runner import history_columns
 from wm_bo.experiment.store import RunStore, json_ready, read_history
+from wm_bo.washer.simulate import X_PEAK_WINDOWS
 
 REPO = Path(__file__).resolve().parents[2]
 RESULTS = REPO / "results"
@@ -97,13 +98,14 @@ def test_the_committed_simulation_summary_reads_and_writes_back(tmp_path):
 @pytest.mark.parametrize("path", HISTORIES, ids=_ids(HISTORIES))
 def test_committed_history_rows_write_back_to_the_same_bytes(path, tmp_path):
     summary = RunSummary.from_json(path.parent / "summary.json")
-    rows = HistoryRow.from_frame(read_history(path), summary.dvs)
+    n_outputs = X_PEAK_WINDOWS if summary.composite else 0  # bo.composite: the window peaks
+    rows = HistoryRow.from_frame(read_history(path), summary.dvs, n_outputs)
     assert len(rows) == summary.n_evaluations
     # A washer run's columns follow its design space; a study's test-function run has its own
     # (x1, x2, ...), which its header gives.
     header = path.read_text().split("\n", 1)[0].split(",")
     washer = all(n in DV_BY_NAME for n in summary.dvs)
-    store = RunStore(tmp_path, history_columns(summary.space) if washer else header)
+    store = RunStore(tmp_path, history_columns(summary.space, n_outputs) if washer else header)
     store.start({})
     for row in rows:
         assert list(row.to_record()) == store.columns

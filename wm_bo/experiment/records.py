@@ -417,6 +417,15 @@ class RunSummary:
         return self._bo("n_iter")
 
     @property
+    def composite(self) -> bool:
+        """Whether the run modelled its objective as a max of outputs (``config.bo.composite``).
+
+        Its ``history.csv`` then has ``output_<k>`` columns (:meth:`HistoryRow.columns`).
+        """
+        bo = self.config.get("bo") or {}
+        return bool(bo.get("composite", False)) if isinstance(bo, Mapping) else False
+
+    @property
     def damping_unit(self) -> str | None:
         """The damping unit the config's model overrides set (None: the model's default)."""
         unit = _table(self.config.get("model") or {}, f"{self.name}: config.model").get(
