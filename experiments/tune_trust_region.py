@@ -83,6 +83,11 @@ VARIANTS: dict[str, dict[str, Any]] = {
     # 0.5 % to the bound while one GP of the max predicts a 7 % rise, and the window GPs
     # predict each window's peak there within 0.01 mm.
     "init20_composite": {"n_init": 20, "n_iter": 100, "composite": True},
+    # init20 with a learned Kumaraswamy warp of each input (bo.gp.input_warping): along the
+    # line from a run's best to the best known design the objective falls while the GPs
+    # predict a rise, most of it in the spin speed towards its lower bound, where a warp can
+    # give the GP a shorter scale than elsewhere in the box.
+    "init20_warp": {"n_init": 20, "n_iter": 100, "gp": {"input_warping": True}},
 }
 """Variant name to the ``[bo]`` fields it changes in ``BASE`` (whose ``trust_region = true`` a
 variant's ``trust_region`` table replaces)."""

@@ -226,3 +226,12 @@ def test_a_composite_takes_a_monte_carlo_acquisition_and_is_written_only_when_on
     bad["bo"]["composite"] = "yes"
     with pytest.raises(ConfigError, match="bo.composite"):
         config_from_dict(bad)
+
+
+def test_input_warping_is_a_gp_option_written_only_when_on():
+    plain = config_from_dict(with_("bo.q", 1))
+    assert "input_warping" not in plain.result_fields()["bo"]["gp"]  # older runs still match
+    warped = config_from_dict(with_("bo.gp", {"input_warping": True}))
+    assert warped.result_fields()["bo"]["gp"]["input_warping"] is True
+    with pytest.raises(ConfigError, match="bo.gp.input_warping"):
+        config_from_dict(with_("bo.gp", {"input_warping": 1}))

@@ -26,7 +26,7 @@ import torch
 from botorch.acquisition.objective import PosteriorTransform
 from botorch.fit import fit_gpytorch_mll
 from botorch.models import ModelListGP, SingleTaskGP
-from botorch.models.transforms.input import Normalize
+from botorch.models.transforms.input import InputTransform, Normalize, Warp
 from botorch.models.transforms.outcome import Standardize
 from botorch.models.utils.gpytorch_modules import (
     get_covar_module_with_dim_scaled_prior,
@@ -41,6 +41,7 @@ from gpytorch.kernels import MaternKernel, ScaleKernel
 from gpytorch.likelihoods import GaussianLikelihood
 from gpytorch.means import ConstantMean
 from gpytorch.mlls import ExactMarginalLogLikelihood
+from gpytorch.priors import LogNormalPrior
 from linear_operator.operators import DenseLinearOperator, DiagLinearOperator
 from linear_operator.utils.cholesky import psd_safe_cholesky
 from torch import Tensor
@@ -90,6 +91,15 @@ class GPOptions:
             change in the regret BO reaches, at a fraction of the fit time; figures and
             command: ``docs/bo.md``, section 7.4), cold without one (``"none"``). True or
             False forces it.
+        input_warping: Learn a monotone warp of each input before the kernel: BoTorch's
+            ``Warp``, a Kumaraswamy CDF per dimension (Snoek, Swersky, Zemel and Adams,
+            "Input Warping for Bayesian Optimization of Non-Stationary Functions", ICML
+            2014), with BoTorch's tutorial priors LogNormal(0, 0.75^0.5) on both
+            concentrations. A stationary kernel on warped inputs can vary faster near one
+            end of a variable than the other. The concentrations start at their initial
+            values in every fit (a warm start sets the kernel's hyperparameters only), and
+            the GA evaluates such a GP through BoTorch, not ``CachedMoments``. Default
+            False: the plain normalised inputs.
 
     """
 
@@ -98,6 +108,7 @@ class GPOptions:
     max_iter: int | None = 100
     ftol: float | None = 1e-6
     warm_start: bool | None = None
+    input_warping: bool = False
 
     def __post_init__(self) -> None:
         if self.prior not in ("none", "gamma", "dim_scaled"):
@@ -201,18 +212,29 @@ def build_gp(
 
     Returns:
         A ``SingleTaskGP`` with ``ScaleKernel(MaternKernel(nu=2.5, ard_num_dims=d))``,
-        ``Normalize(d, bounds)`` inputs and ``Standardize(1)`` outputs.
+        ``Normalize(d, bounds)`` inputs (``Warp`` with ``options.input_warping``) and
+        ``Standardize(1)`` outputs.
 
     """
     options = options or GPOptions()
     d = X.shape[-1]
     covar, likelihood = _modules(d, options)
+    transform: InputTransform = Normalize(d=d, bounds=bounds)
+    if options.input_warping:
+        # Warp normalises to the unit cube itself, then applies the learned CDFs.
+        transform = Warp(
+            d=d,
+            indices=list(range(d)),
+            bounds=bounds,
+            concentration1_prior=LogNormalPrior(0.0, 0.75**0.5),
+            concentration0_prior=LogNormalPrior(0.0, 0.75**0.5),
+        )
     return SingleTaskGP(
         X,
         y.reshape(-1, 1),
         likelihood=likelihood,
         covar_module=covar,
-        input_transform=Normalize(d=d, bounds=bounds),
+        input_transform=transform,
         outcome_transform=Standardize(m=1),
     ).to(X)
 
@@ -661,6 +683,7 @@ def supports_cached_moments(model: object) -> TypeGuard[SingleTaskGP]:
         and not model.training
         and model.num_outputs == 1
         and isinstance(model.mean_module, ConstantMean)
+        and type(model.input_transform) is Normalize
         and isinstance(model.outcome_transform, Standardize)
         and model.train_inputs[0].ndim == 2
     )

@@ -287,6 +287,8 @@ class ExperimentConfig:
             "max_stall_generations": ga.stall_window(polished=ga.polish),
         }
         d["bo"]["gp"] = {**dataclasses.asdict(gp), "warm_start": gp.warm_starts}
+        if not gp.input_warping:  # absent when off, so that runs made before it still match
+            del d["bo"]["gp"]["input_warping"]
         return d
 
 
