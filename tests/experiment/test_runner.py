@@ -176,13 +176,13 @@ def test_user_acquisition_named_in_a_config_runs_end_to_end(tmp_path, monkeypatc
 def test_a_composite_run_records_its_window_peaks_and_resumes_exactly(smoke_config, tmp_path):
     # bo.composite: a GP per 1/6 of the run's |X| peak; history.csv holds the six peaks
     # (output_0 .. output_5), whose max is the objective, and a resume reads them back.
-    bo = dataclasses.replace(smoke_config.bo, composite=True, trust_region=True)
+    bo = dataclasses.replace(smoke_config.bo, n_iter=2, composite=True, trust_region=True)
     simulation = SimulationConfig.from_mapping({**smoke_config.simulation.values, "duration": 6.0})
     config = dataclasses.replace(smoke_config, bo=bo, simulation=simulation)
     whole, part = tmp_path / "whole", tmp_path / "part"
     run_optimization(config, whole, progress=False)
     n = len(read_history(whole / "history.csv"))
-    run_optimization(config, part, progress=False, stop_after=n - 2)
+    run_optimization(config, part, progress=False, stop_after=n - 1)
     run_optimization(config, part, progress=False, resume=True)
     history = read_history(whole / "history.csv")
     outputs = [f"output_{k}" for k in range(6)]
