@@ -31,9 +31,9 @@ batch spends less time in BO overhead while the workers wait (``experiments/benc
 Composite objectives (``composite="max"``): ``f`` returns ``n x m`` outputs and the
 objective is the largest of them (a maximum over parts, as a peak over time windows is).
 Astudillo and Frazier, "Bayesian Optimization of Composite Functions" (ICML 2019): a GP per
-output, each smooth where the max has a kink (where two parts are equal), and a Monte-Carlo
-acquisition of the max of their samples; analytic EI of one GP on the max cannot see that the
-parts below the max may fall. The fits start cold each batch (no warm start), so a resumed run
+output, each smooth where the max has a kink (where two parts are equal, and one GP of the
+max rounds the kink off), and a Monte-Carlo acquisition of the max of their samples. The fits
+start cold each batch (no warm start), so a resumed run
 needs only the points and their outputs (``y_init`` ``k x m``); the records carry the
 hyperparameters of the output that is the max at the best point, and the trust region is
 shaped by its lengthscales.
