@@ -88,6 +88,9 @@ VARIANTS: dict[str, dict[str, Any]] = {
     # predict a rise, most of it in the spin speed towards its lower bound, where a warp can
     # give the GP a shorter scale than elsewhere in the box.
     "init20_warp": {"n_init": 20, "n_iter": 100, "gp": {"input_warping": True}},
+    # The two changes that each beat the tutorial's schedule at 10 + 110, together: the
+    # 20-point LHS (init20) and the paper's LB in the box (lb).
+    "init20_lb": {"n_init": 20, "n_iter": 100, "acquisition": "lb"},
 }
 """Variant name to the ``[bo]`` fields it changes in ``BASE`` (whose ``trust_region = true`` a
 variant's ``trust_region`` table replaces)."""
