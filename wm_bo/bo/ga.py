@@ -292,7 +292,9 @@ def _fast_moments(acq_function: AcquisitionFunction, q: int) -> Iterator[None]:
     exit. ``CachedMoments`` stands in for the whole model (what it does not compute itself
     it takes from the model), so this holds for any analytic acquisition at ``q = 1``
     (``tests/bo/test_analytic_acquisitions.py`` runs every one in BoTorch) and for the
-    Monte-Carlo ones of :data:`FAST_MC_ACQUISITIONS` at any ``q``. Anything else (other
+    Monte-Carlo ones of :data:`FAST_MC_ACQUISITIONS` at any ``q``. A composite's
+    ``ModelListGP`` of such GPs goes through ``CachedMomentsList`` for those Monte-Carlo
+    acquisitions at ``q = 1`` (``tests/bo/test_composite.py``). Anything else (other
     acquisitions, other models) is left as it is.
     """
     model = getattr(acq_function, "model", None)
