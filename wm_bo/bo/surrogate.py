@@ -364,7 +364,57 @@ class _Moments(GPyTorchPosterior):
         return self._variance
 
 
-class CachedMoments(torch.nn.Module):
+class _StandIn(torch.nn.Module):
+    """A model's stand-in in a GA: computes plain posteriors itself, hands the rest on.
+
+    ``posterior(X)`` with no other argument is :meth:`_own`'s to answer (None: it cannot);
+    any other call, and every attribute the stand-in does not have, go to the wrapped model
+    ``_model`` (set by the subclass with ``object.__setattr__``, outside the submodules).
+    """
+
+    _OWN_INDICES: tuple[list[int] | None, ...] = (None,)
+    """The ``output_indices`` that ask for every output of the model."""
+
+    def __getattr__(self, name: str) -> Any:
+        # nn.Module's lookup first (parameters, buffers, submodules), then the model's.
+        try:
+            return super().__getattr__(name)
+        except AttributeError:
+            if name.startswith("__"):
+                raise
+            return getattr(object.__getattribute__(self, "_model"), name)
+
+    def posterior(
+        self,
+        X: Tensor,
+        output_indices: list[int] | None = None,
+        observation_noise: bool | Tensor = False,
+        posterior_transform: PosteriorTransform | None = None,
+        **kwargs: Any,
+    ) -> Posterior:
+        """The posterior at ``... x q x d`` points, as the wrapped model gives it."""
+        plain = (
+            output_indices in self._OWN_INDICES
+            and observation_noise is False
+            and posterior_transform is None
+            and not kwargs
+        )
+        own = self._own(X) if plain else None
+        if own is not None:
+            return own
+        return self._model.posterior(
+            X,
+            output_indices=output_indices,
+            observation_noise=observation_noise,
+            posterior_transform=posterior_transform,
+            **kwargs,
+        )
+
+    def _own(self, X: Tensor) -> Posterior | None:
+        raise NotImplementedError
+
+
+class CachedMoments(_StandIn):
     """Posterior moments of a fitted ``SingleTaskGP``, computed directly from a cached factor.
 
     BoTorch evaluates an analytic acquisition on ``b x 1 x d`` points as ``b`` separate
@@ -433,41 +483,14 @@ class CachedMoments(torch.nn.Module):
                 self._matern = (scale, shift, outputscale, (train_X - center) * factor)
         self._train_X = train_X
 
-    def __getattr__(self, name: str) -> Any:
-        # nn.Module's lookup first (parameters, buffers, submodules), then the model's.
-        try:
-            return super().__getattr__(name)
-        except AttributeError:
-            if name.startswith("__"):
-                raise
-            return getattr(object.__getattribute__(self, "_model"), name)
+    _OWN_INDICES = (None, [0])
 
-    def posterior(
-        self,
-        X: Tensor,
-        output_indices: list[int] | None = None,
-        observation_noise: bool | Tensor = False,
-        posterior_transform: PosteriorTransform | None = None,
-        **kwargs: Any,
-    ) -> Posterior:
+    def _own(self, X: Tensor) -> Posterior:
         """The posterior at ``... x q x d`` points, as ``SingleTaskGP.posterior`` gives it.
 
-        Mean and variance are computed here, in the units of the objective; any other
-        argument than ``X`` hands the call to the model.
+        Mean and variance are computed here, in the units of the objective (any other
+        argument than ``X`` hands the call to the model: :class:`_StandIn`).
         """
-        if (
-            output_indices not in (None, [0])
-            or observation_noise is not False
-            or posterior_transform is not None
-            or kwargs
-        ):
-            return self._model.posterior(
-                X,
-                output_indices=output_indices,
-                observation_noise=observation_noise,
-                posterior_transform=posterior_transform,
-                **kwargs,
-            )
         if X.shape[-2] > 1:
             # Several points per batch (a Monte-Carlo acquisition, pending points included):
             # their joint covariance, from the same cached factor.
@@ -596,7 +619,7 @@ class _IndependentMoments(Posterior):
         return self.rsample_from_base_samples(shape[: -self._mean.ndim], z)
 
 
-class CachedMomentsList(torch.nn.Module):
+class CachedMomentsList(_StandIn):
     """:class:`CachedMoments` of each GP of a ``ModelListGP``: the outputs at one point.
 
     A composite objective's acquisition (``minimize(..., composite="max")``) samples every
@@ -612,37 +635,10 @@ class CachedMomentsList(torch.nn.Module):
         object.__setattr__(self, "_model", model)
         object.__setattr__(self, "_parts", [CachedMoments(m) for m in model.models])
 
-    def __getattr__(self, name: str) -> Any:
-        try:
-            return super().__getattr__(name)
-        except AttributeError:
-            if name.startswith("__"):
-                raise
-            return getattr(object.__getattribute__(self, "_model"), name)
-
-    def posterior(
-        self,
-        X: Tensor,
-        output_indices: list[int] | None = None,
-        observation_noise: bool | Tensor = False,
-        posterior_transform: PosteriorTransform | None = None,
-        **kwargs: Any,
-    ) -> Posterior:
-        """The outputs' posterior at ``... x q x d`` points, as ``ModelListGP`` gives it."""
-        if (
-            X.shape[-2] != 1
-            or output_indices is not None
-            or observation_noise is not False
-            or posterior_transform is not None
-            or kwargs
-        ):
-            return self._model.posterior(
-                X,
-                output_indices=output_indices,
-                observation_noise=observation_noise,
-                posterior_transform=posterior_transform,
-                **kwargs,
-            )
+    def _own(self, X: Tensor) -> Posterior | None:
+        """The outputs' posterior at one point per batch; None (the model list's) for more."""
+        if X.shape[-2] != 1:
+            return None
         moments = [part.moments(X) for part in self._parts]
         mean = torch.cat([m for m, _ in moments], dim=-1)
         variance = torch.cat([v for _, v in moments], dim=-1)

@@ -129,16 +129,11 @@ def is_complete(run_dir: Path, problem: Problem, method: Method, seed: int) -> b
     summary_path = run_dir / SUMMARY
     if not summary_path.exists():
         return False
-    expected = (
-        wmbo_config(problem, method, seed).result_fields()
-        if problem.is_washer and method.is_wmbo
-        else run_fingerprint(problem, method, seed)
-    )
-    columns = (
-        runner_columns(wmbo_config(problem, method, seed))
-        if problem.is_washer and method.is_wmbo
-        else run_columns(problem)
-    )
+    if problem.is_washer and method.is_wmbo:
+        config = wmbo_config(problem, method, seed)
+        expected, columns = config.result_fields(), runner_columns(config)
+    else:
+        expected, columns = run_fingerprint(problem, method, seed), run_columns(problem)
     RunStore(run_dir, columns).check(expected)
     return RunSummary.from_json(summary_path).complete
 
