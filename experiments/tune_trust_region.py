@@ -81,7 +81,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
     # known sit at a kink, where the peak that sets the max moves from one time to another
     # (about 37 s and 100 s): along the spin speed from seed 3's best, the objective falls
     # 0.5 % to the bound while one GP of the max predicts a 7 % rise, and the window GPs
-    # predict each window's peak there within 0.01 mm.
+    # predict each window's peak there within 0.02 mm (one-off check).
     "init20_composite": {"n_init": 20, "n_iter": 100, "composite": True},
     # init20 with a learned Kumaraswamy warp of each input (bo.gp.input_warping): along the
     # line from a run's best to the best known design the objective falls while the GPs
