@@ -91,6 +91,13 @@ VARIANTS: dict[str, dict[str, Any]] = {
     # The two changes that each beat the tutorial's schedule at 10 + 110, together: the
     # 20-point LHS (init20) and the paper's LB in the box (lb).
     "init20_lb": {"n_init": 20, "n_iter": 100, "acquisition": "lb"},
+    # init20 with the GP fitted to log f (bo.gp.log_outcome). The objective spans 2.9 to
+    # 14 mm over a run's LHS, and one GP of f gives the spin speed a lengthscale of 1.2-1.4
+    # (nearly flat) while along it, at two runs' best designs, the objective falls 0.5-4 % to
+    # the bound; on log f the lengthscales shorten and, refitted on a study run's first 90
+    # evaluations, the GP ranks the next 30 better (median Spearman 0.26 against 0.15 over
+    # the 20 runs of wmbo_logei_tr and wmbo_logei_tr_2lhs in results/study; one-off check).
+    "init20_logy": {"n_init": 20, "n_iter": 100, "gp": {"log_outcome": True}},
 }
 """Variant name to the ``[bo]`` fields it changes in ``BASE`` (whose ``trust_region = true`` a
 variant's ``trust_region`` table replaces)."""

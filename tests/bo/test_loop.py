@@ -307,3 +307,23 @@ def test_thompson_batches_need_the_believer_and_then_draw_a_path_per_point():
     infill = run.X[4:]
     assert infill.shape == (4, 2) and torch.unique(infill, dim=0).shape[0] == 4
     assert all(r.acquisition == "ts" and math.isfinite(r.acq_value) for r in run.history[4:])
+
+
+def test_log_outcome_fits_the_gp_to_log_f_and_records_f():
+    fn, bounds = branin()
+
+    def f(X):
+        return fn(X) + 1.0  # > 1 everywhere; Branin spans 0.4 to 300 over its box
+
+    logged = minimize(f, bounds, n_init=6, n_iter=5, seed=0, gp_options={"log_outcome": True})
+    of_log = minimize(lambda X: torch.log(f(X)), bounds, n_init=6, n_iter=5, seed=0)
+    # The GP of the first run saw exactly the data of the second: the same points follow.
+    assert torch.equal(logged.X, of_log.X)
+    # What is recorded is f itself, not its log.
+    torch.testing.assert_close(logged.y, f(logged.X))
+    infill = [r for r in logged.history if r.phase == "infill"]
+    assert len(infill) == 5 and all(math.isfinite(r.acq_value) for r in infill)
+    with pytest.raises(ValueError, match="log_outcome.*> 0"):
+        minimize(
+            lambda X: -f(X), bounds, n_init=6, n_iter=1, seed=0, gp_options={"log_outcome": True}
+        )

@@ -235,3 +235,12 @@ def test_input_warping_is_a_gp_option_written_only_when_on():
     assert warped.result_fields()["bo"]["gp"]["input_warping"] is True
     with pytest.raises(ConfigError, match="bo.gp.input_warping"):
         config_from_dict(with_("bo.gp", {"input_warping": 1}))
+
+
+def test_log_outcome_is_a_gp_option_written_only_when_on():
+    plain = config_from_dict(with_("bo.q", 1))
+    assert "log_outcome" not in plain.result_fields()["bo"]["gp"]  # older runs still match
+    logged = config_from_dict(with_("bo.gp", {"log_outcome": True}))
+    assert logged.result_fields()["bo"]["gp"]["log_outcome"] is True
+    with pytest.raises(ConfigError, match="bo.gp.log_outcome"):
+        config_from_dict(with_("bo.gp", {"log_outcome": "yes"}))

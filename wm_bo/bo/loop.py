@@ -656,6 +656,10 @@ def _propose(
     objective, ``Y`` holds the outputs (``n x m``) and a GP is fitted to each.
     """
     bounds = inputs.box
+    if inputs.gp.log_outcome:
+        # Monotone, so the best point (and the trust region around it) is the same on either
+        # scale; NaN (failed) values stay NaN for the failure policy.
+        y, Y = _log_of(y), None if Y is None else _log_of(Y)
     train_X, train_y = training_data(X, y, inputs.failure_policy)
     if train_y.numel() < 2 or train_y.unique().numel() < 2:
         warnings.warn(
@@ -722,6 +726,17 @@ def _propose(
         with torch.no_grad():
             values = acq(candidates.unsqueeze(-2)).reshape(-1)
     return _Proposal(candidates.detach(), values, fit, acq_time)
+
+
+def _log_of(values: Tensor) -> Tensor:
+    """``log`` of the finite values (non-finite ones kept), for ``GPOptions.log_outcome``."""
+    finite = torch.isfinite(values)
+    if (values[finite] <= 0).any():
+        raise ValueError(
+            "gp.log_outcome models log f: every finite value of f must be > 0, got "
+            f"{float(values[finite].min()):g}"
+        )
+    return torch.where(finite, values.log(), values)
 
 
 def _fit_outputs(

@@ -100,6 +100,16 @@ class GPOptions:
             values in every fit (a warm start sets the kernel's hyperparameters only), and
             the GA evaluates such a GP through BoTorch, not ``CachedMoments``. Default
             False: the plain normalised inputs.
+        log_outcome: In :func:`~wm_bo.bo.minimize`, fit the GP (each output's, with a
+            composite) to ``log f`` instead of ``f``, and take the acquisition's incumbent on
+            that scale, so that EI and LB are of ``log f``. The log is monotone, so the best
+            point and the trust region stay; what changes is the model: a positive objective
+            whose values span a factor of several over the box (the washer's 2.9 to 14 mm)
+            has its few large values weigh less on the fitted lengthscales, and the GP spends
+            more of its variance on the small differences near the minimum, as the classic
+            log transform of positive responses in response-surface work does (Box and Cox,
+            "An Analysis of Transformations", J. R. Stat. Soc. B 26, 1964). Every finite value
+            must be > 0 (a ValueError otherwise). Default False: the GP models ``f``.
 
     """
 
@@ -109,6 +119,7 @@ class GPOptions:
     ftol: float | None = 1e-6
     warm_start: bool | None = None
     input_warping: bool = False
+    log_outcome: bool = False
 
     def __post_init__(self) -> None:
         if self.prior not in ("none", "gamma", "dim_scaled"):

@@ -287,8 +287,9 @@ class ExperimentConfig:
             "max_stall_generations": ga.stall_window(polished=ga.polish),
         }
         d["bo"]["gp"] = {**dataclasses.asdict(gp), "warm_start": gp.warm_starts}
-        if not gp.input_warping:  # absent when off, so that runs made before it still match
-            del d["bo"]["gp"]["input_warping"]
+        for opt_in in ("input_warping", "log_outcome"):
+            if not getattr(gp, opt_in):  # absent when off, so that older runs still match
+                del d["bo"]["gp"][opt_in]
         return d
 
 
