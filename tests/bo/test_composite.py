@@ -122,3 +122,26 @@ def test_what_a_composite_cannot_take_is_refused_before_any_evaluation():
     assert calls == []
     with pytest.raises(ValueError, match="2 x m outputs"):
         minimize(lambda X: X[:, 0], BOX, n_init=2, n_iter=0, composite="max")
+
+
+def test_a_record_is_fit_ok_only_if_every_outputs_fit_is(monkeypatch):
+    from wm_bo.bo import surrogate
+
+    real_fit = surrogate.fit_gpytorch_mll
+
+    def fit_failing_for_output_0(mll, **kwargs):
+        # Output 0 lies in [0, 1.3], output 1 (always the max, the recorded GP) in [10, 11.3].
+        if float(mll.model.outcome_transform.means.flatten()[0]) < 5.0:
+            raise RuntimeError("simulated ill-conditioned fit")
+        return real_fit(mll, **kwargs)
+
+    def shifted(X):
+        out = two_bowls(X)[:, :1]
+        return torch.cat([out, out + 10.0], dim=-1)
+
+    monkeypatch.setattr(surrogate, "fit_gpytorch_mll", fit_failing_for_output_0)
+    with pytest.warns(surrogate.GPFitWarning):
+        result = minimize(shifted, BOX, n_init=5, n_iter=2, acquisition="logei", composite="max")
+    infill = [r for r in result.history if r.phase == "infill"]
+    assert len(infill) == 2 and all(r.fit_ok is False for r in infill)
+    assert all(math.isfinite(r.acq_value) for r in infill)

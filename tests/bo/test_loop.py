@@ -327,3 +327,69 @@ def test_log_outcome_fits_the_gp_to_log_f_and_records_f():
         minimize(
             lambda X: -f(X), bounds, n_init=6, n_iter=1, seed=0, gp_options={"log_outcome": True}
         )
+
+
+def test_log_outcome_refuses_a_given_value_at_or_below_zero_before_evaluating():
+    fn, bounds = branin()
+    calls = []
+
+    def f(X):
+        calls.append(X.shape[0])
+        return fn(X) + 1.0
+
+    X0 = torch.tensor([[0.0, 5.0], [5.0, 5.0]], dtype=torch.float64)
+    with pytest.raises(ValueError, match="log_outcome.*<= 0"):
+        minimize(
+            f,
+            bounds,
+            n_init=4,
+            n_iter=2,
+            X_init=X0,
+            y_init=torch.tensor([3.0, -1.0], dtype=torch.float64),
+            gp_options={"log_outcome": True},
+        )
+    assert calls == []
+
+
+def test_log_outcome_with_a_trust_region_and_failures_resumes_exactly():
+    fn, bounds = branin()
+    kwargs = dict(
+        n_init=6,
+        n_iter=6,
+        seed=2,
+        q=2,
+        acquisition="logei",
+        trust_region=True,
+        failure_policy="exclude",
+        gp_options={"log_outcome": True},
+    )
+
+    def f(X):
+        return failing_branin(X) + 1.0
+
+    full = minimize(f, bounds, **kwargs)
+    assert (~torch.isfinite(full.y)).any() and math.isfinite(full.best_y)
+    hyper = [recorded_hyperparameters(r) for r in full.history[:9]]  # the warm starts
+    part = minimize(
+        f, bounds, X_init=full.X[:9], y_init=full.y[:9], hyperparameters_init=hyper, **kwargs
+    )
+    assert torch.equal(part.X, full.X)
+    assert torch.equal(part.y.isnan(), full.y.isnan())
+    finite = torch.isfinite(full.y)
+    assert torch.equal(part.y[finite], full.y[finite])
+
+
+def test_input_warping_with_the_exclude_policy_runs_past_a_failure():
+    fn, bounds = branin()
+    result = minimize(
+        failing_branin,
+        bounds,
+        n_init=6,
+        n_iter=3,
+        seed=0,
+        failure_policy="exclude",
+        gp_options={"input_warping": True},
+    )
+    assert (~torch.isfinite(result.y[:6])).any()  # the LHS hits the failing region
+    infill = [r for r in result.history if r.phase == "infill"]
+    assert len(infill) == 3 and all(math.isfinite(r.acq_value) for r in infill)

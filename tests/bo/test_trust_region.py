@@ -120,3 +120,12 @@ def test_every_global_every_th_batch_searches_the_whole_box():
     assert any(outside), outside
     with pytest.raises(ValueError, match="global_every"):
         TrustRegion(global_every=1)
+
+
+def test_the_first_finite_batch_after_only_failures_is_a_success():
+    tr = TrustRegion(success_tolerance=1, failure_tolerance=1)
+    nan = math.nan
+    # The same as after a finite start that it improves on: doubled, not halved.
+    assert tr.length(values([5.0], start=(nan, nan, nan)), 3, 1, 2) == pytest.approx(1.6)
+    assert tr.length(values([5.0], start=(9.0, 9.0, 9.0)), 3, 1, 2) == pytest.approx(1.6)
+    assert tr.length(values([5.0], start=()), 0, 1, 2) == pytest.approx(1.6)

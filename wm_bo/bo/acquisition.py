@@ -61,7 +61,9 @@ class AcquisitionContext:
         model: The fitted GP of the objective (minimisation, units of the objective).
         train_X: ``n x d`` points the GP was fitted to, in the units of the box.
         train_y: ``n`` values the GP was fitted to (after the failed-evaluation policy).
-        best_f: y_min, the best (lowest) finite observed value.
+        best_f: y_min, the best (lowest) finite observed value. With
+            ``GPOptions.log_outcome``, ``model``, ``train_y`` and ``best_f`` are all of
+            ``log f`` (``best_f = log y_min``).
         bounds: ``2 x d`` box.
         q: Number of points the loop will ask for jointly.
         seed: Seed for this iteration's Monte-Carlo samplers (derived from the run seed

@@ -116,8 +116,9 @@ class EvaluationRecord:
             (initial points; given points without ``hyperparameters_init``).
         outputscale: GP kernel variance (NaN where ``lengthscales`` is None).
         noise: GP noise variance (NaN where ``lengthscales`` is None).
-        fit_ok: False if the GP fit fell back to default hyperparameters; None if not
-            infill or if no GP could be fitted (too few finite values: a random point).
+        fit_ok: False if the GP fit (with a composite, any output's) fell back to default
+            hyperparameters; None if not infill or if no GP could be fitted (too few finite
+            values: a random point).
         fit_time_s: GP fit wall time, seconds.
         acq_time_s: Acquisition optimisation wall time, seconds.
         eval_time_s: Wall time of the ``f`` call that evaluated the point's batch, seconds.
@@ -333,7 +334,9 @@ class TrustRegion:
         best = float(finite[:n_init].min()) if n_init > 0 else math.inf
         for start in range(n_init, y.numel(), q):
             batch = float(finite[start : start + q].min())
-            if batch < best - 1e-3 * abs(best):
+            # (inf - inf is NaN: the first finite batch after only failures is a success.)
+            first_finite = math.isinf(best) and math.isfinite(batch)
+            if first_finite or batch < best - 1e-3 * abs(best):
                 successes, failures = successes + 1, 0
             else:
                 successes, failures = 0, failures + 1
@@ -389,7 +392,8 @@ class MinimizeInputs:
             ``failure_policy``, ``optimizer`` or ``batch_strategy`` is not known, a
             one-point acquisition (``"ts"``) is asked for Monte-Carlo batches of q > 1, or
             ``composite`` is not known, comes with the believer or with a built-in
-            acquisition that has no Monte-Carlo form, or ``y_init`` is not ``k x m`` with it.
+            acquisition that has no Monte-Carlo form, or ``y_init`` is not ``k x m`` with it,
+            or ``y_init`` holds a finite value <= 0 with ``GPOptions.log_outcome``.
         TypeError: On construction, if the GA or GP options are neither options, a mapping
             nor None.
 
@@ -459,6 +463,9 @@ class MinimizeInputs:
             raise ValueError("y_init must have one value per row of X_init")
         if len(self.hyper_given) != X.shape[0]:
             raise ValueError("hyperparameters_init must have one entry per row of X_init")
+        given = self.Y_given if self.composite is not None else self.y_given
+        if self.gp.log_outcome and given is not None and (given[torch.isfinite(given)] <= 0).any():
+            raise ValueError("gp.log_outcome models log f: y_init has a finite value <= 0")
 
     def _check_composite(self) -> None:
         if self.composite not in get_args(Composite):
@@ -698,7 +705,10 @@ def _propose(
     feasible: CachedMoments | None = None
     if inputs.failure_policy == "exclude" and failed.any():
         labels = failed.to(X.dtype) * 2 - 1
-        failure_fit = fit_gp(X, labels, bounds, gp_options, seed=iteration_seed)
+        # A plain GP of the +-1 labels whatever the objective's GP is: no input warp (whose
+        # transform CachedMoments cannot replay) and no log (the labels are not positive).
+        label_options = replace(gp_options, input_warping=False, log_outcome=False)
+        failure_fit = fit_gp(X, labels, bounds, label_options, seed=iteration_seed)
         feasible = CachedMoments(failure_fit.model)
 
     def acquisition(
@@ -733,7 +743,8 @@ def _log_of(values: Tensor) -> Tensor:
     finite = torch.isfinite(values)
     if (values[finite] <= 0).any():
         raise ValueError(
-            "gp.log_outcome models log f: every finite value of f must be > 0, got "
+            "gp.log_outcome models log f: every finite value of f (of every output, with a "
+            "composite) must be > 0, got "
             f"{float(values[finite].min()):g}"
         )
     return torch.where(finite, values.log(), values)
@@ -745,8 +756,8 @@ def _fit_outputs(
     """A GP per output of a composite, each on the points the failure policy keeps.
 
     Returns the GP of the output that is the max at the best point (what the records carry
-    and the trust region's shape follows), its fit time the sum of all fits, and the list
-    of all.
+    and the trust region's shape follows), ok only if every output's fit is, its fit time
+    the sum of all fits, and the list of all.
     """
     fits = []
     for k in range(Y.shape[-1]):
@@ -754,7 +765,9 @@ def _fit_outputs(
         fits.append(fit_gp(train_X, train_yk, inputs.box, inputs.gp, seed=iteration_seed))
     finite = torch.where(torch.isfinite(y), y, torch.full_like(y, math.inf))
     active = int(torch.argmax(Y[int(torch.argmin(finite))]))
-    fit = replace(fits[active], fit_time_s=sum(f.fit_time_s for f in fits))
+    fit = replace(
+        fits[active], ok=all(f.ok for f in fits), fit_time_s=sum(f.fit_time_s for f in fits)
+    )
     return fit, ModelListGP(*(f.model for f in fits))
 
 

@@ -109,7 +109,9 @@ class GPOptions:
             more of its variance on the small differences near the minimum, as the classic
             log transform of positive responses in response-surface work does (Box and Cox,
             "An Analysis of Transformations", J. R. Stat. Soc. B 26, 1964). Every finite value
-            must be > 0 (a ValueError otherwise). Default False: the GP models ``f``.
+            (every output's, with a composite) must be > 0: a ValueError, for ``y_init`` before
+            anything is evaluated. The failure GP of ``failure_policy="exclude"`` stays a GP
+            of its labels. Default False: the GP models ``f``.
 
     """
 
