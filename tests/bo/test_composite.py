@@ -145,3 +145,30 @@ def test_a_record_is_fit_ok_only_if_every_outputs_fit_is(monkeypatch):
     infill = [r for r in result.history if r.phase == "infill"]
     assert len(infill) == 2 and all(r.fit_ok is False for r in infill)
     assert all(math.isfinite(r.acq_value) for r in infill)
+
+
+def test_a_resume_whose_outputs_do_not_match_is_a_clear_error():
+    full = minimize(two_bowls, BOX, n_init=4, n_iter=1, acquisition="logei", composite="max")
+    three = torch.cat([full.Y[:3], full.Y[:3, :1]], dim=-1)  # 3 outputs; two_bowls gives 2
+    with pytest.raises(ValueError, match="same number of outputs: 3 so far"):
+        minimize(
+            two_bowls,
+            BOX,
+            n_init=4,
+            n_iter=1,
+            acquisition="logei",
+            composite="max",
+            X_init=full.X[:3],
+            y_init=three,
+        )
+
+
+def test_log_outcome_fits_each_output_to_its_log():
+    def positive(X):
+        return two_bowls(X) + 0.1
+
+    kwargs = dict(n_init=5, n_iter=3, acquisition="logei", composite="max", seed=4)
+    logged = minimize(positive, BOX, gp_options={"log_outcome": True}, **kwargs)
+    of_log = minimize(lambda X: torch.log(positive(X)), BOX, **kwargs)
+    assert torch.equal(logged.X, of_log.X)  # each output's GP saw the same data
+    torch.testing.assert_close(logged.Y, positive(logged.X))

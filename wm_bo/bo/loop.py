@@ -584,6 +584,11 @@ class _Recorder:
 
         """
         run = self.run
+        if Y is not None and run.Y is not None and Y.shape[-1] != run.Y.shape[-1]:
+            raise ValueError(
+                f"with composite, every evaluation must give the same number of outputs: "
+                f"{run.Y.shape[-1]} so far (y_init included), {Y.shape[-1]} now"
+            )
         for i in range(X.shape[0]):
             run.X = torch.cat([run.X, X[i : i + 1]])
             run.y = torch.cat([run.y, y[i : i + 1]])
