@@ -251,7 +251,8 @@ def _cmd_study(args: argparse.Namespace) -> int:
         scheduler=args.scheduler,
     )
     command = " ".join(["wm-bo study", args.study, "--out", str(args.out)])
-    command += " --quick" * args.quick + (f" --jobs {args.jobs}" if args.jobs else "")
+    command += " --quick" * args.quick + " --resume" * args.resume
+    command += f" --jobs {args.jobs}" if args.jobs else ""
     command += f" --scheduler {args.scheduler}" if args.scheduler else ""
     command += f" --seeds {','.join(map(str, args.seeds))}" if args.seeds else ""
     report = write_outputs(args.out, study, {**result, "command": command})

@@ -231,6 +231,51 @@ def test_quick_study_outputs(killed_and_resumed):
     for heading in ("## Definitions", "## Best known values", "## Claim 1", "## Claim 2"):
         assert heading in report
     assert "supported" in report and "wm-bo study" in report
+    assert "--quick --resume" in report  # the command that made it: the last was a resume
+    # Claim 2 at equal evaluations: here both washers have the same budget, so it is the
+    # claim's own test again, p for p.
+    assert "At equal evaluations" in report
+    nine_five = claims[claims["claim"] == "9 DVs lower than 5"]
+    for _, r in nine_five.iterrows():
+        assert f"- {r['subject']}: one-sided p = {r['p_value']:.3g}" in report
+
+
+def test_curves_and_medians_count_every_run_at_every_evaluation(killed_and_resumed):
+    import dataclasses
+
+    from wm_bo.experiment.study_report import curves_table, load_run, method_summary
+
+    out = killed_and_resumed[0]
+    study = load_study(killed_and_resumed[0].parent / "study.toml").quick()
+    task = next(t for t in study.tasks() if t.problem.id == "branin" and t.method == "random")
+    run = load_run(out, task)
+    # A run whose first three evaluations failed, beside one that succeeded at once.
+    failed_first = dataclasses.replace(run, values=np.r_[[np.nan] * 3, run.values[3:]])
+    curves = curves_table([run, failed_first])
+    assert (curves["n_runs"] == 2).all()
+    worst = np.nanmax(failed_first.values)
+    first = np.fmin.accumulate(run.values)[:3]
+    np.testing.assert_allclose(curves["median"].to_numpy()[:3], (first + worst) / 2)
+    assert (np.diff(curves["median"]) <= 0).all()  # over the same runs, it never rises
+    # A run that misses a target counts as budget + 1 in the median evaluations to it.
+    table = pd.DataFrame(
+        {
+            "problem": "p",
+            "method": "m",
+            "complete": True,
+            "budget": 7,
+            "final_best": 1.0,
+            "regret": 0.0,
+            "evals_to_1pct": np.nan,
+            "evals_to_5pct": [3.0, np.nan, np.nan],
+            "area": 0.0,
+            "n_failed": 0,
+            "wall_time_s": 1.0,
+        }
+    )
+    assert method_summary(table)["median evals to 5 %"].iloc[0] == "> 7"
+    table.loc[1, "evals_to_5pct"] = 5.0
+    assert method_summary(table)["median evals to 5 %"].iloc[0] == "5"
 
 
 def test_a_study_run_folder_is_drawn_by_wm_bo_figures(killed_and_resumed):

@@ -192,13 +192,26 @@ def runs_table(runs: list[RunData], best: Mapping[str, BestKnown]) -> pd.DataFra
     return pd.DataFrame(rows)
 
 
+def _filled_curve(r: RunData) -> np.ndarray:
+    """Best so far with the run's worst value before its first success (all NaN if none)."""
+    curve = r.best_so_far
+    if not np.isfinite(r.values).any():
+        return curve
+    return np.where(np.isfinite(curve), curve, np.nanmax(r.values))
+
+
 def curves_table(runs: list[RunData]) -> pd.DataFrame:
-    """``curves.csv``: median and quartiles of best so far at every evaluation (complete runs)."""
+    """``curves.csv``: median and quartiles of best so far at every evaluation (complete runs).
+
+    Before a run's first successful evaluation its worst value stands in, as in the area.
+    """
     frames = []
     keys = list(dict.fromkeys((r.task.problem.id, r.task.method) for r in runs))
     for problem_id, method in keys:
         group = [r for r in runs if (r.task.problem.id, r.task.method) == (problem_id, method)]
-        curves = np.array([r.best_so_far for r in group if r.complete])
+        # Before a run's first success its worst value stands in (as in the area), so that
+        # every point of a curve is over the same runs and the median never rises.
+        curves = np.array([_filled_curve(r) for r in group if r.complete])
         if not len(curves):
             continue
         with np.errstate(all="ignore"):
@@ -269,6 +282,33 @@ def claim_tests(table: pd.DataFrame, runs: list[RunData]) -> pd.DataFrame:
     return out
 
 
+def equal_budget_tests(table: pd.DataFrame, runs: list[RunData]) -> pd.DataFrame:
+    """Claim 2's test at equal evaluations: the 9-DV best so far after the 5-DV budget.
+
+    A check of how much of the claim is the larger 9-DV budget; not one of the claims'
+    tests (no Holm correction). One row per method run on both problems.
+    """
+    done = table[table["complete"]]
+    five = done[done["problem"] == FIVE]
+    rows: list[dict[str, Any]] = []
+    if five.empty:
+        return pd.DataFrame(rows)
+    budget = int(five["budget"].iloc[0])
+    for method in dict.fromkeys(done.loc[done["problem"] == NINE, "method"]):
+        a = np.array(
+            [
+                r.best_so_far[budget - 1]
+                for r in runs
+                if r.complete and r.task.problem.id == NINE and r.task.method == method
+            ]
+        )
+        a = a[np.isfinite(a)]
+        b = five.loc[five["method"] == method, "final_best"].dropna()
+        if len(a) >= 2 and len(b) >= 2:
+            rows.append({"subject": method, "evaluations": budget, **vars(unpaired_lower(a, b))})
+    return pd.DataFrame(rows)
+
+
 # --- writing ---------------------------------------------------------------------------------
 
 
@@ -282,6 +322,12 @@ def _median_iqr(values: pd.Series) -> str:
         return "–"
     q25, q50, q75 = np.percentile(v, [25, 50, 75])
     return f"{_g(q50)} [{_g(q25)}, {_g(q75)}]"
+
+
+def _median_evals(values: pd.Series, budget: int) -> str:
+    """Median evaluations to a target, a run that misses it counted as ``budget + 1``."""
+    median = float(np.median(_censored(values, budget)))
+    return f"> {budget}" if median > budget else _g(median)
 
 
 def method_summary(table: pd.DataFrame) -> pd.DataFrame:
@@ -298,7 +344,7 @@ def method_summary(table: pd.DataFrame) -> pd.DataFrame:
                 "median regret": g["regret"].median(),
                 "within 1 %": f"{int(g['evals_to_1pct'].notna().sum())}/{len(g)}",
                 "within 5 %": f"{int(g['evals_to_5pct'].notna().sum())}/{len(g)}",
-                "median evals to 5 %": g["evals_to_5pct"].median(),
+                "median evals to 5 %": _median_evals(g["evals_to_5pct"], int(g["budget"].iloc[0])),
                 "median area": g["area"].median(),
                 "failed sims": int(g["n_failed"].sum()),
                 "median wall s": g["wall_time_s"].median(),
@@ -365,6 +411,23 @@ def _claim_text(tests: pd.DataFrame, claim: str) -> list[str]:
     return lines
 
 
+def _equal_budget_text(t: pd.DataFrame) -> list[str]:
+    if t.empty:
+        return []
+    budget = int(t["evaluations"].iloc[0])
+    lines = [
+        f"At equal evaluations (the 9-DV best so far after {budget}, the 5-DV budget; a check "
+        "outside the Holm family, p uncorrected):",
+        "",
+    ]
+    for _, r in t.iterrows():
+        lines.append(
+            f"- {r['subject']}: one-sided p = {_g(r['p_value'], 3)}, the median difference "
+            f"9 DV − 5 DV is {_g(r['effect'])} [{_g(r['ci_low'])}, {_g(r['ci_high'])}]."
+        )
+    return [*lines, ""]
+
+
 def _best_known_lines(
     study: Study, table: pd.DataFrame, best: Mapping[str, BestKnown]
 ) -> list[str]:
@@ -401,8 +464,12 @@ def write_report(
     best: Mapping[str, BestKnown],
     figures: list[Path],
     context: Mapping[str, Any],
+    equal: pd.DataFrame | None = None,
 ) -> Path:
-    """``REPORT.md`` in plain words; every number in it comes from the tables above."""
+    """``REPORT.md`` in plain words; every number in it comes from the tables above.
+
+    ``equal`` is :func:`equal_budget_tests`'s table, reported under claim 2.
+    """
     n_complete = int(table["complete"].sum()) if len(table) else 0
     lines = [
         f"# Study: {study.name}",
@@ -428,13 +495,17 @@ def write_report(
         "end of the budget. Regret: final best − best known.",
         "- Within p of the best known f*: best so far ≤ f* + p · max(|f*|, 1). Evaluations to "
         "1 % (5 %): the first k within 1 % (5 %); a run that never gets there counts as "
-        "budget + 1 in the tests.",
+        "budget + 1 in the tests and in the medians (shown as > budget when the median run "
+        "never gets there).",
         "- Area: the mean over the budget of (best so far − f*) / max(|f*|, 1); lower means "
-        "faster convergence.",
+        "faster convergence. Before a run's first success its worst value stands in, here "
+        "and in the best-so-far curves.",
         '- Claim 1, "EI converges faster than LB": EI needs fewer evaluations to 1 % and has '
         "a lower area, paired by seed (same seed, same LHS), one-sided Wilcoxon signed-rank.",
         '- Claim 2, "9 DVs reach a lower displacement than 5": the 9-DV final bests are lower '
-        "than the 5-DV ones, per method, one-sided Mann-Whitney U.",
+        "than the 5-DV ones, per method, one-sided Mann-Whitney U, each at its own budget "
+        "(the paper's: more evaluations for 9 DVs). The same test of the 9-DV best so far "
+        "after the 5-DV budget is reported beside it, outside the Holm family.",
         f"- Holm correction over all the tests of both claims; a test supports its claim when "
         f"its Holm p < {ALPHA}. Effects come with a 95 % percentile bootstrap interval.",
         "",
@@ -455,6 +526,7 @@ def write_report(
     lines += _claim_text(tests, "EI faster than LB")
     lines += ["## Claim 2: 9 DVs reach a lower displacement than 5", ""]
     lines += _claim_text(tests, "9 DVs lower than 5")
+    lines += _equal_budget_text(pd.DataFrame() if equal is None else equal)
     lines += [
         "## Files",
         "",
@@ -513,4 +585,5 @@ def write_outputs(out: str | Path, study: Study, context: Mapping[str, Any]) -> 
             ]
         )
         figures.append(plot_final_designs(designs, p.names, fig_dir / "final_designs.png"))
-    return write_report(out, study, table, tests, best, figures, context)
+    equal = equal_budget_tests(table, runs) if len(table) else pd.DataFrame()
+    return write_report(out, study, table, tests, best, figures, context, equal)
