@@ -478,8 +478,10 @@ def write_report(
         "",
         f"Command: `{context.get('command', '')}`. Code: {code_version()}. This invocation took "
         f"{_g(context.get('wall_time_s', math.nan))} s ({context.get('done', 0)} runs run or "
-        f"resumed now, {context.get('reused', 0)} reused); {n_complete} of {len(table)} runs "
-        f"are complete. Seeds: {', '.join(map(str, study.seeds))}.",
+        f"resumed now, {context.get('reused', 0)} reused"
+        + (", made by earlier invocations, maybe at other commits" if context.get("reused") else "")
+        + f"); {n_complete} of {len(table)} runs are complete. Seeds: "
+        f"{', '.join(map(str, study.seeds))}.",
         "",
     ]
     for note in context.get("notes", []):
