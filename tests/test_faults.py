@@ -139,6 +139,14 @@ def test_a_torn_header_is_written_again_with_a_warning(short_run, short, tmp_pat
     _resumes_with_one_warning(config, out, short, "the header is torn")
 
 
+def test_a_run_stopped_between_its_config_and_its_history_resumes(short_run, short, tmp_path):
+    """Killed after config.json was written and before history.csv: nothing to lose."""
+    out = tmp_path / "run"
+    config = fault_config(tmp_path / "c.toml", "serial", SHORT_S)
+    _partial_copy(short_run, out, 0).unlink()
+    _resumes_with_one_warning(config, out, short, "is missing")
+
+
 def test_another_runs_header_is_refused(short_run, tmp_path):
     out = tmp_path / "run"
     config = fault_config(tmp_path / "c.toml", "serial", SHORT_S)

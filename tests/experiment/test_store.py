@@ -2,8 +2,10 @@ import json
 import math
 
 import numpy as np
+import pytest
 
-from wm_bo.experiment.store import RunStore, read_json, write_json
+from wm_bo.errors import FaultWarning
+from wm_bo.experiment.store import RunMismatchError, RunStore, read_json, write_json
 
 
 def test_rows_round_trip_exactly(tmp_path):
@@ -23,11 +25,26 @@ def test_cut_off_last_line_is_dropped(tmp_path):
     store = RunStore(tmp_path, ["iteration", "x"])
     store.start({})
     store.append({"iteration": 0, "x": 1.5})
+    whole = store.history_path.read_bytes()
     with open(store.history_path, "a") as fh:
         fh.write("1,2.7")  # killed mid-write: no newline
     df = store.load()
     assert df["iteration"].tolist() == [0]
-    assert store.history_path.read_text().endswith("1.5\n")
+    # Cut in place: the complete rows stay byte for byte (csv's \r\n line ends included).
+    assert store.history_path.read_bytes() == whole and whole.endswith(b"1.5\r\n")
+
+
+def test_a_run_config_without_a_history_resumes_from_its_header(tmp_path):
+    store = RunStore(tmp_path / "run", ["iteration", "x"])
+    store.start({"seed": 1})
+    store.history_path.unlink()  # stopped between the run config and the history's header
+    assert RunStore.started(store.root)
+    with pytest.warns(FaultWarning, match="is missing"):
+        store.check({"seed": 1})
+    assert store.load().empty and store.history_path.exists()
+    with pytest.raises(RunMismatchError, match="seed"):
+        RunStore(tmp_path / "run", ["iteration", "x"]).check({"seed": 2})
+    assert not RunStore.started(tmp_path / "none")
 
 
 def test_json_has_no_nan(tmp_path):

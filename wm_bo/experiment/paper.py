@@ -93,7 +93,7 @@ def _run_case(config: ExperimentConfig, run_dir: Path, progress: bool) -> RunSum
         # Reused only if made with these settings; otherwise RunMismatchError says which.
         RunStore(run_dir, run_columns(config)).check(config.result_fields())
         return RunSummary.from_json(run_dir / SUMMARY)
-    resume = (run_dir / HISTORY).exists()
+    resume = RunStore.started(run_dir)
     return run_optimization(config, run_dir, resume=resume, progress=progress)
 
 

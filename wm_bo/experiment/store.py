@@ -207,7 +207,17 @@ class RunStore:
 
     def exists(self) -> bool:
         """Whether the folder already holds a run (a history or a run config)."""
-        return self.history_path.exists() or (self.root / RUN_CONFIG).exists()
+        return self.started(self.root)
+
+    @staticmethod
+    def started(root: str | Path) -> bool:
+        """Whether ``root`` holds a run to resume: a history, or a run config without one yet.
+
+        :meth:`start` writes the run config first, so a run stopped between the two files
+        has only the config; :meth:`check` then writes the history's header.
+        """
+        root = Path(root)
+        return (root / HISTORY).exists() or (root / RUN_CONFIG).exists()
 
     def start(self, run_config: Mapping[str, Any]) -> None:
         """Create the folder, the run config and an empty history with its header."""
@@ -237,7 +247,7 @@ class RunStore:
             MissingFileError: if the folder holds no run to resume.
 
         """
-        if not self.history_path.exists():
+        if not self.started(self.root):
             raise MissingFileError(f"--resume: {self.history_path} does not exist")
         stored = json_ready(read_json(self.root / RUN_CONFIG))
         current = json_ready(dict(run_config))
@@ -251,6 +261,16 @@ class RunStore:
                 f"--resume: {self.root} was made with other settings ({'; '.join(diff)}); "
                 "allowed: the same config and seed, or a new --out"
             )
+        if not self.history_path.exists():
+            # Stopped between the run config and the history's header: no row was written.
+            warnings.warn(
+                f"{self.history_path} is missing (the run stopped as it started); its header "
+                "is written, and no row was lost",
+                FaultWarning,
+                stacklevel=2,
+            )
+            self._write_header()
+            return
         with open(self.history_path, newline="", errors="replace") as fh:
             text = fh.read()  # line ends as written (csv's \r\n), for _torn_header
         if self._torn_header(text):
@@ -281,8 +301,9 @@ class RunStore:
             RunMismatchError: if a row before the last one is not a complete row.
 
         """
-        text = self.history_path.read_text(errors="replace")
-        lines = text.splitlines(keepends=True)
+        data = self.history_path.read_bytes()
+        raw = data.splitlines(keepends=True)
+        lines = [line.decode(errors="replace") for line in raw]
         header = next(csv.reader(lines[:1]), [])
         if len(lines) > 1 and not _whole_row(lines[-1], header):
             warnings.warn(
@@ -292,7 +313,12 @@ class RunStore:
                 stacklevel=2,
             )
             lines.pop()
-            self.history_path.write_text("".join(lines))
+            # Cut the file in place, the rows before untouched: a rewrite would empty it first,
+            # and a stop or a full disk mid-rewrite would lose every row.
+            with open(self.history_path, "r+b") as fh:
+                fh.truncate(len(data) - len(raw[-1]))
+                fh.flush()
+                os.fsync(fh.fileno())
         for number, line in enumerate(lines[1:], start=1):
             if not _whole_row(line, header):
                 raise RunMismatchError(

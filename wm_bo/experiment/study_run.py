@@ -45,7 +45,7 @@ from wm_bo.experiment.records import (
 )
 from wm_bo.experiment.runner import package_versions, run_optimization
 from wm_bo.experiment.runner import run_columns as runner_columns
-from wm_bo.experiment.store import HISTORY, SUMMARY, RunMismatchError, RunStore
+from wm_bo.experiment.store import SUMMARY, RunMismatchError, RunStore
 from wm_bo.objective import Evaluation
 
 LOCK = ".study.lock"
@@ -319,7 +319,7 @@ def run_one(
     with _locked(run_dir):
         if is_complete(run_dir, problem, method, seed):
             return "reused"
-        resume = (run_dir / HISTORY).exists()
+        resume = RunStore.started(run_dir)
         if problem.is_washer and method.is_wmbo:
             config = wmbo_config(problem, method, seed)
             run_optimization(
