@@ -251,3 +251,27 @@ def test_a_sweep_records_a_hung_simulation_as_failed_and_goes_on(tmp_path):
     assert list(slow["status"]) == ["failed", "failed"]
     assert (slow["reason"] == "timeout: still running after 3 s").all()
     assert (slow["sim_time_s"] >= 3.0).all()
+
+
+def test_a_worker_that_hangs_as_it_starts_is_killed_without_waiting_for_it():
+    """Its pid and its kill need no word from the worker (one stuck in its imports sends none)."""
+    import threading
+
+    from wm_bo.evaluators import _PoolWorker
+
+    worker = _PoolWorker()
+    (pid,) = worker.pool._processes  # the process the pool just spawned
+    os.kill(pid, signal.SIGSTOP)  # stuck before it could report anything
+    killer = threading.Thread(target=worker.kill, daemon=True)
+    killer.start()
+    killer.join(timeout=30)
+    assert not killer.is_alive(), "kill() waited for a worker that never reports"
+    deadline = time.time() + 10
+    while time.time() < deadline:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.05)
+    else:
+        pytest.fail(f"worker {pid} is still there")

@@ -299,12 +299,20 @@ class _PoolWorker:
             mp_context=multiprocessing.get_context("spawn"),
             initializer=_ignore_sigint,
         )
-        self._pid = self.pool.submit(os.getpid)
+        ready = self.pool.submit(os.getpid)
+        # The pool starts its process inside submit, so the process is known at once: its pid
+        # and its kill need no word from the worker, which one that hangs as it starts (in
+        # its imports) never sends. (``_processes``: CPython's pid -> Process table.)
+        processes = list(getattr(self.pool, "_processes", None) or {})
+        self._process = self.pool._processes[processes[0]] if processes else None
+        self._ready = ready
 
     @property
     def pid(self) -> int:
-        """The worker's process id (waits for it to start)."""
-        return self._pid.result()
+        """The worker's process id."""
+        if self._process is not None and self._process.pid is not None:
+            return self._process.pid
+        return self._ready.result()
 
     def load(self, fn: Callable[[Any], Any], item: Any, timeout_s: float | None) -> None:
         """Unpickle ``fn`` and ``item`` in the worker once, importing their modules.
@@ -317,10 +325,13 @@ class _PoolWorker:
 
     def kill(self) -> None:
         """Kill the process (whatever it is doing) and release the pool."""
-        try:
-            os.kill(self.pid, signal.SIGKILL)
-        except (ProcessLookupError, BrokenProcessPool):
-            pass
+        if self._process is not None:
+            self._process.kill()  # SIGKILL; nothing if it was already reaped (no pid reuse)
+        else:
+            try:
+                os.kill(self._ready.result(), signal.SIGKILL)
+            except (ProcessLookupError, BrokenProcessPool):
+                pass
         self.pool.shutdown(wait=True, cancel_futures=True)
 
 
