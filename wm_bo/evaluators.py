@@ -262,7 +262,8 @@ def _drive(
                 backend.check()
                 now = time.monotonic()
                 for handle, t0 in since.items():
-                    if handle in running and now - t0 > limit:
+                    # One that ended since the wait is collected on the next pass, not stopped.
+                    if handle in running and now - t0 > limit and not handle.done():
                         i, _ = running.pop(handle)
                         backend.stop(handle)
                         warnings.warn(
