@@ -231,7 +231,9 @@ def _children(pid):
     not Path(f"/proc/self/task/{os.getpid()}/children").exists(),
     reason="needs Linux /proc/PID/task/TID/children",
 )
-def test_sigterm_stops_a_parallel_run_and_its_workers(tmp_path):
+@pytest.mark.parametrize("signals", [1, 3])
+def test_sigterm_stops_a_parallel_run_and_its_workers(tmp_path, signals):
+    # signals = 3: more arrive while the first one's unwinding stops the workers.
     proc = subprocess.Popen(
         [*WM_BO, "sweep", "--out", str(tmp_path), "--duration", "30", "--workers", "2", "--quiet"],
         stdout=subprocess.DEVNULL,
@@ -243,7 +245,11 @@ def test_sigterm_stops_a_parallel_run_and_its_workers(tmp_path):
         workers = _children(proc.pid)
         time.sleep(0.1)
     assert len(workers) >= 2, "the sweep's process pool never started"
-    proc.send_signal(signal.SIGTERM)
+    for k in range(signals):
+        if k:
+            time.sleep(0.02)
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGTERM)
     assert proc.wait(timeout=60) == 128 + signal.SIGTERM
     deadline = time.time() + 30
     while time.time() < deadline and any(Path(f"/proc/{w}").exists() for w in workers):

@@ -422,7 +422,15 @@ def _exit_on_signal(signum: int, _frame: object) -> None:
     # KeyboardInterrupt wherever the main thread is, a traceback for the user. Raising
     # SystemExit runs the evaluators' ``close`` (their ``with`` blocks, which stop the
     # workers); every finished history row is already on disk, so ``--resume`` continues.
-    raise SystemExit(128 + signum)
+    # A second Ctrl-C while that unwinding stops the workers would cut it short and leave
+    # them behind, so further signals are ignored from here to the exit.
+    for s in _SIGNALS:
+        signal.signal(s, signal.SIG_IGN)
+    raise _SignalExit(128 + signum)
+
+
+class _SignalExit(SystemExit):
+    """The exit a signal asked for (main then leaves further signals ignored)."""
 
 
 _SIGNALS = (signal.SIGTERM, signal.SIGINT)
@@ -472,6 +480,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except RunStoppedError as err:
         _print_error(err)
         return 1
+    except _SignalExit:
+        previous.clear()  # exiting on a signal: the next one must not end the process early
+        raise
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
