@@ -8,10 +8,11 @@ releases its workers on exit.
 Faults, for the process pool and Dask (the serial evaluator runs in the caller's process: its
 death is the run's, which ``--resume`` continues, and it cannot stop a simulation that hangs):
 
-- A worker that dies mid-evaluation (killed, out of memory, a crash in native code) costs that
-  evaluation only. It is retried on a fresh worker up to ``retries`` times; after that the
-  caller's ``failed(item, reason, elapsed_s)`` gives its result (the objective records a
-  failed evaluation with the reason), and the other items go on.
+- A worker that dies mid-evaluation (killed, by the kernel's out-of-memory killer too, or a
+  crash in native code) costs that evaluation only. It is retried on a fresh worker up to
+  ``retries`` times; after that the caller's ``failed(item, reason, elapsed_s)`` gives its
+  result (the objective records a failed evaluation with the reason), and the other items
+  go on.
 - An evaluation running longer than ``timeout_s`` is stopped by killing its worker, and
   ``failed`` records it with a reason starting ``timeout``. It is not retried: a simulation
   that hangs once hangs again.
