@@ -175,3 +175,17 @@ def test_thompson_sampling_takes_one_point_at_a_time(context):
     batch = AcquisitionContext(**{**context.__dict__, "q": 2})
     with pytest.raises(ValueError, match="one point at a time; for q > 1 set batch_strategy"):
         build_acquisition("ts", batch)
+
+
+def test_a_negative_lower_bound_weight_is_refused():
+    from botorch.models import SingleTaskGP
+
+    from wm_bo.bo import AcquisitionContext, build_acquisition
+
+    X = torch.rand(6, 2, dtype=torch.float64)
+    model = SingleTaskGP(X, X.sum(-1, keepdim=True))
+    context = AcquisitionContext(
+        model, X, X.sum(-1), 0.0, torch.tensor([[0.0, 0.0], [1.0, 1.0]]), 1, 0
+    )
+    with pytest.raises(ValueError, match="A must be finite and >= 0"):
+        build_acquisition("lb", context, {"A": -2.0})

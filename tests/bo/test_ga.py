@@ -181,3 +181,37 @@ def test_polish_passes_on_other_warnings_once():
 def test_stall_window_must_be_positive():
     with pytest.raises(ValueError, match="max_stall_generations"):
         GAOptions(max_stall_generations=0)
+
+
+def test_the_ga_seed_reaches_the_ga_through_optimize_acqf_and_start_points_are_clamped():
+    from botorch.acquisition import ExpectedImprovement
+    from botorch.models import SingleTaskGP
+    from botorch.optim import optimize_acqf
+
+    from wm_bo.bo.ga import gen_candidates_ga
+
+    g = torch.Generator().manual_seed(0)
+    X = torch.rand(8, 3, generator=g, dtype=torch.float64)
+    model = SingleTaskGP(X, (X**2).sum(-1, keepdim=True))
+    acq = ExpectedImprovement(model, best_f=0.0, maximize=False)
+    box = torch.tensor([[0.0] * 3, [1.0] * 3], dtype=torch.float64)
+    start = torch.full((1, 1, 3), 0.9, dtype=torch.float64)
+    options = {"max_generations": 3, "population_size": 12, "polish": False}
+
+    def candidate(**extra):
+        X, _ = optimize_acqf(
+            acq,
+            box,
+            q=1,
+            num_restarts=1,
+            batch_initial_conditions=start,
+            gen_candidates=gen_candidates_ga,
+            options={**options, **extra},
+        )
+        return X
+
+    assert not torch.equal(candidate(ga_seed=1), candidate(ga_seed=2))
+    assert torch.equal(candidate(ga_seed=1), candidate(ga_seed=1))
+    outside = torch.tensor([[[1.7, -0.5, 0.5]]], dtype=torch.float64)
+    X, _ = gen_candidates_ga(outside, acq, box[0], box[1], options={**options, "seed": 0})
+    assert ((X >= 0) & (X <= 1)).all()

@@ -244,3 +244,8 @@ def test_log_outcome_is_a_gp_option_written_only_when_on():
     assert logged.result_fields()["bo"]["gp"]["log_outcome"] is True
     with pytest.raises(ConfigError, match="bo.gp.log_outcome"):
         config_from_dict(with_("bo.gp", {"log_outcome": "yes"}))
+
+
+def test_a_negative_lower_bound_weight_is_a_config_error():
+    with pytest.raises(ConfigError, match="bo.acquisition_options.A"):
+        config_from_dict(with_("bo.acquisition_options", {"A": -2.0}))

@@ -170,3 +170,33 @@ def test_the_recommended_config_is_the_studys_trust_region_method():
     study = wmbo_config(builtin_problem("washer_9dv"), METHODS["wmbo_logei_tr_2lhs"], 0)
     assert config.result_fields() == study.result_fields()
     assert config.bo.trust_region and (config.bo.n_init, config.bo.n_iter) == (20, 100)
+
+
+def test_plain_botorch_goes_on_while_every_evaluation_so_far_failed():
+    from wm_bo.experiment.baselines import BudgetExhausted, run_botorch_qlognei
+
+    class FailingFirst:
+        """An evaluate whose first 5 points fail (NaN), then a bowl; budget 8."""
+
+        budget = 8
+
+        def __init__(self):
+            self.points = []
+
+        def __call__(self, U, phase):
+            if len(self.points) >= self.budget:
+                raise BudgetExhausted
+            U = U[: self.budget - len(self.points)]
+            self.points.extend(U)
+            n = len(self.points)
+            values = ((U - 0.3) ** 2).sum(-1)
+            return np.where(np.arange(n - len(U), n) < 5, np.nan, values)
+
+    evaluate = FailingFirst()
+    with pytest.raises(BudgetExhausted):
+        run_botorch_qlognei(evaluate, 2, 4, seed=0)
+    assert len(evaluate.points) == 8  # the whole budget, not a crash at the first GP
+    again = FailingFirst()
+    with pytest.raises(BudgetExhausted):
+        run_botorch_qlognei(again, 2, 4, seed=0)
+    np.testing.assert_array_equal(np.array(again.points), np.array(evaluate.points))  # seeded

@@ -29,6 +29,7 @@ A researcher adds one with :func:`register_acquisition`; see ``docs/extending.md
 from __future__ import annotations
 
 import importlib
+import math
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -227,6 +228,8 @@ def lower_bound(
         ``qUpperConfidenceBound(beta=A**2)`` on the negated objective.
 
     """
+    if not (math.isfinite(A) and A >= 0):  # beta = A**2 would turn a negative A into |A|
+        raise ValueError(f"lb's A must be finite and >= 0, got {A}")
     if context.analytic and not mc:
         return UpperConfidenceBound(context.model, beta=A**2, maximize=False)
     return qUpperConfidenceBound(context.model, beta=A**2, **_mc_kwargs(context, mc_samples))

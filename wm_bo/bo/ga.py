@@ -420,15 +420,18 @@ def gen_candidates_ga(
     Example:
         >>> candidates, value = optimize_acqf(
         ...     acqf, bounds, q=1, num_restarts=1, raw_samples=512,
-        ...     gen_candidates=gen_candidates_ga, options={"seed": 0, "polish": True},
+        ...     gen_candidates=gen_candidates_ga, options={"ga_seed": 0, "polish": True},
         ... )
 
     Args:
         initial_conditions: ``b x q x d`` starting candidate sets.
         acquisition_function: Acquisition function to maximise.
         lower_bounds: Lower bounds, a float or ``d`` tensor (required: the GA needs a box).
+            Initial conditions outside the bounds are clamped into them.
         upper_bounds: Upper bounds, a float or ``d`` tensor (required).
-        options: ``GAOptions`` fields by name, plus ``"seed"`` (int, default 0) and
+        options: ``GAOptions`` fields by name, plus ``"ga_seed"`` (int, default 0; through
+            ``optimize_acqf`` it must be this key: BoTorch keeps ``"seed"`` for its start
+            points and passes it on to no generator; called directly, ``"seed"`` works too).
             ``"sequential"`` is not accepted here (joint optimisation only).
         fixed_features: Not supported; must be empty.
         timeout_sec: Wall-time limit for the GA, seconds.
@@ -452,14 +455,16 @@ def gen_candidates_ga(
         ]
     )
     options = dict(options or {})
-    seed = int(options.pop("seed", 0))
+    # optimize_acqf keeps "seed" for its own start points and passes it on to no generator.
+    seed = int(options.pop("ga_seed", options.pop("seed", 0)))
     generator = torch.Generator(device=X.device).manual_seed(seed)
     return _acquisition_ga(
         acquisition_function,
         bounds,
         q,
         n_runs=b,
-        initial=X.detach().unsqueeze(1),
+        # Start points outside the box are clamped into it, as BoTorch's own generators do.
+        initial=X.detach().clamp(bounds[0], bounds[1]).unsqueeze(1),
         options=GAOptions.from_mapping(options),
         generator=generator,
         timeout_sec=timeout_sec,

@@ -692,7 +692,8 @@ def supports_cached_moments(model: object) -> TypeGuard[SingleTaskGP]:
         and not model.training
         and model.num_outputs == 1
         and isinstance(model.mean_module, ConstantMean)
-        and type(model.input_transform) is Normalize
-        and isinstance(model.outcome_transform, Standardize)
+        # getattr: a GP built without a transform has no such attribute at all.
+        and type(getattr(model, "input_transform", None)) is Normalize
+        and isinstance(getattr(model, "outcome_transform", None), Standardize)
         and model.train_inputs[0].ndim == 2
     )

@@ -209,6 +209,12 @@ def run_botorch_qlognei(evaluate: Evaluate, d: int, n_init: int, seed: int) -> N
     for iteration in itertools.count():
         torch.manual_seed(derive_seed(seed, 7, iteration))
         train_X, train_y = training_data(X, y, "worst")
+        if train_y.numel() < 2:  # every evaluation so far failed (or one did not): no GP
+            generator = torch.Generator().manual_seed(derive_seed(seed, 7, iteration))
+            candidate = torch.rand(1, d, generator=generator, dtype=X.dtype)
+            X = torch.cat([X, candidate])
+            y = torch.cat([y, torch.as_tensor(evaluate(candidate.numpy(), "infill"))])
+            continue
         model = SingleTaskGP(train_X, -train_y.unsqueeze(-1))
         fit_gpytorch_mll(ExactMarginalLogLikelihood(model.likelihood, model))
         acq = qLogNoisyExpectedImprovement(model, X_baseline=train_X)

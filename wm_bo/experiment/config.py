@@ -481,6 +481,9 @@ def _bo_table(table: Any, space: DesignSpace) -> BOConfig:
         _acquisition_hints(acquisition),
         "bo.acquisition_options",
     )
+    a = bo["acquisition_options"].get("A")
+    if acquisition in ("lb", "qlb") and a is not None and not (math.isfinite(a) and a >= 0):
+        raise ConfigError(f"bo.acquisition_options.A must be a finite number >= 0, got {a}")
     for key, cls in (("ga", GAOptions), ("gp", GPOptions)):
         bo[key] = _typed_table(bo.get(key, {}), _hints(cls), f"bo.{key}")
         try:
