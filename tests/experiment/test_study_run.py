@@ -200,3 +200,12 @@ def test_plain_botorch_goes_on_while_every_evaluation_so_far_failed():
     with pytest.raises(BudgetExhausted):
         run_botorch_qlognei(again, 2, 4, seed=0)
     np.testing.assert_array_equal(np.array(again.points), np.array(evaluate.points))  # seeded
+
+
+def test_peers_are_told_a_failure_as_the_worst_value_seen():
+    from wm_bo.experiment.baselines import _Worst
+
+    worst = _Worst()
+    assert np.isnan(worst(np.nan))  # before any success: a failed trial
+    assert worst(3.0) == 3.0 and worst(1.0) == 1.0
+    assert worst(np.nan) == 3.0 and worst(5.0) == 5.0 and worst(np.nan) == 5.0

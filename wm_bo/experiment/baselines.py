@@ -41,6 +41,11 @@ what comes after it; ``ga_direct`` uses it as its initial population. ``random``
 ``cma_es`` and ``ax_default`` have designs of their own (Ax's default is part of what is
 compared: its centre point and Sobol points).
 
+Failed evaluations: every method is told a failed simulation as the worst value seen so far
+(wm-bo's ``failure_policy="worst"``; CMA-ES, plain BoTorch, Optuna and Ax likewise, the last
+two as a completed trial), so that none learns less from a failure than another; before any
+success Optuna and Ax are told a failed trial.
+
 The peers (``cma``, ``optuna``, ``ax-platform``) are the optional extra ``pip install -e
 .[peers]``; a method whose package is missing reports it through :meth:`Method.missing`.
 """
@@ -166,6 +171,27 @@ def run_cma_es(evaluate: Evaluate, d: int, n_init: int, seed: int) -> None:
 # --- peers with a surrogate ------------------------------------------------------------------
 
 
+class _Worst:
+    """A failed evaluation as the worst value seen so far (NaN until a value is seen).
+
+    What every method of a study is told of a failed simulation: wm-bo's
+    ``failure_policy="worst"``, plain BoTorch and CMA-ES see it so, and Optuna and Ax are told
+    it too, as a completed trial. Told as a failed trial instead (their native way), they
+    learn nothing from it and keep sampling the failing region: on a test whose 40 % of the
+    box fails, TPE's runs failed 22-33 of 40 times against 4-19 told the worst value (8 seeds,
+    one-off check). Only before any success is a failure a failed trial.
+    """
+
+    def __init__(self) -> None:
+        self.value = -math.inf
+
+    def __call__(self, value: float) -> float:
+        if math.isfinite(value):
+            self.value = max(self.value, value)
+            return value
+        return self.value if math.isfinite(self.value) else math.nan
+
+
 def run_optuna(sampler: str, evaluate: Evaluate, d: int, n_init: int, seed: int) -> None:
     """Optuna's ask-and-tell loop; the shared LHS is enqueued as its startup trials."""
     import optuna
@@ -179,10 +205,11 @@ def run_optuna(sampler: str, evaluate: Evaluate, d: int, n_init: int, seed: int)
     distributions: dict[str, optuna.distributions.BaseDistribution] = {
         k: optuna.distributions.FloatDistribution(0.0, 1.0) for k in keys
     }
+    worst = _Worst()
     while True:
         trial = study.ask(distributions)
         u = np.array([trial.params[k] for k in keys])
-        value = float(evaluate(u[None], "initial" if trial.number < n_init else "infill")[0])
+        value = worst(float(evaluate(u[None], "initial" if trial.number < n_init else "infill")[0]))
         if math.isfinite(value):
             study.tell(trial, value)
         else:
@@ -239,10 +266,11 @@ def run_ax_default(evaluate: Evaluate, d: int, n_init: int, seed: int) -> None:
         ]
     )
     client.configure_optimization(objective="-f")
+    worst = _Worst()
     while True:
         for index, parameters in client.get_next_trials(max_trials=1).items():
             u = np.array([float(parameters[k]) for k in keys])
-            value = float(evaluate(u[None], "infill")[0])
+            value = worst(float(evaluate(u[None], "infill")[0]))
             if math.isfinite(value):
                 client.complete_trial(trial_index=index, raw_data={"f": value})
             else:
