@@ -236,7 +236,7 @@ def run_botorch_qlognei(evaluate: Evaluate, d: int, n_init: int, seed: int) -> N
     for iteration in itertools.count():
         torch.manual_seed(derive_seed(seed, 7, iteration))
         train_X, train_y = training_data(X, y, "worst")
-        if train_y.numel() < 2:  # every evaluation so far failed (or one did not): no GP
+        if train_y.numel() == 0:  # every evaluation so far failed: nothing to fit a GP to
             generator = torch.Generator().manual_seed(derive_seed(seed, 7, iteration))
             candidate = torch.rand(1, d, generator=generator, dtype=X.dtype)
             X = torch.cat([X, candidate])
