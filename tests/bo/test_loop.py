@@ -338,7 +338,7 @@ def test_log_outcome_refuses_a_given_value_at_or_below_zero_before_evaluating():
         return fn(X) + 1.0
 
     X0 = torch.tensor([[0.0, 5.0], [5.0, 5.0]], dtype=torch.float64)
-    with pytest.raises(ValueError, match="log_outcome.*<= 0"):
+    with pytest.raises(ValueError, match="log_outcome.*> 0, got -1"):
         minimize(
             f,
             bounds,

@@ -228,22 +228,14 @@ def test_a_composite_takes_a_monte_carlo_acquisition_and_is_written_only_when_on
         config_from_dict(bad)
 
 
-def test_input_warping_is_a_gp_option_written_only_when_on():
+@pytest.mark.parametrize(("option", "bad"), [("input_warping", 1), ("log_outcome", "yes")])
+def test_an_opt_in_gp_option_is_written_only_when_on(option, bad):
     plain = config_from_dict(with_("bo.q", 1))
-    assert "input_warping" not in plain.result_fields()["bo"]["gp"]  # older runs still match
-    warped = config_from_dict(with_("bo.gp", {"input_warping": True}))
-    assert warped.result_fields()["bo"]["gp"]["input_warping"] is True
-    with pytest.raises(ConfigError, match="bo.gp.input_warping"):
-        config_from_dict(with_("bo.gp", {"input_warping": 1}))
-
-
-def test_log_outcome_is_a_gp_option_written_only_when_on():
-    plain = config_from_dict(with_("bo.q", 1))
-    assert "log_outcome" not in plain.result_fields()["bo"]["gp"]  # older runs still match
-    logged = config_from_dict(with_("bo.gp", {"log_outcome": True}))
-    assert logged.result_fields()["bo"]["gp"]["log_outcome"] is True
-    with pytest.raises(ConfigError, match="bo.gp.log_outcome"):
-        config_from_dict(with_("bo.gp", {"log_outcome": "yes"}))
+    assert option not in plain.result_fields()["bo"]["gp"]  # older runs still match
+    on = config_from_dict(with_("bo.gp", {option: True}))
+    assert on.result_fields()["bo"]["gp"][option] is True
+    with pytest.raises(ConfigError, match=f"bo.gp.{option}"):
+        config_from_dict(with_("bo.gp", {option: bad}))
 
 
 def test_a_negative_lower_bound_weight_is_a_config_error():

@@ -464,8 +464,8 @@ class MinimizeInputs:
         if len(self.hyper_given) != X.shape[0]:
             raise ValueError("hyperparameters_init must have one entry per row of X_init")
         given = self.Y_given if self.composite is not None else self.y_given
-        if self.gp.log_outcome and given is not None and (given[torch.isfinite(given)] <= 0).any():
-            raise ValueError("gp.log_outcome models log f: y_init has a finite value <= 0")
+        if self.gp.log_outcome and given is not None:
+            _log_of(given)  # raises for a value <= 0 now, before anything is evaluated
 
     def _check_composite(self) -> None:
         if self.composite not in get_args(Composite):

@@ -154,12 +154,18 @@ def evaluations_to(curve: np.ndarray, best_known: float, p: float) -> float:
     return float(hit[0] + 1) if len(hit) else math.nan
 
 
+def filled(curve: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Best so far with the run's worst value before its first success (as is if none)."""
+    if not np.isfinite(values).any():
+        return curve
+    return np.where(np.isfinite(curve), curve, np.nanmax(values))
+
+
 def area(curve: np.ndarray, values: np.ndarray, best_known: float) -> float:
     """Mean of (best so far − f*) / max(|f*|, 1) over the budget (worst value before a success)."""
     if not np.isfinite(values).any() or not math.isfinite(best_known):
         return math.nan
-    filled = np.where(np.isfinite(curve), curve, np.nanmax(values))
-    return float(np.mean((filled - best_known) / scale(best_known)))
+    return float(np.mean((filled(curve, values) - best_known) / scale(best_known)))
 
 
 def runs_table(runs: list[RunData], best: Mapping[str, BestKnown]) -> pd.DataFrame:
@@ -192,14 +198,6 @@ def runs_table(runs: list[RunData], best: Mapping[str, BestKnown]) -> pd.DataFra
     return pd.DataFrame(rows)
 
 
-def _filled_curve(r: RunData) -> np.ndarray:
-    """Best so far with the run's worst value before its first success (all NaN if none)."""
-    curve = r.best_so_far
-    if not np.isfinite(r.values).any():
-        return curve
-    return np.where(np.isfinite(curve), curve, np.nanmax(r.values))
-
-
 def curves_table(runs: list[RunData]) -> pd.DataFrame:
     """``curves.csv``: median and quartiles of best so far at every evaluation (complete runs).
 
@@ -211,7 +209,7 @@ def curves_table(runs: list[RunData]) -> pd.DataFrame:
         group = [r for r in runs if (r.task.problem.id, r.task.method) == (problem_id, method)]
         # Before a run's first success its worst value stands in (as in the area), so that
         # every point of a curve is over the same runs and the median never rises.
-        curves = np.array([_filled_curve(r) for r in group if r.complete])
+        curves = np.array([filled(r.best_so_far, r.values) for r in group if r.complete])
         if not len(curves):
             continue
         with np.errstate(all="ignore"):
