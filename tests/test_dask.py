@@ -16,7 +16,7 @@ import procs
 import pytest
 from procs import N_ROWS, fault_config
 
-from wm_bo.errors import FaultWarning
+from wm_bo.errors import FaultWarning, RunStoppedError
 from wm_bo.evaluators import WORKER_ENVIRON, WORKER_INTERVALS, WORKER_PROFILE, DaskEvaluator
 from wm_bo.experiment.config import load_config
 from wm_bo.experiment.runner import run_optimization
@@ -38,7 +38,7 @@ SCHEDULER_ENV = {
 class Cluster:
     """``dask scheduler`` and ``n`` ``dask worker`` processes on 127.0.0.1."""
 
-    def __init__(self, n_workers=2):
+    def __init__(self, n_workers=2, nanny=True):
         self.port = procs.free_port()
         self.address = f"tcp://127.0.0.1:{self.port}"
         env = {**os.environ, **SCHEDULER_ENV}
@@ -53,7 +53,8 @@ class Cluster:
         self.workers = [
             subprocess.Popen(
                 [procs.DASK, "worker", self.address, "--nthreads", "1", "--nworkers", "1"]
-                + ["--host", "127.0.0.1", "--no-dashboard"],
+                + ["--host", "127.0.0.1", "--no-dashboard"]
+                + ([] if nanny else ["--no-nanny"]),
                 **quiet_worker,
             )
             for _ in range(n_workers)
@@ -201,6 +202,42 @@ def test_the_timeout_counts_from_a_tasks_start_not_from_its_wait():
     assert out[:2] == [2.0, 2.0]
     assert out[2] == "lost: timeout: still running after 3 s"
     assert out[3] == 0.1
+
+
+def test_a_hung_task_ends_its_worker_without_a_nanny_and_no_worker_left_stops_the_run(
+    monkeypatch,
+):
+    """A worker started with --no-nanny cannot be restarted: the timed-out task's worker is
+    ended (its thread would hold the task for ever) and the run goes on on the other one;
+    once no worker is left, the run stops with a clear error instead of waiting for ever."""
+
+    def task(seconds):
+        time.sleep(seconds)
+        return seconds
+
+    bare = Cluster(n_workers=2, nanny=False)
+    try:
+        with DaskEvaluator(bare.address, timeout_s=3.0) as ev:
+            with warnings.catch_warnings(record=True) as seen:
+                warnings.simplefilter("always")
+                out = list(ev.imap(task, [60.0, 0.1, 0.2], failed=_lost))
+            assert out == ["lost: timeout: still running after 3 s", 0.1, 0.2]
+            messages = [str(w.message) for w in seen if issubclass(w.category, FaultWarning)]
+            assert any("has no nanny to restart it" in m for m in messages), messages
+            deadline = time.monotonic() + 30
+            while all(w.poll() is None for w in bare.workers) and time.monotonic() < deadline:
+                time.sleep(0.2)
+            assert sum(w.poll() is not None for w in bare.workers) == 1, "no worker was ended"
+
+            monkeypatch.setattr("wm_bo.evaluators.NO_WORKERS_S", 2.0)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", FaultWarning)
+                start = time.monotonic()
+                with pytest.raises(RunStoppedError, match="has had no worker for 2 s"):
+                    list(ev.imap(task, [60.0, 0.1], failed=_lost))
+            assert time.monotonic() - start < 30
+    finally:
+        bare.close()
 
 
 # --- a study's runs on the cluster (wm-bo study --scheduler) ---

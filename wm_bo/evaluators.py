@@ -103,6 +103,11 @@ evaluations', plus the scheduler's and client's), 25-31 ms at these (4 interleav
 the evaluations. A memory limit is then enforced within a second instead of 0.1 s."""
 CONNECT_TIMEOUT_S = 10.0
 """How long (s) a Dask client tries to reach a scheduler before the address counts as wrong."""
+NO_WORKERS_S = 60.0
+"""How long (s) a Dask scheduler may have no worker while evaluations wait before the run stops.
+
+Long enough for a nanny to start a fresh worker (seconds) or a user to start one; without a
+limit a run whose workers are all gone would wait for ever."""
 
 Failed = Callable[[Any, str, float], Any]
 """``failed(item, reason, elapsed_s)``: the result that stands for an item lost to a fault."""
@@ -545,6 +550,7 @@ class DaskEvaluator(_Closing):
         self.address = address
         self.workers = max(1, sum(self._client.nthreads().values()))
         self._capacity = (self.workers, time.monotonic())
+        self._no_workers_since: float | None = None
         self._mine: set[str] = set()  # keys of the tasks in flight
         self._since: dict[str, float] = {}  # task key: when its start event arrived
         self._where: dict[str, str] = {}  # task key: the worker that runs it
@@ -596,12 +602,21 @@ class DaskEvaluator(_Closing):
         of after a round trip through the client. More would gain nothing and would be
         queued at the scheduler instead.
         """
+        self.check()
+        return 2 * max(1, self._capacity[0])
+
+    def _poll_workers(self) -> None:
+        """Refresh the scheduler's worker-thread count (at most every ``POLL_S``)."""
         n, when = self._capacity
-        if time.monotonic() - when > POLL_S:
-            self.check()
-            n = max(1, sum(self._client.nthreads().values()))
-            self._capacity = (n, time.monotonic())
-        return 2 * n
+        now = time.monotonic()
+        if now - when <= POLL_S:
+            return
+        n = sum(self._client.nthreads().values())
+        self._capacity = (n, now)
+        if n:
+            self._no_workers_since = None
+        elif self._no_workers_since is None:
+            self._no_workers_since = now
 
     def submit(self, fn: Callable[[Any], Any], item: Any) -> Any:
         """Submit one task, which reports its start."""
@@ -657,8 +672,24 @@ class DaskEvaluator(_Closing):
         self._forget(handle.key)
         try:
             self._client.cancel(handle)
-            if where:
-                self._client.restart_workers([where], raise_for_error=False)
+            if not where:
+                return
+            info = self._client.scheduler_info(n_workers=-1)["workers"].get(where)
+            if info is None:  # the worker is gone already
+                return
+            if info.get("nanny") is None:
+                # A thread cannot be stopped, and with no nanny nothing restarts the process:
+                # it is ended, or its one thread would hold the task for ever.
+                self._client.run(_end_worker, workers=[where], on_error="ignore")
+                warnings.warn(
+                    f"the Dask worker {where} has no nanny to restart it (started with "
+                    "--no-nanny), so it was ended to stop the evaluation; start workers with "
+                    "their nanny (the default) to keep their number",
+                    FaultWarning,
+                    stacklevel=2,
+                )
+                return
+            self._client.restart_workers([where], raise_for_error=False)
         except (OSError, KeyError):
             # The scheduler went away (check() says so), or the worker did (a KeyError
             # inside restart_workers): either way it no longer runs the task.
@@ -672,12 +703,27 @@ class DaskEvaluator(_Closing):
             self._client.cancel(handles)
 
     def check(self) -> None:
-        """Raise :class:`RunStoppedError` if the client lost its scheduler."""
+        """Raise :class:`RunStoppedError` if the workers can no longer be reached.
+
+        That is, the client lost its scheduler, or the scheduler has had no worker for
+        ``NO_WORKERS_S`` while tasks of this evaluator wait.
+        """
         if self._client.status != "running":
             raise RunStoppedError(
                 f"lost the Dask scheduler at {self.address} (client {self._client.status}); "
                 "every finished evaluation is recorded: start the scheduler and workers "
                 "again and rerun with --resume"
+            )
+        try:
+            self._poll_workers()
+        except OSError as err:
+            raise RunStoppedError(f"lost the Dask scheduler at {self.address}: {err}") from None
+        since = self._no_workers_since
+        if self._mine and since is not None and time.monotonic() - since > NO_WORKERS_S:
+            raise RunStoppedError(
+                f"the Dask scheduler at {self.address} has had no worker for "
+                f"{NO_WORKERS_S:g} s; every finished evaluation is recorded: start workers "
+                "(with their nanny, the default) and rerun with --resume"
             )
 
     # --- the evaluator ---
@@ -719,6 +765,11 @@ def connect(address: str, field: str) -> Any:
             f"no Dask scheduler answers at {address} ({field}) within {CONNECT_TIMEOUT_S:g} s "
             f"({err}); allowed: the address of a running scheduler, e.g. tcp://host:8786"
         ) from None
+
+
+def _end_worker() -> None:
+    """End the worker process at once (run in its event loop, beside a hung task's thread)."""
+    os._exit(1)
 
 
 def _announced(fn: Callable[[T], R], item: T) -> R:
