@@ -90,6 +90,11 @@ def test_resume_after_a_kill_gives_the_uninterrupted_history(smoke_cli, tmp_path
     proc.wait()
     done = len(read_history(history))
     assert 6 <= done < 8, "the run should have been killed before it finished"
+    # A killed run has no summary.json yet; its figures are drawn so far from its config.
+    figs = wm_bo("figures", out)
+    assert figs.returncode == 0, figs.stderr
+    assert (out / "figures" / "convergence.png").stat().st_size > 0
+    assert not (out / "figures" / "optimum.md").exists()
     run = wm_bo("optimize", SMOKE, "--out", out, "--resume", "--quiet")
     assert run.returncode == 0, run.stderr
     resumed = read_history(history).drop(columns=list(TIMING_COLUMNS))

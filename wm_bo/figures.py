@@ -120,38 +120,88 @@ def plot_sweep(sweep: pd.DataFrame, path: str | Path) -> Path:
 def paper_iterations(history: pd.DataFrame) -> pd.DataFrame:
     """Per paper iteration (0 = standard, k = k-th infill): the best so far and the sample.
 
+    A run with no standard row (a study's baselines) starts at iteration 1; a run with
+    neither standard nor infill rows (an initial design alone) is given by evaluation.
+
     Returns:
-        Columns ``iteration``, ``best_so_far_mm`` (at iteration k, over the standard, the LHS
-        and infills 1..k) and ``objective_mm`` (of the point evaluated at that iteration).
+        Columns ``iteration`` (the paper iteration, or the evaluation number for an initial
+        design alone), ``phase``, ``best_so_far_mm`` (at iteration k, over the standard, the
+        LHS and infills 1..k) and ``objective_mm`` (of the point evaluated at that
+        iteration).
 
     """
-    standard = history[history["phase"] == "standard"]
-    infill = history[history["phase"] == "infill"]
-    rows = [standard.iloc[:1], infill]
-    out = pd.concat(rows)[["infill_iteration", "best_so_far_mm", "objective_mm"]]
-    return out.rename(columns={"infill_iteration": "iteration"}).reset_index(drop=True)
+    cols = ["infill_iteration", "phase", "best_so_far_mm", "objective_mm"]
+    shown = history["phase"].isin(("standard", "infill"))
+    if not shown.any():
+        out = history[["iteration", "phase", "best_so_far_mm", "objective_mm"]]
+        return out.reset_index(drop=True)
+    standard = history[history["phase"] == "standard"].iloc[:1]
+    rows = pd.concat([standard, history[history["phase"] == "infill"]])[cols]
+    return rows.rename(columns={"infill_iteration": "iteration"}).reset_index(drop=True)
+
+
+def _iteration_axis(history: pd.DataFrame) -> str:
+    """The x label of a plot against :func:`paper_iterations`."""
+    phases = set(history["phase"])
+    if not phases & {"standard", "infill"}:
+        return "evaluation (initial design only)"
+    return "iteration (0 = standard)" if "standard" in phases else "iteration"
+
+
+def best_row(history: pd.DataFrame) -> int | None:
+    """Position of the first row with the lowest finite objective; None if none succeeded."""
+    y = history["objective_mm"].to_numpy(float)
+    finite = np.isfinite(y)
+    if not finite.any():
+        return None
+    return int(np.flatnonzero(y == y[finite].min())[0])
+
+
+def _found_text(history: pd.DataFrame, row: int) -> str:
+    """Where the best row lies, in the paper's numbering."""
+    found = history.iloc[row]
+    if found["phase"] == "infill":
+        return f"iteration {int(found['infill_iteration'])}"
+    if found["phase"] == "standard":
+        return "iteration 0 (standard)"
+    return f"{found['phase']} point (evaluation {int(found['iteration'])})"
 
 
 def plot_convergence(runs: Mapping[str, pd.DataFrame], path: str | Path, title: str = "") -> Path:
-    """Figs 10, 14: one panel per run, best so far (mm) against the paper iteration."""
+    """Figs 10, 14: one panel per run, best so far (mm) against the paper iteration.
+
+    The marker sits where the best so far first reaches the run's best and its label says
+    where that point was evaluated (an infill iteration, or a point of the initial design).
+    A run with no successful evaluation has no best-so-far line and says so.
+    """
     fig = Figure(figsize=(5.0 * len(runs), 3.8))
     axes = np.atleast_1d(fig.subplots(1, len(runs), squeeze=False)[0])
     for i, (ax, (label, history)) in enumerate(zip(axes, runs.items(), strict=True)):
         it = paper_iterations(history)
-        ax.plot(it["iteration"][1:], it["objective_mm"][1:], ".", color="0.6", label="sample")
-        ax.step(
-            it["iteration"],
-            it["best_so_far_mm"],
-            where="post",
-            color=OPTIMUM_COLOR,
-            label="best so far",
-        )
-        best = it["best_so_far_mm"].iloc[-1]
-        first = int(it.loc[np.isclose(it["best_so_far_mm"], best), "iteration"].iloc[0])
-        ax.plot(
-            [first], [best], "o", color=STANDARD_COLOR, label=f"{best:.4f} mm at iteration {first}"
-        )
-        ax.set(xlabel="iteration (0 = standard)", ylabel="max |X| (mm)")
+        sample = it[it["phase"] != "standard"]
+        ax.plot(sample["iteration"], sample["objective_mm"], ".", color="0.6", label="sample")
+        row = best_row(history)
+        if row is None:
+            ax.text(0.5, 0.5, "no successful evaluation", transform=ax.transAxes, ha="center")
+        else:
+            ax.step(
+                it["iteration"],
+                it["best_so_far_mm"],
+                where="post",
+                color=OPTIMUM_COLOR,
+                label="best so far",
+            )
+            best = float(history["objective_mm"].iloc[row])
+            reached = it["best_so_far_mm"].to_numpy(float) <= best
+            first = it["iteration"].iloc[int(np.argmax(reached))] if reached.any() else 0
+            ax.plot(
+                [first],
+                [best],
+                "o",
+                color=STANDARD_COLOR,
+                label=f"{best:.4f} mm at {_found_text(history, row)}",
+            )
+        ax.set(xlabel=_iteration_axis(history), ylabel="max |X| (mm)")
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         _style_panel(ax, i, label)
     return _save(fig, path, title)
@@ -182,30 +232,47 @@ def plot_standard_vs_optimum(
 
 
 def plot_dv_traces(
-    history: pd.DataFrame, space: DesignSpace, path: str | Path, title: str = ""
+    history: pd.DataFrame,
+    space: DesignSpace,
+    path: str | Path,
+    title: str = "",
+    *,
+    damping_unit: str | None = None,
 ) -> Path:
     """Figs 12, 13, 16, 17: each DV against the paper iteration (0 = standard).
 
     Dots are the sampled points; the step line is the DV value of the best design so far,
-    which jumps to the optimum at the iteration that found it (the paper's "abrupt change").
+    which jumps to the optimum at the iteration that found it (the paper's "abrupt change"),
+    and is absent before the first successful evaluation. ``damping_unit`` is the unit C was
+    simulated in (the model's ``damping_unit``; None: the default model's), which the C
+    panel names beside Table 1's.
     """
     n = space.dim
     cols = min(n, 3)
     rows = -(-n // cols)
     fig = Figure(figsize=(4.2 * cols, 3.0 * rows))
     axes = fig.subplots(rows, cols, squeeze=False).ravel()
-    positions = np.flatnonzero(history["phase"].isin(("standard", "infill")).to_numpy())
+    shown = history["phase"].isin(("standard", "infill")).to_numpy()
+    positions = np.flatnonzero(shown) if shown.any() else np.arange(len(history))
     trace = history.iloc[positions]
-    it = trace["infill_iteration"].to_numpy()
+    it = (trace["infill_iteration"] if shown.any() else trace["iteration"]).to_numpy()
     # The design holding the best so far after each of those rows (LHS points included).
-    best_rows = history.iloc[_best_so_far_index(history["objective_mm"].to_numpy(float))[positions]]
+    y = history["objective_mm"].to_numpy(float)
+    best_rows = history.iloc[_best_so_far_index(y)[positions]]
+    succeeded = np.fmin.accumulate(np.where(np.isfinite(y), y, np.inf))[positions] < np.inf
     for i, (ax, name) in enumerate(zip(axes, space.names, strict=False)):
         dv = DV_BY_NAME[name]
         ax.plot(it, trace[name], ".", color="0.6", label="sample")
-        ax.step(it, best_rows[name], where="post", color=OPTIMUM_COLOR, label="best design")
+        best_value = np.where(succeeded, best_rows[name].to_numpy(float), np.nan)
+        ax.step(it, best_value, where="post", color=OPTIMUM_COLOR, label="best design")
         for bound in (dv.lower, dv.upper):
             ax.axhline(bound, color="0.3", ls="--", lw=0.7)
-        ax.set(xlabel="iteration (0 = standard)", ylabel=f"{name} ({dv.unit})")
+        unit = dv.unit
+        if name == "C":
+            # Table 1 prints kgf.s/mm; the unit it is simulated in is a model parameter
+            # (docs/model.md, "Damping units"), as the optimum table says too.
+            unit = f"{damping_unit or DEFAULT_PARAMETERS.damping_unit}; Table 1: {dv.unit}"
+        ax.set(xlabel=_iteration_axis(history), ylabel=f"{name} ({unit})")
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.set_title(f"{_panel_label(i)} {dv.label}", fontsize=9)
         ax.grid(alpha=0.3)

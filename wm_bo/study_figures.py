@@ -54,12 +54,20 @@ def plot_study_convergence(
 def plot_final_best(
     runs: pd.DataFrame, path: str | Path, title: str = "", ylabel: str = ""
 ) -> Path:
-    """Final best per method: a box plot with every run as a point."""
+    """Final best per method: a box plot with every run as a point.
+
+    A run with no successful evaluation has no final best; a method's label counts them.
+    """
     methods = list(dict.fromkeys(runs["method"]))
     fig = Figure(figsize=(max(5.0, 0.7 * len(methods) + 2), 4.5))
     ax = fig.subplots()
-    data = [runs.loc[runs["method"] == m, "final_best"].dropna().to_numpy() for m in methods]
-    ax.boxplot(data, tick_labels=methods, showfliers=False)
+    finals = [runs.loc[runs["method"] == m, "final_best"].to_numpy(dtype=float) for m in methods]
+    data = [f[np.isfinite(f)] for f in finals]
+    labels = [
+        m + (f"\n({n} without success)" if (n := int((~np.isfinite(f)).sum())) else "")
+        for m, f in zip(methods, finals, strict=True)
+    ]
+    ax.boxplot(data, tick_labels=labels, showfliers=False)
     rng = np.random.default_rng(0)  # jitter only; fixed so the figure is reproducible
     for i, values in enumerate(data, start=1):
         ax.plot(i + rng.uniform(-0.15, 0.15, len(values)), values, ".", color="tab:blue", ms=4)

@@ -257,6 +257,19 @@ def test_curves_and_medians_count_every_run_at_every_evaluation(killed_and_resum
     first = np.fmin.accumulate(run.values)[:3]
     np.testing.assert_allclose(curves["median"].to_numpy()[:3], (first + worst) / 2)
     assert (np.diff(curves["median"]) <= 0).all()  # over the same runs, it never rises
+    # A run with no success at all counts too, at the worst value of the method's runs.
+    never = dataclasses.replace(run, values=np.full(len(run.values), np.nan))
+    three = curves_table([run, failed_first, never])
+    assert (three["n_runs"] == 3).all()
+    stand_in = np.full(len(run.values), max(np.nanmax(run.values), worst))
+    np.testing.assert_allclose(
+        three["q75"].to_numpy(),
+        np.percentile(
+            [np.fmin.accumulate(run.values), curves_table([failed_first])["median"], stand_in],
+            75,
+            axis=0,
+        ),
+    )
     # A run that misses a target counts as budget + 1 in the median evaluations to it.
     table = pd.DataFrame(
         {

@@ -1,5 +1,6 @@
 """One study run: every method writes an ordinary run folder, resumes exactly, shares the LHS."""
 
+import dataclasses
 import shutil
 
 import numpy as np
@@ -104,6 +105,12 @@ def test_a_small_init_method_keeps_the_budget_and_draws_its_own_lhs(tmp_path):
     double = METHODS["wmbo_logei_tr_2lhs"]
     twice = wmbo_config(builtin_problem("washer_9dv"), double, 0)
     assert (twice.bo.n_init, twice.bo.n_iter, twice.bo.trust_region) == (20, 100, True)
+    # A standard design that trains the GP is one of the budget's evaluations.
+    problem = builtin_problem("washer_5dv")
+    bo = dataclasses.replace(problem.config.bo, include_standard=True)
+    with_standard = dataclasses.replace(problem, config=dataclasses.replace(problem.config, bo=bo))
+    own = wmbo_config(with_standard, METHODS["wmbo_ei"], 0)
+    assert 1 + own.bo.n_init + own.bo.n_iter == problem.budget == 70
     # The factor is part of the run's fingerprint, and absent where it is 1 (older runs).
     assert double.fingerprint()["small_init_factor"] == 2
     assert "small_init_factor" not in METHODS["wmbo_logei_tr"].fingerprint()

@@ -279,7 +279,9 @@ def _report_table(
 ) -> list[str]:
     table = TABLES[study]
     lines = [f"## Table {table.removeprefix('table')} ({study}: {', '.join(runs.values())})", ""]
-    lines += [markdown_table(pd.read_csv(out_dir / "tables" / f"{table}.csv", index_col=0)), ""]
+    # The table as written (its .md): read back from the CSV, a column holding one text cell
+    # (an optimum found in the LHS) would turn every number in it to text.
+    lines += [(out_dir / "tables" / f"{table}.md").read_text().rstrip("\n"), ""]
     for label, case in runs.items():
         best = best_point(summaries[case])
         dvs = list(summaries[case].dvs)
@@ -461,6 +463,7 @@ def _study_figures_and_table(
             space,
             figs / f"fig{number}_dv_traces_{case}.png",
             f"{study}, {label}",
+            damping_unit=summaries[case].damping_unit,
         )
     ours = optimum_table(
         {label: summaries[c] for label, c in runs.items()},

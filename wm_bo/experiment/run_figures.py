@@ -11,10 +11,11 @@ from pathlib import Path
 
 import pandas as pd
 
+from wm_bo.errors import MissingFileError
 from wm_bo.experiment.records import BestPoint, RunSummary, SimulationSummary
 from wm_bo.experiment.runner import BEST_TIMESERIES, STANDARD_TIMESERIES
 from wm_bo.experiment.single import RESPONSE_PLOT, TIMESERIES
-from wm_bo.experiment.store import HISTORY, SUMMARY, read_history
+from wm_bo.experiment.store import HISTORY, RUN_CONFIG, SUMMARY, read_history, read_json
 from wm_bo.experiment.sweep import SWEEP_CSV, SWEEP_PLOT, trend_directions
 from wm_bo.figures import (
     optimum_table,
@@ -41,14 +42,16 @@ def figures_for_dir(run_dir: str | Path) -> list[Path]:
     """
     run_dir = Path(run_dir)
     if (run_dir / HISTORY).exists():
-        summary = RunSummary.from_json(run_dir / SUMMARY)
+        summary = _summary_or_config(run_dir)
         history = read_history(run_dir / HISTORY)
         space = summary.space
         name = summary.name
         out = run_dir / "figures"
         paths = [
             plot_convergence({name: history}, out / "convergence.png"),
-            plot_dv_traces(history, space, out / "dv_traces.png", name),
+            plot_dv_traces(
+                history, space, out / "dv_traces.png", name, damping_unit=summary.damping_unit
+            ),
         ]
         if (run_dir / BEST_TIMESERIES).exists():
             paths.append(
@@ -80,6 +83,36 @@ def figures_for_dir(run_dir: str | Path) -> list[Path]:
     raise FileNotFoundError(
         f"{run_dir}: no {HISTORY}, {SWEEP_CSV} or {TIMESERIES}; allowed: a folder written by "
         "wm-bo optimize, sweep or simulate"
+    )
+
+
+def _summary_or_config(run_dir: Path) -> RunSummary:
+    """The run's ``summary.json``, or for an unfinished run what its ``config.json`` says.
+
+    A run killed or still running has no summary yet; its figures are drawn so far from the
+    config (no best point, so no optimum table).
+
+    Raises:
+        MissingFileError: if there is no summary and the config is not an ``optimize`` run's.
+
+    """
+    if (run_dir / SUMMARY).exists() or not (run_dir / RUN_CONFIG).exists():
+        return RunSummary.from_json(run_dir / SUMMARY)
+    config = read_json(run_dir / RUN_CONFIG)
+    if not isinstance(config, dict) or "dvs" not in config:
+        raise MissingFileError(
+            f"{run_dir / SUMMARY} does not exist; allowed: a finished run, or an optimize "
+            "run's folder (its config.json names its DVs)"
+        )
+    return RunSummary(
+        name=run_dir.name,
+        complete=False,
+        seed=int(config.get("seed", 0)),
+        n_evaluations=0,
+        n_failed=0,
+        best=None,
+        standard=None,
+        config=config,
     )
 
 

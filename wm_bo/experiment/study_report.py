@@ -201,17 +201,29 @@ def runs_table(runs: list[RunData], best: Mapping[str, BestKnown]) -> pd.DataFra
 def curves_table(runs: list[RunData]) -> pd.DataFrame:
     """``curves.csv``: median and quartiles of best so far at every evaluation (complete runs).
 
-    Before a run's first successful evaluation its worst value stands in, as in the area.
+    Before a run's first successful evaluation its worst value stands in, as in the area; a
+    run with no successful evaluation holds the worst value of the method's runs throughout.
     """
     frames = []
     keys = list(dict.fromkeys((r.task.problem.id, r.task.method) for r in runs))
     for problem_id, method in keys:
         group = [r for r in runs if (r.task.problem.id, r.task.method) == (problem_id, method)]
         # Before a run's first success its worst value stands in (as in the area), so that
-        # every point of a curve is over the same runs and the median never rises.
-        curves = np.array([filled(r.best_so_far, r.values) for r in group if r.complete])
-        if not len(curves):
+        # every point of a curve is over the same runs and the median never rises; a run with
+        # no success at all holds the group's worst value throughout (it counts in n_runs).
+        done = [r for r in group if r.complete]
+        if not done:
             continue
+        seen = np.concatenate([r.values for r in done])
+        worst = float(np.nanmax(seen)) if np.isfinite(seen).any() else math.nan
+        curves = np.array(
+            [
+                filled(r.best_so_far, r.values)
+                if np.isfinite(r.values).any()
+                else np.full(len(r.values), worst)
+                for r in done
+            ]
+        )
         with np.errstate(all="ignore"):
             q25, median, q75 = np.nanpercentile(curves, [25, 50, 75], axis=0)
         frames.append(
@@ -508,6 +520,10 @@ def write_report(
         "after the 5-DV budget is reported beside it, outside the Holm family.",
         f"- Holm correction over all the tests of both claims; a test supports its claim when "
         f"its Holm p < {ALPHA}. Effects come with a 95 % percentile bootstrap interval.",
+        "- rank_effect: under claim 1 (paired), the matched-pairs rank-biserial correlation "
+        "of EI − LB, from −1 to 1, negative in the claim's direction; under claim 2 "
+        "(unpaired), the probability that a 9-DV run's final best is below a 5-DV run's "
+        "(ties count half), from 0 to 1, above 0.5 in the claim's direction.",
         "",
         "## Best known values",
         "",

@@ -103,12 +103,16 @@ def wmbo_config(problem: Problem, method: Method, seed: int) -> Any:
     """The case-study config of a wm-bo method on a washer problem."""
     assert problem.config is not None and method.acquisition is not None
     config = problem.config
-    n_init = method.initial_size(problem.n_init, problem.dim, problem.budget)
+    # A standard design that trains the GP is one of the budget's evaluations.
+    standard = int(config.bo.include_standard)
+    n_init = min(
+        method.initial_size(problem.n_init, problem.dim, problem.budget), problem.budget - standard
+    )
     tr = method.trust_region
     bo = dataclasses.replace(
         config.bo,
         n_init=n_init,
-        n_iter=problem.budget - n_init,
+        n_iter=problem.budget - n_init - standard,
         trust_region=dict(tr) if isinstance(tr, Mapping) else tr,
         composite=method.composite,
         acquisition=method.acquisition,

@@ -1,0 +1,101 @@
+"""The run figures draw what the history holds: every sample, the best so far, the point that
+found the best, on the histories a user meets (a study's baselines without a standard row, an
+initial design alone, a run whose every evaluation failed, a failed standard)."""
+
+import numpy as np
+import pandas as pd
+import pytest
+from matplotlib.figure import Figure
+
+import wm_bo.figures as figures
+from wm_bo.design_space import DV_BY_NAME, DesignSpace
+
+
+def history(phases, values, names=("W", "K")):
+    """A ``history.csv`` frame: one row per phase, with its objective (NaN: failed)."""
+    values = np.asarray(values, dtype=float)
+    infill = np.cumsum([p == "infill" for p in phases]) * [p == "infill" for p in phases]
+    start = 0 if phases[0] == "standard" else 1
+    rng = np.random.default_rng(0)
+    frame = pd.DataFrame(
+        {
+            "iteration": np.arange(start, start + len(phases)),
+            "infill_iteration": infill,
+            "phase": phases,
+            "objective_mm": values,
+            "best_so_far_mm": np.fmin.accumulate(values),
+        }
+    )
+    for name in names:
+        dv = DV_BY_NAME[name]
+        frame[name] = rng.uniform(dv.lower, dv.upper, len(phases))
+    return frame
+
+
+@pytest.fixture
+def drawn(monkeypatch):
+    """The figures each plot function saved, kept instead of written only as PNG."""
+    saved = []
+    real = figures._save
+
+    def keep(fig: Figure, path, title=""):
+        saved.append(fig)
+        return real(fig, path, title)
+
+    monkeypatch.setattr(figures, "_save", keep)
+    return saved
+
+
+def lines(fig):
+    ax = fig.axes[0]
+    return {line.get_label(): line for line in ax.get_lines()}
+
+
+def test_a_baseline_without_a_standard_row_shows_every_sample(drawn, tmp_path):
+    h = history(["infill"] * 5, [5.0, 3.0, 4.0, 2.0, 2.5])
+    figures.plot_convergence({"random": h}, tmp_path / "c.png")
+    got = lines(drawn[0])
+    np.testing.assert_array_equal(got["sample"].get_xdata(), [1, 2, 3, 4, 5])
+    (marker,) = [k for k in got if k.startswith("2.0000 mm")]
+    assert marker == "2.0000 mm at iteration 4"
+    assert drawn[0].axes[0].get_xlabel() == "iteration"
+
+
+def test_the_marker_names_an_initial_point_and_an_exact_iteration(drawn, tmp_path):
+    phases = ["standard", "initial", "initial", "infill", "infill"]
+    found_in_lhs = history(phases, [6.0, 5.0, 2.0, 3.0, 2.5])
+    # Within np.isclose's 1e-5 of the best, one iteration earlier: not the best.
+    near_tie = history(phases, [6.0, 5.0, 4.0, 2.889657, 2.889637])
+    figures.plot_convergence({"a": found_in_lhs, "b": near_tie}, tmp_path / "c.png")
+    labels = [[ln.get_label() for ln in ax.get_lines()] for ax in drawn[0].axes]
+    assert "2.0000 mm at initial point (evaluation 2)" in labels[0]
+    assert "2.8896 mm at iteration 2" in labels[1]
+    assert drawn[0].axes[0].get_xlabel() == "iteration (0 = standard)"
+
+
+def test_a_run_with_no_success_and_an_initial_design_alone_are_drawn(drawn, tmp_path):
+    failed = history(["standard", "initial", "infill"], [np.nan] * 3)
+    lhs = history(["initial"] * 4, [3.0, 1.0, 2.0, 4.0])
+    figures.plot_convergence({"failed": failed, "lhs": lhs}, tmp_path / "c.png")
+    ax_failed, ax_lhs = drawn[0].axes
+    assert "no successful evaluation" in [t.get_text() for t in ax_failed.texts]
+    assert "best so far" not in [ln.get_label() for ln in ax_failed.get_lines()]
+    assert ax_lhs.get_xlabel() == "evaluation (initial design only)"
+    step = {ln.get_label(): ln for ln in ax_lhs.get_lines()}["best so far"]
+    np.testing.assert_array_equal(step.get_ydata(), [3.0, 1.0, 1.0, 1.0])
+    figures.plot_dv_traces(lhs, DesignSpace.from_names(["W", "K"]), tmp_path / "d.png")
+    assert drawn[1].axes[0].get_xlabel() == "evaluation (initial design only)"
+    np.testing.assert_array_equal(drawn[1].axes[0].get_lines()[0].get_xdata(), [1, 2, 3, 4])
+
+
+def test_dv_traces_show_no_best_design_before_a_success_and_the_damping_unit(drawn, tmp_path):
+    h = history(["standard", "initial", "infill", "infill"], [np.nan, 4.0, 3.0, 5.0], ("W", "C"))
+    space = DesignSpace.from_names(["W", "C"])
+    figures.plot_dv_traces(h, space, tmp_path / "d.png", damping_unit="kgf.s/mm")
+    w_axis, c_axis = drawn[0].axes[:2]
+    best = {ln.get_label(): ln for ln in w_axis.get_lines()}["best design"].get_ydata()
+    assert np.isnan(best[0])  # the failed standard is no best design
+    np.testing.assert_array_equal(best[1:], [h["W"].iloc[2], h["W"].iloc[2]])
+    assert c_axis.get_ylabel() == "C (kgf.s/mm; Table 1: kgf.s/mm)"
+    figures.plot_dv_traces(h, space, tmp_path / "e.png")
+    assert drawn[1].axes[1].get_ylabel() == "C (N.s/mm; Table 1: kgf.s/mm)"
