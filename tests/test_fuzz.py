@@ -222,6 +222,20 @@ def test_set_parser_accepts_or_names_the_field(items):
 
 
 @FUZZ
+@given(
+    st.sampled_from(DV_NAMES),
+    st.one_of(st.none(), st.text(max_size=6), st.lists(st.floats()), st.floats(), st.booleans()),
+)
+def test_a_design_from_python_values_is_made_or_a_design_error(name, value):
+    try:
+        design = make_design({name: value})
+    except DesignError as err:
+        assert f"design variable {name}=" in str(err) and "allowed" in str(err), str(err)
+        return
+    assert DV_BY_NAME[name].lower <= design[name] <= DV_BY_NAME[name].upper
+
+
+@FUZZ
 @given(st.lists(set_items, min_size=1, max_size=2))
 def test_set_through_the_command_line_is_ok_or_one_error_line(items):
     with tempfile.TemporaryDirectory() as tmp:

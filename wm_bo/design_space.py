@@ -90,7 +90,13 @@ def get_dv(name: str) -> DesignVariable:
 def check_value(name: str, value: float) -> float:
     """Check that ``value`` is finite and inside the bounds of DV ``name``; return it as float."""
     dv = get_dv(name)
-    v = float(value)
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise DesignError(
+            f"design variable {name}={value!r} is not a number; allowed "
+            f"[{dv.lower:g}, {dv.upper:g}] {dv.unit}"
+        ) from None
     if not np.isfinite(v) or v < dv.lower or v > dv.upper:
         raise DesignError(
             f"design variable {name}={value!r} is out of range; allowed "

@@ -7,6 +7,7 @@ constants (``wm_bo.washer.linear``, ``wm_bo.washer.mass``), never read back from
 import mujoco
 import numpy as np
 import pytest
+from mujoco import rollout
 
 from wm_bo.design_space import nominal_design
 from wm_bo.washer import steady
@@ -14,13 +15,21 @@ from wm_bo.washer.linear import linear_model, unbalance_response
 from wm_bo.washer.mass import composite
 from wm_bo.washer.model import SolverSettings, build_model
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS as P
-from wm_bo.washer.simulate import run_rollout
+from wm_bo.washer.simulate import (
+    STATE_SPEC,
+    SimulationSettings,
+    control_sequence,
+    element_forces,
+    initial_state,
+    run_rollout,
+)
 from wm_bo.washer.steady import CORNER, STIFF
 
 
 @pytest.mark.parametrize("design", [nominal_design(), CORNER, STIFF])
 def test_start_pose_is_static_equilibrium(design):
-    # Drum at rest (servo target 0) for 2 s: gravity and the preloaded springs must balance.
+    # Drum at rest (servo target 0) for 8 s (2000 steps of 4 ms): gravity and the preloaded
+    # springs must balance.
     wm = build_model(design, P)
     sensordata, _ = run_rollout(wm, np.zeros((2000, 1)))
     drift_mm = np.abs(sensordata[:, wm.sensor_slices["sensor_pos"]] - wm.sensor_start) * 1e3
@@ -50,9 +59,73 @@ def test_natural_frequencies_match_linear_six_dof_model(design):
     reference = linear_model({**design, "C": 0.0}, P).natural_frequencies_hz()
     got = mujoco_frequencies(design)
     assert reference.shape == got.shape == (6,)
-    np.testing.assert_allclose(got, reference, rtol=0.01)
+    # Measured agreement: 3e-5 at most (finite differences of 1e-7; the integrator's error is
+    # below 1e-7). 1e-4 still sees what 1 % would miss: a 1.5 % error in one rotational
+    # inertia moves the frequencies by 0.7 %, a dropped product of inertia by 0.005-0.07 %.
+    np.testing.assert_allclose(got, reference, rtol=1e-4)
     # A washer's rigid-body suspension modes lie between sway (< 1 Hz) and bounce (~3 Hz).
     assert 0.3 < reference[0] and reference[-1] < 6.0
+
+
+def mujoco_roots(design, params):
+    """Continuous-time eigenvalues (1/s) of the locked-drum MuJoCo model, dampers included."""
+    wm = build_model(design, params, SolverSettings(1e-4, "euler"), lock_drum=True)
+    m, d = wm.model, mujoco.MjData(wm.model)
+    mujoco.mj_forward(m, d)
+    a = np.zeros((2 * m.nv, 2 * m.nv))
+    mujoco.mjd_transitionFD(m, d, 1e-7, True, a, None, None, None)
+    return np.log(np.linalg.eigvals(a).astype(complex)) / m.opt.timestep
+
+
+def linear_roots(design, params):
+    """The same from the linear model's mass, stiffness and damping matrices."""
+    lm = linear_model(design, params)
+    state = np.zeros((12, 12))
+    state[:6, 6:] = np.eye(6)
+    state[6:, :6] = -np.linalg.solve(lm.mass, lm.stiffness)
+    state[6:, 6:] = -np.linalg.solve(lm.mass, lm.damping)
+    return np.linalg.eigvals(state)
+
+
+def test_damped_modes_match_linear_model_with_spring_damping():
+    # Spring damping of 500 N*s/m (a study's value is 50) turns one damped pair of the
+    # dampers alone (-13.3 +- 10.8j) into -10.5 +- 4.1j: a damping matrix that left the
+    # springs out, on either side, is off by 30 % or more there.
+    params = P.with_(spring_damping=500.0)
+    got = mujoco_roots(nominal_design(), params)
+    want = linear_roots(nominal_design(), params)
+    without = linear_roots(nominal_design(), P)
+    nearest = np.array([np.min(np.abs(want - g)) / abs(g) for g in got])
+    # Semi-implicit Euler at 0.1 ms moves the fastest real root (-38/s) by 0.3 %.
+    assert nearest.max() < 0.01, nearest
+    assert max(np.min(np.abs(without - g)) / abs(g) for g in got) > 0.3
+
+
+def test_element_forces_are_the_forces_mujoco_applies():
+    # The springs' and dampers' reported forces, mapped onto the tub's coordinates through the
+    # moving ends' Jacobians, are MuJoCo's own passive forces (springs with parasitic damping).
+    params = P.with_(spring_damping=50.0)
+    design = nominal_design()
+    settings = SimulationSettings(duration=12.0)
+    wm = build_model(design, params, settings.solver)
+    m, d = wm.model, mujoco.MjData(wm.model)
+    state, sensordata = rollout.rollout(
+        m, d, initial_state(wm)[None], control_sequence(design, params, settings)[None]
+    )
+    forces = element_forces(wm, sensordata[0])
+    for k in (500, 1500, 2999):
+        # rollout's state[k] is the state after step k, sensordata[k] that before it (t = k dt).
+        mujoco.mj_setState(m, d, state[0, k - 1], STATE_SPEC)
+        mujoco.mj_forward(m, d)
+        np.testing.assert_allclose(d.sensordata, sensordata[0, k], rtol=1e-9, atol=1e-12)
+        generalised = np.zeros(m.nv)
+        for name, force in forces.items():
+            jac = np.zeros((3, m.nv))
+            mujoco.mj_jacSite(m, d, jac, None, m.site(f"{name}_tub").id)
+            generalised -= jac.T @ force[k]  # the tub feels the opposite of the fixed end
+        applied = d.qfrc_spring + d.qfrc_damper
+        # 10 mN against forces of hundreds of N: the float64 round-off of the sensors.
+        np.testing.assert_allclose(generalised[:6], applied[:6], atol=1e-2)
 
 
 def _energy(wm, qpos, qvel, mass, com0, inertia0, origin0):

@@ -87,7 +87,7 @@ class LinearModel:
 
         Returns:
             ``(frequency_hz, zeta)``, ascending in frequency; an overdamped pair shows as two
-            real roots with frequency 0 and ``zeta`` >= 1.
+            real roots, each with frequency 0 and ``zeta`` = 1.
 
         """
         n = 6
@@ -191,10 +191,14 @@ def _matrices(
 
     c = design["C"] * params.damping_factor
     damp = np.zeros((6, 6))
-    for floor, top in zip(geo.damper_floor * MM, geo.damper_tub * MM, strict=True):
-        n = (top - floor) / np.linalg.norm(top - floor)
-        row = np.concatenate([n, np.cross(top - com, n)])
-        damp += c * np.outer(row, row)
+    # Each element damps its own lengthening speed: the dampers with C, the springs with
+    # their parasitic damping (0 unless a study sets it).
+    elements = [(f, t, c) for f, t in zip(geo.damper_floor * MM, geo.damper_tub * MM, strict=True)]
+    elements += [(f, t, params.spring_damping) for f, t in zip(cabinet, tub_end, strict=True)]
+    for fixed, moving, coefficient in elements:
+        n = (moving - fixed) / np.linalg.norm(moving - fixed)
+        row = np.concatenate([n, np.cross(moving - com, n)])
+        damp += coefficient * np.outer(row, row)
 
     a = axis_direction(params)
     pc = np.asarray(params.shaft_centre) * MM

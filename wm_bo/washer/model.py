@@ -82,6 +82,7 @@ class WasherModel:
         parts: Mass parts of the suspended assembly.
         spring_stiffness: N/m, per spring.
         spring_rest_length: m, per spring (right, left).
+        spring_damping: The springs' parasitic damping (N*s/m), per spring.
         damper_coefficient: N*s/m, per damper.
         damper_friction: Coulomb friction force (N), per damper.
         sensor_start: Start position of the front-top sensor (m).
@@ -96,6 +97,7 @@ class WasherModel:
     parts: list[MassPart]
     spring_stiffness: float
     spring_rest_length: np.ndarray
+    spring_damping: float
     damper_coefficient: float
     damper_friction: float
     sensor_start: np.ndarray
@@ -285,8 +287,12 @@ def add_drive(spec: mujoco.MjSpec, params: WasherParameters) -> None:
     act.set_to_velocity(kv=params.servo_gain)
 
 
-def add_sensors(spec: mujoco.MjSpec, *, drum_speed: bool) -> None:
-    """The front-top sensor's position, each element's length/speed and moving end, drum speed."""
+def add_sensors(spec: mujoco.MjSpec, *, drum_speed: bool, spring_speed: bool = False) -> None:
+    """The front-top sensor's position, each element's length/speed and moving end, drum speed.
+
+    ``spring_speed`` adds the springs' lengthening speeds, which their force needs when they
+    have parasitic damping (sensors cost time every step, and change nothing else).
+    """
     pos, site = mujoco.mjtSensor.mjSENS_FRAMEPOS, mujoco.mjtObj.mjOBJ_SITE
     tendon = mujoco.mjtObj.mjOBJ_TENDON
     spec.add_sensor(name="sensor_pos", type=pos, objtype=site, objname="front_top_sensor")
@@ -297,6 +303,13 @@ def add_sensors(spec: mujoco.MjSpec, *, drum_speed: bool) -> None:
             objtype=tendon,
             objname=f"spring_{name}",
         )
+        if spring_speed:
+            spec.add_sensor(
+                name=f"spring_{name}_speed",
+                type=mujoco.mjtSensor.mjSENS_TENDONVEL,
+                objtype=tendon,
+                objname=f"spring_{name}",
+            )
     for name in DAMPER_NAMES:
         spec.add_sensor(
             name=f"damper_{name}_speed",
@@ -404,7 +417,7 @@ def build_model(
     tub.add_site(name="front_top_sensor", pos=(sensor_mm - origin) * MM, size=[0.012, 0, 0])
     if not lock_drum:
         add_drive(spec, params)
-    add_sensors(spec, drum_speed=not lock_drum)
+    add_sensors(spec, drum_speed=not lock_drum, spring_speed=params.spring_damping != 0.0)
 
     spec.compile()
     # Simulate the MJCF text itself, not the spec: ``to_xml`` prints numbers to about six
@@ -424,6 +437,7 @@ def build_model(
         parts=parts,
         spring_stiffness=k,
         spring_rest_length=rest,
+        spring_damping=params.spring_damping,
         damper_coefficient=c,
         damper_friction=params.damper_friction_n,
         sensor_start=data.site("front_top_sensor").xpos.copy(),

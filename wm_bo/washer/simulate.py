@@ -180,8 +180,9 @@ def _row_norm(v: np.ndarray) -> np.ndarray:
 def element_forces(wm: WasherModel, sensordata: np.ndarray) -> dict[str, np.ndarray]:
     """Force vectors (N) that each spring and damper puts on its fixed end, ``nstep x 3`` each.
 
-    A spring in tension pulls its cabinet end towards the tub; a damper being lengthened pulls
-    its floor end towards the tub. Forces follow from the recorded lengths, lengthening speeds
+    A spring in tension (its stiffness, and its parasitic damping of the lengthening speed)
+    pulls its cabinet end towards the tub; a damper being lengthened pulls its floor end
+    towards the tub. Forces follow from the recorded lengths, lengthening speeds
     and moving-end positions, with the constants the model was built with. A damper's Coulomb
     friction is taken at its full value F sign(v) whenever the damper moves: exact while it
     slides, an upper bound in the brief sticking spells.
@@ -193,6 +194,8 @@ def element_forces(wm: WasherModel, sensordata: np.ndarray) -> dict[str, np.ndar
         length = sensordata[:, sl[f"spring_{name}_length"]]
         unit = (tub_end - wm.geometry.spring_cabinet[s] * 1e-3) / length
         tension = wm.spring_stiffness * (length - wm.spring_rest_length[s])
+        if wm.spring_damping:
+            tension = tension + wm.spring_damping * sensordata[:, sl[f"spring_{name}_speed"]]
         out[f"spring_{name}"] = tension * unit
     for d, name in enumerate(DAMPER_NAMES):
         tub_end = sensordata[:, sl[f"damper_{name}_tub_pos"]]
