@@ -66,6 +66,13 @@ def test_report_sets_our_numbers_beside_the_papers(tiny_paper):
     sweep = pd.read_csv(out / "sweep" / "sweep.csv")
     assert len(sweep) == 45
     assert re.search(r"\d of 9 directions agree", text)
+    # Tables 2 and 3 appear as written (tables/*.md): iteration numbers stay integers.
+    for table in ("table2", "table3"):
+        written = (out / "tables" / f"{table}.md").read_text()
+        assert written in text
+        assert re.search(r"^\| IN \|.*\| \d+ \| \d+ \|$", written, re.M), written
+        # (Read back from the CSV, a column holding a text cell printed its numbers in full.)
+        assert not re.search(r"\d\.\d{6,}", written), written
     for case in PAPER_RESULTS:
         assert f"paper {PAPER_RESULTS[case]['F_X']:.4f} mm" in text
     # The follow-up varies only the damper angles, the rest fixed at the case-1 optimum.

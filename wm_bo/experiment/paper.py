@@ -281,7 +281,7 @@ def _report_table(
     lines = [f"## Table {table.removeprefix('table')} ({study}: {', '.join(runs.values())})", ""]
     # The table as written (its .md): read back from the CSV, a column holding one text cell
     # (an optimum found in the LHS) would turn every number in it to text.
-    lines += [(out_dir / "tables" / f"{table}.md").read_text().rstrip("\n"), ""]
+    lines += [(out_dir / "tables" / f"{table}.md").read_text(), ""]
     for label, case in runs.items():
         best = best_point(summaries[case])
         dvs = list(summaries[case].dvs)
