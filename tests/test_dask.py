@@ -50,17 +50,19 @@ class Cluster:
         )
         # As the README starts workers: with the project's Dask config (their environment).
         quiet_worker = {**quiet, "env": {**env, "DASK_CONFIG": str(DASK_CONFIG)}}
-        self.workers = [
-            subprocess.Popen(
-                [procs.DASK, "worker", self.address, "--nthreads", "1", "--nworkers", "1"]
-                + ["--host", "127.0.0.1", "--no-dashboard"]
-                + ([] if nanny else ["--no-nanny"]),
-                **quiet_worker,
-            )
-            for _ in range(n_workers)
-        ]
+        self._quiet_worker = quiet_worker
+        self.workers = [self.start_worker(nanny) for _ in range(n_workers)]
         with distributed.Client(self.address, timeout=60) as client:
             client.wait_for_workers(n_workers, timeout=120)
+
+    def start_worker(self, nanny=True):
+        """One more ``dask worker`` process (not waited for)."""
+        return subprocess.Popen(
+            [procs.DASK, "worker", self.address, "--nthreads", "1", "--nworkers", "1"]
+            + ["--host", "127.0.0.1", "--no-dashboard"]
+            + ([] if nanny else ["--no-nanny"]),
+            **self._quiet_worker,
+        )
 
     @property
     def nanny_pids(self):
@@ -208,26 +210,42 @@ def test_a_hung_task_ends_its_worker_without_a_nanny_and_no_worker_left_stops_th
     monkeypatch,
 ):
     """A worker started with --no-nanny cannot be restarted: the timed-out task's worker is
-    ended (its thread would hold the task for ever) and the run goes on on the other one;
+    ended (its thread would hold the task for ever) and the run goes on on the others; a
+    frozen one (SIGSTOP), which cannot end itself, is dropped from the scheduler instead;
     once no worker is left, the run stops with a clear error instead of waiting for ever."""
 
-    def task(seconds):
-        time.sleep(seconds)
-        return seconds
+    def task(item):
+        if item == "freeze":
+            time.sleep(0.5)  # past its start event
+            os.kill(os.getpid(), signal.SIGSTOP)
+        time.sleep(item if isinstance(item, float) else 60.0)
+        return item
 
-    bare = Cluster(n_workers=2, nanny=False)
+    def warned(seen, text):
+        return any(text in str(w.message) for w in seen if issubclass(w.category, FaultWarning))
+
+    bare = Cluster(n_workers=3, nanny=False)
     try:
         with DaskEvaluator(bare.address, timeout_s=3.0) as ev:
             with warnings.catch_warnings(record=True) as seen:
                 warnings.simplefilter("always")
                 out = list(ev.imap(task, [60.0, 0.1, 0.2], failed=_lost))
             assert out == ["lost: timeout: still running after 3 s", 0.1, 0.2]
-            messages = [str(w.message) for w in seen if issubclass(w.category, FaultWarning)]
-            assert any("has no nanny to restart it" in m for m in messages), messages
+            assert warned(seen, "so it was ended to stop the evaluation")
             deadline = time.monotonic() + 30
             while all(w.poll() is None for w in bare.workers) and time.monotonic() < deadline:
                 time.sleep(0.2)
             assert sum(w.poll() is not None for w in bare.workers) == 1, "no worker was ended"
+
+            start = time.monotonic()
+            with warnings.catch_warnings(record=True) as seen:
+                warnings.simplefilter("always")
+                out = list(ev.imap(task, ["freeze", 0.3], failed=_lost))
+            assert out == ["lost: timeout: still running after 3 s", 0.3]
+            assert warned(seen, "the scheduler was told to drop it"), [str(w.message) for w in seen]
+            assert time.monotonic() - start < 30
+            with distributed.Client(bare.address, timeout=30) as client:
+                assert len(client.nthreads()) == 1  # the frozen one is out of the cluster
 
             monkeypatch.setattr("wm_bo.evaluators.NO_WORKERS_S", 2.0)
             with warnings.catch_warnings():
@@ -236,7 +254,18 @@ def test_a_hung_task_ends_its_worker_without_a_nanny_and_no_worker_left_stops_th
                 with pytest.raises(RunStoppedError, match="has had no worker for 2 s"):
                     list(ev.imap(task, [60.0, 0.1], failed=_lost))
             assert time.monotonic() - start < 30
+
+            # The clock counts while evaluations wait, from the batch's start: an idle spell
+            # with no worker (a long GP fit) does not count, so a worker that joins within the
+            # limit after the batch starts is in time.
+            monkeypatch.setattr("wm_bo.evaluators.NO_WORKERS_S", 12.0)
+            time.sleep(13.0)
+            bare.workers.append(bare.start_worker(nanny=False))
+            assert list(ev.imap(task, [0.1], failed=_lost)) == [0.1]
     finally:
+        for w in bare.workers:
+            if w.poll() is None:
+                w.kill()  # the frozen worker ignores SIGTERM until it is continued
         bare.close()
 
 

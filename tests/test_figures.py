@@ -80,12 +80,23 @@ def test_a_run_with_no_success_and_an_initial_design_alone_are_drawn(drawn, tmp_
     ax_failed, ax_lhs = drawn[0].axes
     assert "no successful evaluation" in [t.get_text() for t in ax_failed.texts]
     assert "best so far" not in [ln.get_label() for ln in ax_failed.get_lines()]
-    assert ax_lhs.get_xlabel() == "evaluation (initial design only)"
+    assert ax_lhs.get_xlabel() == "evaluation"
     step = {ln.get_label(): ln for ln in ax_lhs.get_lines()}["best so far"]
     np.testing.assert_array_equal(step.get_ydata(), [3.0, 1.0, 1.0, 1.0])
     figures.plot_dv_traces(lhs, DesignSpace.from_names(["W", "K"]), tmp_path / "d.png")
-    assert drawn[1].axes[0].get_xlabel() == "evaluation (initial design only)"
+    assert drawn[1].axes[0].get_xlabel() == "evaluation"
     np.testing.assert_array_equal(drawn[1].axes[0].get_lines()[0].get_xdata(), [1, 2, 3, 4])
+
+
+def test_a_run_stopped_in_its_initial_design_shows_its_samples_by_evaluation(drawn, tmp_path):
+    h = history(["standard", "initial", "initial"], [6.0, 5.0, 2.0])
+    figures.plot_convergence({"killed": h}, tmp_path / "c.png")
+    got = lines(drawn[0])
+    np.testing.assert_array_equal(got["sample"].get_xdata(), [1, 2])
+    np.testing.assert_array_equal(got["best so far"].get_ydata(), [6.0, 5.0, 2.0])
+    marker = got["2.0000 mm at initial point (evaluation 2)"]
+    assert (marker.get_xdata()[0], marker.get_ydata()[0]) == (2, 2.0)
+    assert drawn[0].axes[0].get_xlabel() == "evaluation (0 = standard)"
 
 
 def test_dv_traces_show_no_best_design_before_a_success_and_the_damping_unit(drawn, tmp_path):

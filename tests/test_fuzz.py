@@ -224,7 +224,15 @@ def test_set_parser_accepts_or_names_the_field(items):
 @FUZZ
 @given(
     st.sampled_from(DV_NAMES),
-    st.one_of(st.none(), st.text(max_size=6), st.lists(st.floats()), st.floats(), st.booleans()),
+    st.one_of(
+        st.none(),
+        st.text(max_size=6),
+        st.lists(st.floats()),
+        st.floats(),
+        st.booleans(),
+        st.integers(),
+        st.just(10**400),  # TOML takes it; float() overflows
+    ),
 )
 def test_a_design_from_python_values_is_made_or_a_design_error(name, value):
     try:

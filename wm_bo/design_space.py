@@ -92,7 +92,7 @@ def check_value(name: str, value: float) -> float:
     dv = get_dv(name)
     try:
         v = float(value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise DesignError(
             f"design variable {name}={value!r} is not a number; allowed "
             f"[{dv.lower:g}, {dv.upper:g}] {dv.unit}"

@@ -103,6 +103,8 @@ evaluations', plus the scheduler's and client's), 25-31 ms at these (4 interleav
 the evaluations. A memory limit is then enforced within a second instead of 0.1 s."""
 CONNECT_TIMEOUT_S = 10.0
 """How long (s) a Dask client tries to reach a scheduler before the address counts as wrong."""
+END_WORKER_S = 5.0
+"""How long (s) a Dask worker without a nanny may take to end itself after a timeout."""
 NO_WORKERS_S = 60.0
 """How long (s) a Dask scheduler may have no worker while evaluations wait before the run stops.
 
@@ -613,13 +615,18 @@ class DaskEvaluator(_Closing):
             return
         n = sum(self._client.nthreads().values())
         self._capacity = (n, now)
-        if n:
+        # The clock runs only while tasks wait: between batches (a GP fit) no worker is needed.
+        if n or not self._mine:
             self._no_workers_since = None
         elif self._no_workers_since is None:
             self._no_workers_since = now
 
     def submit(self, fn: Callable[[Any], Any], item: Any) -> Any:
         """Submit one task, which reports its start."""
+        if not self._mine:
+            # A batch starts: the no-worker clock counts from now, not from a poll before the
+            # GP fit between batches.
+            self._no_workers_since = None
         # pure=False: two equal designs are still two evaluations (and two history rows).
         future = self._client.submit(_announced, fn, item, pure=False)
         self._mine.add(future.key)
@@ -678,22 +685,61 @@ class DaskEvaluator(_Closing):
             if info is None:  # the worker is gone already
                 return
             if info.get("nanny") is None:
-                # A thread cannot be stopped, and with no nanny nothing restarts the process:
-                # it is ended, or its one thread would hold the task for ever.
-                self._client.run(_end_worker, workers=[where], on_error="ignore")
-                warnings.warn(
-                    f"the Dask worker {where} has no nanny to restart it (started with "
-                    "--no-nanny), so it was ended to stop the evaluation; start workers with "
-                    "their nanny (the default) to keep their number",
-                    FaultWarning,
-                    stacklevel=2,
-                )
+                self._end_without_nanny(where)
                 return
             self._client.restart_workers([where], raise_for_error=False)
         except (OSError, KeyError):
             # The scheduler went away (check() says so), or the worker did (a KeyError
             # inside restart_workers): either way it no longer runs the task.
             pass
+
+    def _end_without_nanny(self, where: str) -> None:
+        """End a worker that no nanny can restart, or at least take it out of the cluster.
+
+        A thread cannot be stopped, and nothing restarts the process: left alone, its one
+        thread would hold the stopped task for ever. The worker's event loop ends the process
+        (``client.run``), unless the process is frozen (a SIGSTOP, a C call holding the GIL):
+        ``client.run`` would then wait for ever, so it gets ``END_WORKER_S`` in a thread, and
+        the scheduler is told to drop the worker, which then gets no more tasks.
+        """
+
+        def end() -> None:
+            try:
+                self._client.run(_end_worker, workers=[where], on_error="ignore")
+            except Exception:  # noqa: BLE001 - the scheduler or the worker went away
+                pass
+
+        threading.Thread(target=end, daemon=True, name="wm-bo-end-worker").start()
+        # client.run says nothing either way (its errors ignored, an ended worker never
+        # answers): the worker has ended when the scheduler no longer lists it.
+        deadline = time.monotonic() + END_WORKER_S
+        ended = False
+        while not ended and time.monotonic() < deadline:
+            time.sleep(0.1)
+            ended = where not in self._client.scheduler_info(n_workers=-1)["workers"]
+        if not ended:
+
+            async def drop(dask_scheduler: Any, address: str) -> None:
+                # Defined here, so that it travels by value: the scheduler's host need not
+                # have wm-bo installed.
+                if address in dask_scheduler.workers:
+                    await dask_scheduler.remove_worker(
+                        address, stimulus_id="wm-bo-timeout", close=True
+                    )
+
+            self._client.run_on_scheduler(drop, address=where)
+        what = (
+            "so it was ended to stop the evaluation"
+            if ended
+            else f"and did not answer within {END_WORKER_S:g} s (a frozen process?), so the "
+            "scheduler was told to drop it"
+        )
+        warnings.warn(
+            f"the Dask worker {where} has no nanny to restart it (started with --no-nanny), "
+            f"{what}; start workers with their nanny (the default) to keep their number",
+            FaultWarning,
+            stacklevel=3,
+        )
 
     def abandon(self, handles: list[Any]) -> None:
         """Cancel the tasks (a worker finishes a task it has started; the result is dropped)."""

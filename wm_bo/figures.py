@@ -120,8 +120,9 @@ def plot_sweep(sweep: pd.DataFrame, path: str | Path) -> Path:
 def paper_iterations(history: pd.DataFrame) -> pd.DataFrame:
     """Per paper iteration (0 = standard, k = k-th infill): the best so far and the sample.
 
-    A run with no standard row (a study's baselines) starts at iteration 1; a run with
-    neither standard nor infill rows (an initial design alone) is given by evaluation.
+    A run with no standard row (a study's baselines) starts at iteration 1; a run with no
+    infill row (an initial design alone, or a run stopped before its infills) is given by
+    evaluation, every row.
 
     Returns:
         Columns ``iteration`` (the paper iteration, or the evaluation number for an initial
@@ -131,8 +132,7 @@ def paper_iterations(history: pd.DataFrame) -> pd.DataFrame:
 
     """
     cols = ["infill_iteration", "phase", "best_so_far_mm", "objective_mm"]
-    shown = history["phase"].isin(("standard", "infill"))
-    if not shown.any():
+    if not (history["phase"] == "infill").any():
         out = history[["iteration", "phase", "best_so_far_mm", "objective_mm"]]
         return out.reset_index(drop=True)
     standard = history[history["phase"] == "standard"].iloc[:1]
@@ -143,8 +143,8 @@ def paper_iterations(history: pd.DataFrame) -> pd.DataFrame:
 def _iteration_axis(history: pd.DataFrame) -> str:
     """The x label of a plot against :func:`paper_iterations`."""
     phases = set(history["phase"])
-    if not phases & {"standard", "infill"}:
-        return "evaluation (initial design only)"
+    if "infill" not in phases:
+        return "evaluation (0 = standard)" if "standard" in phases else "evaluation"
     return "iteration (0 = standard)" if "standard" in phases else "iteration"
 
 
@@ -252,10 +252,11 @@ def plot_dv_traces(
     rows = -(-n // cols)
     fig = Figure(figsize=(4.2 * cols, 3.0 * rows))
     axes = fig.subplots(rows, cols, squeeze=False).ravel()
+    by_iteration = bool((history["phase"] == "infill").any())
     shown = history["phase"].isin(("standard", "infill")).to_numpy()
-    positions = np.flatnonzero(shown) if shown.any() else np.arange(len(history))
+    positions = np.flatnonzero(shown) if by_iteration else np.arange(len(history))
     trace = history.iloc[positions]
-    it = (trace["infill_iteration"] if shown.any() else trace["iteration"]).to_numpy()
+    it = (trace["infill_iteration"] if by_iteration else trace["iteration"]).to_numpy()
     # The design holding the best so far after each of those rows (LHS points included).
     y = history["objective_mm"].to_numpy(float)
     best_rows = history.iloc[_best_so_far_index(y)[positions]]
