@@ -1,5 +1,6 @@
 """Typed records of a run folder read and write the files exactly as they are on disk."""
 
+import dataclasses
 import json
 import math
 import re
@@ -84,6 +85,20 @@ def test_a_committed_summary_reads_as_typed_fields():
     assert (summary.n_init, summary.n_iter) == (20, 50)
     assert summary.damping_unit is None  # the config left the model's default
     assert summary.wall_time_s == raw["timings"]["wall_time_s"]
+
+
+def test_the_damping_unit_is_read_from_an_optimize_run_and_from_a_study_run():
+    summary = RunSummary.from_json(CASE1 / "summary.json")
+    kgf = {"damping_unit": "kgf.s/mm"}
+    run = dataclasses.replace(summary, config={**summary.config, "model": kgf})
+    assert run.damping_unit == "kgf.s/mm"
+    # A study's baseline run: its problem's run config holds the model overrides.
+    study = dataclasses.replace(
+        summary, config={"dvs": ["W"], "problem": {"washer": {"model": kgf}}, "seed": 0}
+    )
+    assert study.damping_unit == "kgf.s/mm"
+    test_function = dataclasses.replace(summary, config={"dvs": ["x1"], "problem": {"id": "b"}})
+    assert test_function.damping_unit is None
 
 
 def test_the_committed_simulation_summary_reads_and_writes_back(tmp_path):

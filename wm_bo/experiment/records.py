@@ -427,10 +427,19 @@ class RunSummary:
 
     @property
     def damping_unit(self) -> str | None:
-        """The damping unit the config's model overrides set (None: the model's default)."""
-        unit = _table(self.config.get("model") or {}, f"{self.name}: config.model").get(
-            "damping_unit"
-        )
+        """The damping unit the config's model overrides set (None: the model's default).
+
+        An ``optimize`` run's are ``config.model``; a study run's, ``config.problem.washer.
+        model`` (its problem's run config).
+        """
+        model = self.config.get("model")
+        where = f"{self.name}: config.model"
+        if model is None:
+            problem = self.config.get("problem")
+            washer = problem.get("washer") if isinstance(problem, Mapping) else None
+            model = washer.get("model") if isinstance(washer, Mapping) else None
+            where = f"{self.name}: config.problem.washer.model"
+        unit = _table(model or {}, where).get("damping_unit")
         return None if unit is None else str(unit)
 
     @property
