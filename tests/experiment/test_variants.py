@@ -1,11 +1,14 @@
 """`wm-bo variants` end to end on two variants with short runs and a tiny budget."""
 
+import numpy as np
 import pandas as pd
 import pytest
 
 from wm_bo.cli import main
-from wm_bo.design_space import nominal_design
-from wm_bo.experiment.mechanism import mechanism
+from wm_bo.design_space import DV_BY_NAME, make_design, nominal_design
+from wm_bo.experiment.mechanism import critical_mode, mechanism
+from wm_bo.experiment.sweep import trend_directions
+from wm_bo.washer.linear import linear_model
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS
 
 
@@ -38,6 +41,52 @@ def test_variants_command_writes_tables_and_a_report_of_its_own_numbers(tmp_path
     # A rerun reuses every finished sweep and optimisation.
     assert main([*args, "--quiet"]) == 0
     pd.testing.assert_frame_equal(pd.read_csv(out / "variants.csv", index_col=0), table)
+    # One made with other settings is refused, not reused: a 12 s sweep for a 10 s run.
+    other = [a if a != "12" else "10" for a in args]
+    capsys.readouterr()
+    assert main([*other, "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "sweep.csv cannot be reused" in err and "simulation.duration" in err, err
+
+
+def sweep_of(values):
+    """A sweep of one DV over the five levels (NaN: a failed run)."""
+    return pd.DataFrame({"dv": "W", "level": [0.0, 0.25, 0.5, 0.75, 1.0], "objective_mm": values})
+
+
+@pytest.mark.parametrize(
+    ("values", "direction", "change"),
+    [
+        # W without the distribution phase: a 1 % zig-zag whose slope falls while the end
+        # rises is no direction.
+        ([13.96, 14.11, 13.92, 13.89, 14.01], "mixed", 0.05),
+        ([13.9, 13.95, 14.0, 14.0, 14.05], "grows", 0.15),  # small, but one way
+        ([14.0, 14.2, 13.5, 13.0, 12.0], "falls", -2.0),  # not monotone, slope and end agree
+        ([np.nan, 18.0, 6.0, 5.0, 4.0], "falls", -14.0),  # level 0 failed: from 0.25
+        ([5.0, 5.0, 5.0, 5.0, 5.0], "flat", 0.0),
+    ],
+)
+def test_trend_directions_name_a_zig_zag_mixed(values, direction, change):
+    got = trend_directions(sweep_of(values)).loc["W"]
+    assert got["direction"] == direction
+    assert got["change_mm"] == pytest.approx(change)
+
+
+def test_the_critical_mode_is_the_lightly_damped_one_beside_a_heavily_damped_one():
+    # At DFR's lower bound two modes lie at 116 rpm, damped 0.13 and 0.70: the one that
+    # amplifies at 116 rpm is the light one, the same mode as at DFR's upper bound.
+    lower, upper = (
+        make_design({"DFR": DV_BY_NAME["DFR"].lower}),
+        make_design({"DFR": DV_BY_NAME["DFR"].upper}),
+    )
+    freq_hz, zeta = linear_model(lower, DEFAULT_PARAMETERS).damped_modes()
+    near = np.abs(freq_hz * 60 - 116) < 3
+    assert near.sum() == 2 and zeta[near].max() > 0.5  # the case the choice is about
+    lo_rpm, lo_zeta = critical_mode(lower, DEFAULT_PARAMETERS, 116.0)
+    hi_rpm, hi_zeta = critical_mode(upper, DEFAULT_PARAMETERS, 116.0)
+    assert lo_zeta == pytest.approx(zeta[near].min())
+    assert abs(lo_rpm - 116) < 3 and abs(hi_rpm - 116) < 3
+    assert abs(lo_zeta - hi_zeta) < 0.01
 
 
 def test_unknown_variant_is_a_one_line_error(tmp_path, capsys):

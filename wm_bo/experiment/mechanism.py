@@ -22,12 +22,25 @@ RPM_PER_HZ = 60.0
 def critical_mode(
     design: Mapping[str, float], params: WasherParameters, speed: float
 ) -> tuple[float, float]:
-    """The linear model's damped mode nearest ``speed`` (rpm): ``(frequency rpm, zeta)``."""
+    """The linear model's damped mode that amplifies most at ``speed`` (rpm).
+
+    Each oscillating mode is taken as a single degree of freedom: its amplification at the
+    speed is 1 / sqrt((1 - r^2)^2 + (2 zeta r)^2), r = speed / its frequency. The mode nearest
+    in frequency alone could be a heavily damped one beside a lightly damped one at nearly the
+    same frequency (two modes at 116 rpm with zeta 0.13 and 0.70 at DFR's lower bound), and
+    would then not follow one mode from a DV's lower to its upper bound.
+
+    Returns:
+        ``(frequency rpm, zeta)``.
+
+    """
     freq_hz, zeta = linear_model(design, params).damped_modes()
     oscillating = freq_hz > 0
-    freq_hz, zeta = freq_hz[oscillating], zeta[oscillating]
-    i = int(np.argmin(np.abs(freq_hz * RPM_PER_HZ - speed)))
-    return float(freq_hz[i] * RPM_PER_HZ), float(zeta[i])
+    freq_rpm, zeta = freq_hz[oscillating] * RPM_PER_HZ, zeta[oscillating]
+    r = speed / freq_rpm
+    amplification = 1.0 / np.sqrt((1.0 - r**2) ** 2 + (2.0 * zeta * r) ** 2)
+    i = int(np.argmax(amplification))
+    return float(freq_rpm[i]), float(zeta[i])
 
 
 def mechanism(
@@ -36,8 +49,9 @@ def mechanism(
     """The linear model's account of a design's response at drum speed ``speed`` (rpm).
 
     Returns:
-        ``mode_rpm``, ``mode_zeta`` (the damped mode nearest the speed), ``steady_x_mm`` (the
-        steady X amplitude of the front-top sensor at that speed, viscous dampers only) and
+        ``mode_rpm``, ``mode_zeta`` (the damped mode that amplifies most at the speed),
+        ``steady_x_mm`` (the steady X amplitude of the front-top sensor at that speed,
+        viscous dampers only) and
         ``gravity_share`` (the weight's part of the two forcings' X responses,
         ``|x_g| / (|x_c| + |x_g|)``).
 

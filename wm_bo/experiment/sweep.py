@@ -102,9 +102,11 @@ def trend_directions(sweep: pd.DataFrame) -> pd.DataFrame:
 
     Returns:
         Indexed by DV: ``direction`` ("grows"/"falls"/"flat": the sign of the least-squares
-        slope over the levels that ran; "failed" with fewer than two), ``monotone``,
-        ``change_mm`` (value at level 1 minus level 0), the ``paper`` direction and whether
-        they ``agree``.
+        slope over the levels that ran; "mixed" where the values are not monotone and the
+        slope's sign is not that of ``change_mm``, a zig-zag with no direction; "failed" with
+        fewer than two), ``monotone``, ``change_mm`` (the value at the highest level that ran
+        minus that at the lowest: level 1 minus level 0 unless one of them failed), the
+        ``paper`` direction and whether they ``agree``.
 
     """
     out = {}
@@ -119,16 +121,20 @@ def trend_directions(sweep: pd.DataFrame) -> pd.DataFrame:
         scale = np.abs(y[ok]).max() if ok.any() else 0.0
         steps = np.diff(y[ok])
         steps[np.abs(steps) <= 1e-9 * scale] = 0.0
+        monotone = bool((steps >= 0).all() or (steps <= 0).all())
+        change = float(y[ok][-1] - y[ok][0]) if ok.any() else np.nan
         if ok.sum() < 2:
             direction = "failed"  # too few runs that did not fail to show a direction
         elif abs(slope) <= 1e-9 * scale:
             direction = "flat"
+        elif not monotone and np.sign(slope) != np.sign(change):
+            direction = "mixed"
         else:
             direction = "grows" if slope > 0 else "falls"
         out[name] = {
             "direction": direction,
-            "monotone": bool((steps >= 0).all() or (steps <= 0).all()),
-            "change_mm": float(y[ok][-1] - y[ok][0]) if ok.any() else np.nan,
+            "monotone": monotone,
+            "change_mm": change,
             "paper": PAPER_TRENDS.get(name, ""),
             "agree": direction == PAPER_TRENDS.get(name, ""),
         }
