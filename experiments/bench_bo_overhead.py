@@ -9,8 +9,9 @@ are over the ``--iters`` after it, as in a running optimisation; the first is re
 apart. Without a prior (``"none"``) every fit is cold, as ``GPOptions`` has it. Every GP
 prior and both of the paper's acquisitions, with the default GA and GP options. Goal: an
 iteration's overhead below half the cost of one washer evaluation, so that a run's time is
-set by its simulations, not by the optimiser (0.31 s of the 0.62 s that
-``experiments/bench_simulation.py`` measured, ``results/bench/simulation.txt``).
+set by its simulations, not by the optimiser (0.17 s of the 0.34 s that
+``experiments/bench_simulation.py`` measures now, ``results/bench/simulation.txt``; 0.31 s of
+0.62 s when the goal was set, before RK4 at 4 ms).
 
     .venv/bin/python experiments/bench_bo_overhead.py [--iters 10] [--out results/bench]
 

@@ -28,8 +28,8 @@
    acquisition (``q=4``, qEI) and the Kriging believer (``q=4 KB``, analytic EI per point).
    The time of each evaluation is when its result reached the run (an evaluator wrapper
    stamps it). Printed: the median best-so-far over the seeds at fixed wall times. Goal: at
-   q = 4 on 2 workers, at least as good as q = 1 at a fixed wall time (the earliest time at
-   which every run has finished).
+   q = 4 on 2 workers, at least as good as q = 1 at a fixed wall time (the time at which the
+   first run of any series and seed ends: every run is still going, or just ended, there).
 4. **Projection to 8-64 workers**, from the costs measured in 1-3 (the model is in
    :func:`project`): per evaluation, the simulation's wall time ``c`` and Dask's overhead
    ``o``; per batch, the BO overhead ``b(q)`` (GP fit + acquisition optimisation, measured

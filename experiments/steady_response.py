@@ -10,6 +10,8 @@ tolerance the test applies (3 % of the two forcings' responses added, over their
 
 from __future__ import annotations
 
+import numpy as np
+
 from wm_bo.design_space import nominal_design
 from wm_bo.washer.linear import unbalance_response
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS as P
@@ -20,20 +22,28 @@ DESIGNS = {"nominal": nominal_design(), "corner": CORNER, "stiff": STIFF}
 
 def main() -> None:
     print("design   rpm | MuJoCo X mm | linear X mm | centrifugal only | gravity only | "
-          "error % | tolerance %")  # fmt: skip
-    worst = 0.0
+          "error % X / Y / Z      | tolerance % X / Y / Z")  # fmt: skip
+    worst, worst_at = 0.0, ""
     for name, design in DESIGNS.items():
         for speed in (60.0, 100.0, 125.0, 150.0, 200.0, 800.0):
-            got = steady_amplitudes_mm(design, P, speed)[0]
-            total = abs(unbalance_response(design, P, speed_rpm=speed)[0])
-            c = abs(unbalance_response(design, P, speed_rpm=speed, forcing=("centrifugal",))[0])
-            g = abs(unbalance_response(design, P, speed_rpm=speed, forcing=("gravity",))[0])
-            err = 100 * (total / got - 1)
+            # As the test measures it: MuJoCo's amplitude over the linear model's, on each axis.
+            got = steady_amplitudes_mm(design, P, speed)
+            total = np.abs(unbalance_response(design, P, speed_rpm=speed))
+            c = np.abs(unbalance_response(design, P, speed_rpm=speed, forcing=("centrifugal",)))
+            g = np.abs(unbalance_response(design, P, speed_rpm=speed, forcing=("gravity",)))
+            err = 100 * (got / total - 1)
             tol = 3.0 * (c + g) / total
-            worst = max(worst, abs(err) / tol)
-            print(f"{name:8s} {speed:4.0f} | {got:11.3f} | {total:11.3f} | {c:16.3f} | "
-                  f"{g:12.3f} | {err:+7.2f} | {tol:5.2f}")  # fmt: skip
-    print(f"largest |error| / tolerance: {worst:.2f}")
+            ratio = np.abs(err) / tol
+            if ratio.max() > worst:
+                worst, worst_at = (
+                    float(ratio.max()),
+                    f"{name} {speed:.0f} rpm {'XYZ'[ratio.argmax()]}",
+                )
+            errs = " / ".join(f"{e:+5.2f}" for e in err)
+            tols = " / ".join(f"{t:4.2f}" for t in tol)
+            print(f"{name:8s} {speed:4.0f} | {got[0]:11.3f} | {total[0]:11.3f} | {c[0]:16.3f} | "
+                  f"{g[0]:12.3f} | {errs} | {tols}")  # fmt: skip
+    print(f"largest |error| / tolerance over the 54 amplitudes: {worst:.3f} ({worst_at})")
 
 
 if __name__ == "__main__":

@@ -19,7 +19,7 @@ run: variant, seed, final best, evaluations to within 1 % of the best known) and
 
     .venv/bin/python experiments/tune_trust_region.py --out results/tuning --jobs 2
 
-At the defaults (8 variants x 8 seeds, 120 evaluations of 120 s each): about 2 h on an
+At the defaults (12 variants x 8 seeds, 120 evaluations of 120 s each): about 2.5 h on an
 otherwise idle 2-core machine (a run takes 3-5 min on one core,
 ``init20_ts`` about 10); ``--variants`` picks some.
 """

@@ -3,6 +3,7 @@
 import json
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -102,6 +103,29 @@ def test_resume_after_a_kill_gives_the_uninterrupted_history(smoke_cli, tmp_path
     pd.testing.assert_frame_equal(resumed, reference)
 
 
+def test_a_folder_of_another_command_or_a_damaged_config_is_exit_2(smoke_cli, tmp_path):
+    run = tmp_path / "run"
+    shutil.copytree(smoke_cli[0], run)
+    summary = (run / "summary.json").read_text()
+    # simulate into an optimize run's folder would overwrite its summary.json.
+    out = wm_bo("simulate", "--duration", "1", "--out", run)
+    assert out.returncode == 2
+    assert_one_line_error(out.stderr, "holds an optimize run")
+    assert (run / "summary.json").read_text() == summary
+    # ... and optimize into a simulation's folder.
+    sim = tmp_path / "sim"
+    assert wm_bo("simulate", "--duration", "1", "--out", sim).returncode == 0
+    out = wm_bo("optimize", SMOKE, "--out", sim, "--quiet")
+    assert out.returncode == 2
+    assert_one_line_error(out.stderr, "summary.json", "a new --out")
+    # A damaged config.json: a one-line error, not a JSON traceback.
+    for text in ("{", "", "[]"):
+        (run / "config.json").write_text(text)
+        out = wm_bo("optimize", SMOKE, "--out", run, "--resume", "--quiet")
+        assert out.returncode == 2, out.stderr
+        assert_one_line_error(out.stderr, "config.json")
+
+
 def test_mismatched_resume_exits_2(smoke_cli, tmp_path):
     out = smoke_cli[0]
     before = (out / "history.csv").read_text()
@@ -113,6 +137,11 @@ def test_mismatched_resume_exits_2(smoke_cli, tmp_path):
     run = wm_bo("optimize", other, "--out", out, "--resume")
     assert run.returncode == 2
     assert_one_line_error(run.stderr, "dvs")
+    # A nested setting is named by its dotted path, not by its whole table.
+    other.write_text(SMOKE.read_text().replace("max_generations = 30", "max_generations = 31"))
+    run = wm_bo("optimize", other, "--out", out, "--resume")
+    assert run.returncode == 2
+    assert_one_line_error(run.stderr, "bo.ga.max_generations: run has 30, config has 31")
     assert (out / "history.csv").read_text() == before
 
 
@@ -125,6 +154,11 @@ def test_mismatched_resume_exits_2(smoke_cli, tmp_path):
         (["simulate", "--set", "K", "--out", "{tmp}/s"], ["NAME=VALUE"]),
         (["simulate", "--duration", "0", "--out", "{tmp}/s"], ["--duration", "allowed"]),
         (["simulate", "--duration", "long", "--out", "{tmp}/s"], ["--duration", "not a number"]),
+        # Shorter than a step: it crashed at the first peak (review).
+        (["simulate", "--duration", "0.001", "--out", "{tmp}/s"], ["--duration", "0.05"]),
+        (["export", "--out", "{tmp}"], ["--out", "is a folder"]),
+        (["variants", "--out", "{tmp}/v", "--n-init", "0"], ["--n-init", ">= 1"]),
+        (["study", "x.toml", "--out", "{tmp}/s", "--seeds", "0-999999999"], ["--seeds", "10000"]),
         (["export", "--set", "FA=99", "--out", "{tmp}/m.xml"], ["FA", "71.5"]),
         (
             ["optimize", "{tmp}/missing.toml", "--out", "{tmp}/o"],

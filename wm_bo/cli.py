@@ -24,6 +24,8 @@ from wm_bo.errors import FaultWarning, MissingFileError, RunStoppedError, UserIn
 from wm_bo.washer.simulate import SimulationSettings
 
 MAX_DURATION_S = 3600.0
+MIN_DURATION_S = 0.05
+MAX_SEEDS = 10_000
 
 DESCRIPTION = """\
 Design a front-loading washing machine's suspension by simulation. wm-bo simulates the
@@ -52,12 +54,14 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _duration(text: str) -> float:
-    allowed = f"allowed: seconds in (0, {MAX_DURATION_S:g}]"
+    # At least a few steps of the largest timestep a run may take (10 ms): a shorter run has
+    # no step to take a peak over.
+    allowed = f"allowed: seconds in [{MIN_DURATION_S:g}, {MAX_DURATION_S:g}]"
     try:
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number; {allowed}") from None
-    if not 0.0 < value <= MAX_DURATION_S:
+    if not MIN_DURATION_S <= value <= MAX_DURATION_S:
         raise argparse.ArgumentTypeError(f"{text} is out of range; {allowed}")
     return value
 
@@ -72,6 +76,13 @@ def _count(text: str) -> int:
     return value
 
 
+def _positive(text: str) -> int:
+    value = _count(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is not allowed; allowed: an integer >= 1")
+    return value
+
+
 def _seed_list(text: str) -> tuple[int, ...]:
     """``"0-4"`` or ``"0,3,7"`` (or both, comma-separated) to a tuple of distinct seeds."""
     seeds: list[int] = []
@@ -79,7 +90,8 @@ def _seed_list(text: str) -> tuple[int, ...]:
         for part in text.split(","):
             low, _, high = part.strip().partition("-")
             first, last = int(low), int(high) if high else int(low)
-            if first < 0 or last < first:
+            # A study of more seeds than this is a typo (and the list itself would fill memory).
+            if first < 0 or last < first or len(seeds) + last - first >= MAX_SEEDS:
                 raise ValueError
             seeds += range(first, last + 1)
     except ValueError:
@@ -87,7 +99,7 @@ def _seed_list(text: str) -> tuple[int, ...]:
     if not seeds or len(set(seeds)) != len(seeds):
         raise argparse.ArgumentTypeError(
             f"{text!r} is not allowed; allowed: distinct seeds >= 0 as A-B ranges or a "
-            "comma-separated list, e.g. 0-4 or 0,2,5"
+            f"comma-separated list, e.g. 0-4 or 0,2,5, at most {MAX_SEEDS} of them"
         )
     return tuple(seeds)
 
@@ -388,7 +400,7 @@ def _add_paper_commands(command: Callable[[str, str], argparse.ArgumentParser]) 
     p.add_argument("--configs", default=None, metavar="DIR", help="folder with case1_5dv_ei.toml")
     p.add_argument("--workers", type=_count, default=0, metavar="N", help="default 0: every core")
     p.add_argument("--duration", type=_duration, metavar="S", help="simulated time (default 120)")
-    p.add_argument("--n-init", type=_count, default=20, metavar="N", help="LHS points (20)")
+    p.add_argument("--n-init", type=_positive, default=20, metavar="N", help="LHS points (20)")
     p.add_argument("--n-iter", type=_count, default=30, metavar="N", help="EI infills (30)")
     p.set_defaults(func=_cmd_variants)
 

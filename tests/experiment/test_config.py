@@ -90,7 +90,14 @@ def test_defaults():
         ("model.damping_unit", "furlong", ["model", "damping_unit", "N.s/mm"]),
         ("model.spin_knots", 1, ["model.spin_knots", "allowed"]),
         ("evaluator.kind", "mpi", ["evaluator.kind", "dask"]),
-        ("evaluator.workers", -2, ["evaluator.workers", ">= 0"]),
+        ("evaluator.workers", -2, ["evaluator.workers", "[0, "]),
+        # Beyond 4 per core: a typo that would start as many processes (review: 100000).
+        ("evaluator.workers", 100000, ["evaluator.workers", "per core"]),
+        ("simulation.duration", 0.001, ["simulation", "duration", "at least one step"]),
+        ("simulation.timestep", 1e-9, ["simulation", "timestep", "1e-05"]),
+        ("bo.ga.population_size", 10**10, ["bo.ga", "population_size", "100000"]),
+        ("bo.gp.noise_floor", 1e300, ["bo.gp", "noise_floor", "[0, 1)"]),
+        ("design.fixed", {"K": True}, ["design.fixed.K", "not a number"]),
         ("seed", -1, ["seed", ">= 0"]),
     ],
 )
@@ -241,3 +248,37 @@ def test_an_opt_in_gp_option_is_written_only_when_on(option, bad):
 def test_a_negative_lower_bound_weight_is_a_config_error():
     with pytest.raises(ConfigError, match="bo.acquisition_options.A"):
         config_from_dict(with_("bo.acquisition_options", {"A": -2.0}))
+
+
+@pytest.mark.parametrize(
+    ("acquisition", "options"),
+    [
+        ("qei", {"mc_samples": 0}),
+        ("ei", {"mc": True, "mc_samples": -5}),
+        ("qlogei", {"mc_samples": 2**40}),
+    ],
+)
+def test_monte_carlo_samples_are_refused_out_of_range_before_anything_runs(acquisition, options):
+    # Each crashed after the LHS had run (a negative dimension; an allocation of 800 GB).
+    raw = with_("bo.acquisition", acquisition)
+    raw["bo"]["acquisition_options"] = options
+    with pytest.raises(ConfigError, match=r"bo.acquisition_options.mc_samples .* \[1, 65536\]"):
+        config_from_dict(raw)
+
+
+def test_a_users_factory_takes_options_it_did_not_annotate_and_a_non_callable_is_refused(
+    tmp_path, monkeypatch
+):
+    (tmp_path / "my_acq.py").write_text(
+        "from wm_bo.bo.acquisition import lower_bound\n"
+        "NOT_A_FACTORY = 3.0\n"
+        "def factory(context, *, beta=1.0):\n"
+        "    return lower_bound(context, A=beta)\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    raw = with_("bo.acquisition", "my_acq:factory")
+    raw["bo"]["acquisition_options"] = {"beta": 2.0}
+    assert config_from_dict(raw).bo.acquisition_options == {"beta": 2.0}
+    for name in ("my_acq:NOT_A_FACTORY", "os:path"):
+        with pytest.raises(ConfigError, match="cannot be imported"):
+            config_from_dict(with_("bo.acquisition", name))

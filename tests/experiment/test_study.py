@@ -83,6 +83,11 @@ def write(tmp_path, text, name="study.toml"):
             ["none.toml", "does not exist"],
         ),
         ('name = "s"\nmethods = ["wmbo_ei"\n', ["not a readable TOML"]),
+        # The id names the run folders: it would have written outside --out.
+        (
+            'name = "s"\nmethods = ["random"]\n[problems."../../escaped"]\nconfig = "c.toml"',
+            ["problems.'../../escaped'", "letters, digits"],
+        ),
     ],
 )
 def test_a_bad_study_file_exits_2_with_one_error_line(tmp_path, capsys, text, words):
@@ -94,6 +99,15 @@ def test_a_bad_study_file_exits_2_with_one_error_line(tmp_path, capsys, text, wo
     for word in words:
         assert word in err[0], err[0]
     assert not (tmp_path / "out").exists()
+    assert not (tmp_path.parent.parent / "escaped").exists()
+
+
+def test_resume_of_a_folder_that_holds_no_study_is_exit_2(tmp_path, capsys):
+    quick = Path(__file__).resolve().parents[2] / "configs" / "studies" / "quick.toml"
+    args = ["study", str(quick), "--out", str(tmp_path), "--resume", "--quick", "--quiet"]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "study.json does not exist" in err[0], err
 
 
 def test_study_file_defaults_and_problem_options(tmp_path):

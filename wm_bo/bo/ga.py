@@ -81,6 +81,11 @@ def _none_or(value: Any, ok: Callable[[Any], bool]) -> bool:
     return value is None or bool(ok(value))
 
 
+MAX_POPULATION = 100_000
+"""Largest GA population (``population_size``): each generation scores the whole population at
+once, ``population x q x d`` numbers and a posterior over them."""
+
+
 @dataclass(frozen=True)
 class GAOptions:
     """Options of the genetic algorithm; ``None`` means MATLAB's size-dependent default.
@@ -121,7 +126,11 @@ class GAOptions:
     def __post_init__(self) -> None:
         # Checked here, not when the GA runs, so that a config is refused as it is loaded.
         checks = (
-            ("population_size", _none_or(self.population_size, lambda v: v >= 2), ">= 2 or None"),
+            (
+                "population_size",
+                _none_or(self.population_size, lambda v: 2 <= v <= MAX_POPULATION),
+                f"in [2, {MAX_POPULATION}] or None",
+            ),
             ("elite_count", _none_or(self.elite_count, lambda v: v >= 0), ">= 0 or None"),
             ("crossover_fraction", 0.0 <= self.crossover_fraction <= 1.0, "in [0, 1]"),
             ("mutation_scale", 0.0 <= self.mutation_scale < math.inf, "finite and >= 0"),

@@ -126,8 +126,10 @@ class GPOptions:
     def __post_init__(self) -> None:
         if self.prior not in ("none", "gamma", "dim_scaled"):
             raise ValueError(f"prior must be 'none', 'gamma' or 'dim_scaled', got {self.prior!r}")
-        if not (math.isfinite(self.noise_floor) and self.noise_floor >= 0):
-            raise ValueError(f"noise_floor must be finite and >= 0, got {self.noise_floor}")
+        # In standardised units the outputs' variance is 1: a floor of 1 or more leaves the
+        # GP nothing to explain (and GPyTorch's noise bounds an empty interval).
+        if not (math.isfinite(self.noise_floor) and 0 <= self.noise_floor < 1):
+            raise ValueError(f"noise_floor must be in [0, 1), got {self.noise_floor}")
         if self.max_iter is not None and self.max_iter < 1:
             raise ValueError(f"max_iter must be >= 1 or None, got {self.max_iter}")
         if self.ftol is not None and not (math.isfinite(self.ftol) and self.ftol > 0):

@@ -87,7 +87,7 @@ from wm_bo.bo import (
 from wm_bo.bo.loop import BatchStrategy, FailurePolicy, OptimizerName
 from wm_bo.design_space import DV_BY_NAME, DesignError, DesignSpace
 from wm_bo.errors import UserInputError
-from wm_bo.evaluators import EVALUATOR_KINDS
+from wm_bo.evaluators import EVALUATOR_KINDS, available_cores
 from wm_bo.washer.model import INTEGRATORS, SolverSettings, build_model
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
 from wm_bo.washer.simulate import X_PEAK_WINDOWS, SimulationSettings
@@ -174,6 +174,11 @@ class EvaluatorConfig:
     retries: int = 1
     timeout_s: float = 0.0
 
+
+MAX_MC_SAMPLES = 2**16
+"""Most Monte-Carlo samples an acquisition may take (``bo.acquisition_options.mc_samples``)."""
+MAX_WORKERS_PER_CORE = 4
+"""Most local workers per core (``evaluator.workers``)."""
 
 _ADDRESS = re.compile(r"((tcp|tls|ucx|ws|wss)://)?(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+)(:\d{1,5})?")
 
@@ -317,6 +322,8 @@ def _matches(value: Any, hint: Any) -> bool:
         return isinstance(value, int | float) and not isinstance(value, bool)
     if hint is int:
         return isinstance(value, int) and not isinstance(value, bool)
+    if hint is Any:  # an option the factory did not annotate: any TOML value
+        return True
     return isinstance(value, hint)
 
 
@@ -416,6 +423,9 @@ def _design_table(table: Any) -> DesignSpace:
     design = _typed_table(table, {"dvs": str | list, "fixed": dict}, "design")
     if "dvs" not in design:
         raise ConfigError("design.dvs is missing; allowed: a subset name (5dv, 9dv) or DV names")
+    for name, value in (design.get("fixed") or {}).items():
+        if not _matches(value, float):  # a bool would pass as 1.0 and break the summary
+            raise ConfigError(f"design.fixed.{name} = {value!r} is not a number")
     try:
         space = DesignSpace.from_names(design["dvs"], design.get("fixed"))
     except (DesignError, TypeError, ValueError) as err:
@@ -447,8 +457,10 @@ def _bo_table(table: Any, space: DesignSpace) -> BOConfig:
         # "package.module:attribute": a researcher's own factory, imported here so that a
         # typo fails at load time, not after the initial design has run.
         try:
-            get_acquisition(acquisition)
-        except (ImportError, AttributeError, ValueError) as err:
+            if not callable(get_acquisition(acquisition)):
+                raise TypeError("it is not callable")
+            _acquisition_hints(acquisition)
+        except (ImportError, AttributeError, ValueError, TypeError, NameError) as err:
             raise ConfigError(
                 f"bo.acquisition = {acquisition!r} cannot be imported ({err}); allowed: "
                 f"{', '.join(available_acquisitions())} or 'package.module:attribute'"
@@ -484,6 +496,16 @@ def _bo_table(table: Any, space: DesignSpace) -> BOConfig:
     a = bo["acquisition_options"].get("A")
     if acquisition in ("lb", "qlb") and a is not None and not (math.isfinite(a) and a >= 0):
         raise ConfigError(f"bo.acquisition_options.A must be a finite number >= 0, got {a}")
+    samples = bo["acquisition_options"].get("mc_samples")
+    if ":" not in acquisition and samples is not None:
+        # Each sample is a posterior draw at every point the GA scores: 2^16 of them already
+        # take GBs at a population of hundreds.
+        _range(
+            "bo.acquisition_options.mc_samples",
+            samples,
+            1 <= samples <= MAX_MC_SAMPLES,
+            f"an integer in [1, {MAX_MC_SAMPLES}]",
+        )
     for key, cls in (("ga", GAOptions), ("gp", GPOptions)):
         bo[key] = _typed_table(bo.get(key, {}), _hints(cls), f"bo.{key}")
         try:
@@ -552,7 +574,15 @@ def _evaluator_table(table: Any) -> EvaluatorConfig:
     ev = _typed_table(table, _hints(EvaluatorConfig), "evaluator")
     ev_cfg = EvaluatorConfig(**ev)
     _one_of("evaluator.kind", ev_cfg.kind, EVALUATOR_KINDS)
-    _range("evaluator.workers", ev_cfg.workers, ev_cfg.workers >= 0, "an integer >= 0 (0: all)")
+    # More workers than that on one machine only wait for one another (and each holds torch
+    # and MuJoCo, ~0.3 GB): a typo, not a plan. A cluster's workers come through its address.
+    most = MAX_WORKERS_PER_CORE * available_cores()
+    _range(
+        "evaluator.workers",
+        ev_cfg.workers,
+        0 <= ev_cfg.workers <= most,
+        f"an integer in [0, {most}] (0: all cores; at most {MAX_WORKERS_PER_CORE} per core)",
+    )
     retries, timeout_s = ev_cfg.retries, ev_cfg.timeout_s
     _range("evaluator.retries", retries, 0 <= retries <= 100, "an integer in [0, 100]")
     _range("evaluator.timeout_s", timeout_s, timeout_s >= 0, "seconds >= 0 (0: automatic)")

@@ -81,8 +81,9 @@ def mechanism_table(params: WasherParameters, speed: float) -> pd.DataFrame:
 def mechanism_text(name: str, row: pd.Series) -> str:
     """One line: what the linear model says moves between a DV's bounds."""
     return (
-        f"{name}: the mode nearest the peak {row['mode_rpm_lo']:.0f} -> {row['mode_rpm_hi']:.0f}"
-        f" rpm, its damping ratio {row['mode_zeta_lo']:.3f} -> {row['mode_zeta_hi']:.3f}; "
+        f"{name}: the mode that the peak speed excites most {row['mode_rpm_lo']:.0f} -> "
+        f"{row['mode_rpm_hi']:.0f} rpm, its damping ratio {row['mode_zeta_lo']:.3f} -> "
+        f"{row['mode_zeta_hi']:.3f}; "
         f"steady |X| at the peak speed {row['steady_x_mm_lo']:.2f} -> "
         f"{row['steady_x_mm_hi']:.2f} mm, the weight's share of the forcing "
         f"{row['gravity_share_lo']:.2f} -> {row['gravity_share_hi']:.2f}"

@@ -51,7 +51,13 @@ from wm_bo.experiment.records import (
     StandardPoint,
     best_of,
 )
-from wm_bo.experiment.store import RunMismatchError, RunStore, run_lock, writable_folder
+from wm_bo.experiment.store import (
+    SUMMARY,
+    RunMismatchError,
+    RunStore,
+    run_lock,
+    writable_folder,
+)
 from wm_bo.objective import Evaluation, WasherObjective, default_timeout_s
 from wm_bo.washer.simulate import SimulationResult, simulate
 
@@ -191,6 +197,11 @@ def _open_store(
     if store.exists():
         raise RunMismatchError(
             f"--out {out_dir} already holds a run; allowed: --resume to continue it, or a new --out"
+        )
+    if (out_dir / SUMMARY).exists():
+        # Another command's folder (a simulation's summary.json would be overwritten).
+        raise RunMismatchError(
+            f"--out {out_dir} holds another command's {SUMMARY}; allowed: a new --out"
         )
     store.start(run_config)
     return store, store.load()

@@ -11,6 +11,13 @@ from pathlib import Path
 
 from wm_bo.design_space import make_design
 from wm_bo.experiment.records import SimulationSummary
+from wm_bo.experiment.store import (
+    HISTORY,
+    RUN_CONFIG,
+    OutputFolderError,
+    RunMismatchError,
+    writable_folder,
+)
 from wm_bo.washer.model import SolverSettings, build_model
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
 from wm_bo.washer.simulate import SimulationResult, SimulationSettings, simulate
@@ -40,11 +47,15 @@ def simulate_to_dir(
 
     Raises:
         DesignError: for an unknown DV, an out-of-range value or an infeasible geometry.
+        RunMismatchError: if ``out_dir`` holds an ``optimize`` run.
 
     """
     settings = settings or SimulationSettings()
-    result = simulate(values, params, settings)
     out = Path(out_dir)
+    if (out / HISTORY).exists() or (out / RUN_CONFIG).exists():
+        # An optimize run's folder: its summary.json would be overwritten.
+        raise RunMismatchError(f"--out {out} holds an optimize run; allowed: a new --out")
+    result = simulate(values, params, settings)
     out.mkdir(parents=True, exist_ok=True)
     run_settings = {
         "duration_s": settings.duration,
@@ -71,10 +82,16 @@ def export_mjcf(
 
     Raises:
         DesignError: for an unknown DV, an out-of-range value or an infeasible geometry.
+        OutputFolderError: if ``path`` is a folder, or its folder cannot be written.
 
     """
     wm = build_model(make_design(values), params, solver or SolverSettings())
     path = Path(path)
+    if path.is_dir() or not path.name:
+        raise OutputFolderError(
+            f"--out {str(path)!r} is a folder; allowed: the path of the MJCF file to write"
+        )
+    writable_folder(path.parent)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(wm.mjcf)
     return path

@@ -144,11 +144,36 @@ def write_json(path: Path, obj: Any) -> None:
 
 
 def read_json(path: Path) -> Any:
-    """Read a JSON file; a missing file is a :class:`MissingFileError` naming it."""
+    """Read a JSON file.
+
+    Raises:
+        MissingFileError: if it does not exist.
+        RunMismatchError: if it is not JSON (damaged, empty, a directory); both name it.
+
+    """
     try:
         return json.loads(Path(path).read_text())
     except FileNotFoundError:
         raise MissingFileError(f"{path} does not exist") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise RunMismatchError(
+            f"{path} cannot be read as JSON ({' '.join(str(err).split())}); allowed: a file "
+            "wm-bo wrote (a damaged one: a new --out)"
+        ) from None
+
+
+def _differences(stored: Any, current: Any, where: str = "") -> list[str]:
+    """Dotted paths at which two JSON values differ, with both values (leaves only)."""
+    if isinstance(stored, dict) and isinstance(current, dict):
+        out = []
+        for k in sorted(set(stored) | set(current), key=str):
+            path = f"{where}.{k}" if where else str(k)
+            if k not in stored or k not in current:
+                out.append(f"{path}: run has {stored.get(k)!r}, config has {current.get(k)!r}")
+            else:
+                out += _differences(stored[k], current[k], path)
+        return out
+    return [] if stored == current else [f"{where}: run has {stored!r}, config has {current!r}"]
 
 
 TEXT_COLUMNS = ("phase", "acquisition", "status", "reason")
@@ -250,12 +275,13 @@ class RunStore:
         if not self.started(self.root):
             raise MissingFileError(f"--resume: {self.history_path} does not exist")
         stored = json_ready(read_json(self.root / RUN_CONFIG))
+        if not isinstance(stored, dict):
+            raise RunMismatchError(
+                f"--resume: {self.root / RUN_CONFIG} holds no run's settings; allowed: a "
+                "folder wm-bo optimize wrote, or a new --out"
+            )
         current = json_ready(dict(run_config))
-        diff = [
-            f"{k}: run has {stored.get(k)!r}, config has {current.get(k)!r}"
-            for k in sorted(set(stored) | set(current))
-            if stored.get(k) != current.get(k)
-        ]
+        diff = _differences(stored, current)
         if diff:
             raise RunMismatchError(
                 f"--resume: {self.root} was made with other settings ({'; '.join(diff)}); "

@@ -37,6 +37,7 @@ import dataclasses
 import json
 import multiprocessing
 import os
+import re
 import sys
 import time
 import warnings
@@ -47,6 +48,7 @@ from typing import Any
 
 from tqdm.auto import tqdm
 
+from wm_bo.errors import MissingFileError
 from wm_bo.evaluators import available_cores
 from wm_bo.experiment.baselines import METHODS
 from wm_bo.experiment.config import ConfigError, _range, _typed_table, load_config, read_toml
@@ -190,8 +192,17 @@ def _seeds(value: Any) -> tuple[int, ...]:
     return tuple(value)
 
 
+_PROBLEM_ID = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
+
+
 def _problem(problem_id: str, table: Any, base: Path) -> tuple[Problem, Any]:
     where = f"problems.{problem_id}"
+    # The id names the run folders (DIR/runs/<id>/...): no path separators, no leading dot.
+    if not _PROBLEM_ID.fullmatch(problem_id):
+        raise ConfigError(
+            f"problems.{problem_id!r}: the id names its run folders; allowed: letters, digits, "
+            "'_', '.' and '-', not starting with '.' or '-'"
+        )
     hints = {"config": str, "n_init": int, "n_iter": int, "duration": float, "methods": list}
     table = _typed_table(table, hints, where)
     if "config" in table:
@@ -379,7 +390,7 @@ def _start(study: Study, out: Path, resume: bool) -> None:
         write_json(path, study.to_dict())
         return
     if not path.exists():
-        raise FileNotFoundError(f"--resume: {path} does not exist")
+        raise MissingFileError(f"--resume: {path} does not exist; allowed: a folder a study wrote")
     stored = read_json(path)
     if stored.get("name") != study.name:
         raise RunMismatchError(

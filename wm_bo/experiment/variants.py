@@ -96,6 +96,10 @@ def variant_settings(settings: SimulationSettings, name: str) -> SimulationSetti
     return dataclasses.replace(settings, solver=solver)
 
 
+DEFAULT_BUDGET = (20, 30)
+"""``(n_init, n_iter)`` of each variant's 5-DV EI run (``--n-init``, ``--n-iter``)."""
+
+
 def _made_with(settings: SimulationSettings, params: WasherParameters) -> dict[str, Any]:
     """What a sweep's or the sensitivity's numbers depend on, as JSON."""
     return json_ready(
@@ -218,7 +222,7 @@ def run_variants(
     configs_dir: str | Path | None = None,
     workers: int = 0,
     duration: float | None = None,
-    budget: tuple[int, int] = (20, 30),
+    budget: tuple[int, int] = DEFAULT_BUDGET,
     progress: bool = True,
 ) -> Path:
     """Run every variant and write its tables and ``REPORT.md``; finished parts are reused.
@@ -311,6 +315,18 @@ def _sensitivity_lines(sens: pd.DataFrame) -> list[str]:
     ]
 
 
+def _command(out: Path, names: list[str], budget: tuple[int, int], duration: float) -> str:
+    """The ``wm-bo variants`` command line that makes this report (its options as given)."""
+    parts = ["wm-bo variants", f"--out {out}"]
+    if names != list(VARIANTS):
+        parts += [f"--variant {n}" for n in names]
+    if duration != SimulationSettings().duration:
+        parts.append(f"--duration {duration:g}")
+    if budget != DEFAULT_BUDGET:
+        parts += [f"--n-init {budget[0]}", f"--n-iter {budget[1]}"]
+    return " ".join(parts)
+
+
 def write_variants_report(
     out: Path,
     table: pd.DataFrame,
@@ -335,7 +351,8 @@ def write_variants_report(
     lines = [
         "# Model variants: which of the paper's conclusions survive the open choices",
         "",
-        f"Command: `wm-bo variants --out {out}`; commit `{version}`; wall time "
+        f"Command: `{_command(out, list(table.index), budget, duration)}`; commit "
+        f"`{version}`; wall time "
         f"{wall_time_s / 60:.1f} min; {duration:g} s runs. Per variant: the Fig 9 sweep (each "
         "DV at 0, .25, .5, .75, 1, the rest nominal), the standard design, and a 5-DV EI run "
         f"of {budget[0]} + {budget[1]} evaluations (seed {base.seed}). The sweeps and the "
@@ -358,7 +375,8 @@ def write_variants_report(
         "## Where each direction comes from (linear model, at the standard peak's speed)",
         "",
         "For each variant whose standard design runs, every DV at its lower -> upper bound: the "
-        "damped mode nearest the drum speed of the standard design's peak, its damping ratio, "
+        "damped mode that the drum speed of the standard design's peak excites most (its "
+        "single-mode amplification there), its damping ratio, "
         "the steady X amplitude there, and the weight's share of the forcing (the drive lifts "
         "the unbalance once per revolution). Friction is not in the linear model.",
         "",

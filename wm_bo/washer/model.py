@@ -66,8 +66,9 @@ class SolverSettings:
             raise ValueError(
                 f"integrator {self.integrator!r} is not known; allowed: {', '.join(INTEGRATORS)}"
             )
-        if not (0.0 < self.timestep <= 0.01):
-            raise ValueError(f"timestep={self.timestep!r} s is out of range; allowed (0, 0.01]")
+        # Below 10 us a 120 s run is 12 M steps, GBs of recorded sensors: never converged-for.
+        if not (1e-5 <= self.timestep <= 0.01):
+            raise ValueError(f"timestep={self.timestep!r} s is out of range; allowed [1e-05, 0.01]")
 
 
 @dataclass(frozen=True)

@@ -68,6 +68,11 @@ class SimulationSettings:
             raise ValueError(f"duration={self.duration!r} s is out of range; allowed (0, 3600]")
         if self.output_interval < self.solver.timestep:
             raise ValueError("output_interval must be at least the solver timestep")
+        if self.nstep < 1:
+            raise ValueError(
+                f"duration={self.duration!r} s is shorter than half a timestep "
+                f"({self.solver.timestep:g} s); allowed: at least one step"
+            )
 
     @property
     def nstep(self) -> int:
