@@ -144,7 +144,15 @@ def write_json(path: Path, obj: Any) -> None:
 
 
 def read_json(path: Path) -> Any:
-    """Read a JSON file.
+    """Read a JSON file; a missing file is a :class:`MissingFileError` naming it."""
+    try:
+        return json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise MissingFileError(f"{path} does not exist") from None
+
+
+def read_own_json(path: Path) -> Any:
+    """Read a JSON file wm-bo wrote (a run's config, a study's ``study.json``).
 
     Raises:
         MissingFileError: if it does not exist.
@@ -152,9 +160,7 @@ def read_json(path: Path) -> Any:
 
     """
     try:
-        return json.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise MissingFileError(f"{path} does not exist") from None
+        return read_json(path)
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
         raise RunMismatchError(
             f"{path} cannot be read as JSON ({' '.join(str(err).split())}); allowed: a file "
@@ -274,7 +280,7 @@ class RunStore:
         """
         if not self.started(self.root):
             raise MissingFileError(f"--resume: {self.history_path} does not exist")
-        stored = json_ready(read_json(self.root / RUN_CONFIG))
+        stored = json_ready(read_own_json(self.root / RUN_CONFIG))
         if not isinstance(stored, dict):
             raise RunMismatchError(
                 f"--resume: {self.root / RUN_CONFIG} holds no run's settings; allowed: a "

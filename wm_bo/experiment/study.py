@@ -58,7 +58,7 @@ from wm_bo.experiment.problems import (
     builtin_problem,
     config_problem,
 )
-from wm_bo.experiment.store import RunMismatchError, read_json, write_json
+from wm_bo.experiment.store import RunMismatchError, read_own_json, write_json
 from wm_bo.experiment.study_run import OrphanedRun, ParentGuard, is_complete, run_task
 
 STUDY_JSON = "study.json"
@@ -391,7 +391,7 @@ def _start(study: Study, out: Path, resume: bool) -> None:
         return
     if not path.exists():
         raise MissingFileError(f"--resume: {path} does not exist; allowed: a folder a study wrote")
-    stored = read_json(path)
+    stored = read_own_json(path)
     if stored.get("name") != study.name:
         raise RunMismatchError(
             f"--resume: {out} holds study {stored.get('name')!r}, not {study.name!r}; allowed: "

@@ -27,7 +27,7 @@ from wm_bo.experiment.mechanism import mechanism, mechanism_table, mechanism_tex
 from wm_bo.experiment.paper import _run_case, code_version, default_configs_dir
 from wm_bo.experiment.run_figures import figures_for_dir
 from wm_bo.experiment.sensitivity import constant_sensitivity, unbounded
-from wm_bo.experiment.store import RunMismatchError, json_ready, read_json, write_json
+from wm_bo.experiment.store import RunMismatchError, json_ready, read_own_json, write_json
 from wm_bo.experiment.sweep import SWEEP_CSV, run_sweep, trend_directions
 from wm_bo.figures import markdown_table
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
@@ -122,7 +122,7 @@ def _reusable(csv: Path, made_with: dict[str, Any]) -> bool:
     if not csv.exists():
         return False
     key = _made_with_path(csv)
-    stored = read_json(key) if key.exists() else None
+    stored = read_own_json(key) if key.exists() else None
     if stored != made_with:
         if stored is None:
             why = f"its {key.name} is missing (made by an older version)"
