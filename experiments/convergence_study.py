@@ -99,15 +99,17 @@ def main() -> None:
             err = ((sub[dt] - sub[half]).abs() / sub[half].abs()).where(~both_failed, 0.0)
             err = err.fillna(np.inf)  # one failed, the other not: disagreement
             wall = df[(df.integrator == integ) & (df.timestep == dt)].wall_s.median()
+            ok_at_both = int((sub[dt].notna() & sub[half].notna()).sum())
             table.append(
                 {
                     "integrator": integ,
                     "timestep_ms": dt * 1e3,
                     "max_rel_err_vs_half_%": 100 * err.max(),
                     "median_rel_err_%": 100 * err.median(),
-                    "converged": bool(err.max() <= TOLERANCE),
+                    # A setting where every design fails agrees with itself and shows nothing.
+                    "converged": bool(err.max() <= TOLERANCE and ok_at_both > 0),
                     "failed_runs": int(sub[dt].isna().sum()),
-                    "designs_ok_at_both": int((sub[dt].notna() & sub[half].notna()).sum()),
+                    "designs_ok_at_both": ok_at_both,
                     "median_wall_s_per_120s": wall,
                 }
             )
