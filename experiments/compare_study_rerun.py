@@ -29,6 +29,13 @@ def compare(rerun: Path, committed: Path) -> pd.DataFrame:
     for summary in sorted((rerun / "runs").glob("*/*/seed_*/summary.json")):
         folder = summary.parent
         relative = folder.relative_to(rerun / "runs")
+        if not (committed / "runs" / relative / "summary.json").exists():
+            # A run the committed study does not have (another method or seed): not compared.
+            rows.append(
+                {"run": str(relative), "same_history": False, "rerun_s": float("nan"),
+                 "committed_s": float("nan")}
+            )  # fmt: skip
+            continue
         new, old = (
             read_history(folder / "history.csv"),
             read_history(committed / "runs" / relative / "history.csv"),
@@ -58,6 +65,9 @@ def main() -> None:
         print(f"error: {args.rerun}/runs holds no finished run", file=sys.stderr)
         sys.exit(2)
     print(table.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+    missing = int(table["committed_s"].isna().sum())
+    if missing:
+        print(f"\n{missing} run(s) of the rerun are not in {args.committed} (rows with NaN)")
     same = int(table["same_history"].sum())
     print(
         f"\n{same} of {len(table)} histories equal the committed ones (timing columns aside); "
