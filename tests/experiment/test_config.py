@@ -89,6 +89,7 @@ def test_defaults():
         ("simulation.solver", 1.0, ["simulation.solver", "duration"]),
         ("model.damping_unit", "furlong", ["model", "damping_unit", "N.s/mm"]),
         ("model.spin_knots", 1, ["model.spin_knots", "allowed"]),
+        ("model.z_mc", 1e300, ["model", "z_mc", "no model that can be built"]),
         ("evaluator.kind", "mpi", ["evaluator.kind", "dask"]),
         ("evaluator.workers", -2, ["evaluator.workers", "[0, "]),
         # Beyond 4 per core: a typo that would start as many processes (review: 100000).
@@ -282,3 +283,14 @@ def test_a_users_factory_takes_options_it_did_not_annotate_and_a_non_callable_is
     for name in ("my_acq:NOT_A_FACTORY", "os:path"):
         with pytest.raises(ConfigError, match="cannot be imported"):
             config_from_dict(with_("bo.acquisition", name))
+
+
+def test_an_absurd_model_constant_is_one_error_without_numpy_warnings():
+    # z_mc = 1e300 overflows in the mass model on its way to MuJoCo's refusal: the user gets
+    # the one error line, not 18 RuntimeWarnings before it.
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ConfigError, match="z_mc give no model that can be built"):
+            config_from_dict(with_("model.z_mc", 1e300))

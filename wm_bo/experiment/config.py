@@ -70,6 +70,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # Python 3.10: the same parser, from PyPI
@@ -556,9 +558,11 @@ def _model_table(table: Any, space: DesignSpace, sim_cfg: SimulationConfig) -> d
         params = DEFAULT_PARAMETERS.with_(**model)
         _ = params.damping_factor
         # The standard design's model must compile (MuJoCo refuses, e.g., a body's mass it
-        # cannot invert), or the run would stop at its first simulation.
+        # cannot invert), or the run would stop at its first simulation. Absurd constants
+        # overflow on the way there: the error line below says so, numpy's warnings would not.
         standard = space.design([DV_BY_NAME[n].nominal for n in space.names])
-        build_model(standard, params, sim_cfg.settings().solver)
+        with np.errstate(all="ignore"):
+            build_model(standard, params, sim_cfg.settings().solver)
     except (ValueError, ArithmeticError) as err:
         message = " ".join(str(err).split()) or type(err).__name__
         raise ConfigError(
