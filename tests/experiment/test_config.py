@@ -90,6 +90,7 @@ def test_defaults():
         ("model.damping_unit", "furlong", ["model", "damping_unit", "N.s/mm"]),
         ("model.spin_knots", 1, ["model.spin_knots", "allowed"]),
         ("model.z_mc", 1e300, ["model", "z_mc", "no model that can be built"]),
+        ("model.tub_mass", -5.0, ["model", "tub_mass", "> 0"]),
         ("evaluator.kind", "mpi", ["evaluator.kind", "dask"]),
         ("evaluator.workers", -2, ["evaluator.workers", "[0, "]),
         # Beyond 4 per core: a typo that would start as many processes (review: 100000).

@@ -112,7 +112,9 @@ class WasherParameters:
         for name in ("unbalance_mass", "unbalance_radius", "damper_friction_n", "spring_damping"):
             if not getattr(self, name) >= 0.0:
                 raise ValueError(f"{name}={getattr(self, name)!r} must be a number >= 0")
-        for name in ("ramp_rate_rpm_s", "servo_gain"):
+        # A part's mass must be positive (a negative one simulated, a zero one gives MuJoCo a
+        # body it cannot invert).
+        for name in ("ramp_rate_rpm_s", "servo_gain", "tub_mass", "motor_mass", "drum_mass"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"{name}={getattr(self, name)!r} must be a number > 0")
         last_knot_s = self.spin_knots[-1][0] if self.distribution_phase else 0.0
