@@ -151,10 +151,9 @@ def _iteration_axis(history: pd.DataFrame) -> str:
 def best_row(history: pd.DataFrame) -> int | None:
     """Position of the first row with the lowest finite objective; None if none succeeded."""
     y = history["objective_mm"].to_numpy(float)
-    finite = np.isfinite(y)
-    if not finite.any():
+    if not np.isfinite(y).any():
         return None
-    return int(np.flatnonzero(y == y[finite].min())[0])
+    return int(_best_so_far_index(y)[-1])
 
 
 def _found_text(history: pd.DataFrame, row: int) -> str:
@@ -259,8 +258,9 @@ def plot_dv_traces(
     it = (trace["infill_iteration"] if by_iteration else trace["iteration"]).to_numpy()
     # The design holding the best so far after each of those rows (LHS points included).
     y = history["objective_mm"].to_numpy(float)
-    best_rows = history.iloc[_best_so_far_index(y)[positions]]
-    succeeded = np.fmin.accumulate(np.where(np.isfinite(y), y, np.inf))[positions] < np.inf
+    best_at = _best_so_far_index(y)[positions]
+    best_rows = history.iloc[best_at]
+    succeeded = np.isfinite(y[best_at])  # the index is 0 before any success
     for i, (ax, name) in enumerate(zip(axes, space.names, strict=False)):
         dv = DV_BY_NAME[name]
         ax.plot(it, trace[name], ".", color="0.6", label="sample")
