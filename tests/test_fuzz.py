@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from wm_bo.bo import GAOptions, GPOptions, ga_maximize
@@ -123,6 +123,8 @@ def _check_usable(config):
 
 @FUZZ
 @given(edits)
+@example([("design", "fixed", {"": False})])  # once said only "is not a number"
+@example([("bo", "acquisition", 3)])
 def test_config_loader_accepts_or_names_the_field(edit_list):
     raw = copy.deepcopy(BASE)
     for edit in edit_list:

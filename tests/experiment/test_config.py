@@ -99,7 +99,7 @@ def test_defaults():
         ("simulation.timestep", 1e-9, ["simulation", "timestep", "1e-05"]),
         ("bo.ga.population_size", 10**10, ["bo.ga", "population_size", "100000"]),
         ("bo.gp.noise_floor", 1e300, ["bo.gp", "noise_floor", "[0, 1)"]),
-        ("design.fixed", {"K": True}, ["design.fixed.K", "not a number"]),
+        ("design.fixed", {"K": True}, ["design.fixed.K", "must be a number"]),
         ("seed", -1, ["seed", ">= 0"]),
     ],
 )

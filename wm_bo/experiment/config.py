@@ -427,7 +427,9 @@ def _design_table(table: Any) -> DesignSpace:
         raise ConfigError("design.dvs is missing; allowed: a subset name (5dv, 9dv) or DV names")
     for name, value in (design.get("fixed") or {}).items():
         if not _matches(value, float):  # a bool would pass as 1.0 and break the summary
-            raise ConfigError(f"design.fixed.{name} = {value!r} is not a number")
+            raise ConfigError(
+                f"design.fixed.{name} = {value!r} is not allowed; it must be a number"
+            )
     try:
         space = DesignSpace.from_names(design["dvs"], design.get("fixed"))
     except (DesignError, TypeError, ValueError) as err:
@@ -454,7 +456,7 @@ def _bo_table(table: Any, space: DesignSpace) -> BOConfig:
     _range("bo.q", bo.get("q", 1), bo.get("q", 1) >= 1, "an integer >= 1")
     acquisition = bo.get("acquisition", "ei")
     if not isinstance(acquisition, str):
-        raise ConfigError(f"bo.acquisition = {acquisition!r} is not a string")
+        raise ConfigError(f"bo.acquisition = {acquisition!r} is not allowed; it must be a string")
     if ":" in acquisition:
         # "package.module:attribute": a researcher's own factory, imported here so that a
         # typo fails at load time, not after the initial design has run.
