@@ -3,7 +3,8 @@
 Every input is either accepted or refused with a :class:`UserInputError` whose message names
 the field; an accepted one must then work where the run uses it (no crash mid-run). The
 command line turns the refusals into exit status 2 and one ``error:`` line, and anything else
-into a traceback with exit status 1 (the last test).
+into a traceback with exit status 1 (the last test). The examples are fixed (``FUZZ``); set
+``WM_BO_FUZZ_RANDOM=1`` and ``WM_BO_FUZZ_EXAMPLES`` for a longer random search.
 """
 
 import copy
@@ -37,7 +38,15 @@ from wm_bo.washer.parameters import WasherParameters
 
 REPO = Path(__file__).resolve().parents[1]
 SMOKE = REPO / "configs" / "smoke.toml"
-FUZZ = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# The suite's examples are the same on every run (derandomize), so that CI passes or fails on
+# the code, not on the draw; a longer random search finds what these miss:
+#   WM_BO_FUZZ_EXAMPLES=4000 WM_BO_FUZZ_RANDOM=1 pytest tests/test_fuzz.py
+FUZZ = settings(
+    max_examples=int(os.environ.get("WM_BO_FUZZ_EXAMPLES", "150")),
+    derandomize=not os.environ.get("WM_BO_FUZZ_RANDOM"),
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow],
+)
 
 BASE = {
     "name": "fuzz",
