@@ -11,6 +11,13 @@ the nominal design and 15 random designs, 24 in all (seeded). A design that fail
 with the cabinet, see docs/model.md) agrees with its half-step run when that fails too.
 
     .venv/bin/python experiments/convergence_study.py --out results/convergence
+
+``--variant NAME`` checks one model variant of ``wm-bo variants`` instead (RK4 only, 4 ms down
+to 0.25 ms, 8 designs: the all-lower and all-upper corners, the nominal and 5 random designs,
+seed 7), for the step the variant runs at (``VARIANT_TIMESTEP_S``, ``docs/model.md``):
+
+    .venv/bin/python experiments/convergence_study.py --variant friction \
+        --out results/convergence/friction
 """
 
 from __future__ import annotations
@@ -24,7 +31,9 @@ import numpy as np
 import pandas as pd
 
 from wm_bo.design_space import DV_BY_NAME, make_design, nominal_design
+from wm_bo.experiment.variants import VARIANTS
 from wm_bo.washer.model import SolverSettings
+from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
 from wm_bo.washer.simulate import SimulationSettings, simulate
 
 INTEGRATORS = ("euler", "implicitfast", "rk4")
@@ -52,10 +61,13 @@ def study_designs(n_random: int = 15, n_corners: int = 6, seed: int = 0) -> list
     return designs
 
 
-def run_one(args: tuple[int, dict, str, float]) -> dict:
-    i, design, integrator, dt = args
+def run_one(args: tuple[int, dict, str, float, WasherParameters]) -> dict:
+    i, design, integrator, dt, params = args
     res = simulate(
-        design, settings=SimulationSettings(solver=SolverSettings(dt, integrator)), timeseries=False
+        design,
+        params,
+        settings=SimulationSettings(solver=SolverSettings(dt, integrator)),
+        timeseries=False,
     )
     return {
         "design": i,
@@ -71,14 +83,24 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("results/convergence"))
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--variant", choices=sorted(VARIANTS), help="a model variant's check")
     args = parser.parse_args()
-    designs = study_designs()
+    if args.variant:
+        params = DEFAULT_PARAMETERS.with_(**VARIANTS[args.variant][1])
+        designs, integrators, finest = study_designs(5, 0, seed=7), ("rk4",), 2.5e-4
+    else:
+        params, designs, integrators, finest = (
+            DEFAULT_PARAMETERS,
+            study_designs(),
+            INTEGRATORS,
+            5e-4,
+        )
     jobs = [
-        (i, d, integ, dt)
+        (i, d, integ, dt, params)
         for i, d in enumerate(designs)
-        for integ in INTEGRATORS
+        for integ in integrators
         for dt in TIMESTEPS
-        if not (integ == "rk4" and dt < 5e-4)
+        if not (integ == "rk4" and dt < finest)
     ]
     start = time.perf_counter()
     with ProcessPoolExecutor(args.workers) as pool:
@@ -87,7 +109,7 @@ def main() -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     df.to_csv(args.out / "runs.csv", index=False)
     table = []
-    for integ in INTEGRATORS:
+    for integ in integrators:
         sub = df[df.integrator == integ].pivot(
             index="design", columns="timestep", values="objective_mm"
         )

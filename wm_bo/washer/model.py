@@ -270,12 +270,19 @@ def add_damper(
         body: The moving body.
         body_end_m: The moving end in ``body``'s frame (m).
         coefficient: Viscous coefficient (N*s/m) along the damper.
-        friction: Coulomb friction force (N) along the damper (MuJoCo ``frictionloss``).
+        friction: Coulomb friction force (N) along the damper (MuJoCo ``frictionloss``, with
+            a constraint time constant of two of ``spec.option.timestep``).
 
     """
     t = _add_link(spec, name, spec.worldbody, floor_m, body, body_end_m, "floor")
     t.damping = [coefficient, 0.0, 0.0]
     t.frictionloss = friction
+    # MuJoCo's friction is a soft constraint that pulls the damper's speed towards 0 with the
+    # time constant of solref. At its default (20 ms) the force lags a 20 Hz spin's motion, and
+    # a tub swinging at it loses only about 64 % of the Coulomb decrement per half cycle
+    # (tests/washer/test_model_choices.py, free decay). The smallest time constant MuJoCo
+    # allows, two steps (``spec.option.timestep``, set before the dampers), makes it Coulomb's.
+    t.solref_friction = [2.0 * spec.option.timestep, 1.0]
     t.width = 0.01
     t.rgba = [0.2, 0.3, 0.8, 1]
 
