@@ -212,6 +212,19 @@ def test_the_ga_seed_reaches_the_ga_through_optimize_acqf_and_start_points_are_c
 
     assert not torch.equal(candidate(ga_seed=1), candidate(ga_seed=2))
     assert torch.equal(candidate(ga_seed=1), candidate(ga_seed=1))
+
+    class Outward(AcquisitionFunction):
+        # Grows without bound along x1, so a start point beyond the box's x1 = 1 face beats
+        # every point inside it: kept by elitism (polish off, 3 generations), an unclamped
+        # start would be the GA's answer, at x1 = 1.7.
+        def forward(self, X):
+            return X[..., 0].sum(dim=-1)
+
     outside = torch.tensor([[[1.7, -0.5, 0.5]]], dtype=torch.float64)
-    X, _ = gen_candidates_ga(outside, acq, box[0], box[1], options={**options, "seed": 0})
-    assert ((X >= 0) & (X <= 1)).all()
+    X, value = gen_candidates_ga(
+        outside, Outward(model=None), box[0], box[1], options={**options, "seed": 0}
+    )
+    assert ((X >= 0) & (X <= 1)).all(), X
+    # Clamped, the start is (1, 0, 0.5): on the x1 = 1 face, the box's best, and still the
+    # answer (elitism keeps it); x1 = 1 exactly shows the start got in, clamped, not dropped.
+    assert X[0, 0, 0] == 1.0 and value.item() == 1.0

@@ -10,7 +10,6 @@ from wm_bo.bo import (
     GPFitWarning,
     minimize,
     recorded_hyperparameters,
-    surrogate,
     training_data,
 )
 
@@ -174,18 +173,25 @@ def test_failed_evaluations_do_not_poison_the_gp(policy):
     assert failed[n_init:].sum() <= 2
 
 
-def test_failed_gp_fit_warns_and_the_run_goes_on(monkeypatch):
+def test_failed_gp_fit_warns_and_the_run_goes_on():
+    # A real failing fit (as in tests/bo/test_surrogate.py): ten evaluations already made at
+    # one point, with ten different values, and no noise floor. The fit drives the noise to 0,
+    # where the likelihood is singular and the LogNormal noise prior undefined; the infill
+    # points, each a single new point, leave that conflict in the data, so every fit fails.
     fn, bounds = branin()
-
-    def broken_fit(mll, **kwargs):
-        raise RuntimeError("simulated ill-conditioned fit")
-
-    monkeypatch.setattr(surrogate, "fit_gpytorch_mll", broken_fit)
-    with pytest.warns(GPFitWarning, match="simulated ill-conditioned fit"):
-        result = minimize(fn, bounds, n_init=5, n_iter=2, seed=0)
-    infill = result.history[5:]
+    X_init = bounds.mean(dim=0).expand(10, 2).clone()
+    y_init = torch.linspace(0.0, 1.0, 10, dtype=torch.float64)
+    gp = {"prior": "dim_scaled", "noise_floor": 0.0}
+    with pytest.warns(GPFitWarning, match="GP fit failed"):
+        result = minimize(
+            fn, bounds, n_init=10, n_iter=2, seed=0, X_init=X_init, y_init=y_init, gp_options=gp
+        )
+    infill = result.history[10:]
     assert len(infill) == 2 and all(r.fit_ok is False for r in infill)
+    # The run went on: the fallback GP's acquisition chose real, evaluated points.
     assert all(math.isfinite(r.y) and math.isfinite(r.acq_value) for r in infill)
+    assert torch.equal(result.y[10:], fn(result.X[10:]))
+    assert not (result.X[10:] == X_init[0]).all(dim=-1).any()
 
 
 def test_exclude_policy_with_lbfgsb_and_batches():

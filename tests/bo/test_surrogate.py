@@ -43,6 +43,60 @@ def test_kernel_is_ard_matern52_with_d_lengthscales(prior):
     assert fit.noise >= 1e-4 * (1 - 1e-6)
 
 
+# The priors GPOptions.prior documents (its docstring and docs/bo.md, "Priors"), by
+# hyperparameter: (prior class, its two parameters) as functions of the dimension d. Gamma is
+# (concentration, rate); LogNormal is (loc, scale) of the log.
+DOCUMENTED_PRIORS = {
+    "none": {},
+    "gamma": {
+        "lengthscale": ("GammaPrior", lambda d: (3.0, 6.0)),
+        "outputscale": ("GammaPrior", lambda d: (2.0, 0.15)),
+        "noise": ("GammaPrior", lambda d: (1.1, 0.05)),
+    },
+    "dim_scaled": {
+        "lengthscale": ("LogNormalPrior", lambda d: (math.sqrt(2) + math.log(d) / 2, math.sqrt(3))),
+        "noise": ("LogNormalPrior", lambda d: (-4.0, 1.0)),
+    },
+}
+
+
+@pytest.mark.parametrize("d", [2, 5])
+@pytest.mark.parametrize("prior", list(DOCUMENTED_PRIORS))
+def test_each_prior_option_puts_its_documented_priors_on_the_hyperparameters(prior, d):
+    X, y, bounds = data(n=8, d=d)
+    model = build_gp(X, y, bounds, GPOptions(prior=prior))
+    found = {name: p for name, _, p, _, _ in model.named_priors()}
+    where = {
+        "lengthscale": "covar_module.base_kernel.lengthscale_prior",
+        "outputscale": "covar_module.outputscale_prior",
+        "noise": "likelihood.noise_covar.noise_prior",
+    }
+    # Exactly the documented ones: no prior on a hyperparameter the table leaves bare.
+    assert set(found) == {where[h] for h in DOCUMENTED_PRIORS[prior]}
+    for hyper, (kind, parameters) in DOCUMENTED_PRIORS[prior].items():
+        p = found[where[hyper]]
+        assert type(p).__name__ == kind
+        got = (p.concentration, p.rate) if kind == "GammaPrior" else (p.loc, p.scale)
+        # The parameters are held in float32 (the model's .to(X) leaves them be): 1e-6
+        # relative covers their rounding (2^-24), far below any difference between priors.
+        for g, want in zip(got, parameters(d), strict=True):
+            assert float(g) == pytest.approx(want, rel=1e-6), (hyper, kind)
+
+
+def test_the_default_gp_has_the_gamma_priors():
+    # The documented default ("gamma"), reached without any options, as minimize builds it.
+    X, y, bounds = data(n=8, d=3)
+    priors = {n: p for n, _, p, _, _ in build_gp(X, y, bounds).named_priors()}
+    expected = {
+        n: p for n, _, p, _, _ in build_gp(X, y, bounds, GPOptions(prior="gamma")).named_priors()
+    }
+    assert GPOptions().prior == "gamma" and set(priors) == set(expected) and len(priors) == 3
+    for name, p in priors.items():
+        assert type(p) is type(expected[name])
+        assert torch.equal(p.concentration, expected[name].concentration)
+        assert torch.equal(p.rate, expected[name].rate)
+
+
 def test_noise_floor_is_respected():
     X, y, bounds = data()
     fit = fit_gp(X, y, bounds, GPOptions(prior="none", noise_floor=1e-2))

@@ -431,3 +431,54 @@ def test_the_composite_method_is_refused_on_a_test_function(tmp_path):
         study_from_dict(raw, tmp_path)
     raw["problems"] = {"washer_5dv": {"methods": ["wmbo_logei_tr_2lhs_composite"]}}
     assert study_from_dict(raw, tmp_path).methods["washer_5dv"] == ("wmbo_logei_tr_2lhs_composite",)
+
+
+def _toy_runs(hits):
+    """Runs of a problem with optimum 0: method to the evaluation (1-based) at which each seed's
+    run first reaches 0, with falling values before it; the same LHS for each seed."""
+    from wm_bo.experiment.problems import Problem
+    from wm_bo.experiment.study import Task
+    from wm_bo.experiment.study_report import RunData
+
+    problem = Problem("toy", ("x1", "x2"), n_init=3, n_iter=17, function="toy", optimum=0.0)
+    runs = []
+    for method, by_seed in hits.items():
+        for seed, hit in enumerate(by_seed):
+            values = np.full(problem.budget, 5.0)
+            values[: hit - 1] = 10.0 / np.arange(1, hit)  # falling towards 0, never within 1 %
+            values[hit - 1] = 0.0
+            initial = np.random.default_rng(seed).random((problem.n_init, 2))
+            task = Task(problem, method, seed)
+            runs.append(RunData(task, values, problem.budget, initial, initial[0], 0, 1.0, True))
+    return runs
+
+
+def test_claim_one_tests_ei_against_lb_in_that_direction():
+    from wm_bo.experiment.study import BestKnown
+    from wm_bo.experiment.study_report import EI, LB, claim_tests, runs_table
+
+    # EI reaches the optimum at evaluation 4 on every seed, LB 2 to 9 evaluations later (all
+    # the differences distinct, so no ties): EI is faster on every one of the 8 seeds.
+    fast, slow = [4] * 8, [6 + s for s in range(8)]
+    best = {"toy": BestKnown(0.0, "known optimum")}
+    for hits, faster in [({EI: fast, LB: slow}, True), ({EI: slow, LB: fast}, False)]:
+        runs = _toy_runs(hits)
+        claims = claim_tests(runs_table(runs, best), runs).set_index("metric")
+        assert list(claims.index) == ["evals_to_1pct", "area"]
+        assert (claims["claim"] == "EI faster than LB").all()
+        assert (claims["note"] == "LHS identical in 8 of 8 pairs").all()
+        for metric in ("evals_to_1pct", "area"):
+            r = claims.loc[metric]
+            if faster:
+                # Every one of 8 paired differences has the claimed sign: the exact one-sided
+                # Wilcoxon p is 1 / 2^8 = 0.0039. The effect is EI − LB, and the report defines
+                # rank_effect as negative in the claim's direction: -1 when every pair agrees.
+                assert r["p_value"] == pytest.approx(2.0**-8), metric
+                assert r["effect"] < 0 and r["rank_effect"] == -1.0, metric
+                assert r["supported"]
+            else:
+                # The same runs with the labels swapped: LB faster on every seed, so the test
+                # that EI is faster finds nothing (p = 1 - 2^-8) and the effects flip sign.
+                assert r["p_value"] > 0.99, metric
+                assert r["effect"] > 0 and r["rank_effect"] == 1.0, metric
+                assert not r["supported"]
