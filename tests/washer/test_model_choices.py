@@ -155,15 +155,14 @@ def test_friction_damper_dissipates_coulomb_energy_per_cycle(friction_n, coeffic
     exact = friction_n * np.abs(v).sum() * dt + coefficient * (v * v).sum() * dt
     x = (y.max() - y.min()) / 2.0
     harmonic = 4 * friction_n * x + np.pi * coefficient * 2 * np.pi * 3.0 * x * x
-    # 0.5 %: MuJoCo's frictionloss is a soft constraint (measured 0.1-0.35 % off ideal Coulomb
-    # with its time constant at two steps; 0.5-1.0 % at MuJoCo's default 20 ms). The harmonic
-    # formula gets 3 %: the servo does not hold a pure sine against the friction's reversals
-    # (amplitude 12-14 mm of the 15 commanded; 2.1 % off with c = 500).
-    assert work == pytest.approx(exact, rel=0.005)
-    assert work == pytest.approx(harmonic, rel=0.03)
+    # 2 %: MuJoCo's frictionloss is a soft constraint that lets the damper creep near v = 0
+    # (measured 0.5-1.0 % less than ideal Coulomb at this timestep and 3 Hz; at the spin's
+    # 20 Hz it lags further: the free-decay test below).
+    assert work == pytest.approx(exact, rel=0.02)
+    assert work == pytest.approx(harmonic, rel=0.02)
 
 
-def _friction_decay(friction_n, x0_m, freq_hz, mass_kg=10.0, half_cycles=6):
+def _friction_decay(friction_n, x0_m, freq_hz, timeconst_s, mass_kg=10.0, half_cycles=6):
     """A mass on a spring, released at ``x0_m`` with one washer damper (friction only) along it.
 
     Returns the turning points' displacements (m) and the spring's stiffness (N/m).
@@ -179,7 +178,8 @@ def _friction_decay(friction_n, x0_m, freq_hz, mass_kg=10.0, half_cycles=6):
     body.explicitinertial = True
     body.mass = mass_kg
     body.fullinertia = [1e-2, 1e-2, 1e-2, 0, 0, 0]
-    add_damper(spec, "damper", np.array([0.0, -0.25, 0.0]), body, np.zeros(3), 0.0, friction_n)
+    floor = np.array([0.0, -0.25, 0.0])
+    add_damper(spec, "damper", floor, body, np.zeros(3), 0.0, friction_n, timeconst_s)
     model = spec.compile()
     data = mujoco.MjData(model)
     data.qpos[0] = x0_m
@@ -192,23 +192,38 @@ def _friction_decay(friction_n, x0_m, freq_hz, mass_kg=10.0, half_cycles=6):
     return y[turns], stiffness
 
 
-def test_friction_damper_takes_coulombs_decrement_at_the_spin_frequency():
-    # A spring-mass with Coulomb friction F, released from rest at x0, swings about +-F/k: each
-    # half cycle takes 2F/k off the amplitude until it is below F/k, where it sticks. 20 Hz is
-    # the spin at 1 200 rpm, 5 mm the tub's swing there; the energy rig above runs at 3 Hz.
-    friction_n, x0 = 100.0, 5e-3
-    turns, k = _friction_decay(friction_n, x0, 20.0)
-    exact, a = [], x0
-    while a > friction_n / k:
-        a -= 2 * friction_n / k
-        exact.append(abs(a))
+def _coulomb_turns(friction_n, x0, stiffness):
+    """Ideal Coulomb free decay from rest at ``x0``: each half cycle takes 2F/k off the
+    amplitude while it is above F/k (where the body sticks); the turning points' |x| (m)."""
+    turns, a = [], x0
+    while a > friction_n / stiffness:
+        a -= 2 * friction_n / stiffness
+        turns.append(abs(a))
+    return np.array(turns)
+
+
+def test_friction_at_two_steps_takes_coulombs_decrement_at_the_spin_frequency():
+    # 20 Hz is the spin at 1 200 rpm, 5 mm the tub's swing there (the energy rig runs at 3 Hz).
     # The body swings three times (5 -> 3.73 -> 2.47 -> 1.20 mm) and sticks at 0.06 mm.
+    friction_n, x0 = 100.0, 5e-3
+    timeconst = 2 * VARIANT_TIMESTEP_S["friction"]
+    turns, k = _friction_decay(friction_n, x0, 20.0, timeconst)
+    exact = _coulomb_turns(friction_n, x0, k)
     assert len(exact) == 4
-    # 20 um, 1.6 % of the 1.27 mm decrement (measured 4 um; MuJoCo's default 20 ms friction time
-    # constant was 450 um off at the first turn, 64 % of the decrement).
+    # 20 um, 1.6 % of the 1.27 mm decrement (measured 4 um).
     np.testing.assert_allclose(np.abs(turns[:3]), exact[:3], atol=2e-5)
-    signs = np.sign(turns[:3])
-    assert (signs == [-1, 1, -1]).all()
+    assert (np.sign(turns[:3]) == [-1, 1, -1]).all()
+
+
+def test_default_friction_lags_at_the_spin_frequency_and_takes_less_than_coulombs_decrement():
+    # What MuJoCo's default soft friction (20 ms, the model's default) does at 20 Hz: it takes
+    # 64 % of Coulomb's decrement per half cycle (0.81 of 1.27 mm; the same at 0.25-4 ms
+    # steps, so no timestep makes it Coulomb's). docs/model.md says what this changes.
+    friction_n, x0 = 100.0, 5e-3
+    turns, k = _friction_decay(friction_n, x0, 20.0, P.damper_friction_timeconst_s)
+    decrements = -np.diff(np.abs(np.r_[x0, turns[:4]]))
+    # 2 % of the decrement either side of the 64 % measured (0.637-0.645 over 4 half cycles).
+    np.testing.assert_allclose(decrements / (2 * friction_n / k), 0.64, atol=0.02)
 
 
 def test_friction_dampers_run_in_the_washer_and_damp_the_peak():

@@ -260,6 +260,7 @@ def add_damper(
     body_end_m: np.ndarray,
     coefficient: float,
     friction: float = 0.0,
+    friction_timeconst_s: float = 0.02,
 ) -> None:
     """A damper from the floor (world) to a point of ``body`` (its local frame, m).
 
@@ -270,19 +271,19 @@ def add_damper(
         body: The moving body.
         body_end_m: The moving end in ``body``'s frame (m).
         coefficient: Viscous coefficient (N*s/m) along the damper.
-        friction: Coulomb friction force (N) along the damper (MuJoCo ``frictionloss``, with
-            a constraint time constant of two of ``spec.option.timestep``).
+        friction: Coulomb friction force (N) along the damper (MuJoCo ``frictionloss``).
+        friction_timeconst_s: Time constant (s) of the soft friction constraint
+            (``solreffriction``; MuJoCo's default 0.02, and it uses two steps where this is
+            less).
 
     """
     t = _add_link(spec, name, spec.worldbody, floor_m, body, body_end_m, "floor")
     t.damping = [coefficient, 0.0, 0.0]
     t.frictionloss = friction
-    # MuJoCo's friction is a soft constraint that pulls the damper's speed towards 0 with the
-    # time constant of solref. At its default (20 ms) the force lags a 20 Hz spin's motion, and
-    # a tub swinging at it loses only about 64 % of the Coulomb decrement per half cycle
-    # (tests/washer/test_model_choices.py, free decay). The smallest time constant MuJoCo
-    # allows, two steps (``spec.option.timestep``, set before the dampers), makes it Coulomb's.
-    t.solref_friction = [2.0 * spec.option.timestep, 1.0]
+    # MuJoCo's friction is a soft constraint that pulls the damper's speed towards 0 with this
+    # time constant: at 20 ms it lags a 20 Hz swing (64 % of Coulomb's decrement), at two steps
+    # it is Coulomb's (tests/washer/test_model_choices.py, free decay; docs/model.md).
+    t.solref_friction = [friction_timeconst_s, 1.0]
     t.width = 0.01
     t.rgba = [0.2, 0.3, 0.8, 1]
 
@@ -385,6 +386,7 @@ def add_suspension(
             (geo.damper_tub[d] - origin) * MM,
             c,
             params.damper_friction_n,
+            params.damper_friction_timeconst_s,
         )
     return k, rest, c
 

@@ -83,6 +83,11 @@ class WasherParameters:
     # Coulomb friction of each damper (N), as MuJoCo tendon frictionloss; 0 is the paper's
     # viscous "simple damper".
     damper_friction_n: float = 0.0
+    # Time constant (s) of MuJoCo's soft friction constraint (the tendons' solreffriction), by
+    # which the friction pulls a damper's speed to 0: MuJoCo's default. Near-Coulomb friction
+    # needs two timesteps (MuJoCo's least; it uses that where this is less), but makes the peak
+    # ill-conditioned in the design (docs/model.md, "Friction dampers").
+    damper_friction_timeconst_s: float = 0.02
     # Parasitic damping of each spring (coil and hook friction, the door bellows' share), N*s/m.
     spring_damping: float = 0.0
 
@@ -114,7 +119,14 @@ class WasherParameters:
                 raise ValueError(f"{name}={getattr(self, name)!r} must be a number >= 0")
         # A part's mass must be positive (a negative one simulated, a zero one gives MuJoCo a
         # body it cannot invert).
-        for name in ("ramp_rate_rpm_s", "servo_gain", "tub_mass", "motor_mass", "drum_mass"):
+        for name in (
+            "ramp_rate_rpm_s",
+            "servo_gain",
+            "tub_mass",
+            "motor_mass",
+            "drum_mass",
+            "damper_friction_timeconst_s",
+        ):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"{name}={getattr(self, name)!r} must be a number > 0")
         last_knot_s = self.spin_knots[-1][0] if self.distribution_phase else 0.0
