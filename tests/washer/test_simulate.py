@@ -112,3 +112,14 @@ def test_metrics_match_a_numpy_recomputation_from_the_run():
     # and the floor force is not constant.
     assert _norms(cabinet).max() > 2.0 * m["peak_cabinet_dynamic_force_N"]
     assert _norms(floor).min() < 0.5 * m["peak_floor_force_N"]
+
+
+@pytest.mark.parametrize("duration", [0.05, 0.3])
+def test_a_run_shorter_than_the_servos_lag_is_not_a_servo_failure(duration):
+    # The shortest runs the CLI allows end at 0.4-2.8 rpm, where the servo's fixed lag is
+    # 2-13 % of the speed (it failed the 2 % check); against the 10 rpm floor it is < 1 %.
+    result = simulate(None, settings=SimulationSettings(duration=duration), timeseries=False)
+    assert result.status == "ok", result.reason
+    # The check still runs on such a run: the lag is not zero, so a 1e-9 tolerance fails it.
+    strict = SimulationSettings(duration=duration, speed_tolerance=1e-9)
+    assert simulate(None, settings=strict, timeseries=False).reason.startswith("servo:")

@@ -36,6 +36,13 @@ ramp's end, the steady spin), which puts kinks in the objective where two window
 equal. A model of each window's peak is smooth there (``bo.composite``, ``docs/bo.md``)."""
 
 
+SERVO_SPEED_FLOOR_RAD_S = 10.0 * RPM_TO_RAD_S
+"""The servo check's error is relative to the final target speed, or to this (10 rpm) when
+the target is slower: the servo lags a ramp by a fixed time, so at the start of a run (a
+0.3 s run ends at 2.8 rpm) the lag is a large fraction of a tiny speed without the drum being
+lost."""
+
+
 @dataclass(frozen=True)
 class SimulationSettings:
     """How a design is simulated.
@@ -50,7 +57,8 @@ class SimulationSettings:
         max_lateral_mm: The same for the lateral (X) displacement: the gap between the tub's
             side and the cabinet's wall is narrower than the one above it.
         speed_tolerance: Largest allowed relative error of the drum speed against the profile
-            at the end of the run; beyond it the servo lost the drum and the run fails.
+            at the end of the run (relative to at least :data:`SERVO_SPEED_FLOOR_RAD_S`);
+            beyond it the servo lost the drum and the run fails.
         output_interval: Sampling interval (s) of the returned time series; metrics always use
             every step.
 
@@ -171,7 +179,7 @@ def _failure(
             f"collision: lateral sensor displacement {lateral:.0f} mm exceeds the "
             f"{settings.max_lateral_mm:g} mm gap between the tub and the cabinet's side"
         )
-    err = abs(speed[-1] - target[-1]) / max(abs(target[-1]), 1e-9)
+    err = abs(speed[-1] - target[-1]) / max(abs(target[-1]), SERVO_SPEED_FLOOR_RAD_S)
     if err > settings.speed_tolerance:
         return f"servo: final drum speed off its target by {100 * err:.1f} %"
     return ""
