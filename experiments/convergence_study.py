@@ -14,7 +14,9 @@ with the cabinet, see docs/model.md) agrees with its half-step run when that fai
 
 ``--variant NAME`` checks one model variant of ``wm-bo variants`` instead (RK4 only, 4 ms down
 to 0.25 ms, 8 designs: the all-lower and all-upper corners, the nominal and 5 random designs,
-seed 7), for the step the variant runs at (``VARIANT_TIMESTEP_S``, ``docs/model.md``):
+seed 7), for the step the variant runs at (``VARIANT_TIMESTEP_S``, ``docs/model.md``). Its runs
+record peaks beyond the cabinet's clearance, as the variants' sweeps do (the V lean collides on
+every design):
 
     .venv/bin/python experiments/convergence_study.py --variant friction \
         --out results/convergence/friction
@@ -31,7 +33,8 @@ import numpy as np
 import pandas as pd
 
 from wm_bo.design_space import DV_BY_NAME, make_design, nominal_design
-from wm_bo.experiment.variants import VARIANTS
+from wm_bo.experiment.sensitivity import unbounded
+from wm_bo.experiment.variants import UNBOUNDED_MM, VARIANTS
 from wm_bo.washer.model import SolverSettings
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
 from wm_bo.washer.simulate import SimulationSettings, simulate
@@ -61,14 +64,12 @@ def study_designs(n_random: int = 15, n_corners: int = 6, seed: int = 0) -> list
     return designs
 
 
-def run_one(args: tuple[int, dict, str, float, WasherParameters]) -> dict:
-    i, design, integrator, dt, params = args
-    res = simulate(
-        design,
-        params,
-        settings=SimulationSettings(solver=SolverSettings(dt, integrator)),
-        timeseries=False,
-    )
+def run_one(args: tuple[int, dict, str, float, WasherParameters, bool]) -> dict:
+    i, design, integrator, dt, params, bounded = args
+    settings = SimulationSettings(solver=SolverSettings(dt, integrator))
+    if not bounded:
+        settings = unbounded(settings, UNBOUNDED_MM)
+    res = simulate(design, params, settings=settings, timeseries=False)
     return {
         "design": i,
         "integrator": integrator,
@@ -96,7 +97,7 @@ def main() -> None:
             5e-4,
         )
     jobs = [
-        (i, d, integ, dt, params)
+        (i, d, integ, dt, params, not args.variant)
         for i, d in enumerate(designs)
         for integ in integrators
         for dt in TIMESTEPS
