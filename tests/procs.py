@@ -112,10 +112,7 @@ def start(*args, **kw):
     """``wm-bo ARGS`` in the background, its output captured as text."""
     return subprocess.Popen(
         [WM_BO, *map(str, args)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        **kw,
+        **{"stdout": subprocess.PIPE, "stderr": subprocess.PIPE, "text": True, **kw},
     )
 
 

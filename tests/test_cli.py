@@ -17,6 +17,7 @@ import pytest
 
 from wm_bo.cli import main
 from wm_bo.design_space import DV_BY_NAME, make_design
+from wm_bo.evaluators import MAX_WORKERS_PER_CORE, available_cores
 from wm_bo.experiment.runner import TIMING_COLUMNS
 from wm_bo.experiment.store import read_history
 from wm_bo.washer.model import SolverSettings, build_model
@@ -126,6 +127,104 @@ def test_a_folder_of_another_command_or_a_damaged_config_is_exit_2(smoke_cli, tm
         assert_one_line_error(out.stderr, "config.json")
 
 
+TINY_STUDY = 'name = "tiny"\nseeds = 1\nmethods = ["random"]\n[problems.branin]\n'
+
+
+def _command_into(command, out, tmp):
+    """``wm-bo COMMAND ... --out OUT``, each as short as it runs (or fails fast on old code)."""
+    study = tmp / "tiny.toml"
+    study.write_text(TINY_STUDY)
+    none = tmp / "no-configs"  # a command that got past the check stops at its configs
+    return {
+        "simulate": ["simulate", "--duration", "1"],
+        "sweep": ["sweep", "--duration", "1", "--workers", "1"],
+        "optimize": ["optimize", SMOKE],
+        "study": ["study", study, "--quick", "--jobs", "1"],
+        "reproduce": ["reproduce", "--configs", none, "--duration", "1"],
+        "variants": ["variants", "--configs", none, "--duration", "1"],
+    }[command] + ["--out", out, "--quiet"]
+
+
+@pytest.fixture(scope="module")
+def command_folders(smoke_cli, tmp_path_factory):
+    """A folder that each of simulate, sweep, optimize and study wrote."""
+    tmp = tmp_path_factory.mktemp("folders")
+    folders = {"optimize": smoke_cli[0]}
+    for command in ("simulate", "sweep", "study"):
+        folders[command] = tmp / command
+        run = wm_bo(*_command_into(command, folders[command], tmp))
+        assert run.returncode == 0, run.stderr
+    return folders
+
+
+def _files(folder):
+    return {p: p.stat().st_mtime_ns for p in folder.rglob("*") if p.name != ".lock"}
+
+
+@pytest.mark.parametrize(
+    ("command", "holder", "what"),
+    [
+        # The pairs a user found mixed (exit 0), and the rest of each row.
+        ("study", "simulate", "a simulation"),
+        ("study", "optimize", "an optimize run"),
+        ("optimize", "study", "a study"),
+        ("optimize", "sweep", "a sweep"),
+        ("sweep", "optimize", "an optimize run"),
+        ("simulate", "sweep", "a sweep"),
+        ("simulate", "study", "a study"),
+        ("sweep", "simulate", "a simulation"),
+        ("sweep", "study", "a study"),
+        ("study", "sweep", "a sweep"),
+        ("reproduce", "sweep", "a sweep"),
+        ("reproduce", "optimize", "an optimize run"),
+        ("variants", "simulate", "a simulation"),
+        # These two were refused already.
+        ("simulate", "optimize", "an optimize run"),
+        ("optimize", "simulate", "a simulation"),
+    ],
+)
+def test_a_folder_another_command_wrote_is_refused_by_every_command(
+    command_folders, command, holder, what, tmp_path
+):
+    folder = tmp_path / holder
+    shutil.copytree(command_folders[holder], folder)
+    before = _files(folder)
+    run = wm_bo(*_command_into(command, folder, tmp_path))
+    assert run.returncode == 2, run.stderr
+    assert_one_line_error(run.stderr, f"holds {what}", "a new --out", f"wm-bo {command} wrote")
+    assert _files(folder) == before  # nothing written, nothing mixed in
+
+
+def test_figures_of_a_test_function_run_names_the_folder_and_what_it_draws(command_folders):
+    run_dir = command_folders["study"] / "runs" / "branin" / "random" / "seed_0"
+    assert (run_dir / "history.csv").exists()
+    run = wm_bo("figures", run_dir)
+    assert run.returncode == 2
+    # Was: "unknown design variable 'x1'; allowed: W, K, ..." (as if x1 were a typo).
+    assert_one_line_error(run.stderr, str(run_dir), "'branin'", "washer runs only")
+    assert not (run_dir / "figures").exists()
+
+
+@pytest.mark.parametrize("command", ["simulate", "sweep", "export"])
+def test_an_empty_out_is_exit_2_and_writes_nothing(command, tmp_path):
+    # Path("") is the current folder: simulate wrote its files there and printed "wrote ".
+    args = [command] if command == "export" else [command, "--duration", "1"]
+    run = wm_bo(*args, "--out", "", "--quiet", cwd=tmp_path)
+    assert run.returncode == 2
+    assert_one_line_error(run.stderr, "--out", "empty", "allowed")
+    assert list(tmp_path.iterdir()) == [] and run.stdout == ""
+
+
+@pytest.mark.parametrize(
+    ("command", "extra"), [("simulate", []), ("optimize", ["--resume"]), ("study", ["--resume"])]
+)
+def test_a_commands_own_folder_is_still_rerun_or_resumed(command_folders, command, extra, tmp_path):
+    folder = tmp_path / command
+    shutil.copytree(command_folders[command], folder)
+    run = wm_bo(*_command_into(command, folder, tmp_path), *extra)
+    assert run.returncode == 0, run.stderr
+
+
 def test_mismatched_resume_exits_2(smoke_cli, tmp_path):
     out = smoke_cli[0]
     before = (out / "history.csv").read_text()
@@ -167,6 +266,10 @@ def test_mismatched_resume_exits_2(smoke_cli, tmp_path):
         (["optimize", "{tmp}/bad.toml", "--out", "{tmp}/o"], ["bad.toml", "bo.n_iter", ">= 0"]),
         (["optimize", str(SMOKE), "--out", "{tmp}/o", "--seed", "-1"], ["--seed", "allowed"]),
         (["figures", "{tmp}"], ["no history.csv", "allowed"]),
+        (
+            ["optimize", str(SMOKE), "--out", "{tmp}/o", "--resume"],
+            ["--resume", "history.csv does not exist", "allowed", "no --resume"],
+        ),
         (["sweep", "--out", "{tmp}/w", "--workers", "two"], ["--workers", "integer"]),
         (["nonsense"], ["invalid choice"]),
         ([], ["required"]),
@@ -245,6 +348,29 @@ def test_sweep_command(tmp_path):
     assert sorted(set(sweep["level"])) == [0.0, 0.25, 0.5, 0.75, 1.0]
     assert (tmp_path / "sweep.png").stat().st_size > 0
     assert "direction" in run.stdout
+
+
+# One more than the bound evaluator.workers has: a count that fills memory (review: 100000
+# started thousands of processes), kept small here so that a regression costs little.
+TOO_MANY = MAX_WORKERS_PER_CORE * available_cores() + 1
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["sweep", "--duration", "1", "--workers", TOO_MANY],
+        ["reproduce", "--duration", "1", "--workers", TOO_MANY],
+        ["variants", "--duration", "1", "--workers", TOO_MANY],
+        ["study", REPO / "configs" / "studies" / "quick.toml", "--jobs", TOO_MANY],
+    ],
+)
+def test_workers_beyond_the_configs_bound_are_exit_2_before_any_work(args, tmp_path):
+    out = tmp_path / "out"
+    run = wm_bo(*args, "--out", out, "--quiet")
+    assert run.returncode == 2
+    option = "--jobs" if "--jobs" in args else "--workers"
+    assert_one_line_error(run.stderr, option, f"[0, {TOO_MANY - 1}]", "per core")
+    assert not out.exists() and run.stdout == ""
 
 
 def test_help_lists_every_command():

@@ -9,6 +9,7 @@ same config and seed.
 
 import os
 import signal
+import subprocess
 import time
 
 import pandas as pd
@@ -214,6 +215,20 @@ def test_a_folder_another_run_is_writing_is_refused(tmp_path):
     assert status == 0, err
 
 
+def test_a_pool_of_more_workers_than_the_bound_is_refused_before_any_starts():
+    # The last guard for every caller (the CLI, a config, the library): 100000 workers started
+    # thousands of processes at the first submit and ran the machine out of memory.
+    from wm_bo.errors import UserInputError
+    from wm_bo.evaluators import MAX_WORKERS_PER_CORE, ProcessEvaluator, available_cores
+
+    most = MAX_WORKERS_PER_CORE * available_cores()
+    before = set(procs.children(os.getpid()))
+    with pytest.raises(UserInputError, match=rf"workers = {most + 1} is out of range.*per core"):
+        ProcessEvaluator(most + 1)
+    assert set(procs.children(os.getpid())) == before
+    assert ProcessEvaluator(most).workers == most  # the bound itself is allowed
+
+
 def test_a_fresh_pool_workers_imports_do_not_count_against_the_timeout():
     # Each call imports a module that takes 2 s to import in a worker, under a 1 s limit: the
     # first call on a fresh worker, and the one after a worker's death, on its replacement.
@@ -275,3 +290,25 @@ def test_a_worker_that_hangs_as_it_starts_is_killed_without_waiting_for_it():
         time.sleep(0.05)
     else:
         pytest.fail(f"worker {pid} is still there")
+
+
+def test_the_workers_of_a_run_killed_by_sigkill_end_with_it(tmp_path):
+    # SIGKILL (or the kernel's out-of-memory kill) gives the run no chance to stop its pool:
+    # the workers, idle or computing, must notice that their parent is gone and end.
+    out = tmp_path / "run"
+    # Output to /dev/null, not to pipes: workers left behind would hold a pipe open, and
+    # reading it to its end would wait for them.
+    args = ["optimize", fault_config(tmp_path / "c.toml"), "--out", out, "--quiet"]
+    proc = procs.start(*args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        procs.wait_rows(proc, out, 2)
+        pool = procs.workers(proc.pid)
+        assert len(pool) == 2, pool
+    finally:
+        proc.kill()
+        proc.wait()
+    # A worker looks once a second (PARENT_POLL_S); one computing ends at the next look too.
+    left = procs.wait_gone(pool, timeout_s=15.0)
+    for pid in left:  # not to leave them behind when the test fails
+        os.kill(pid, signal.SIGKILL)
+    assert left == [], "workers outlived the killed run"

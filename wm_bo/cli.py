@@ -76,6 +76,22 @@ def _count(text: str) -> int:
     return value
 
 
+def _workers(text: str) -> int:
+    """A count of local processes (``--workers``, ``--jobs``): the bound ``evaluator.workers`` has.
+
+    Checked here, before any folder or process exists: thousands of workers fill the memory.
+    """
+    from wm_bo.evaluators import max_workers, workers_allowed
+
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if not 0 <= value <= max_workers():
+        raise argparse.ArgumentTypeError(f"{text!r} is not allowed; allowed: {workers_allowed()}")
+    return value
+
+
 def _positive(text: str) -> int:
     value = _count(text)
     if value < 1:
@@ -197,8 +213,17 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
 
 def _cmd_figures(args: argparse.Namespace) -> int:
     from wm_bo.experiment.run_figures import figures_for_dir
+    from wm_bo.experiment.study_run import function_of_run
 
     for run_dir in args.run_dirs:
+        function = function_of_run(run_dir)
+        if function is not None:
+            # Its variables (x1, ...) are no washer DVs: the figures would name none of them.
+            raise UserInputError(
+                f"{run_dir} is a study's run on the test function {function!r}; allowed: a "
+                "washer folder (optimize, sweep, simulate, a study's washer run): figures draws "
+                "washer runs only"
+            )
         try:
             paths = figures_for_dir(run_dir)
         except FileNotFoundError as err:
@@ -284,7 +309,7 @@ def _add_study_command(command: Callable[[str, str], argparse.ArgumentParser]) -
     p.add_argument("--resume", action="store_true", help="continue the study in DIR")
     p.add_argument(
         "--jobs",
-        type=_count,
+        type=_workers,
         default=0,
         metavar="N",
         help="runs at a time (default 0: one per core)",
@@ -328,7 +353,7 @@ def _add_design_commands(command: Callable[[str, str], argparse.ArgumentParser])
     p.add_argument("--duration", type=_duration, metavar="S", help="simulated time (default 120)")
     p.add_argument(
         "--workers",
-        type=_count,
+        type=_workers,
         default=0,
         metavar="N",
         help="worker processes (default 0: every core)",
@@ -372,7 +397,7 @@ def _add_paper_commands(command: Callable[[str, str], argparse.ArgumentParser]) 
     )
     p.add_argument(
         "--workers",
-        type=_count,
+        type=_workers,
         default=0,
         metavar="N",
         help="worker processes for the sweep (default 0: every core)",
@@ -398,7 +423,7 @@ def _add_paper_commands(command: Callable[[str, str], argparse.ArgumentParser]) 
         help="run only this variant (repeatable; default: all of wm_bo.experiment.variants)",
     )
     p.add_argument("--configs", default=None, metavar="DIR", help="folder with case1_5dv_ei.toml")
-    p.add_argument("--workers", type=_count, default=0, metavar="N", help="default 0: every core")
+    p.add_argument("--workers", type=_workers, default=0, metavar="N", help="default 0: every core")
     p.add_argument("--duration", type=_duration, metavar="S", help="simulated time (default 120)")
     p.add_argument("--n-init", type=_positive, default=20, metavar="N", help="LHS points (20)")
     p.add_argument("--n-iter", type=_count, default=30, metavar="N", help="EI infills (30)")
@@ -481,10 +506,21 @@ def main(argv: Sequence[str] | None = None) -> int:
             warnings.showwarning = _show_warning
             out = getattr(args, "out", None)
             if out is not None:
-                from wm_bo.experiment.store import writable_folder
+                from wm_bo.experiment.store import (
+                    FOLDER_MARKERS,
+                    OutputFolderError,
+                    check_folder_command,
+                    writable_folder,
+                )
 
-                # Before any simulation runs: a folder that cannot be written is bad input.
+                if not out.strip():
+                    # Path("") is the current folder: the files would land there, unasked.
+                    raise OutputFolderError(f"--out {out!r} is empty; allowed: a folder's path")
+                # Before any simulation runs: a folder that cannot be written is bad input, and
+                # so is one that holds another command's files (they would mix).
                 writable_folder(Path(out).parent if args.command == "export" else out)
+                if args.command in FOLDER_MARKERS:
+                    check_folder_command(out, args.command)
             return args.func(args)
     except UserInputError as err:
         _print_error(err)

@@ -172,6 +172,44 @@ def available_cores() -> int:
         return os.cpu_count() or 1
 
 
+MAX_WORKERS_PER_CORE = 4
+"""Most local worker processes per available core (``evaluator.workers``, ``--workers``)."""
+
+
+def max_workers() -> int:
+    """Most local worker processes: :data:`MAX_WORKERS_PER_CORE` per available core."""
+    return MAX_WORKERS_PER_CORE * available_cores()
+
+
+def workers_allowed() -> str:
+    """What a worker count may be, as the ``allowed:`` part of an error says it."""
+    return (
+        f"an integer in [0, {max_workers()}] (0: all cores; at most {MAX_WORKERS_PER_CORE} "
+        "per core)"
+    )
+
+
+def check_workers(workers: int | None, where: str = "workers") -> int:
+    """Return ``workers`` (``None`` as 0) if it is a sane count of local processes.
+
+    More than :data:`MAX_WORKERS_PER_CORE` per core only wait for one another, and each holds
+    torch and MuJoCo (~0.3 GB): thousands of them run the machine out of memory, so such a
+    count is a typo, not a plan. A cluster's workers come through its address instead.
+
+    Args:
+        workers: The count (0 or ``None``: every available core).
+        where: What the error names (a config key, an option).
+
+    Raises:
+        UserInputError: outside ``[0, max_workers()]``.
+
+    """
+    value = 0 if workers is None else workers
+    if not 0 <= value <= max_workers():
+        raise UserInputError(f"{where} = {workers!r} is out of range; allowed: {workers_allowed()}")
+    return value
+
+
 class _Backend(Protocol):
     """Workers as the fault-tolerant driver sees them; a handle is one submitted item."""
 
@@ -292,10 +330,32 @@ def _loaded(fn: Callable[[Any], Any], item: Any) -> None:
     """Nothing: its arguments' unpickling is the point (:meth:`_PoolWorker.load`)."""
 
 
+PARENT_POLL_S = 1.0
+"""How often (s) a pool worker looks whether the process that started it is still there."""
+
+
+def _watch_parent(parent: int) -> None:
+    """End this worker once ``parent`` is gone (the worker is re-parented: its ppid changes).
+
+    A pool worker waits for work on a pipe whose writing end it holds itself (multiprocessing
+    hands a worker both ends of its queue), so the parent's death never reaches it as an end
+    of file: after a SIGKILL or the kernel's out-of-memory kill of the run, its workers would
+    otherwise sleep forever, each holding torch and MuJoCo.
+    """
+    while os.getppid() == parent:
+        time.sleep(PARENT_POLL_S)
+    os._exit(1)
+
+
 def _ignore_sigint() -> None:
     # Ctrl-C reaches the whole process group: the parent stops the run (and these workers);
     # a worker's own KeyboardInterrupt would only print a traceback per worker.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _init_pool_worker(parent: int) -> None:
+    _ignore_sigint()
+    threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
 
 
 class _PoolWorker:
@@ -306,7 +366,8 @@ class _PoolWorker:
         self.pool = ProcessPoolExecutor(
             max_workers=1,
             mp_context=multiprocessing.get_context("spawn"),
-            initializer=_ignore_sigint,
+            initializer=_init_pool_worker,
+            initargs=(os.getpid(),),
         )
         ready = self.pool.submit(os.getpid)
         # The pool starts its process inside submit, so the process is known at once: its pid
@@ -353,9 +414,13 @@ class ProcessEvaluator(_Closing):
     :meth:`close`, so their start-up (about a second each, in parallel) is paid once.
 
     Args:
-        workers: Number of processes; ``None`` or 0 for every available core.
+        workers: Number of processes; ``None`` or 0 for every available core; at most
+            :data:`MAX_WORKERS_PER_CORE` per core.
         retries: How many times an item whose worker died is retried on a fresh worker.
         timeout_s: Stop an evaluation running longer than this (s); ``None``: no limit.
+
+    Raises:
+        UserInputError: for a worker count outside :func:`check_workers`' range.
 
     """
 
@@ -366,11 +431,8 @@ class ProcessEvaluator(_Closing):
         retries: int = DEFAULT_RETRIES,
         timeout_s: float | None = None,
     ) -> None:
-        if workers is not None and workers < 0:
-            raise UserInputError(
-                f"workers={workers} is out of range; allowed: 0 (all cores) or more"
-            )
-        self.workers = workers or available_cores()
+        # The last guard before processes start: no caller can spawn thousands of them.
+        self.workers = check_workers(workers) or available_cores()
         self.retries = retries
         self.timeout_s = timeout_s
         self._idle: list[_PoolWorker] = []
@@ -489,7 +551,8 @@ class DaskEvaluator(_Closing):
     Args:
         address: Scheduler address (``tcp://host:port``); empty for a ``LocalCluster`` on
             this machine.
-        workers: Workers of the local cluster (ignored with an address); 0 for all cores.
+        workers: Workers of the local cluster (ignored with an address); 0 for all cores; at
+            most :data:`MAX_WORKERS_PER_CORE` per core.
         retries: How many times an item whose worker died is retried.
         timeout_s: Stop an evaluation running longer than this (s; its worker is restarted);
             ``None``: no limit.
@@ -497,7 +560,8 @@ class DaskEvaluator(_Closing):
     Raises:
         MissingExtraError: if ``dask.distributed`` is not installed, with the command that
             adds it.
-        UserInputError: if no scheduler answers at ``address``.
+        UserInputError: if no scheduler answers at ``address``, or for a local cluster's
+            worker count outside :func:`check_workers`' range.
 
     """
 
@@ -539,7 +603,7 @@ class DaskEvaluator(_Closing):
             }
             with dask.config.set(settings):
                 self._cluster = LocalCluster(
-                    n_workers=workers or available_cores(),
+                    n_workers=check_workers(workers) or available_cores(),
                     threads_per_worker=1,
                     processes=True,
                     dashboard_address=None,

@@ -1,11 +1,13 @@
 """``reproduce`` end to end on miniature case studies (real simulations and GP fits)."""
 
 import re
+import shutil
 from pathlib import Path
 
 import pandas as pd
 import pytest
 
+from wm_bo.cli import main
 from wm_bo.design_space import SUBSETS
 from wm_bo.experiment.paper import FIGURES, FOLLOWUP, PAPER_RESULTS, STUDIES, reproduce
 from wm_bo.experiment.store import RunMismatchError, read_history
@@ -105,3 +107,54 @@ def test_rerun_with_other_settings_refuses_a_finished_case(tiny_paper, tmp_path)
         (changed / path.name).write_text(text)
     with pytest.raises(RunMismatchError, match="polish"):
         reproduce(out, configs_dir=changed, workers=2, duration=2.0, progress=False)
+
+
+def test_report_records_the_options_its_numbers_depend_on(tiny_paper):
+    out, report, configs = tiny_paper
+    command = f"wm-bo reproduce --out {out} --configs {configs} --duration 2"
+    assert f"Command: `{command}`;" in report.read_text()
+
+
+def test_rerun_with_another_duration_refuses_the_sweep_before_any_simulation(tiny_paper, capsys):
+    out, _, configs = tiny_paper
+    before = {p: p.stat().st_mtime_ns for p in out.glob("*/*.*")}
+    argv = ["reproduce", "--out", str(out), "--configs", str(configs), "--duration", "3"]
+    assert main([*argv, "--quiet"]) == 2
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), err
+    assert "sweep.csv" in lines[0] and "simulation.duration" in lines[0], err
+    assert "allowed: the same --duration" in lines[0], err
+    # Refused before the standard design was simulated again at 3 s (it was, and the sweep
+    # was kept at 2 s).
+    assert {p: p.stat().st_mtime_ns for p in out.glob("*/*.*")} == before
+
+
+def test_a_sweep_without_its_made_with_record_is_refused(tiny_paper, tmp_path):
+    # As `wm-bo variants` refuses one: what it was made with cannot be checked, so it is not
+    # reused; the error says how to make it again.
+    out, _, configs = tiny_paper
+    old = tmp_path / "old"
+    shutil.copytree(out, old)
+    (old / "sweep" / "sweep.made_with.json").unlink()
+    with pytest.raises(RunMismatchError, match="made by an older version") as err:
+        reproduce(old, configs_dir=configs, workers=2, duration=2.0, progress=False)
+    assert f"delete {old / 'sweep'}" in str(err.value)
+
+
+@pytest.mark.parametrize("command", ["simulate", "sweep", "study"])
+def test_another_command_into_a_reproduction_is_exit_2(tiny_paper, command, tmp_path, capsys):
+    out = tiny_paper[0]
+    before = {p: p.stat().st_mtime_ns for p in out.rglob("*")}
+    study = tmp_path / "s.toml"
+    study.write_text('name = "s"\nseeds = 1\nmethods = ["random"]\n[problems.branin]\n')
+    args = {
+        "simulate": ["simulate", "--duration", "1"],
+        "sweep": ["sweep", "--duration", "1"],
+        "study": ["study", str(study), "--quick"],
+    }
+    assert main([*args[command], "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: ") and "\n" not in err, err
+    assert "holds a reproduction of the paper" in err and f"wm-bo {command} wrote" in err, err
+    assert {p: p.stat().st_mtime_ns for p in out.rglob("*")} == before

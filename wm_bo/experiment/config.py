@@ -89,7 +89,8 @@ from wm_bo.bo import (
 from wm_bo.bo.loop import BatchStrategy, FailurePolicy, OptimizerName
 from wm_bo.design_space import DV_BY_NAME, DesignError, DesignSpace
 from wm_bo.errors import UserInputError
-from wm_bo.evaluators import EVALUATOR_KINDS, available_cores
+from wm_bo.evaluators import EVALUATOR_KINDS, check_workers
+from wm_bo.evaluators import MAX_WORKERS_PER_CORE as MAX_WORKERS_PER_CORE  # its old home
 from wm_bo.washer.model import INTEGRATORS, SolverSettings, build_model
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
 from wm_bo.washer.simulate import X_PEAK_WINDOWS, SimulationSettings
@@ -179,8 +180,6 @@ class EvaluatorConfig:
 
 MAX_MC_SAMPLES = 2**16
 """Most Monte-Carlo samples an acquisition may take (``bo.acquisition_options.mc_samples``)."""
-MAX_WORKERS_PER_CORE = 4
-"""Most local workers per core (``evaluator.workers``)."""
 
 _ADDRESS = re.compile(r"((tcp|tls|ucx|ws|wss)://)?(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+)(:\d{1,5})?")
 
@@ -580,15 +579,12 @@ def _evaluator_table(table: Any) -> EvaluatorConfig:
     ev = _typed_table(table, _hints(EvaluatorConfig), "evaluator")
     ev_cfg = EvaluatorConfig(**ev)
     _one_of("evaluator.kind", ev_cfg.kind, EVALUATOR_KINDS)
-    # More workers than that on one machine only wait for one another (and each holds torch
-    # and MuJoCo, ~0.3 GB): a typo, not a plan. A cluster's workers come through its address.
-    most = MAX_WORKERS_PER_CORE * available_cores()
-    _range(
-        "evaluator.workers",
-        ev_cfg.workers,
-        0 <= ev_cfg.workers <= most,
-        f"an integer in [0, {most}] (0: all cores; at most {MAX_WORKERS_PER_CORE} per core)",
-    )
+    # The bound every --workers shares (check_workers says why); a cluster's workers come
+    # through its address.
+    try:
+        check_workers(ev_cfg.workers, "evaluator.workers")
+    except UserInputError as err:
+        raise ConfigError(str(err)) from None
     retries, timeout_s = ev_cfg.retries, ev_cfg.timeout_s
     _range("evaluator.retries", retries, 0 <= retries <= 100, "an integer in [0, 100]")
     _range("evaluator.timeout_s", timeout_s, timeout_s >= 0, "seconds >= 0 (0: automatic)")

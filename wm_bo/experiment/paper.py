@@ -13,6 +13,7 @@ import time
 from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -32,7 +33,16 @@ from wm_bo.experiment.runner import (
     run_optimization,
 )
 from wm_bo.experiment.single import RESPONSE_PLOT, simulate_to_dir
-from wm_bo.experiment.store import HISTORY, SUMMARY, RunStore, read_history
+from wm_bo.experiment.store import (
+    HISTORY,
+    SUMMARY,
+    RunStore,
+    made_with,
+    made_with_path,
+    read_history,
+    reusable,
+    write_json,
+)
 from wm_bo.experiment.sweep import SWEEP_CSV, run_sweep, trend_directions
 from wm_bo.figures import (
     markdown_table,
@@ -188,11 +198,17 @@ def write_report(
     wall_time_s: float,
     case_times: Mapping[str, float],
     version: str | None = None,
+    command: str | None = None,
 ) -> Path:
-    """Write ``REPORT.md``: our results beside the paper's, every number from this run."""
+    """Write ``REPORT.md``: our results beside the paper's, every number from this run.
+
+    ``command`` is the ``wm-bo reproduce`` line that made it (default: ``--out`` alone).
+    """
     trends = trend_directions(sweep)
     lines = [
-        *_report_header(out_dir, wall_time_s, case_times, version),
+        *_report_header(
+            out_dir, wall_time_s, case_times, version, command or reproduce_command(out_dir)
+        ),
         *_report_model(DEFAULT_PARAMETERS),
         *_report_standard_and_sweep(standard, sweep, trends),
     ]
@@ -208,13 +224,33 @@ def write_report(
     return path
 
 
+def reproduce_command(
+    out_dir: str | Path, configs_dir: str | Path | None = None, duration: float | None = None
+) -> str:
+    """The ``wm-bo reproduce`` command line of a report: the options its numbers depend on.
+
+    ``--workers`` and ``--quiet`` are left out: they change where and how the simulations
+    run, not their results.
+    """
+    parts = ["wm-bo reproduce", f"--out {out_dir}"]
+    if configs_dir:  # as reproduce reads it: empty is the packaged configs
+        parts.append(f"--configs {configs_dir}")
+    if duration is not None and duration != SimulationSettings().duration:
+        parts.append(f"--duration {duration:g}")
+    return " ".join(parts)
+
+
 def _report_header(
-    out_dir: Path, wall_time_s: float, case_times: Mapping[str, float], version: str | None
+    out_dir: Path,
+    wall_time_s: float,
+    case_times: Mapping[str, float],
+    version: str | None,
+    command: str,
 ) -> list[str]:
     return [
         "# wm-bo: the paper reproduced",
         "",
-        f"Command: `wm-bo reproduce --out {out_dir}`; commit `{version or code_version()}`; "
+        f"Command: `{command}`; commit `{version or code_version()}`; "
         f"wall time {wall_time_s / 60:.1f} min ("
         + ", ".join(f"{k} {v / 60:.1f} min" for k, v in case_times.items())
         + ").",
@@ -422,18 +458,49 @@ def _bound_consistency(
     return lines
 
 
+def _sweep_reusable(sweep_csv: Path, settings: SimulationSettings) -> tuple[bool, Any]:
+    """Whether ``reproduce`` reuses a finished sweep, and what it is made with (JSON).
+
+    A sweep is reused only if its ``sweep.made_with.json`` (written beside it, as ``variants``
+    does) records these settings and this model.
+
+    Raises:
+        RunMismatchError: if the sweep was made with other settings (naming them) or by a
+            version that did not record them.
+
+    """
+    made = made_with(settings, DEFAULT_PARAMETERS)
+    allowed = (
+        f"the same --duration, or a new --out (or delete {sweep_csv.parent} to simulate the "
+        "sweep again)"
+    )
+    return reusable(sweep_csv, made, allowed), made
+
+
 def _standard_and_sweep(
     out: Path, settings: SimulationSettings, workers: int, progress: bool
 ) -> tuple[SimulationResult, pd.DataFrame]:
-    """Figs 3, 8 and 9: the spin profile, the standard design and the sweep (reused if done)."""
+    """Figs 3, 8 and 9: the spin profile, the standard design and the sweep (reused if done).
+
+    Raises:
+        RunMismatchError: if ``out`` holds a sweep made with other settings (before any
+            simulation runs).
+
+    """
+    sweep_csv = out / "sweep" / SWEEP_CSV
+    reuse, made = _sweep_reusable(sweep_csv, settings)
     figs = out / "figures"
     standard = simulate_to_dir(None, out / "standard", settings=settings)
     figures_for_dir(out / "standard")
     shutil.copy(out / "standard" / RESPONSE_PLOT, figs / "fig08_standard_response.png")
     plot_spin_profile(figs / "fig03_spin_profile.png")
-    if (out / "sweep" / SWEEP_CSV).exists():
-        sweep = pd.read_csv(out / "sweep" / SWEEP_CSV)
+    if reuse:
+        sweep = pd.read_csv(sweep_csv)
     else:
+        # Written first: a sweep.csv of this version always has the file that says what it
+        # was made with, even if the run stops between the two.
+        sweep_csv.parent.mkdir(parents=True, exist_ok=True)
+        write_json(made_with_path(sweep_csv), made)
         with make_evaluator("process", workers) as evaluator:
             sweep = run_sweep(
                 out / "sweep", settings=settings, evaluator=evaluator, progress=progress
@@ -533,6 +600,7 @@ def reproduce(
 
     for study, runs in STUDIES.items():
         _study_figures_and_table(out, study, runs, summaries)
+    command = reproduce_command(out_dir, configs_dir, duration)
     return write_report(
-        out, summaries, sweep, standard, time.perf_counter() - start, times, version
+        out, summaries, sweep, standard, time.perf_counter() - start, times, version, command
     )

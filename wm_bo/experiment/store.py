@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import dataclasses
 import errno
 import fcntl
 import io
@@ -31,6 +32,8 @@ from wm_bo.errors import FaultWarning, MissingFileError, UserInputError
 
 if TYPE_CHECKING:  # records imports this module
     from wm_bo.experiment.records import RunSummary
+    from wm_bo.washer.parameters import WasherParameters
+    from wm_bo.washer.simulate import SimulationSettings
 
 HISTORY = "history.csv"
 SUMMARY = "summary.json"
@@ -111,6 +114,61 @@ def writable_folder(path: str | Path, option: str = "--out") -> Path:
     return path
 
 
+# The files by which each command's --out folder is known (glob patterns, relative to it),
+# each command's first. A folder is refused by every other command: their files would mix,
+# or one's summary.json, REPORT.md or figures overwrite the other's.
+FOLDER_MARKERS: dict[str, tuple[str, ...]] = {
+    "optimize": (HISTORY, RUN_CONFIG),
+    "simulate": (SUMMARY, "timeseries.csv"),  # summary.json alone: optimize's comes first
+    "sweep": ("sweep.csv",),
+    "study": ("study.json",),
+    # Its figures and tables, not its case folders' names, which a user's runs may share.
+    "reproduce": ("figures/fig0[389]_*.png", "tables/table[23].csv"),
+    "variants": ("variants.csv", "sensitivity.csv", "*/optimum/config.json"),
+}
+FOLDER_WHAT = {
+    "optimize": "an optimize run",
+    "simulate": "a simulation",
+    "sweep": "a sweep",
+    "study": "a study",
+    "reproduce": "a reproduction of the paper",
+    "variants": "a variants report",
+}
+
+
+def folder_commands(root: str | Path) -> dict[str, Path]:
+    """The commands whose files ``root`` holds, each with the first such file found."""
+    root = Path(root)
+    found: dict[str, Path] = {}
+    for command, patterns in FOLDER_MARKERS.items():
+        for pattern in patterns:
+            match = next(iter(sorted(root.glob(pattern))), None)
+            if match is not None:
+                found[command] = match.relative_to(root)
+                break
+    if "optimize" in found and found.get("simulate") == Path(SUMMARY):
+        del found["simulate"]  # an optimize run's own summary.json
+    return found
+
+
+def check_folder_command(root: str | Path, command: str) -> None:
+    """Refuse an ``--out`` that holds another command's files; ``command``'s own are fine.
+
+    A command's own folder is left to the command (a rerun, a ``--resume``, or its refusal of
+    a finished run).
+
+    Raises:
+        RunMismatchError: naming the other command and the file that shows it.
+
+    """
+    for other, marker in folder_commands(root).items():
+        if other != command:
+            raise RunMismatchError(
+                f"--out {root} holds {FOLDER_WHAT[other]} ({marker}); allowed: a new --out, "
+                f"or a folder wm-bo {command} wrote"
+            )
+
+
 def _cell(value: Any) -> Any:
     if value is None:
         return ""
@@ -166,6 +224,50 @@ def read_own_json(path: Path) -> Any:
             f"{path} cannot be read as JSON ({' '.join(str(err).split())}); allowed: a file "
             "wm-bo wrote (a damaged one: a new --out)"
         ) from None
+
+
+def made_with(settings: SimulationSettings, params: WasherParameters) -> dict[str, Any]:
+    """What a table of simulations (a sweep, a sensitivity) depends on, as JSON."""
+    return json_ready(
+        {"simulation": dataclasses.asdict(settings), "model": dataclasses.asdict(params)}
+    )
+
+
+def made_with_path(csv: Path) -> Path:
+    """Where :func:`made_with` of ``csv`` is kept: ``<stem>.made_with.json`` beside it."""
+    return csv.with_name(f"{csv.stem}.made_with.json")
+
+
+def reusable(csv: Path, made: dict[str, Any], allowed: str) -> bool:
+    """Whether a finished ``csv`` is reused: it exists and was made as ``made`` says.
+
+    Args:
+        csv: The table.
+        made: Its :func:`made_with` for this invocation.
+        allowed: What the error's ``allowed:`` part offers instead (the command's options).
+
+    Raises:
+        RunMismatchError: if it exists but was made with other settings (or by a version
+            that did not record them), as a case study's folder made with others is refused.
+
+    """
+    if not csv.exists():
+        return False
+    key = made_with_path(csv)
+    stored = read_own_json(key) if key.exists() else None
+    if stored != made:
+        if stored is None:
+            why = f"its {key.name} is missing (made by an older version)"
+        else:
+            fields = [
+                f"{part}.{k}"
+                for part in ("simulation", "model")
+                for k in made[part]
+                if stored.get(part, {}).get(k) != made[part][k]
+            ]
+            why = f"made with other settings ({', '.join(fields) or 'their layout'})"
+        raise RunMismatchError(f"{csv} cannot be reused: {why}; allowed: {allowed}")
+    return True
 
 
 def _differences(stored: Any, current: Any, where: str = "") -> list[str]:
@@ -279,7 +381,10 @@ class RunStore:
 
         """
         if not self.started(self.root):
-            raise MissingFileError(f"--resume: {self.history_path} does not exist")
+            raise MissingFileError(
+                f"--resume: {self.history_path} does not exist; allowed: a folder wm-bo "
+                "optimize wrote, or no --resume to start a run there"
+            )
         stored = json_ready(read_own_json(self.root / RUN_CONFIG))
         if not isinstance(stored, dict):
             raise RunMismatchError(

@@ -19,6 +19,7 @@ from __future__ import annotations
 import dataclasses
 import fcntl
 import itertools
+import json
 import math
 import os
 import time
@@ -45,7 +46,7 @@ from wm_bo.experiment.records import (
 )
 from wm_bo.experiment.runner import package_versions, run_optimization
 from wm_bo.experiment.runner import run_columns as runner_columns
-from wm_bo.experiment.store import SUMMARY, RunMismatchError, RunStore
+from wm_bo.experiment.store import RUN_CONFIG, SUMMARY, RunMismatchError, RunStore
 from wm_bo.objective import Evaluation
 
 LOCK = ".study.lock"
@@ -97,6 +98,21 @@ def run_columns(problem: Problem) -> list[str]:
 def run_fingerprint(problem: Problem, method: Method, seed: int) -> dict[str, Any]:
     """``config.json`` of a non-``optimize`` run: everything its history depends on."""
     return {"problem": problem.fingerprint(), "method": method.fingerprint(), "seed": seed}
+
+
+def function_of_run(run_dir: str | Path) -> str | None:
+    """The test function a study's run folder optimised; ``None`` for any other folder.
+
+    Read from the ``config.json`` that :func:`run_fingerprint` wrote (its ``problem`` names
+    the function; a washer problem's names its config instead).
+    """
+    try:
+        config = json.loads((Path(run_dir) / RUN_CONFIG).read_text())
+    except (OSError, UnicodeDecodeError, ValueError):
+        return None  # no run config, or a damaged one: the caller's own errors say so
+    problem = config.get("problem") if isinstance(config, dict) else None
+    function = problem.get("function") if isinstance(problem, dict) else None
+    return str(function) if function else None
 
 
 def wmbo_config(problem: Problem, method: Method, seed: int) -> Any:

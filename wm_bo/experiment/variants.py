@@ -27,10 +27,10 @@ from wm_bo.experiment.mechanism import mechanism, mechanism_table, mechanism_tex
 from wm_bo.experiment.paper import _run_case, code_version, default_configs_dir
 from wm_bo.experiment.run_figures import figures_for_dir
 from wm_bo.experiment.sensitivity import constant_sensitivity, unbounded
-from wm_bo.experiment.store import RunMismatchError, json_ready, read_own_json, write_json
+from wm_bo.experiment.store import made_with, made_with_path, reusable, write_json
 from wm_bo.experiment.sweep import SWEEP_CSV, run_sweep, trend_directions
 from wm_bo.figures import markdown_table
-from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
+from wm_bo.washer.parameters import DEFAULT_PARAMETERS
 from wm_bo.washer.simulate import SimulationSettings, simulate
 
 # name -> (what it changes, WasherParameters overrides). "default" is the model the results use.
@@ -101,45 +101,8 @@ DEFAULT_BUDGET = (20, 30)
 """``(n_init, n_iter)`` of each variant's 5-DV EI run (``--n-init``, ``--n-iter``)."""
 
 
-def _made_with(settings: SimulationSettings, params: WasherParameters) -> dict[str, Any]:
-    """What a sweep's or the sensitivity's numbers depend on, as JSON."""
-    return json_ready(
-        {"simulation": dataclasses.asdict(settings), "model": dataclasses.asdict(params)}
-    )
-
-
-def _made_with_path(csv: Path) -> Path:
-    return csv.with_name(f"{csv.stem}.made_with.json")
-
-
-def _reusable(csv: Path, made_with: dict[str, Any]) -> bool:
-    """Whether a finished ``csv`` is reused: it exists and was made with these settings.
-
-    Raises:
-        RunMismatchError: if it exists but was made with other settings (or by a version
-            that did not record them), as a case study's folder made with others is refused.
-
-    """
-    if not csv.exists():
-        return False
-    key = _made_with_path(csv)
-    stored = read_own_json(key) if key.exists() else None
-    if stored != made_with:
-        if stored is None:
-            why = f"its {key.name} is missing (made by an older version)"
-        else:
-            fields = [
-                f"{part}.{k}"
-                for part in ("simulation", "model")
-                for k in made_with[part]
-                if stored.get(part, {}).get(k) != made_with[part][k]
-            ]
-            why = f"made with other settings ({', '.join(fields) or 'their layout'})"
-        raise RunMismatchError(
-            f"{csv} cannot be reused: {why}; allowed: the same --duration and variants, or "
-            "a new --out"
-        )
-    return True
+# What a variants table offers instead of one made with other settings.
+_ALLOWED = "the same --duration and variants, or a new --out"
 
 
 def _run_one(
@@ -157,8 +120,8 @@ def _run_one(
     folder = out / name
     unbounded_settings = unbounded(settings, UNBOUNDED_MM)
     sweep_csv = folder / "sweep" / SWEEP_CSV
-    sweep_made_with = _made_with(unbounded_settings, params)
-    if _reusable(sweep_csv, sweep_made_with):
+    sweep_made_with = made_with(unbounded_settings, params)
+    if reusable(sweep_csv, sweep_made_with, _ALLOWED):
         sweep = pd.read_csv(sweep_csv)
     else:
         with make_evaluator("process", workers) as evaluator:
@@ -170,7 +133,7 @@ def _run_one(
                 progress=progress,
             )
         figures_for_dir(folder / "sweep")
-        write_json(_made_with_path(sweep_csv), sweep_made_with)
+        write_json(made_with_path(sweep_csv), sweep_made_with)
     standard = simulate(None, params, unbounded_settings, timeseries=False)
     trends = trend_directions(sweep)
     beyond = (sweep["objective_mm"] > settings.max_lateral_mm) | (
@@ -270,14 +233,14 @@ def run_variants(
     directions.rename_axis("dv").to_csv(out / "directions.csv")
     mech.rename_axis("dv").to_csv(out / "mechanism.csv")
     sens_csv = out / "sensitivity.csv"
-    sens_made_with = _made_with(settings, DEFAULT_PARAMETERS)
-    if _reusable(sens_csv, sens_made_with):
+    sens_made_with = made_with(settings, DEFAULT_PARAMETERS)
+    if reusable(sens_csv, sens_made_with, _ALLOWED):
         sens = pd.read_csv(sens_csv)
     else:
         with make_evaluator("process", workers) as evaluator:
             sens = constant_sensitivity(DEFAULT_PARAMETERS, settings, evaluator)
         sens.to_csv(sens_csv, index=False)
-        write_json(_made_with_path(sens_csv), sens_made_with)
+        write_json(made_with_path(sens_csv), sens_made_with)
     return write_variants_report(
         out, table, directions, mech, sens, base, budget, settings.duration,
         time.perf_counter() - start, version,
