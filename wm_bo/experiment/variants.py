@@ -50,11 +50,11 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "kgf_damping": ("damping read literally as kgf.s/mm", {"damping_unit": "kgf.s/mm"}),
 }
 # Variants whose model needs a finer step than the default RK4 4 ms (docs/model.md, "Integrator
-# and timestep"): the fixed-rate profile's corners in the speed history (1.05 % at 4 ms, 0.39 %
-# at 2 ms, against half the step); the friction dampers' stick-slip (MuJoCo's frictionloss is a
-# soft constraint: 22 % at 4 ms, 9 % at 2 ms, 1.8 % at 1 ms, 0.48 % at 0.5 ms against half);
-# and the literal kgf.s/mm reading, whose dampers (up to 14 710 N.s/m) make RK4 at 4 ms
-# diverge at C = 1.5 (experiments/convergence_study.py --variant NAME).
+# and timestep"; experiments/convergence_study.py --variant NAME): the fixed-rate profile's
+# corners in the speed history (an earlier check: 1.05 % at 4 ms, 0.39 % at 2 ms, against half
+# the step); the friction dampers' stick-slip (MuJoCo's frictionloss is a soft constraint: 22 %
+# at 4 ms, 9 % at 2 ms, 1.8 % at 1 ms, 0.48 % at 0.5 ms against half); and the literal kgf.s/mm
+# reading, whose dampers (up to 14 710 N.s/m) make RK4 at 4 ms diverge at C = 1.5.
 VARIANT_TIMESTEP_S: dict[str, float] = {"fixed_rate": 2e-3, "friction": 5e-4, "kgf_damping": 2e-3}
 # The paper's optimum bounds in both case studies (its "findings" 4 and 5).
 PAPER_BOUNDS: dict[str, str] = {"W": "lower", "K": "lower", "MD": "upper", "C": "upper"}
