@@ -27,6 +27,8 @@ allowed. Layout (every table and key optional unless marked)::
                                      # around the best point (wm_bo.bo.TrustRegion): true
                                      # for its defaults, or a table of its fields,
                                      # { failure_tolerance = 4, length_init = 0.4, ... }
+    composite = false                # model each time window's peak, not their max
+                                     # (wm_bo.bo.composite, docs/bo.md)
     [bo.acquisition_options]         # keyword options of the acquisition (A = 2.0 for lb)
     [bo.ga]                          # wm_bo.bo.GAOptions fields (population_size = 50, ...)
     [bo.gp]                          # wm_bo.bo.GPOptions fields (prior = "gamma", ...)
