@@ -16,6 +16,7 @@ stiffness K, at 20 ms and at 1 ms.
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -65,7 +66,8 @@ def main() -> None:
         jobs += [(tc, coarse, 1.0), (tc, coarse / 2, 1.0)]
     jobs += [(tc, step, f) for tc in K_TIMECONSTS_S for f in K_FACTORS]
     start = time.perf_counter()
-    with ProcessPoolExecutor(args.workers) as pool:
+    # spawn: this process holds torch's thread pools, which a fork would copy broken.
+    with ProcessPoolExecutor(args.workers, mp_context=multiprocessing.get_context("spawn")) as pool:
         df = pd.DataFrame(list(pool.map(run_one, jobs)))
     wall = time.perf_counter() - start
     conv = df[df.K_factor == 1.0].sort_values(["timeconst_ms", "timestep_ms"], ascending=False)

@@ -43,7 +43,7 @@ SMOKE = REPO / "configs" / "smoke.toml"
 #   WM_BO_FUZZ_EXAMPLES=4000 WM_BO_FUZZ_RANDOM=1 pytest tests/test_fuzz.py
 FUZZ = settings(
     max_examples=int(os.environ.get("WM_BO_FUZZ_EXAMPLES", "150")),
-    derandomize=not os.environ.get("WM_BO_FUZZ_RANDOM"),
+    derandomize=os.environ.get("WM_BO_FUZZ_RANDOM", "0") in ("", "0"),
     deadline=None,
     suppress_health_check=[HealthCheck.too_slow],
 )

@@ -11,6 +11,8 @@ from wm_bo.cli import main
 from wm_bo.design_space import SUBSETS
 from wm_bo.experiment.paper import FIGURES, FOLLOWUP, PAPER_RESULTS, STUDIES, reproduce
 from wm_bo.experiment.store import RunMismatchError, read_history
+from wm_bo.experiment.sweep import run_sweep
+from wm_bo.washer.simulate import SimulationSettings
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -111,7 +113,7 @@ def test_rerun_with_other_settings_refuses_a_finished_case(tiny_paper, tmp_path)
 
 def test_report_records_the_options_its_numbers_depend_on(tiny_paper):
     out, report, configs = tiny_paper
-    command = f"wm-bo reproduce --out {out} --configs {configs} --duration 2"
+    command = f"wm-bo reproduce --out {out} --configs {configs} --duration 2.0"
     assert f"Command: `{command}`;" in report.read_text()
 
 
@@ -140,6 +142,23 @@ def test_a_sweep_without_its_made_with_record_is_refused(tiny_paper, tmp_path):
     with pytest.raises(RunMismatchError, match="made by an older version") as err:
         reproduce(old, configs_dir=configs, workers=2, duration=2.0, progress=False)
     assert f"delete {old / 'sweep'}" in str(err.value)
+
+
+def test_a_sweep_written_into_a_reproduction_is_not_reused_as_its_own(tiny_paper, tmp_path):
+    # `wm-bo sweep --out DIR/sweep` (allowed: the folder holds a sweep) with another duration
+    # replaces the table and its record together, so reproduce refuses it, not reuses it.
+    out, _, configs = tiny_paper
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    run_sweep(
+        copy / "sweep",
+        settings=SimulationSettings(duration=1.0),
+        dvs=["K"],
+        levels=[0.0, 1.0],
+        progress=False,
+    )
+    with pytest.raises(RunMismatchError, match="simulation.duration"):
+        reproduce(copy, configs_dir=configs, workers=2, duration=2.0, progress=False)
 
 
 @pytest.mark.parametrize("command", ["simulate", "sweep", "study"])

@@ -210,14 +210,14 @@ def test_friction_at_two_steps_takes_coulombs_decrement_at_the_spin_frequency():
     turns, k = _friction_decay(friction_n, x0, 20.0, timeconst)
     exact = _coulomb_turns(friction_n, x0, k)
     assert len(exact) == 4
-    # 20 um, 1.6 % of the 1.27 mm decrement (measured 4 um).
+    # 20 um, 1.6 % of the 1.27 mm decrement (measured 1.7-6.5 um).
     np.testing.assert_allclose(np.abs(turns[:3]), exact[:3], atol=2e-5)
     assert (np.sign(turns[:3]) == [-1, 1, -1]).all()
 
 
 def test_default_friction_lags_at_the_spin_frequency_and_takes_less_than_coulombs_decrement():
     # What MuJoCo's default soft friction (20 ms, the model's default) does at 20 Hz: it takes
-    # 64 % of Coulomb's decrement per half cycle (0.81 of 1.27 mm; the same at 0.25-4 ms
+    # 64 % of Coulomb's decrement per half cycle (0.81 of 1.27 mm; 63-66 % at 0.25-2 ms
     # steps, so no timestep makes it Coulomb's). docs/model.md says what this changes.
     friction_n, x0 = 100.0, 5e-3
     turns, k = _friction_decay(friction_n, x0, 20.0, P.damper_friction_timeconst_s)

@@ -92,7 +92,6 @@ from wm_bo.bo.loop import BatchStrategy, FailurePolicy, OptimizerName
 from wm_bo.design_space import DV_BY_NAME, DesignError, DesignSpace
 from wm_bo.errors import UserInputError
 from wm_bo.evaluators import EVALUATOR_KINDS, check_workers
-from wm_bo.evaluators import MAX_WORKERS_PER_CORE as MAX_WORKERS_PER_CORE  # its old home
 from wm_bo.washer.model import INTEGRATORS, SolverSettings, build_model
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
 from wm_bo.washer.simulate import X_PEAK_WINDOWS, SimulationSettings

@@ -7,13 +7,13 @@ folder is reused, an interrupted case study is resumed.
 from __future__ import annotations
 
 import dataclasses
+import shlex
 import shutil
 import subprocess
 import time
 from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -38,10 +38,8 @@ from wm_bo.experiment.store import (
     SUMMARY,
     RunStore,
     made_with,
-    made_with_path,
     read_history,
     reusable,
-    write_json,
 )
 from wm_bo.experiment.sweep import SWEEP_CSV, run_sweep, trend_directions
 from wm_bo.figures import (
@@ -232,11 +230,12 @@ def reproduce_command(
     ``--workers`` and ``--quiet`` are left out: they change where and how the simulations
     run, not their results.
     """
-    parts = ["wm-bo reproduce", f"--out {out_dir}"]
+    # Quoted paths and the duration's repr: the line, pasted, runs and makes the same numbers.
+    parts = ["wm-bo reproduce", f"--out {shlex.quote(str(out_dir))}"]
     if configs_dir:  # as reproduce reads it: empty is the packaged configs
-        parts.append(f"--configs {configs_dir}")
+        parts.append(f"--configs {shlex.quote(str(configs_dir))}")
     if duration is not None and duration != SimulationSettings().duration:
-        parts.append(f"--duration {duration:g}")
+        parts.append(f"--duration {float(duration)!r}")
     return " ".join(parts)
 
 
@@ -458,8 +457,8 @@ def _bound_consistency(
     return lines
 
 
-def _sweep_reusable(sweep_csv: Path, settings: SimulationSettings) -> tuple[bool, Any]:
-    """Whether ``reproduce`` reuses a finished sweep, and what it is made with (JSON).
+def _sweep_reusable(sweep_csv: Path, settings: SimulationSettings) -> bool:
+    """Whether ``reproduce`` reuses a finished sweep.
 
     A sweep is reused only if its ``sweep.made_with.json`` (written beside it, as ``variants``
     does) records these settings and this model.
@@ -474,7 +473,7 @@ def _sweep_reusable(sweep_csv: Path, settings: SimulationSettings) -> tuple[bool
         f"the same --duration, or a new --out (or delete {sweep_csv.parent} to simulate the "
         "sweep again)"
     )
-    return reusable(sweep_csv, made, allowed), made
+    return reusable(sweep_csv, made, allowed)
 
 
 def _standard_and_sweep(
@@ -488,7 +487,7 @@ def _standard_and_sweep(
 
     """
     sweep_csv = out / "sweep" / SWEEP_CSV
-    reuse, made = _sweep_reusable(sweep_csv, settings)
+    reuse = _sweep_reusable(sweep_csv, settings)
     figs = out / "figures"
     standard = simulate_to_dir(None, out / "standard", settings=settings)
     figures_for_dir(out / "standard")
@@ -496,11 +495,7 @@ def _standard_and_sweep(
     plot_spin_profile(figs / "fig03_spin_profile.png")
     if reuse:
         sweep = pd.read_csv(sweep_csv)
-    else:
-        # Written first: a sweep.csv of this version always has the file that says what it
-        # was made with, even if the run stops between the two.
-        sweep_csv.parent.mkdir(parents=True, exist_ok=True)
-        write_json(made_with_path(sweep_csv), made)
+    else:  # run_sweep writes the record that _sweep_reusable checks
         with make_evaluator("process", workers) as evaluator:
             sweep = run_sweep(
                 out / "sweep", settings=settings, evaluator=evaluator, progress=progress

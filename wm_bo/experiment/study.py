@@ -49,7 +49,7 @@ from typing import Any
 from tqdm.auto import tqdm
 
 from wm_bo.errors import MissingFileError
-from wm_bo.evaluators import available_cores
+from wm_bo.evaluators import available_cores, check_workers
 from wm_bo.experiment.baselines import METHODS
 from wm_bo.experiment.config import ConfigError, _range, _typed_table, load_config, read_toml
 from wm_bo.experiment.problems import (
@@ -485,8 +485,10 @@ def run_study(
 
     Raises:
         RunMismatchError: ``out`` holds another study, or a run folder of another run.
+        UserInputError: for ``jobs`` outside :func:`~wm_bo.evaluators.check_workers`' range.
 
     """
+    jobs = check_workers(jobs, "jobs")  # before anything is written, as the CLI's --jobs
     out = Path(out)
     _start(study, out, resume)
     study, notes = available_methods(study)

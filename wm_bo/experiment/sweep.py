@@ -16,6 +16,7 @@ from tqdm.auto import tqdm
 
 from wm_bo.design_space import DV_BY_NAME, DV_NAMES, make_design
 from wm_bo.evaluators import Evaluator, SerialEvaluator
+from wm_bo.experiment.store import made_with, made_with_path, write_json
 from wm_bo.objective import evaluate_design, failed_evaluation
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
 from wm_bo.washer.simulate import SimulationSettings
@@ -55,6 +56,12 @@ def run_sweep(
 ) -> pd.DataFrame:
     """Run the sweep and write ``sweep.csv`` (``figures_for_dir`` draws Fig 9 from it).
 
+    Beside it, ``sweep.made_with.json`` records the settings and model it was made with
+    (:func:`~wm_bo.experiment.store.made_with`), which ``reproduce`` and ``variants`` check
+    before they reuse a sweep. An older record is deleted first and the new one written just
+    after the table, so a record always describes the table beside it: a sweep stopped in
+    between leaves a table without one, which is refused, never reused as made otherwise.
+
     Returns:
         One row per simulation: ``dv, level, value, objective_mm, status, reason``, the
         sensor's ``max_abs_y_mm``/``max_abs_z_mm``, the dampers' floor-end Z (mm) and
@@ -62,8 +69,12 @@ def run_sweep(
 
     """
     evaluator = evaluator or SerialEvaluator()
+    settings = settings or SimulationSettings()
+    out = Path(out_dir)
+    record = made_with_path(out / SWEEP_CSV)
+    record.unlink(missing_ok=True)
     points = sweep_designs(dvs, levels)
-    fn = partial(evaluate_design, params=params, settings=settings or SimulationSettings())
+    fn = partial(evaluate_design, params=params, settings=settings)
     # A design lost to a dead or hung worker is a failed row with its reason, not a lost sweep.
     results = evaluator.imap(fn, [design for _, _, design in points], failed=failed_evaluation)
     rows = []
@@ -91,9 +102,9 @@ def run_sweep(
             }
         )
     sweep = pd.DataFrame(rows)
-    out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     sweep.to_csv(out / SWEEP_CSV, index=False)
+    write_json(record, made_with(settings, params))
     return sweep
 
 

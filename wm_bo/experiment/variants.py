@@ -123,7 +123,7 @@ def _run_one(
     sweep_made_with = made_with(unbounded_settings, params)
     if reusable(sweep_csv, sweep_made_with, _ALLOWED):
         sweep = pd.read_csv(sweep_csv)
-    else:
+    else:  # run_sweep writes the record that reusable checks
         with make_evaluator("process", workers) as evaluator:
             sweep = run_sweep(
                 folder / "sweep",
@@ -132,8 +132,7 @@ def _run_one(
                 evaluator=evaluator,
                 progress=progress,
             )
-        figures_for_dir(folder / "sweep")
-        write_json(made_with_path(sweep_csv), sweep_made_with)
+    figures_for_dir(folder / "sweep")
     standard = simulate(None, params, unbounded_settings, timeseries=False)
     trends = trend_directions(sweep)
     beyond = (sweep["objective_mm"] > settings.max_lateral_mm) | (
@@ -237,6 +236,9 @@ def run_variants(
     if reusable(sens_csv, sens_made_with, _ALLOWED):
         sens = pd.read_csv(sens_csv)
     else:
+        # As run_sweep does: the old record goes first and the new one just after the table,
+        # so a record never describes another table than the one beside it.
+        made_with_path(sens_csv).unlink(missing_ok=True)
         with make_evaluator("process", workers) as evaluator:
             sens = constant_sensitivity(DEFAULT_PARAMETERS, settings, evaluator)
         sens.to_csv(sens_csv, index=False)
