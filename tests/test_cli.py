@@ -184,14 +184,17 @@ def _files(folder):
     ],
 )
 def test_a_folder_another_command_wrote_is_refused_by_every_command(
-    command_folders, command, holder, what, tmp_path
+    command_folders, command, holder, what, tmp_path, capsys
 ):
     folder = tmp_path / holder
     shutil.copytree(command_folders[holder], folder)
     before = _files(folder)
-    run = wm_bo(*_command_into(command, folder, tmp_path))
-    assert run.returncode == 2, run.stderr
-    assert_one_line_error(run.stderr, f"holds {what}", "a new --out", f"wm-bo {command} wrote")
+    # In process (main, as the entry point calls it): a refusal comes before any work, and 15
+    # interpreters importing torch would cost the suite half a minute.
+    status = main([str(a) for a in _command_into(command, folder, tmp_path)])
+    err = capsys.readouterr().err
+    assert status == 2, err
+    assert_one_line_error(err, f"holds {what}", "a new --out", f"wm-bo {command} wrote")
     assert _files(folder) == before  # nothing written, nothing mixed in
 
 
