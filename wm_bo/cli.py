@@ -81,15 +81,14 @@ def _workers(text: str) -> int:
 
     Checked here, before any folder or process exists: thousands of workers fill the memory.
     """
-    from wm_bo.evaluators import max_workers, workers_allowed
+    from wm_bo.evaluators import check_workers, workers_allowed
 
     try:
-        value = int(text)
-    except ValueError:
-        value = -1
-    if not 0 <= value <= max_workers():
-        raise argparse.ArgumentTypeError(f"{text!r} is not allowed; allowed: {workers_allowed()}")
-    return value
+        return check_workers(int(text))
+    except (ValueError, UserInputError):
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not allowed; allowed: {workers_allowed()}"
+        ) from None
 
 
 def _positive(text: str) -> int:
