@@ -98,6 +98,16 @@ VARIANTS: dict[str, dict[str, Any]] = {
     # evaluations, the GP ranks the next 30 better (median Spearman 0.26 against 0.15 over
     # the 20 runs of wmbo_logei_tr and wmbo_logei_tr_2lhs in results/study; one-off check).
     "init20_logy": {"n_init": 20, "n_iter": 100, "gp": {"log_outcome": True}},
+    # init20 with the box never wider than its start (0.8). Of init20's runs in results/study
+    # (wmbo_logei_tr_2lhs), the four that end 1.7-2.9 % above the best known still improve
+    # fast at the end (seeds 2, 4, 9: 2.99 to 2.93, 3.03 to 2.94, 3.03 to 2.92 mm over the
+    # last 30 evaluations); two of them had doubled their box to 1.6, which with the
+    # lengthscale weights spans most of the unit cube, and searched there nearly globally
+    # for 20-40 infills.
+    "init20_lmax08": {"n_init": 20, "n_iter": 100, "trust_region": {"length_max": 0.8}},
+    # init20 with a box half as wide at the start (0.4): the infills exploit the LHS's best
+    # basin from the first one, the schedule as before.
+    "init20_linit04": {"n_init": 20, "n_iter": 100, "trust_region": {"length_init": 0.4}},
 }
 """Variant name to the ``[bo]`` fields it changes in ``BASE`` (whose ``trust_region = true`` a
 variant's ``trust_region`` table replaces)."""
