@@ -6,6 +6,9 @@ the converged setting of ``experiments/convergence_study.py`` costs at most 1 s 
 
 - wall time of a full 120 s ``simulate`` call (model build + rollout + metrics) and steps/s;
 - its ratio to a bare ``mujoco.rollout`` of the same compiled model and control sequence;
+- the bare rollout against one of the same model with MuJoCo's constraint stage run (the
+  model skips it when the dampers have no friction, its only constraint: the steps are the
+  same bit for bit);
 - throughput (evaluations/s) of a process pool with 2 workers against 1, and as a control the
   same for bare rollouts (no wm-bo code): what the machine's two cores give to any
   CPU-bound MuJoCo job, so the two ratios separate our overhead from the hardware's scaling.
@@ -67,7 +70,11 @@ def main() -> None:
     control = control_sequence(design, DEFAULT_PARAMETERS, settings)[None]
     state0 = initial_state(wm)[None]
     data = mujoco.MjData(wm.model)
-    bare, full = [], []
+    # The same model with the constraint stage run, although it has nothing to solve.
+    staged = mujoco.MjModel.from_xml_string(wm.mjcf)
+    staged.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+    staged_data = mujoco.MjData(staged)
+    bare, full, with_stage = [], [], []
     simulate(design, timeseries=False)  # warm-up
     for _ in range(args.repeats):
         start = time.perf_counter()
@@ -76,7 +83,11 @@ def main() -> None:
         start = time.perf_counter()
         simulate(design, timeseries=False)
         full.append(time.perf_counter() - start)
+        start = time.perf_counter()
+        rollout.rollout(staged, staged_data, state0, control)
+        with_stage.append(time.perf_counter() - start)
     b, f = statistics.median(bare), statistics.median(full)
+    s = statistics.median(with_stage)
     print(
         f"solver: {settings.solver.integrator}, dt = {settings.solver.timestep * 1e3:g} ms, "
         f"{settings.nstep} steps per 120 s run"
@@ -86,6 +97,10 @@ def main() -> None:
         f"simulate (build+run+metrics) median {f:.3f} s  ({settings.nstep / f / 1e3:.0f} k steps/s)"
     )
     print(f"ratio simulate / bare rollout: {f / b:.3f}")
+    print(
+        f"bare rollout with the constraint stage run: median {s:.3f} s, "
+        f"ratio skipped / run {b / s:.3f}"
+    )
     one = throughput(1, args.jobs)
     two = throughput(2, args.jobs)
     print(

@@ -4,8 +4,10 @@ Every run is a real (short) MuJoCo simulation; the references are computed here 
 returned time series or from the rollout's own sensor data, never read back from ``metrics``.
 """
 
+import dataclasses
 import math
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -123,3 +125,28 @@ def test_a_run_shorter_than_the_servos_lag_is_not_a_servo_failure(duration):
     # The check still runs on such a run: the lag is not zero, so a 1e-9 tolerance fails it.
     strict = SimulationSettings(duration=duration, speed_tolerance=1e-9)
     assert simulate(None, settings=strict, timeseries=False).reason.startswith("servo:")
+
+
+def test_skipping_the_constraint_stage_without_friction_changes_no_step():
+    """Without damper friction the model has no constraint: its steps skip MuJoCo's constraint
+    stage, and a rollout with the stage run anyway is the same bit for bit; with friction the
+    stage stays on (friction is a constraint) and does act."""
+    flag = int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+    design = make_design({"W": 1700.0})
+    settings = SimulationSettings(duration=2.0)
+    control = control_sequence(design, P, settings)
+    wm = build_model(design, P, settings.solver)
+    assert wm.model.opt.disableflags & flag
+    assert 'constraint="disable"' in wm.mjcf  # the exported model is the one simulated
+    skipped, _ = run_rollout(wm, control)
+    wm.model.opt.disableflags &= ~flag
+    kept, data = run_rollout(wm, control)
+    assert data.nefc == 0  # nothing for the stage to solve
+    np.testing.assert_array_equal(skipped, kept)
+
+    rubbing = dataclasses.replace(P, damper_friction_n=100.0)
+    wf = build_model(design, rubbing, settings.solver)
+    assert not wf.model.opt.disableflags & flag
+    with_friction, data = run_rollout(wf, control_sequence(design, rubbing, settings))
+    assert data.nefc == len(DAMPER_NAMES)  # one friction row per damper
+    assert np.abs(with_friction - kept).max() > 1e-6

@@ -155,6 +155,12 @@ def _set_options(spec: mujoco.MjSpec, params: WasherParameters, solver: SolverSe
     spec.option.disableflags |= (
         mujoco.mjtDisableBit.mjDSBL_CONTACT | mujoco.mjtDisableBit.mjDSBL_AUTORESET
     )
+    if params.damper_friction_n == 0.0:
+        # The dampers' friction is the model's only constraint (no limits, no equalities, no
+        # contacts): without it the constraint stage has nothing to solve and skipping it
+        # leaves every step bit for bit the same, ~5 % faster (experiments/bench_simulation.py;
+        # tests/washer/test_model.py).
+        spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
     spec.stat.extent = 1.5
     spec.stat.center = [0.0, 0.05, 0.33]
 
