@@ -53,6 +53,20 @@ def smoke_cli(tmp_path_factory):
     return out, run
 
 
+def test_figures_of_a_run_without_its_time_series_says_what_it_leaves_out(
+    smoke_cli, tmp_path, capsys
+):
+    out, _ = smoke_cli
+    copy = tmp_path / "smoke"
+    shutil.copytree(out, copy, ignore=shutil.ignore_patterns("figures", "*_timeseries.csv"))
+    assert main(["figures", str(copy)]) == 0
+    assert (copy / "figures" / "convergence.png").exists()
+    assert not (copy / "figures" / "standard_vs_optimum.png").exists()
+    assert "is not drawn; an optimize run re-simulates them" in capsys.readouterr().err
+    assert main(["figures", str(out)]) == 0
+    assert "note:" not in capsys.readouterr().err  # a run with them: no note
+
+
 def test_optimize_smoke_end_to_end(smoke_cli):
     out, run = smoke_cli
     h = read_history(out / "history.csv")

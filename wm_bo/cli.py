@@ -230,7 +230,25 @@ def _cmd_figures(args: argparse.Namespace) -> int:
             raise MissingFileError(str(err)) from err
         for path in paths:
             print(path)
+        if _lacks_timeseries(Path(run_dir)):
+            print(
+                f"note: {run_dir} holds no standard and best time series (committed results "
+                "leave them out), so standard_vs_optimum.png is not drawn; an optimize run "
+                f"re-simulates them with `wm-bo optimize CONFIG --out {run_dir} --resume`",
+                file=sys.stderr,
+            )
     return 0
+
+
+def _lacks_timeseries(run_dir: Path) -> bool:
+    """Whether ``run_dir`` is a complete optimisation run without its two time series."""
+    from wm_bo.experiment.records import RunSummary
+    from wm_bo.experiment.runner import BEST_TIMESERIES, STANDARD_TIMESERIES
+    from wm_bo.experiment.store import HISTORY, SUMMARY
+
+    if not (run_dir / HISTORY).exists() or not RunSummary.is_complete(run_dir / SUMMARY):
+        return False
+    return not all((run_dir / n).exists() for n in (STANDARD_TIMESERIES, BEST_TIMESERIES))
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:

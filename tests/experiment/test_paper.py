@@ -177,3 +177,23 @@ def test_another_command_into_a_reproduction_is_exit_2(tiny_paper, command, tmp_
     assert err.startswith("error: ") and "\n" not in err, err
     assert "holds a reproduction of the paper" in err and f"wm-bo {command} wrote" in err, err
     assert {p: p.stat().st_mtime_ns for p in out.rglob("*")} == before
+
+
+def test_a_reproduction_committed_without_its_time_series_reruns_and_restores_them(
+    tiny_paper, tmp_path
+):
+    """results/ leaves the runs' time series out; a rerun of such a folder re-simulates them
+    (the same numbers: the simulation is deterministic) instead of failing on the figures."""
+    out, _, configs = tiny_paper
+    copy = tmp_path / "paper"
+    shutil.copytree(out, copy)
+    kept = {}
+    for path in copy.glob("*/*_timeseries.csv"):
+        kept[path.relative_to(copy)] = pd.read_csv(path)
+        path.unlink()
+    assert len(kept) == 2 * (len(PAPER_RESULTS) + 1)  # standard and best, each run
+    histories = {p: p.stat().st_mtime_ns for p in copy.glob("*/history.csv")}
+    reproduce(copy, configs_dir=configs, workers=2, duration=2.0, progress=False)
+    assert {p: p.stat().st_mtime_ns for p in copy.glob("*/history.csv")} == histories
+    for rel, series in kept.items():
+        pd.testing.assert_frame_equal(pd.read_csv(copy / rel), series)

@@ -29,6 +29,7 @@ from wm_bo.experiment.runner import (
     BEST_TIMESERIES,
     STANDARD_TIMESERIES,
     package_versions,
+    restore_timeseries,
     run_columns,
     run_optimization,
 )
@@ -100,7 +101,10 @@ def _run_case(config: ExperimentConfig, run_dir: Path, progress: bool) -> RunSum
     if RunSummary.is_complete(run_dir / SUMMARY):
         # Reused only if made with these settings; otherwise RunMismatchError says which.
         RunStore(run_dir, run_columns(config)).check(config.result_fields())
-        return RunSummary.from_json(run_dir / SUMMARY)
+        summary = RunSummary.from_json(run_dir / SUMMARY)
+        # A committed run comes without its time series; the figures need them.
+        restore_timeseries(config, run_dir, summary)
+        return summary
     resume = RunStore.started(run_dir)
     return run_optimization(config, run_dir, resume=resume, progress=progress)
 

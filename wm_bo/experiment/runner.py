@@ -386,6 +386,45 @@ def _infill(
     )
 
 
+def _resimulate(config: ExperimentConfig, design: dict[str, float], path: Path) -> SimulationResult:
+    """Simulate ``design`` with the run's settings and write its time series to ``path``."""
+    result = simulate(design, config.params, config.simulation.settings())
+    assert result.timeseries is not None  # simulate() returns it unless told not to
+    result.timeseries.to_csv(path, index=False)
+    return result
+
+
+def restore_timeseries(
+    config: ExperimentConfig, out_dir: str | Path, summary: RunSummary
+) -> list[str]:
+    """Write the standard and best time series a complete run's folder lacks.
+
+    The committed ``results/`` folders leave them out (tens of MB); a figure of the standard
+    against the optimum needs them. They are re-simulated from the summary's designs with the
+    run's settings: the same numbers :func:`finish` wrote, since the simulation is
+    deterministic.
+
+    Args:
+        config: The run's config.
+        out_dir: Its folder.
+        summary: Its complete summary.
+
+    Returns:
+        The names of the files written (none when both were there).
+
+    """
+    out_dir = Path(out_dir)
+    wanted = {STANDARD_TIMESERIES: summary.standard, BEST_TIMESERIES: summary.best}
+    written = []
+    for name, point in wanted.items():
+        if point is None or (out_dir / name).exists():
+            continue
+        design = standard_design(config.space) if name == STANDARD_TIMESERIES else point.design
+        _resimulate(config, design, out_dir / name)
+        written.append(name)
+    return written
+
+
 def finish(
     config: ExperimentConfig,
     out_dir: str | Path,
@@ -409,19 +448,11 @@ def finish(
         best = BestPoint.from_row(row, space.design([row.design[n] for n in space.names]))
     standard = StandardPoint(float(rows[0].objective_mm)) if rows else None
     if complete:
-        settings = config.simulation.settings()
-
-        def resimulate(design: dict[str, float], name: str) -> SimulationResult:
-            result = simulate(design, config.params, settings)
-            assert result.timeseries is not None  # simulate() returns it unless told not to
-            result.timeseries.to_csv(out_dir / name, index=False)
-            return result
-
         if standard is not None:
-            result = resimulate(standard_design(space), STANDARD_TIMESERIES)
+            result = _resimulate(config, standard_design(space), out_dir / STANDARD_TIMESERIES)
             standard = replace(standard, design=result.design, metrics=result.metrics)
         if best is not None:
-            result = resimulate(best.design, BEST_TIMESERIES)
+            result = _resimulate(config, best.design, out_dir / BEST_TIMESERIES)
             best = replace(best, design=result.design, metrics=result.metrics)
     summary = RunSummary(
         name=config.name,
