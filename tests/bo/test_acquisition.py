@@ -1,3 +1,5 @@
+import warnings
+
 import pytest
 import torch
 from botorch.acquisition import (
@@ -8,6 +10,7 @@ from botorch.acquisition import (
     qLogExpectedImprovement,
     qUpperConfidenceBound,
 )
+from botorch.exceptions.warnings import NumericsWarning
 from scipy.stats import norm
 
 from wm_bo.bo import (
@@ -189,3 +192,14 @@ def test_a_negative_lower_bound_weight_is_refused():
     )
     with pytest.raises(ValueError, match="A must be finite and >= 0"):
         build_acquisition("lb", context, {"A": -2.0})
+
+
+@pytest.mark.parametrize("q", [1, 2])
+def test_ei_asked_for_by_name_does_not_warn_that_logei_exists(context, q):
+    """BoTorch warns on every EI it builds that LogEI is better behaved; the paper's EI is
+    asked for by name, with LogEI one option away, so once per infill would be noise."""
+    batch = AcquisitionContext(**{**context.__dict__, "q": q})
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        build_acquisition("ei", batch)
+    assert not [w for w in caught if issubclass(w.category, NumericsWarning)]

@@ -259,8 +259,15 @@ def expected_improvement(
             # The paper's EI is asked for by name; LogEI is one option away.
             warnings.simplefilter("ignore", NumericsWarning)
             return ExpectedImprovement(context.model, best_f=context.best_f, maximize=False)
-    cls = qLogExpectedImprovement if log else qExpectedImprovement
-    return cls(context.model, best_f=-context.best_f, **_mc_kwargs(context, mc_samples))
+    if log:
+        return qLogExpectedImprovement(
+            context.model, best_f=-context.best_f, **_mc_kwargs(context, mc_samples)
+        )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", NumericsWarning)  # as above: EI asked for by name
+        return qExpectedImprovement(
+            context.model, best_f=-context.best_f, **_mc_kwargs(context, mc_samples)
+        )
 
 
 def thompson_sampling(context: AcquisitionContext) -> AcquisitionFunction:
