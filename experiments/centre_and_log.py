@@ -1,0 +1,107 @@
+"""What of Ax's lead on Levy-9 comes from its first point, the box centre, and what from the model?
+
+``results/study`` has Ax's default ahead of every wm-bo method on Levy-9 (median regret 0.54
+against ``wmbo_lb``'s 1.57), and ``results/centre_check`` shows that moving Levy's optimum away
+from the centre (``levy9s``) takes most of that lead away. This script asks the same of
+wm-bo's side: the paper's LB (A = 2) at the study's budget, with and without the box centre as
+its first point (the rest of the seeded LHS after it, as ``minimize``'s ``X_init`` does), and
+with and without the GP fitted to log f (``GPOptions.log_outcome``: Levy's values span four
+orders of magnitude over the box, and a GP of f spends its lengthscales on the walls). On the
+study's test functions (``wm_bo.experiment.problems.TEST_FUNCTIONS``, their budgets) and on
+seeds the study does not use (``--seeds``, default 100-109), so that no choice is made on the
+seeds that judge it. Writes ``--out`` (one table: median and quartiles of the final regret
+per function and variant, then every run's). A one-off experiment, not a study method.
+
+    .venv/bin/python experiments/centre_and_log.py --out results/centre_and_log.txt --jobs 2
+
+About 15 min on 2 cores (160 runs, Levy's 80 evaluations ~15 s each).
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from wm_bo.bo import minimize
+from wm_bo.experiment.paper import code_version
+from wm_bo.experiment.problems import TEST_FUNCTIONS
+
+FUNCTIONS = ("levy9", "levy9s", "hartmann6", "branin")
+VARIANTS: dict[str, tuple[bool, bool]] = {
+    # name: (the box centre first, GP of log f)
+    "lb": (False, False),
+    "lb_centre": (True, False),
+    "lb_logy": (False, True),
+    "lb_logy_centre": (True, True),
+}
+
+
+def run_one(task: tuple[str, str, int]) -> tuple[str, str, int, float]:
+    """One run's final regret: best value found minus the function's optimum."""
+    function, variant, seed = task
+    factory, n_init, n_iter = TEST_FUNCTIONS[function]
+    fn = factory()
+    lower, upper = fn.bounds[0].double(), fn.bounds[1].double()
+    d = lower.numel()
+    centre, log_outcome = VARIANTS[variant]
+
+    def f(U: torch.Tensor) -> torch.Tensor:
+        return fn(lower + U * (upper - lower)).double()
+
+    result = minimize(
+        f,
+        torch.stack([torch.zeros(d), torch.ones(d)]).double(),
+        n_init=n_init,
+        n_iter=n_iter,
+        acquisition="lb",
+        acq_options={"A": 2.0},
+        seed=seed,
+        X_init=torch.full((1, d), 0.5, dtype=torch.float64) if centre else None,
+        gp_options={"log_outcome": True} if log_outcome else None,
+    )
+    best = float(torch.nan_to_num(result.y, nan=float("inf")).min())
+    return function, variant, seed, best - float(fn.optimal_value)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--seeds", type=int, nargs=2, default=(100, 110), metavar=("FIRST", "END"))
+    parser.add_argument("--jobs", type=int, default=2)
+    args = parser.parse_args()
+    tasks = [(f, v, s) for f in FUNCTIONS for v in VARIANTS for s in range(*args.seeds)]
+    start = time.perf_counter()
+    # One torch thread per run: two runs of two threads each on two cores wait on each other.
+    ctx = multiprocessing.get_context("spawn")
+    with ctx.Pool(args.jobs, initializer=torch.set_num_threads, initargs=(1,)) as pool:
+        done = pool.map(run_one, tasks, chunksize=1)
+    lines = [
+        "python experiments/centre_and_log.py " + " ".join(sys.argv[1:]),
+        f"code: {code_version()}; {len(tasks)} runs in {(time.perf_counter() - start) / 60:.1f} "
+        f"min; seeds {args.seeds[0]}-{args.seeds[1] - 1}; LB (A = 2) at the study's budgets",
+        f"  {'function':<10} {'variant':<15} {'median regret':>13} {'quartiles':>20}",
+    ]
+    for function in FUNCTIONS:
+        for variant in VARIANTS:
+            r = [x for f, v, _, x in done if f == function and v == variant]
+            q1, q3 = np.quantile(r, [0.25, 0.75])
+            lines.append(
+                f"  {function:<10} {variant:<15} {statistics.median(r):>13.4g} "
+                f"{f'[{q1:.3g}, {q3:.3g}]':>20}"
+            )
+    lines.append("every run (function, variant, seed, regret):")
+    lines += [f"  {f} {v} {s} {x:.6g}" for f, v, s, x in done]
+    text = "\n".join(lines) + "\n"
+    args.out.write_text(text)
+    print(text, end="")
+
+
+if __name__ == "__main__":
+    main()
