@@ -9,12 +9,12 @@ with and without the GP fitted to log f (``GPOptions.log_outcome``: Levy's value
 orders of magnitude over the box, and a GP of f spends its lengthscales on the walls). On the
 study's test functions (``wm_bo.experiment.problems.TEST_FUNCTIONS``, their budgets) and on
 seeds the study does not use (``--seeds``, default 100-109), so that no choice is made on the
-seeds that judge it. Writes ``--out`` (one table: median and quartiles of the final regret
+seeds that judge it; log f only where f > 0 (not on Hartmann-6). Writes ``--out`` (one table: median and quartiles of the final regret
 per function and variant, then every run's). A one-off experiment, not a study method.
 
     .venv/bin/python experiments/centre_and_log.py --out results/centre_and_log.txt --jobs 2
 
-About 15 min on 2 cores (160 runs, Levy's 80 evaluations ~15 s each).
+About 15 min on 2 cores (140 runs, Levy's 80 evaluations ~15 s each).
 """
 
 from __future__ import annotations
@@ -41,6 +41,13 @@ VARIANTS: dict[str, tuple[bool, bool]] = {
     "lb_logy": (False, True),
     "lb_logy_centre": (True, True),
 }
+POSITIVE = frozenset({"levy9", "levy9s", "branin"})
+"""The functions > 0 over their box: log f exists (Hartmann-6 is negative, its optimum -3.32)."""
+
+
+def variants_of(function: str) -> list[str]:
+    """The variants that apply to ``function``: a GP of log f only where f > 0."""
+    return [v for v, (_, log) in VARIANTS.items() if function in POSITIVE or not log]
 
 
 def run_one(task: tuple[str, str, int]) -> tuple[str, str, int, float]:
@@ -76,7 +83,9 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs=2, default=(100, 110), metavar=("FIRST", "END"))
     parser.add_argument("--jobs", type=int, default=2)
     args = parser.parse_args()
-    tasks = [(f, v, s) for f in FUNCTIONS for v in VARIANTS for s in range(*args.seeds)]
+    if args.seeds[1] <= args.seeds[0]:
+        parser.error(f"--seeds {args.seeds[0]} {args.seeds[1]}: allowed FIRST < END")
+    tasks = [(f, v, s) for f in FUNCTIONS for v in variants_of(f) for s in range(*args.seeds)]
     start = time.perf_counter()
     # One torch thread per run: two runs of two threads each on two cores wait on each other.
     ctx = multiprocessing.get_context("spawn")
@@ -89,7 +98,7 @@ def main() -> None:
         f"  {'function':<10} {'variant':<15} {'median regret':>13} {'quartiles':>20}",
     ]
     for function in FUNCTIONS:
-        for variant in VARIANTS:
+        for variant in variants_of(function):
             r = [x for f, v, _, x in done if f == function and v == variant]
             q1, q3 = np.quantile(r, [0.25, 0.75])
             lines.append(
