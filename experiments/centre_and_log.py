@@ -9,8 +9,9 @@ with and without the GP fitted to log f (``GPOptions.log_outcome``: Levy's value
 orders of magnitude over the box, and a GP of f spends its lengthscales on the walls). On the
 study's test functions (``wm_bo.experiment.problems.TEST_FUNCTIONS``, their budgets) and on
 seeds the study does not use (``--seeds``, default 100-109), so that no choice is made on the
-seeds that judge it; log f only where f > 0 (not on Hartmann-6). Writes ``--out`` (one table: median and quartiles of the final regret
-per function and variant, then every run's). A one-off experiment, not a study method.
+seeds that judge it; log f only where f > 0 (not on Hartmann-6). Writes ``--out`` (one
+table: median and quartiles of the final regret per function and variant, then every run's).
+A one-off experiment, not a study method.
 
     .venv/bin/python experiments/centre_and_log.py --out results/centre_and_log.txt --jobs 2
 
