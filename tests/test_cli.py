@@ -53,18 +53,24 @@ def smoke_cli(tmp_path_factory):
     return out, run
 
 
+@pytest.mark.parametrize("left_out", ["*_timeseries.csv", "standard_timeseries.csv"])
 def test_figures_of_a_run_without_its_time_series_says_what_it_leaves_out(
-    smoke_cli, tmp_path, capsys
+    smoke_cli, left_out, tmp_path, capsys
 ):
     out, _ = smoke_cli
     copy = tmp_path / "smoke"
-    shutil.copytree(out, copy, ignore=shutil.ignore_patterns("figures", "*_timeseries.csv"))
+    shutil.copytree(out, copy, ignore=shutil.ignore_patterns("figures", left_out))
     assert main(["figures", str(copy)]) == 0
     assert (copy / "figures" / "convergence.png").exists()
     assert not (copy / "figures" / "standard_vs_optimum.png").exists()
-    assert "is not drawn; an optimize run re-simulates them" in capsys.readouterr().err
+    assert "standard_vs_optimum.png is not drawn" in capsys.readouterr().err
     assert main(["figures", str(out)]) == 0
     assert "note:" not in capsys.readouterr().err  # a run with them: no note
+    # A run that never had a best design (every evaluation failed) has nothing to leave out.
+    summary = json.loads((copy / "summary.json").read_text())
+    (copy / "summary.json").write_text(json.dumps({**summary, "best": None}))
+    assert main(["figures", str(copy)]) == 0
+    assert "note:" not in capsys.readouterr().err
 
 
 def test_optimize_smoke_end_to_end(smoke_cli):

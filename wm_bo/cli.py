@@ -232,21 +232,27 @@ def _cmd_figures(args: argparse.Namespace) -> int:
             print(path)
         if _lacks_timeseries(Path(run_dir)):
             print(
-                f"note: {run_dir} holds no standard and best time series (committed results "
-                "leave them out), so standard_vs_optimum.png is not drawn; an optimize run "
-                f"re-simulates them with `wm-bo optimize CONFIG --out {run_dir} --resume`",
+                f"note: {run_dir} lacks its standard or best time series (committed results "
+                "leave them out), so standard_vs_optimum.png is not drawn",
                 file=sys.stderr,
             )
     return 0
 
 
 def _lacks_timeseries(run_dir: Path) -> bool:
-    """Whether ``run_dir`` is a complete optimisation run without its two time series."""
+    """Whether ``run_dir`` is a complete run that wrote both time series and lacks one now.
+
+    A run writes them when it finishes with a standard design and a best one (a study's
+    baselines and a run whose every evaluation failed write none or one).
+    """
     from wm_bo.experiment.records import RunSummary
     from wm_bo.experiment.runner import BEST_TIMESERIES, STANDARD_TIMESERIES
     from wm_bo.experiment.store import HISTORY, SUMMARY
 
     if not (run_dir / HISTORY).exists() or not RunSummary.is_complete(run_dir / SUMMARY):
+        return False
+    summary = RunSummary.from_json(run_dir / SUMMARY)
+    if summary.standard is None or summary.best is None:
         return False
     return not all((run_dir / n).exists() for n in (STANDARD_TIMESERIES, BEST_TIMESERIES))
 

@@ -93,17 +93,29 @@ def default_configs_dir() -> Path:
 
 
 def _case_study(config_path: Path, run_dir: Path, progress: bool) -> RunSummary:
-    """Run, resume or reuse one case study; returns its summary."""
-    return _run_case(load_config(config_path), run_dir, progress)
+    """Run, resume or reuse one case study of the paper (with its time series)."""
+    return _run_case(load_config(config_path), run_dir, progress, series=True)
 
 
-def _run_case(config: ExperimentConfig, run_dir: Path, progress: bool) -> RunSummary:
+def _run_case(
+    config: ExperimentConfig, run_dir: Path, progress: bool, *, series: bool = False
+) -> RunSummary:
+    """Run, resume or reuse one optimisation; returns its summary.
+
+    Args:
+        config: The run's config.
+        run_dir: Its folder.
+        progress: Show a progress bar.
+        series: When reusing a finished run, re-simulate the standard and best time series
+            it lacks (the committed results leave them out; the paper's figures draw them).
+
+    """
     if RunSummary.is_complete(run_dir / SUMMARY):
         # Reused only if made with these settings; otherwise RunMismatchError says which.
         RunStore(run_dir, run_columns(config)).check(config.result_fields())
         summary = RunSummary.from_json(run_dir / SUMMARY)
-        # A committed run comes without its time series; the figures need them.
-        restore_timeseries(config, run_dir, summary)
+        if series:
+            restore_timeseries(config, run_dir, summary)
         return summary
     resume = RunStore.started(run_dir)
     return run_optimization(config, run_dir, resume=resume, progress=progress)
@@ -593,7 +605,7 @@ def reproduce(
         key=lambda b: b.objective_mm,
     )
     followup = followup_config(config_paths[STUDIES["case1"]["LB"]], case1_best.design)
-    summaries[FOLLOWUP] = _run_case(followup, out / FOLLOWUP, progress)
+    summaries[FOLLOWUP] = _run_case(followup, out / FOLLOWUP, progress, series=True)
     figures_for_dir(out / FOLLOWUP)
     times[FOLLOWUP] = time.perf_counter() - t
 

@@ -53,7 +53,7 @@ def figures_for_dir(run_dir: str | Path) -> list[Path]:
                 history, space, out / "dv_traces.png", name, damping_unit=summary.damping_unit
             ),
         ]
-        if (run_dir / BEST_TIMESERIES).exists():
+        if (run_dir / STANDARD_TIMESERIES).exists() and (run_dir / BEST_TIMESERIES).exists():
             paths.append(
                 plot_standard_vs_optimum(
                     pd.read_csv(run_dir / STANDARD_TIMESERIES),

@@ -155,12 +155,6 @@ def _set_options(spec: mujoco.MjSpec, params: WasherParameters, solver: SolverSe
     spec.option.disableflags |= (
         mujoco.mjtDisableBit.mjDSBL_CONTACT | mujoco.mjtDisableBit.mjDSBL_AUTORESET
     )
-    if params.damper_friction_n == 0.0:
-        # The dampers' friction is the model's only constraint (no limits, no equalities, no
-        # contacts): without it the constraint stage has nothing to solve and skipping it
-        # leaves every step bit for bit the same, ~5 % faster (experiments/bench_simulation.py;
-        # tests/washer/test_model.py).
-        spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
     spec.stat.extent = 1.5
     spec.stat.center = [0.0, 0.05, 0.33]
 
@@ -397,6 +391,21 @@ def add_suspension(
     return k, rest, c
 
 
+def _has_constraints(model: mujoco.MjModel) -> bool:
+    """Whether ``model`` can make a constraint row: friction loss, a limit or an equality.
+
+    (Contacts are disabled in :func:`_set_options`.) Of these the washer has only the dampers'
+    optional Coulomb friction.
+    """
+    return bool(
+        model.neq
+        or model.dof_frictionloss.any()
+        or model.tendon_frictionloss.any()
+        or model.jnt_limited.any()
+        or model.tendon_limited.any()
+    )
+
+
 def build_model(
     design: Mapping[str, float],
     params: WasherParameters,
@@ -435,7 +444,11 @@ def build_model(
         add_drive(spec, params)
     add_sensors(spec, drum_speed=not lock_drum, spring_speed=params.spring_damping != 0.0)
 
-    spec.compile()
+    compiled = spec.compile()
+    if not _has_constraints(compiled):
+        # Nothing for the constraint stage to solve: skipping it leaves every step bit for bit
+        # the same, 3-6 % faster (experiments/bench_simulation.py; tests/washer/test_simulate.py).
+        spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
     # Simulate the MJCF text itself, not the spec: ``to_xml`` prints numbers to about six
     # significant digits, so compiling the text is what makes ``wm-bo export`` write exactly
     # the model every evaluation runs. The rounding is ~1e-6 relative (a spring rest length
