@@ -414,14 +414,15 @@ def restore_timeseries(
 
     """
     out_dir = Path(out_dir)
-    wanted = {STANDARD_TIMESERIES: summary.standard, BEST_TIMESERIES: summary.best}
+    wanted: dict[str, dict[str, float] | None] = {
+        STANDARD_TIMESERIES: None if summary.standard is None else standard_design(config.space),
+        BEST_TIMESERIES: None if summary.best is None else summary.best.design,
+    }
     written = []
-    for name, point in wanted.items():
-        if point is None or (out_dir / name).exists():
-            continue
-        design = standard_design(config.space) if name == STANDARD_TIMESERIES else point.design
-        _resimulate(config, design, out_dir / name)
-        written.append(name)
+    for name, design in wanted.items():
+        if design is not None and not (out_dir / name).exists():
+            _resimulate(config, design, out_dir / name)
+            written.append(name)
     return written
 
 
