@@ -5,17 +5,21 @@ against ``wmbo_lb``'s 1.57), and ``results/centre_check`` shows that moving Levy
 from the centre (``levy9s``) takes most of that lead away. This script asks the same of
 wm-bo's side: the paper's LB (A = 2) at the study's budget, with and without the box centre as
 its first point (the rest of the seeded LHS after it, as ``minimize``'s ``X_init`` does), and
-with and without the GP fitted to log f (``GPOptions.log_outcome``: Levy's values span four
-orders of magnitude over the box, and a GP of f spends its lengthscales on the walls). On the
+with and without the GP fitted to log f (``GPOptions.log_outcome``) or to f clipped at Tukey's
+fence (``GPOptions.winsorize``, as Ax's default does): Levy's values run from about 0.1 near
+its optimum to 300 at the box's corners, and a GP of f spends its lengthscales on the walls. On the
 study's test functions (``wm_bo.experiment.problems.TEST_FUNCTIONS``, their budgets) and on
 seeds the study does not use (``--seeds``, default 100-109), so that no choice is made on the
 seeds that judge it; log f only where f > 0 (not on Hartmann-6). Writes ``--out`` (one
 table: median and quartiles of the final regret per function and variant, then every run's).
 A one-off experiment, not a study method.
 
-    .venv/bin/python experiments/centre_and_log.py --out results/centre_and_log.txt --jobs 2
+    .venv/bin/python experiments/centre_and_log.py --out results/centre_and_log.txt --jobs 2 \
+        --variants lb lb_centre lb_logy lb_logy_centre
+    .venv/bin/python experiments/centre_and_log.py --out results/centre_and_wins.txt --jobs 2 \
+        --variants lb_wins lb_wins_centre
 
-About 15 min on 2 cores (140 runs, Levy's 80 evaluations ~15 s each).
+About 10 and 7 min on 2 cores (140 and 80 runs, Levy's 80 evaluations ~15 s each).
 """
 
 from __future__ import annotations
@@ -35,20 +39,25 @@ from wm_bo.experiment.paper import code_version
 from wm_bo.experiment.problems import TEST_FUNCTIONS
 
 FUNCTIONS = ("levy9", "levy9s", "hartmann6", "branin")
-VARIANTS: dict[str, tuple[bool, bool]] = {
-    # name: (the box centre first, GP of log f)
-    "lb": (False, False),
-    "lb_centre": (True, False),
-    "lb_logy": (False, True),
-    "lb_logy_centre": (True, True),
+VARIANTS: dict[str, tuple[bool, dict[str, bool]]] = {
+    # name: (the box centre first, GPOptions fields)
+    "lb": (False, {}),
+    "lb_centre": (True, {}),
+    "lb_logy": (False, {"log_outcome": True}),
+    "lb_logy_centre": (True, {"log_outcome": True}),
+    # The clipping Ax's default does (GPOptions.winsorize: Tukey's fence), any sign of f.
+    "lb_wins": (False, {"winsorize": True}),
+    "lb_wins_centre": (True, {"winsorize": True}),
 }
 POSITIVE = frozenset({"levy9", "levy9s", "branin"})
 """The functions > 0 over their box: log f exists (Hartmann-6 is negative, its optimum -3.32)."""
 
 
-def variants_of(function: str) -> list[str]:
-    """The variants that apply to ``function``: a GP of log f only where f > 0."""
-    return [v for v, (_, log) in VARIANTS.items() if function in POSITIVE or not log]
+def variants_of(function: str, chosen: list[str]) -> list[str]:
+    """The ``chosen`` variants that apply to ``function``: a GP of log f only where f > 0."""
+    return [
+        v for v in chosen if function in POSITIVE or not VARIANTS[v][1].get("log_outcome", False)
+    ]
 
 
 def run_one(task: tuple[str, str, int]) -> tuple[str, str, int, float]:
@@ -58,7 +67,7 @@ def run_one(task: tuple[str, str, int]) -> tuple[str, str, int, float]:
     fn = factory()
     lower, upper = fn.bounds[0].double(), fn.bounds[1].double()
     d = lower.numel()
-    centre, log_outcome = VARIANTS[variant]
+    centre, gp_options = VARIANTS[variant]
 
     def f(U: torch.Tensor) -> torch.Tensor:
         return fn(lower + U * (upper - lower)).double()
@@ -72,7 +81,7 @@ def run_one(task: tuple[str, str, int]) -> tuple[str, str, int, float]:
         acq_options={"A": 2.0},
         seed=seed,
         X_init=torch.full((1, d), 0.5, dtype=torch.float64) if centre else None,
-        gp_options={"log_outcome": True} if log_outcome else None,
+        gp_options=gp_options or None,
     )
     best = float(torch.nan_to_num(result.y, nan=float("inf")).min())
     return function, variant, seed, best - float(fn.optimal_value)
@@ -83,10 +92,16 @@ def main() -> None:
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--seeds", type=int, nargs=2, default=(100, 110), metavar=("FIRST", "END"))
     parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--variants", nargs="*", default=list(VARIANTS), choices=list(VARIANTS))
     args = parser.parse_args()
     if args.seeds[1] <= args.seeds[0]:
         parser.error(f"--seeds {args.seeds[0]} {args.seeds[1]}: allowed FIRST < END")
-    tasks = [(f, v, s) for f in FUNCTIONS for v in variants_of(f) for s in range(*args.seeds)]
+    tasks = [
+        (f, v, s)
+        for f in FUNCTIONS
+        for v in variants_of(f, args.variants)
+        for s in range(*args.seeds)
+    ]
     start = time.perf_counter()
     # One torch thread per run: two runs of two threads each on two cores wait on each other.
     ctx = multiprocessing.get_context("spawn")
@@ -99,7 +114,7 @@ def main() -> None:
         f"  {'function':<10} {'variant':<15} {'median regret':>13} {'quartiles':>20}",
     ]
     for function in FUNCTIONS:
-        for variant in variants_of(function):
+        for variant in variants_of(function, args.variants):
             r = [x for f, v, _, x in done if f == function and v == variant]
             q1, q3 = np.quantile(r, [0.25, 0.75])
             lines.append(

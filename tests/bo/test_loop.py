@@ -385,6 +385,61 @@ def test_log_outcome_with_a_trust_region_and_failures_resumes_exactly():
     assert torch.equal(part.y[finite], full.y[finite])
 
 
+def test_winsorize_clips_at_tukeys_fence_per_output_and_keeps_failures():
+    from wm_bo.bo.loop import _winsorized
+
+    nan = float("nan")
+    y = torch.tensor([1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 100.0, nan], dtype=torch.float64)
+    # Finite values 1..7, 100: q1 = 2 (the value at or below the 25th percentile), q3 = 7
+    # (at or above the 75th), fence 7 + 1.5 * 5 = 14.5; NaN stays NaN.
+    out = _winsorized(y)
+    assert out[:7].tolist() == y[:7].tolist() and out[7] == 14.5 and out[8].isnan()
+    Y = torch.stack([y, -y], dim=-1)
+    torch.testing.assert_close(_winsorized(Y)[:, 0], out, equal_nan=True)
+    assert torch.equal(_winsorized(Y)[:8, 1], -y[:8])  # -y's large values are its good ones
+    assert _winsorized(torch.tensor([3.0, nan])).tolist()[0] == 3.0  # one value: no fence
+
+
+def test_winsorize_fits_the_gp_to_the_clipped_values_and_records_f():
+    fn, bounds = branin()  # 0.4 to 300 over the box: its corners are far above the fence
+    start = minimize(fn, bounds, n_init=10, n_iter=0, seed=3)
+    fence = float(_tukey_fence(start.y))
+    assert (start.y > fence).any()  # the design has values to clip
+
+    def clipped(X):
+        return fn(X).clamp(max=fence)
+
+    wins = minimize(fn, bounds, n_init=10, n_iter=1, seed=3, gp_options={"winsorize": True})
+    of_clipped = minimize(clipped, bounds, n_init=10, n_iter=1, seed=3)
+    # The first infill's GP saw the initial design clipped at its fence: the same point.
+    assert torch.equal(wins.X, of_clipped.X)
+    assert not torch.equal(wins.X, minimize(fn, bounds, n_init=10, n_iter=1, seed=3).X)
+    torch.testing.assert_close(wins.y, fn(wins.X))  # the history records f itself
+
+
+def _tukey_fence(y):
+    q1 = torch.quantile(y, 0.25, interpolation="lower")
+    q3 = torch.quantile(y, 0.75, interpolation="higher")
+    return q3 + 1.5 * (q3 - q1)
+
+
+def test_winsorize_with_failures_resumes_exactly():
+    kwargs = dict(n_init=6, n_iter=4, seed=1, acquisition="lb", gp_options={"winsorize": True})
+    _, bounds = branin()
+    full = minimize(failing_branin, bounds, **kwargs)
+    assert (~torch.isfinite(full.y)).any()
+    hyper = [recorded_hyperparameters(r) for r in full.history[:8]]
+    part = minimize(
+        failing_branin,
+        bounds,
+        X_init=full.X[:8],
+        y_init=full.y[:8],
+        hyperparameters_init=hyper,
+        **kwargs,
+    )
+    assert torch.equal(part.X, full.X)
+
+
 def test_input_warping_with_the_exclude_policy_runs_past_a_failure():
     fn, bounds = branin()
     result = minimize(

@@ -433,6 +433,14 @@ def test_the_composite_method_is_refused_on_a_test_function(tmp_path):
     assert study_from_dict(raw, tmp_path).methods["washer_5dv"] == ("wmbo_logei_tr_2lhs_composite",)
 
 
+def test_the_centred_method_is_refused_on_a_washer_problem(tmp_path):
+    raw = {"name": "s", "problems": {"washer_5dv": {"methods": ["wmbo_lb_centre_wins"]}}}
+    with pytest.raises(ConfigError, match="problems.washer_5dv.methods.*test function only"):
+        study_from_dict(raw, tmp_path)
+    raw["problems"] = {"branin": {"methods": ["wmbo_lb_centre_wins"]}}
+    assert study_from_dict(raw, tmp_path).methods["branin"] == ("wmbo_lb_centre_wins",)
+
+
 def _toy_runs(hits):
     """Runs of a problem with optimum 0: method to the evaluation (1-based) at which each seed's
     run first reaches 0, with falling values before it; the same LHS for each seed."""

@@ -72,6 +72,22 @@ def test_methods_with_a_starting_design_start_from_the_seeds_lhs(tmp_path, metho
     assert not np.array_equal(initial, initial_design(BRANIN.n_init, 2, 6))
 
 
+def test_the_centred_method_starts_at_the_box_centre_then_the_seeds_lhs(tmp_path):
+    method = METHODS["wmbo_lb_centre_wins"]
+    run_one(BRANIN, method, 5, tmp_path, NO_GUARD)
+    h = read_history(tmp_path / "history.csv")
+    initial = h.loc[h["phase"] == "initial", ["u_x1", "u_x2"]].to_numpy()
+    lhs = initial_design(BRANIN.n_init, 2, 5)
+    assert np.array_equal(initial[0], [0.5, 0.5]) and np.array_equal(initial[1:], lhs[1:])
+    assert h.loc[0, ["x1", "x2"]].tolist() == [2.5, 7.5]  # Branin's box [-5, 10] x [0, 15]
+    assert method.fingerprint()["centre"] is True
+    assert method.fingerprint()["gp_options"] == {"winsorize": True}
+    assert "centre" not in METHODS["wmbo_lb"].fingerprint()
+    washer = builtin_problem("washer_5dv").with_budget(2, 2).with_duration(1.0)
+    with pytest.raises(ValueError, match="standard design"):
+        wmbo_config(washer, method, 0)
+
+
 def test_wmbo_on_the_washer_is_an_optimize_run(tmp_path):
     problem = builtin_problem("washer_5dv").with_budget(3, 1).with_duration(3.0)
     run_one(problem, METHODS["wmbo_lb"], 1, tmp_path, NO_GUARD)

@@ -672,6 +672,8 @@ def _propose(
         # Monotone, so the best point (and the trust region around it) is the same on either
         # scale; NaN (failed) values stay NaN for the failure policy.
         y, Y = _log_of(y), None if Y is None else _log_of(Y)
+    if inputs.gp.winsorize:
+        y, Y = _winsorized(y), None if Y is None else _winsorized(Y)
     train_X, train_y = training_data(X, y, inputs.failure_policy)
     if train_y.numel() < 2 or train_y.unique().numel() < 2:
         warnings.warn(
@@ -711,8 +713,8 @@ def _propose(
     if inputs.failure_policy == "exclude" and failed.any():
         labels = failed.to(X.dtype) * 2 - 1
         # A plain GP of the +-1 labels whatever the objective's GP is: no input warp (whose
-        # transform CachedMoments cannot replay) and no log (the labels are not positive).
-        label_options = replace(gp_options, input_warping=False, log_outcome=False)
+        # transform CachedMoments cannot replay), no log (the labels are not positive), no clip.
+        label_options = replace(gp_options, input_warping=False, log_outcome=False, winsorize=False)
         failure_fit = fit_gp(X, labels, bounds, label_options, seed=iteration_seed)
         feasible = CachedMoments(failure_fit.model)
 
@@ -741,6 +743,31 @@ def _propose(
         with torch.no_grad():
             values = acq(candidates.unsqueeze(-2)).reshape(-1)
     return _Proposal(candidates.detach(), values, fit, acq_time)
+
+
+def _winsorized(values: Tensor) -> Tensor:
+    """Values clipped at Tukey's upper fence of their finite ones, for ``GPOptions.winsorize``.
+
+    Args:
+        values: ``n`` values, or ``n x m`` (each column clipped at its own fence);
+            non-finite ones (failures) are kept as they are and take no part in the fence.
+
+    Returns:
+        The same shape: each finite value ``min(v, q3 + 1.5 (q3 - q1))``, with ``q1`` the
+        nearest value at or below the 25th percentile and ``q3`` the nearest at or above the
+        75th (Ax's ``_get_tukey_cutoffs``).
+
+    """
+    if values.dim() == 2:
+        return torch.stack([_winsorized(column) for column in values.T], dim=-1)
+    finite = torch.isfinite(values)
+    if finite.sum() < 2:
+        return values
+    kept = values[finite]
+    q1 = torch.quantile(kept, 0.25, interpolation="lower")
+    q3 = torch.quantile(kept, 0.75, interpolation="higher")
+    fence = q3 + 1.5 * (q3 - q1)
+    return torch.where(finite, values.clamp(max=fence), values)
 
 
 def _log_of(values: Tensor) -> Tensor:

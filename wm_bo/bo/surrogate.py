@@ -112,6 +112,15 @@ class GPOptions:
             (every output's, with a composite) must be > 0: a ValueError, for ``y_init`` before
             anything is evaluated. The failure GP of ``failure_policy="exclude"`` stays a GP
             of its labels. Default False: the GP models ``f``.
+        winsorize: In :func:`~wm_bo.bo.minimize`, clip the values the GP is fitted to
+            (each output's, with a composite; after the log, with ``log_outcome``) at Tukey's
+            upper fence of the values so far, ``q3 + 1.5 (q3 - q1)`` (quartiles as the
+            nearest values below and above), as Ax's default ``Winsorize`` outcome transform
+            does when minimising: a few huge values (a test function's walls, a design far
+            off) then no longer set the fitted outputscale and lengthscales. Any sign of f;
+            the best point and the incumbent are untouched (they lie below the fence); a
+            function of the values alone, so a resumed run clips the same. The failure GP of
+            ``failure_policy="exclude"`` stays a GP of its labels. Default False.
 
     """
 
@@ -122,6 +131,7 @@ class GPOptions:
     warm_start: bool | None = None
     input_warping: bool = False
     log_outcome: bool = False
+    winsorize: bool = False
 
     def __post_init__(self) -> None:
         if self.prior not in ("none", "gamma", "dim_scaled"):

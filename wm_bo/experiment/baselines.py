@@ -23,6 +23,9 @@ wmbo_logei_tr             as wmbo_logei_small, the acquisition maximised in a Tu
 wmbo_logei_tr_2lhs        as wmbo_logei_tr after an LHS twice as large, 2 max(5, d + 1) points
 wmbo_logei_tr_2lhs_       as wmbo_logei_tr_2lhs, the objective modelled as the max of its window
 composite                 peaks (a GP per sixth of the run's |X|, ``bo.composite``); washer only
+wmbo_lb_centre_wins       wm-bo, LB, the box centre as the first LHS point and the GP fitted to f
+                          clipped at Tukey's fence (``GPOptions.winsorize``): Ax's default's first
+                          point and outcome clipping; test functions only
 random                    uniform random search (no initial design)
 lhs                       one Latin hypercube of the whole budget
 ga_direct                 our GA (``wm_bo.bo.ga_maximize``) on the objective itself, no surrogate
@@ -303,6 +306,10 @@ class Method:
             for ``wm_bo.bo.TrustRegion``'s defaults, or a mapping of its fields.
         composite: wm-bo on the washer only: model the objective as the max of its window
             peaks (``bo.composite``); a test function has no parts to model.
+        centre: wm-bo on test functions only: the box centre is the first point of the
+            initial design, the seeded LHS's points 2 .. n_init after it (Ax's default starts
+            at the centre; a washer run starts with its standard design instead).
+        gp_options: wm-bo only: ``GPOptions`` fields for every fit (e.g. ``winsorize``).
 
     """
 
@@ -318,6 +325,8 @@ class Method:
     small_init_factor: int = 1
     trust_region: bool | Mapping[str, Any] = False
     composite: bool = False
+    centre: bool = False
+    gp_options: Mapping[str, Any] = field(default_factory=dict)
 
     def initial_size(self, n_init: int, d: int, budget: int) -> int:
         """The LHS size of this method on a problem whose own is ``n_init`` in ``d`` dims.
@@ -353,6 +362,10 @@ class Method:
                 out["trust_region"] = dict(tr) if isinstance(tr, Mapping) else True
             if self.composite:
                 out["composite"] = True
+            if self.centre:  # absent when off, as the fields above
+                out["centre"] = True
+            if self.gp_options:
+                out["gp_options"] = dict(self.gp_options)
         if self.package is not None:
             out["version"] = metadata.version(self.package)
         return out
@@ -412,6 +425,14 @@ METHODS: dict[str, Method] = {
             small_init_factor=2,
             trust_region=True,
             composite=True,
+        ),
+        Method(
+            "wmbo_lb_centre_wins",
+            "wm-bo, LB (A = 2), the box centre first, the GP fitted to the objective "
+            "winsorized at Tukey's fence (Ax's default's first point and outcome clipping)",
+            **_wmbo("lb", A=2.0),
+            centre=True,
+            gp_options={"winsorize": True},
         ),
         Method("random", "random search", run_random),
         Method("lhs", "one LHS of the whole budget", run_lhs),

@@ -294,7 +294,7 @@ class ExperimentConfig:
             "max_stall_generations": ga.stall_window(polished=ga.polish),
         }
         d["bo"]["gp"] = {**dataclasses.asdict(gp), "warm_start": gp.warm_starts}
-        for opt_in in ("input_warping", "log_outcome"):
+        for opt_in in ("input_warping", "log_outcome", "winsorize"):
             if not getattr(gp, opt_in):  # absent when off, so that older runs still match
                 del d["bo"]["gp"][opt_in]
         return d

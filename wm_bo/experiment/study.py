@@ -317,6 +317,13 @@ def study_from_dict(raw: Mapping[str, Any], base: Path = Path(".")) -> Study:
                 f"problems.{problem_id}.methods has {composite[0]!r}, which models the washer's "
                 "window peaks; allowed: it on a washer problem only"
             )
+        centred = [m for m in methods[problem_id] if METHODS[m].centre]
+        if centred and problem.is_washer:
+            raise ConfigError(
+                f"problems.{problem_id}.methods has {centred[0]!r}, which starts at the box "
+                "centre; allowed: it on a test function only (a washer run starts with its "
+                "standard design)"
+            )
         problems.append(problem)
     if "best_known" in raw:
         best_known = _best_known_file(base / raw["best_known"])

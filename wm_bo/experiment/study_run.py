@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import dataclasses
 import fcntl
-import itertools
 import json
 import math
 import os
@@ -118,6 +117,10 @@ def function_of_run(run_dir: str | Path) -> str | None:
 def wmbo_config(problem: Problem, method: Method, seed: int) -> Any:
     """The case-study config of a wm-bo method on a washer problem."""
     assert problem.config is not None and method.acquisition is not None
+    if method.centre:  # the study file's check makes this unreachable from a study
+        raise ValueError(
+            f"{method.id} starts at the box centre; {problem.id} starts at its standard design"
+        )
     config = problem.config
     # A standard design that trains the GP is one of the budget's evaluations.
     standard = int(config.bo.include_standard)
@@ -131,6 +134,7 @@ def wmbo_config(problem: Problem, method: Method, seed: int) -> Any:
         n_iter=problem.budget - n_init - standard,
         trust_region=dict(tr) if isinstance(tr, Mapping) else tr,
         composite=method.composite,
+        gp={**config.bo.gp, **method.gp_options},
         acquisition=method.acquisition,
         q=method.q,
         acquisition_options=dict(method.acq_options),
@@ -259,17 +263,22 @@ class Recorder:
 def _run_wmbo_function(recorder: Recorder, problem: Problem, method: Method, seed: int) -> None:
     """A wm-bo method on a test function: ``minimize`` with the recorder as ``f``.
 
-    ``minimize`` calls ``f`` first with its initial design, then once per infill batch.
+    ``minimize`` calls ``f`` first with its initial design (with ``method.centre``: the
+    centre, then the rest of the LHS), then once per infill batch.
     """
     if method.composite:  # the study file's check makes this unreachable from a study
         raise ValueError(f"{method.id} models the washer's window peaks; {problem.id} has none")
-    calls = itertools.count()
+    n_init = method.initial_size(problem.n_init, problem.dim, problem.budget)
+    evaluated = [0]
 
     def f(U: torch.Tensor) -> torch.Tensor:
-        phase = "initial" if next(calls) == 0 else "infill"
+        # The first n_init points are the initial design: one call, or two with the centre
+        # (X_init, then the rest of the LHS).
+        phase = "initial" if evaluated[0] < n_init else "infill"
+        evaluated[0] += U.shape[0]
         return torch.as_tensor(recorder(U.numpy(), phase, commit=False))
 
-    n_init = method.initial_size(problem.n_init, problem.dim, problem.budget)
+    centre = torch.full((1, problem.dim), 0.5, dtype=torch.float64) if method.centre else None
     minimize(
         f,
         unit_bounds(problem.dim),
@@ -280,7 +289,9 @@ def _run_wmbo_function(recorder: Recorder, problem: Problem, method: Method, see
         q=method.q,
         seed=seed,
         acq_options=dict(method.acq_options),
+        gp_options=dict(method.gp_options) or None,
         callback=recorder.annotate,
+        X_init=centre,  # evaluated first, then the LHS's points 2 .. n_init
     )
 
 
