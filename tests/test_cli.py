@@ -124,27 +124,32 @@ def test_resume_after_a_kill_gives_the_uninterrupted_history(smoke_cli, tmp_path
     pd.testing.assert_frame_equal(resumed, reference)
 
 
-def test_a_folder_of_another_command_or_a_damaged_config_is_exit_2(smoke_cli, tmp_path):
+def test_a_folder_of_another_command_or_a_damaged_config_is_exit_2(smoke_cli, tmp_path, capsys):
+    # In process, as the entry point calls main: each refusal comes before any work.
+    def wm_bo_main(*args):
+        status = main([str(a) for a in args])
+        return status, capsys.readouterr().err
+
     run = tmp_path / "run"
     shutil.copytree(smoke_cli[0], run)
     summary = (run / "summary.json").read_text()
     # simulate into an optimize run's folder would overwrite its summary.json.
-    out = wm_bo("simulate", "--duration", "1", "--out", run)
-    assert out.returncode == 2
-    assert_one_line_error(out.stderr, "holds an optimize run")
+    status, err = wm_bo_main("simulate", "--duration", "1", "--out", run)
+    assert status == 2
+    assert_one_line_error(err, "holds an optimize run")
     assert (run / "summary.json").read_text() == summary
     # ... and optimize into a simulation's folder.
     sim = tmp_path / "sim"
-    assert wm_bo("simulate", "--duration", "1", "--out", sim).returncode == 0
-    out = wm_bo("optimize", SMOKE, "--out", sim, "--quiet")
-    assert out.returncode == 2
-    assert_one_line_error(out.stderr, "summary.json", "a new --out")
+    assert wm_bo_main("simulate", "--duration", "1", "--out", sim)[0] == 0
+    status, err = wm_bo_main("optimize", SMOKE, "--out", sim, "--quiet")
+    assert status == 2
+    assert_one_line_error(err, "summary.json", "a new --out")
     # A damaged config.json: a one-line error, not a JSON traceback.
     for text in ("{", "", "[]"):
         (run / "config.json").write_text(text)
-        out = wm_bo("optimize", SMOKE, "--out", run, "--resume", "--quiet")
-        assert out.returncode == 2, out.stderr
-        assert_one_line_error(out.stderr, "config.json")
+        status, err = wm_bo_main("optimize", SMOKE, "--out", run, "--resume", "--quiet")
+        assert status == 2, err
+        assert_one_line_error(err, "config.json")
 
 
 TINY_STUDY = 'name = "tiny"\nseeds = 1\nmethods = ["random"]\n[problems.branin]\n'
