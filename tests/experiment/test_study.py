@@ -441,6 +441,14 @@ def test_the_centred_method_is_refused_on_a_washer_problem(tmp_path):
     assert study_from_dict(raw, tmp_path).methods["branin"] == ("wmbo_lb_centre_wins",)
 
 
+def test_the_log_method_is_refused_where_f_can_be_negative(tmp_path):
+    raw = {"name": "s", "problems": {"hartmann6": {"methods": ["wmbo_lb_centre_logy"]}}}
+    with pytest.raises(ConfigError, match="problems.hartmann6.methods.*optimum is >= 0"):
+        study_from_dict(raw, tmp_path)  # Hartmann-6's optimum is -3.32
+    raw["problems"] = {"levy9": {"methods": ["wmbo_lb_centre_logy"]}}
+    assert study_from_dict(raw, tmp_path).methods["levy9"] == ("wmbo_lb_centre_logy",)
+
+
 def _toy_runs(hits):
     """Runs of a problem with optimum 0: method to the evaluation (1-based) at which each seed's
     run first reaches 0, with falling values before it; the same LHS for each seed."""

@@ -26,6 +26,8 @@ composite                 peaks (a GP per sixth of the run's |X|, ``bo.composite
 wmbo_lb_centre_wins       wm-bo, LB, the box centre as the first LHS point and the GP fitted to f
                           clipped at Tukey's fence (``GPOptions.winsorize``): Ax's default's first
                           point and outcome clipping; test functions only
+wmbo_lb_centre_logy       as wmbo_lb_centre_wins with the GP fitted to log f instead
+                          (``GPOptions.log_outcome``); test functions whose optimum is >= 0 only
 random                    uniform random search (no initial design)
 lhs                       one Latin hypercube of the whole budget
 ga_direct                 our GA (``wm_bo.bo.ga_maximize``) on the objective itself, no surrogate
@@ -433,6 +435,14 @@ METHODS: dict[str, Method] = {
             **_wmbo("lb", A=2.0),
             centre=True,
             gp_options={"winsorize": True},
+        ),
+        Method(
+            "wmbo_lb_centre_logy",
+            "wm-bo, LB (A = 2), the box centre first, the GP fitted to log f "
+            "(test functions with f > 0 only)",
+            **_wmbo("lb", A=2.0),
+            centre=True,
+            gp_options={"log_outcome": True},
         ),
         Method("random", "random search", run_random),
         Method("lhs", "one LHS of the whole budget", run_lhs),

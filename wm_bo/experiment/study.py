@@ -324,6 +324,13 @@ def study_from_dict(raw: Mapping[str, Any], base: Path = Path(".")) -> Study:
                 "centre; allowed: it on a test function only (a washer run starts with its "
                 "standard design)"
             )
+        logged = [m for m in methods[problem_id] if METHODS[m].gp_options.get("log_outcome")]
+        if logged and (problem.is_washer or problem.optimum is None or problem.optimum < 0):
+            # (A washer problem is > 0, but these methods also start at the centre.)
+            raise ConfigError(
+                f"problems.{problem_id}.methods has {logged[0]!r}, which models log f; "
+                "allowed: it on a test function whose optimum is >= 0 (f > 0 elsewhere)"
+            )
         problems.append(problem)
     if "best_known" in raw:
         best_known = _best_known_file(base / raw["best_known"])
