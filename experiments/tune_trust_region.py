@@ -108,6 +108,11 @@ VARIANTS: dict[str, dict[str, Any]] = {
     # init20 with a box half as wide at the start (0.4): the infills exploit the LHS's best
     # basin from the first one, the schedule as before.
     "init20_linit04": {"n_init": 20, "n_iter": 100, "trust_region": {"length_init": 0.4}},
+    # init20 with the GP fitted to f clipped at Tukey's fence of the values so far
+    # (GPOptions.winsorize, Ax's default): the 20-point LHS spans 2.9 to 14 mm, and its few
+    # large values set the lengthscales (the spin speed's 1.2-1.4, nearly flat) where the
+    # log (init20_logy) compressed every value, the clipping caps only the large ones.
+    "init20_wins": {"n_init": 20, "n_iter": 100, "gp": {"winsorize": True}},
 }
 """Variant name to the ``[bo]`` fields it changes in ``BASE`` (whose ``trust_region = true`` a
 variant's ``trust_region`` table replaces)."""
