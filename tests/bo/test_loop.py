@@ -398,6 +398,13 @@ def test_winsorize_clips_at_tukeys_fence_per_output_and_keeps_failures():
     torch.testing.assert_close(_winsorized(Y)[:, 0], out, equal_nan=True)
     assert torch.equal(_winsorized(Y)[:8, 1], -y[:8])  # -y's large values are its good ones
     assert _winsorized(torch.tensor([3.0, nan])).tolist()[0] == 3.0  # one value: no fence
+    # A composite's best row (max 1.0) keeps its outputs: no fence below the incumbent.
+    Y = torch.tensor(
+        [[1.0, 0.9], [0.1, 5.0], [0.1, 5.1], [0.2, 5.2], [0.1, 5.3]], dtype=torch.float64
+    )
+    assert _winsorized(Y[:, 0])[0] == pytest.approx(0.35)  # alone, column 0's fence is 0.35
+    clipped = _winsorized(Y, floor=1.0)
+    assert clipped[0].tolist() == [1.0, 0.9] and (clipped[1:].amax(-1) >= 1.0).all()
 
 
 def test_winsorize_fits_the_gp_to_the_clipped_values_and_records_f():
@@ -424,18 +431,20 @@ def _tukey_fence(y):
 
 
 def test_winsorize_with_failures_resumes_exactly():
+    def walled(X):
+        # Branin with a wall 100 times as high in its top band: values above the fence.
+        return failing_branin(X) * torch.where(X[:, 1] > 11.0, 100.0, 1.0)
+
     kwargs = dict(n_init=6, n_iter=4, seed=1, acquisition="lb", gp_options={"winsorize": True})
     _, bounds = branin()
-    full = minimize(failing_branin, bounds, **kwargs)
+    full = minimize(walled, bounds, **kwargs)
     assert (~torch.isfinite(full.y)).any()
+    # The clipping acts: without it the same seed proposes other points.
+    plain = minimize(walled, bounds, **{**kwargs, "gp_options": None})
+    assert not torch.equal(plain.X, full.X)
     hyper = [recorded_hyperparameters(r) for r in full.history[:8]]
     part = minimize(
-        failing_branin,
-        bounds,
-        X_init=full.X[:8],
-        y_init=full.y[:8],
-        hyperparameters_init=hyper,
-        **kwargs,
+        walled, bounds, X_init=full.X[:8], y_init=full.y[:8], hyperparameters_init=hyper, **kwargs
     )
     assert torch.equal(part.X, full.X)
 

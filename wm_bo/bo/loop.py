@@ -673,7 +673,10 @@ def _propose(
         # scale; NaN (failed) values stay NaN for the failure policy.
         y, Y = _log_of(y), None if Y is None else _log_of(Y)
     if inputs.gp.winsorize:
-        y, Y = _winsorized(y), None if Y is None else _winsorized(Y)
+        # A composite's outputs are clipped no lower than the incumbent (the best row's max,
+        # which is y's min), so that clipping never makes a row look better than the best one.
+        incumbent = float(y[torch.isfinite(y)].min()) if torch.isfinite(y).any() else None
+        y, Y = _winsorized(y), None if Y is None else _winsorized(Y, floor=incumbent)
     train_X, train_y = training_data(X, y, inputs.failure_policy)
     if train_y.numel() < 2 or train_y.unique().numel() < 2:
         warnings.warn(
@@ -745,12 +748,14 @@ def _propose(
     return _Proposal(candidates.detach(), values, fit, acq_time)
 
 
-def _winsorized(values: Tensor) -> Tensor:
+def _winsorized(values: Tensor, floor: float | None = None) -> Tensor:
     """Values clipped at Tukey's upper fence of their finite ones, for ``GPOptions.winsorize``.
 
     Args:
         values: ``n`` values, or ``n x m`` (each column clipped at its own fence);
             non-finite ones (failures) are kept as they are and take no part in the fence.
+        floor: No fence lower than this (a composite's incumbent: the best row's outputs are
+            all at or below it and stay as they are).
 
     Returns:
         The same shape: each finite value ``min(v, q3 + 1.5 (q3 - q1))``, with ``q1`` the
@@ -759,7 +764,7 @@ def _winsorized(values: Tensor) -> Tensor:
 
     """
     if values.dim() == 2:
-        return torch.stack([_winsorized(column) for column in values.T], dim=-1)
+        return torch.stack([_winsorized(column, floor) for column in values.T], dim=-1)
     finite = torch.isfinite(values)
     if finite.sum() < 2:
         return values
@@ -767,6 +772,8 @@ def _winsorized(values: Tensor) -> Tensor:
     q1 = torch.quantile(kept, 0.25, interpolation="lower")
     q3 = torch.quantile(kept, 0.75, interpolation="higher")
     fence = q3 + 1.5 * (q3 - q1)
+    if floor is not None:
+        fence = fence.clamp(min=floor)
     return torch.where(finite, values.clamp(max=fence), values)
 
 

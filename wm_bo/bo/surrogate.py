@@ -118,7 +118,8 @@ class GPOptions:
             nearest values below and above), as Ax's default ``Winsorize`` outcome transform
             does when minimising: a few huge values (a test function's walls, a design far
             off) then no longer set the fitted outputscale and lengthscales. Any sign of f;
-            the best point and the incumbent are untouched (they lie below the fence); a
+            the best point and the incumbent are untouched (they lie below the fence; a
+            composite's outputs are clipped no lower than the incumbent); a
             function of the values alone, so a resumed run clips the same. The failure GP of
             ``failure_policy="exclude"`` stays a GP of its labels. Default False.
 
