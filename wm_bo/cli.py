@@ -249,10 +249,10 @@ def _lacks_timeseries(run_dir: Path) -> bool:
     from wm_bo.experiment.runner import BEST_TIMESERIES, STANDARD_TIMESERIES
     from wm_bo.experiment.store import HISTORY, SUMMARY
 
-    if not (run_dir / HISTORY).exists() or not RunSummary.is_complete(run_dir / SUMMARY):
+    if not (run_dir / HISTORY).exists() or not (run_dir / SUMMARY).exists():
         return False
     summary = RunSummary.from_json(run_dir / SUMMARY)
-    if summary.standard is None or summary.best is None:
+    if not summary.complete or summary.standard is None or summary.best is None:
         return False
     return not all((run_dir / n).exists() for n in (STANDARD_TIMESERIES, BEST_TIMESERIES))
 

@@ -425,28 +425,21 @@ def test_the_committed_best_known_values_apply_only_at_their_settings():
     assert not {"washer_9dv", "washer_5dv"} & set(study.quick().best_known)
 
 
-def test_the_composite_method_is_refused_on_a_test_function(tmp_path):
-    raw = {"name": "s", "problems": {"branin": {"methods": ["wmbo_logei_tr_2lhs_composite"]}}}
-    with pytest.raises(ConfigError, match="problems.branin.methods.*washer problem only"):
+@pytest.mark.parametrize(
+    ("method", "refused", "why", "allowed"),
+    [
+        ("wmbo_logei_tr_2lhs_composite", "branin", "washer problem only", "washer_5dv"),
+        ("wmbo_lb_centre_wins", "washer_5dv", "test function only", "branin"),
+        # Hartmann-6's optimum is -3.32: f < 0 has no log.
+        ("wmbo_lb_centre_logy", "hartmann6", "optimum is >= 0", "levy9"),
+    ],
+)
+def test_a_method_is_refused_on_a_problem_it_cannot_run(tmp_path, method, refused, why, allowed):
+    raw = {"name": "s", "problems": {refused: {"methods": [method]}}}
+    with pytest.raises(ConfigError, match=f"problems.{refused}.methods has '{method}'.*{why}"):
         study_from_dict(raw, tmp_path)
-    raw["problems"] = {"washer_5dv": {"methods": ["wmbo_logei_tr_2lhs_composite"]}}
-    assert study_from_dict(raw, tmp_path).methods["washer_5dv"] == ("wmbo_logei_tr_2lhs_composite",)
-
-
-def test_the_centred_method_is_refused_on_a_washer_problem(tmp_path):
-    raw = {"name": "s", "problems": {"washer_5dv": {"methods": ["wmbo_lb_centre_wins"]}}}
-    with pytest.raises(ConfigError, match="problems.washer_5dv.methods.*test function only"):
-        study_from_dict(raw, tmp_path)
-    raw["problems"] = {"branin": {"methods": ["wmbo_lb_centre_wins"]}}
-    assert study_from_dict(raw, tmp_path).methods["branin"] == ("wmbo_lb_centre_wins",)
-
-
-def test_the_log_method_is_refused_where_f_can_be_negative(tmp_path):
-    raw = {"name": "s", "problems": {"hartmann6": {"methods": ["wmbo_lb_centre_logy"]}}}
-    with pytest.raises(ConfigError, match="problems.hartmann6.methods.*optimum is >= 0"):
-        study_from_dict(raw, tmp_path)  # Hartmann-6's optimum is -3.32
-    raw["problems"] = {"levy9": {"methods": ["wmbo_lb_centre_logy"]}}
-    assert study_from_dict(raw, tmp_path).methods["levy9"] == ("wmbo_lb_centre_logy",)
+    raw["problems"] = {allowed: {"methods": [method]}}
+    assert study_from_dict(raw, tmp_path).methods[allowed] == (method,)
 
 
 def _toy_runs(hits):

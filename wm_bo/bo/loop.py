@@ -673,10 +673,12 @@ def _propose(
         # scale; NaN (failed) values stay NaN for the failure policy.
         y, Y = _log_of(y), None if Y is None else _log_of(Y)
     if inputs.gp.winsorize:
-        # A composite's outputs are clipped no lower than the incumbent (the best row's max,
-        # which is y's min), so that clipping never makes a row look better than the best one.
-        incumbent = float(y[torch.isfinite(y)].min()) if torch.isfinite(y).any() else None
-        y, Y = _winsorized(y), None if Y is None else _winsorized(Y, floor=incumbent)
+        if Y is not None:
+            # Each output clipped no lower than the incumbent (the best row's max, y's min),
+            # so that clipping never makes a row look better than the best one.
+            finite = torch.isfinite(y)
+            Y = _winsorized(Y, floor=float(y[finite].min()) if finite.any() else None)
+        y = _winsorized(y)
     train_X, train_y = training_data(X, y, inputs.failure_policy)
     if train_y.numel() < 2 or train_y.unique().numel() < 2:
         warnings.warn(

@@ -50,7 +50,7 @@ from tqdm.auto import tqdm
 
 from wm_bo.errors import MissingFileError
 from wm_bo.evaluators import available_cores, check_workers
-from wm_bo.experiment.baselines import METHODS
+from wm_bo.experiment.baselines import METHODS, Method
 from wm_bo.experiment.config import ConfigError, _range, _typed_table, load_config, read_toml
 from wm_bo.experiment.problems import (
     BUILTIN_PROBLEMS,
@@ -279,6 +279,23 @@ def _same_settings(best: dict[str, BestKnown], problems: list[Problem]) -> dict[
     return kept
 
 
+def _misplaced(method: Method, problem: Problem) -> str | None:
+    """Why ``method`` cannot run on ``problem`` (the rest of a one-line error), or None."""
+    if method.composite and not problem.is_washer:
+        return "which models the washer's window peaks; allowed: it on a washer problem only"
+    if method.centre and problem.is_washer:
+        return (
+            "which starts at the box centre; allowed: it on a test function only (a washer "
+            "run starts with its standard design)"
+        )
+    if method.gp_options.get("log_outcome") and (problem.optimum is None or problem.optimum < 0):
+        return (
+            "which models log f; allowed: it on a test function whose optimum is >= 0 "
+            "(f > 0 elsewhere)"
+        )
+    return None
+
+
 def study_from_dict(raw: Mapping[str, Any], base: Path = Path(".")) -> Study:
     """Validate a study table (as read from TOML); paths are relative to ``base``.
 
@@ -311,26 +328,10 @@ def study_from_dict(raw: Mapping[str, Any], base: Path = Path(".")) -> Study:
             methods[problem_id] = default_methods
         else:
             raise ConfigError(f"problems.{problem_id}.methods is missing and so is study.methods")
-        composite = [m for m in methods[problem_id] if METHODS[m].composite]
-        if composite and not problem.is_washer:
-            raise ConfigError(
-                f"problems.{problem_id}.methods has {composite[0]!r}, which models the washer's "
-                "window peaks; allowed: it on a washer problem only"
-            )
-        centred = [m for m in methods[problem_id] if METHODS[m].centre]
-        if centred and problem.is_washer:
-            raise ConfigError(
-                f"problems.{problem_id}.methods has {centred[0]!r}, which starts at the box "
-                "centre; allowed: it on a test function only (a washer run starts with its "
-                "standard design)"
-            )
-        logged = [m for m in methods[problem_id] if METHODS[m].gp_options.get("log_outcome")]
-        if logged and (problem.is_washer or problem.optimum is None or problem.optimum < 0):
-            # (A washer problem is > 0, but these methods also start at the centre.)
-            raise ConfigError(
-                f"problems.{problem_id}.methods has {logged[0]!r}, which models log f; "
-                "allowed: it on a test function whose optimum is >= 0 (f > 0 elsewhere)"
-            )
+        for method_id in methods[problem_id]:
+            why = _misplaced(METHODS[method_id], problem)
+            if why:
+                raise ConfigError(f"problems.{problem_id}.methods has {method_id!r}, {why}")
         problems.append(problem)
     if "best_known" in raw:
         best_known = _best_known_file(base / raw["best_known"])
