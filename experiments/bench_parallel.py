@@ -9,12 +9,15 @@
    compute time per evaluation against serial's (on a shared host two busy cores slow each
    other down, which caps every evaluator alike). Goal: 2 workers give at least 1.7x
    serial, for the pool and for Dask.
-2. **Dask's overhead per evaluation**, 1 Dask worker against serial, *interleaved*: both
-   evaluators stay open, and each of ``--rounds`` rounds runs ``--round-size`` evaluations
-   on each, in alternating order; the end-to-end overhead is the median over rounds of
-   Dask's wall time over serial's, minus 1, with a bootstrap interval (the host's speed
-   drifts by tens of % within minutes, more than the overhead sought, so evaluators timed
-   minutes apart cannot be compared, and even interleaved rounds scatter by about +-12 %).
+2. **Dask's overhead per evaluation**, 1 Dask worker against serial, *interleaved*: serial,
+   a 1-worker process pool and the Dask worker stay open, and each of ``--rounds`` rounds
+   runs ``--round-size`` evaluations on each, in an order rotating from round to round; the
+   end-to-end overhead is the median over rounds of Dask's wall time over serial's, minus 1,
+   with a bootstrap interval (the host's speed drifts by tens of % within minutes, more than
+   the overhead sought, so evaluators timed minutes apart cannot be compared, and even
+   interleaved rounds scatter by about +-12 %). The same for the process pool against serial
+   and Dask against the pool tells what simulating in another process costs any evaluator
+   from what Dask adds to it.
    Measured directly, with far less scatter: the time a worker is not evaluating, per
    evaluation, from part 1 (wall time minus the evaluations' own compute time, which each
    task measures on its worker: dispatch, the result's way back, the start event), plus how
@@ -171,53 +174,65 @@ def bare_s(workers: int, jobs: int, duration: float) -> tuple[float, float]:
     return elapsed, sum(busy)
 
 
-def paired_overhead(rounds: int, batch: int, duration: float) -> dict[str, float]:
-    """Dask's overhead against serial, measured in interleaved rounds on the same clock.
+def paired_overhead(rounds: int, batch: int, duration: float) -> dict[str, dict[str, float]]:
+    """Dask's overhead end to end, measured in interleaved rounds on the same clock.
 
-    A 1-worker Dask ``LocalCluster`` and the serial evaluator stay open side by side; each
-    round runs ``batch`` evaluations on each, in alternating order. The host's speed drifts
-    by tens of % within minutes (noisy neighbours on a shared machine), so two runs minutes
-    apart differ by more than the overhead sought; a round's two halves are seconds apart.
+    A 1-worker Dask ``LocalCluster``, a 1-worker process pool and the serial evaluator stay
+    open side by side; each round runs ``batch`` evaluations on each, in an order that
+    rotates from round to round. The host's speed drifts by tens of % within minutes (noisy
+    neighbours on a shared machine), so two runs minutes apart differ by more than the
+    overhead sought; a round's three parts are seconds apart. The process pool separates
+    what any evaluator that simulates in another process costs (the result's way back, a
+    process of its own on the cores) from what Dask adds to that (its scheduler, its event
+    loop beside the evaluation).
 
     Args:
         rounds: Number of rounds.
-        batch: Evaluations per evaluator per round (the Dask driver keeps two in flight, as
-            in a run).
+        batch: Evaluations per evaluator per round (each keeps two in flight, as in a run).
         duration: Simulated spin-up (s) of each evaluation.
 
     Returns:
-        ``median``, the per-round ratio of Dask's wall time to serial's, minus 1, with
+        Per pair ``"dask/serial"``, ``"process/serial"`` and ``"dask/process"``: ``median``,
+        the per-round ratio of the first's wall time to the second's, minus 1, with
         ``ci_low`` and ``ci_high``, its 95 % percentile bootstrap interval (over rounds);
-        ``stolen_s``: the median time per evaluation that the evaluating thread spent off
-        the CPU (wall minus thread CPU time in the task), Dask's minus serial's.
+        and under ``"stolen"``, ``s``: the median time per evaluation that the evaluating
+        thread spent off the CPU (wall minus thread CPU time in the task), Dask's minus
+        serial's.
 
     """
     fn = partial(stamped, duration=duration)
     designs = [nominal_design()] * batch
-    ratios: list[float] = []
-    off_cpu: dict[str, list[float]] = {"serial": [], "dask": []}
-    with make_evaluator("serial") as serial, make_evaluator("dask", 1) as dask:
-        evaluators = {"serial": serial, "dask": dask}
-        list(dask.imap(fn, designs[:1]))  # start the worker
+    names = ("serial", "process", "dask")
+    walls: dict[str, list[float]] = {name: [] for name in names}
+    off_cpu: dict[str, list[float]] = {name: [] for name in names}
+    with (
+        make_evaluator("serial") as serial,
+        make_evaluator("process", 1) as process,
+        make_evaluator("dask", 1) as dask,
+    ):
+        evaluators = {"serial": serial, "process": process, "dask": dask}
+        list(process.imap(fn, designs[:1]))  # start the workers
+        list(dask.imap(fn, designs[:1]))
         for i in range(rounds):
-            wall: dict[str, float] = {}
-            for name in ("serial", "dask") if i % 2 == 0 else ("dask", "serial"):
+            for name in names[i % 3 :] + names[: i % 3]:
                 start = time.perf_counter()
                 results = list(evaluators[name].imap(fn, designs))
-                wall[name] = time.perf_counter() - start
+                walls[name].append(time.perf_counter() - start)
                 off_cpu[name] += [busy - cpu for _, busy, cpu in results]
-            ratios.append(wall["dask"] / wall["serial"] - 1)
-    r = np.asarray(ratios)
-    ci = scipy.stats.bootstrap(
-        (r,), np.median, method="percentile", n_resamples=10_000, rng=np.random.default_rng(0)
-    ).confidence_interval
+    out: dict[str, dict[str, float]] = {}
+    for a, b in (("dask", "serial"), ("process", "serial"), ("dask", "process")):
+        r = np.asarray(walls[a]) / np.asarray(walls[b]) - 1
+        ci = scipy.stats.bootstrap(
+            (r,), np.median, method="percentile", n_resamples=10_000, rng=np.random.default_rng(0)
+        ).confidence_interval
+        out[f"{a}/{b}"] = {
+            "median": float(np.median(r)),
+            "ci_low": float(ci.low),
+            "ci_high": float(ci.high),
+        }
     stolen = statistics.median(off_cpu["dask"]) - statistics.median(off_cpu["serial"])
-    return {
-        "median": float(np.median(r)),
-        "ci_low": float(ci.low),
-        "ci_high": float(ci.high),
-        "stolen_s": stolen,
-    }
+    out["stolen"] = {"s": stolen}
+    return out
 
 
 def noop_round_trip_s(repeats: int = 50) -> float:
@@ -502,16 +517,26 @@ def main() -> None:
     o = gap[("dask", 1)]
     noop = noop_round_trip_s()
     paired = paired_overhead(args.rounds, args.round_size, args.duration)
-    stolen = paired["stolen_s"]
+    stolen = paired["stolen"]["s"]
+
+    def pair(key: str) -> str:
+        p = paired[key]
+        return (
+            f"{100 * p['median']:+.1f} % (95 % CI {100 * p['ci_low']:+.1f} to "
+            f"{100 * p['ci_high']:+.1f} %)"
+        )
+
     say(
         f"\n2. Dask overhead per evaluation, 1 worker against serial. Directly: the worker's "
         f"idle time {o * 1e3:.1f} ms (part 1; the process pool's {gap[('process', 1)] * 1e3:.1f}"
         f" ms) + the evaluating thread off the CPU {stolen * 1e3:.1f} ms more than serially "
         f"(Dask's threads taking the GIL) = {100 * (o + stolen) / per_eval:.1f} % of one "
         f"evaluation ({per_eval:.3f} s). End to end, interleaved in {args.rounds} rounds of "
-        f"{args.round_size} evaluations each: Dask's wall time {100 * paired['median']:+.1f} % "
-        f"against serial (median; 95 % CI {100 * paired['ci_low']:+.1f} to "
-        f"{100 * paired['ci_high']:+.1f} %). Empty-task round trip {noop * 1e3:.1f} ms"
+        f"{args.round_size} evaluations on each of serial, a 1-worker process pool and 1 Dask "
+        f"worker (median of the per-round wall-time ratios): Dask against serial "
+        f"{pair('dask/serial')}; the process pool against serial {pair('process/serial')}; "
+        f"Dask against the process pool {pair('dask/process')}. Empty-task round trip "
+        f"{noop * 1e3:.1f} ms"
     )
     # The absolute times, for the projection's c and o; across repeats they follow the host.
     say(
