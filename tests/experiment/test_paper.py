@@ -1,5 +1,6 @@
 """``reproduce`` end to end on miniature case studies (real simulations and GP fits)."""
 
+import json
 import re
 import shutil
 from pathlib import Path
@@ -197,3 +198,19 @@ def test_a_reproduction_committed_without_its_time_series_reruns_and_restores_th
     assert {p: p.stat().st_mtime_ns for p in copy.glob("*/history.csv")} == histories
     for rel, series in kept.items():
         pd.testing.assert_frame_equal(pd.read_csv(copy / rel), series)
+
+
+def test_a_time_series_that_does_not_reproduce_its_run_is_refused(tiny_paper, tmp_path):
+    """A re-simulated best design whose objective is not the recorded one (another model or
+    MuJoCo build) is an error naming the file, and no series of another model is left."""
+    out, _, configs = tiny_paper
+    copy = tmp_path / "paper"
+    shutil.copytree(out, copy)
+    run = copy / STUDIES["case1"]["EI"]
+    summary = json.loads((run / "summary.json").read_text())
+    summary["best"]["objective_mm"] += 0.01
+    (run / "summary.json").write_text(json.dumps(summary))
+    (run / "best_timeseries.csv").unlink()
+    with pytest.raises(RunMismatchError, match="best_timeseries.csv gives an objective of"):
+        reproduce(copy, configs_dir=configs, workers=2, duration=2.0, progress=False)
+    assert not (run / "best_timeseries.csv").exists()

@@ -412,18 +412,47 @@ def restore_timeseries(
     Returns:
         The names of the files written (none when both were there).
 
+    Raises:
+        RunMismatchError: if a re-simulated design's objective is not the one the run
+            recorded (another model or MuJoCo build); its series is not kept.
+
     """
     out_dir = Path(out_dir)
-    wanted: dict[str, dict[str, float] | None] = {
-        STANDARD_TIMESERIES: None if summary.standard is None else standard_design(config.space),
-        BEST_TIMESERIES: None if summary.best is None else summary.best.design,
+    wanted: dict[str, tuple[dict[str, float], float] | None] = {
+        STANDARD_TIMESERIES: None
+        if summary.standard is None
+        else (standard_design(config.space), summary.standard.objective_mm),
+        BEST_TIMESERIES: None
+        if summary.best is None
+        else (summary.best.design, summary.best.objective_mm),
     }
     written = []
-    for name, design in wanted.items():
-        if design is not None and not (out_dir / name).exists():
-            _resimulate(config, design, out_dir / name)
-            written.append(name)
+    for name, point in wanted.items():
+        if point is None or (out_dir / name).exists():
+            continue
+        design, recorded = point
+        result = _resimulate(config, design, out_dir / name)
+        if not _same_objective(result.objective_mm, recorded):
+            (out_dir / name).unlink()
+            raise RunMismatchError(
+                f"{out_dir}: the time series re-simulated for {name} gives an objective of "
+                f"{result.objective_mm:.6g} mm where the run recorded {recorded:.6g} mm, so "
+                "this model or MuJoCo build does not reproduce the run; allowed: a folder made "
+                "by this version (remove it, or its run folder, to make it again)"
+            )
+        written.append(name)
     return written
+
+
+def _same_objective(a: float, b: float) -> bool:
+    """Whether a re-simulation's objective is the recorded one (both NaN: both failed).
+
+    The simulation is deterministic, so any difference beyond the last few bits (another
+    MuJoCo build's rounding) means another model.
+    """
+    if math.isnan(a) or math.isnan(b):
+        return math.isnan(a) and math.isnan(b)
+    return math.isclose(a, b, rel_tol=1e-9, abs_tol=0.0)
 
 
 def finish(
