@@ -398,6 +398,10 @@ def test_winsorize_clips_at_tukeys_fence_per_output_and_keeps_failures():
     torch.testing.assert_close(_winsorized(Y)[:, 0], out, equal_nan=True)
     assert torch.equal(_winsorized(Y)[:8, 1], -y[:8])  # -y's large values are its good ones
     assert _winsorized(torch.tensor([3.0, nan])).tolist()[0] == 3.0  # one value: no fence
+    # A plateau at the minimum (q1 = q3 = 0): no spread, no fence; Tukey's would be 0 and
+    # leave the GP one value.
+    plateau = torch.tensor([0.0] * 10 + [1.0, 2.0], dtype=torch.float64)
+    assert torch.equal(_winsorized(plateau), plateau)
     # A composite's best row (max 1.0) keeps its outputs: no fence below the incumbent.
     Y = torch.tensor(
         [[1.0, 0.9], [0.1, 5.0], [0.1, 5.1], [0.2, 5.2], [0.1, 5.3]], dtype=torch.float64

@@ -119,7 +119,8 @@ class GPOptions:
             does when minimising: a few huge values (a test function's walls, a design far
             off) then no longer set the fitted outputscale and lengthscales. Any sign of f;
             the best point and the incumbent are untouched (they lie below the fence; a
-            composite's outputs are clipped no lower than the incumbent); a
+            composite's outputs are clipped no lower than the incumbent); nothing is
+            clipped where the quartiles are equal (a plateau); a
             function of the values alone, so a resumed run clips the same. The failure GP of
             ``failure_policy="exclude"`` stays a GP of its labels. Default False.
 
