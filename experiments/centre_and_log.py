@@ -20,6 +20,10 @@ A one-off experiment, not a study method.
         --variants lb_wins lb_wins_centre
 
 About 10 and 7 min on 2 cores (140 and 80 runs, Levy's 80 evaluations ~15 s each).
+
+    .venv/bin/python experiments/centre_and_log.py --out results/one_method.txt --jobs 2 \
+        --variants logei_small_centre logei_small_wins_centre logei_small_logy_centre \
+        lb_small_wins_centre
 """
 
 from __future__ import annotations
@@ -29,25 +33,55 @@ import multiprocessing
 import statistics
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from wm_bo.bo import minimize
+from wm_bo.experiment.baselines import small_init_size
 from wm_bo.experiment.paper import code_version
 from wm_bo.experiment.problems import TEST_FUNCTIONS
 
 FUNCTIONS = ("levy9", "levy9s", "hartmann6", "branin")
-VARIANTS: dict[str, tuple[bool, dict[str, bool]]] = {
-    # name: (the box centre first, GPOptions fields)
-    "lb": (False, {}),
-    "lb_centre": (True, {}),
-    "lb_logy": (False, {"log_outcome": True}),
-    "lb_logy_centre": (True, {"log_outcome": True}),
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One variant: where it starts, its GP, its acquisition and its initial design's size."""
+
+    centre: bool = False
+    """The box centre as the first point (Ax's default's first point)."""
+    gp: dict[str, bool] = field(default_factory=dict)
+    """``GPOptions`` fields."""
+    acquisition: str = "lb"
+    """``"lb"`` (A = 2, the paper's) or ``"logei"``."""
+    small: bool = False
+    """An LHS of ``small_init_size(d)`` = max(5, d + 1) points instead of the study's, the
+    rest of the same budget as infills (the study's ``wmbo_logei_small``)."""
+
+
+VARIANTS: dict[str, Variant] = {
+    "lb": Variant(),
+    "lb_centre": Variant(centre=True),
+    "lb_logy": Variant(gp={"log_outcome": True}),
+    "lb_logy_centre": Variant(centre=True, gp={"log_outcome": True}),
     # The clipping Ax's default does (GPOptions.winsorize: Tukey's fence), any sign of f.
-    "lb_wins": (False, {"winsorize": True}),
-    "lb_wins_centre": (True, {"winsorize": True}),
+    "lb_wins": Variant(gp={"winsorize": True}),
+    "lb_wins_centre": Variant(centre=True, gp={"winsorize": True}),
+    # One method for every test function? The small LHS and LogEI that find Hartmann-6's
+    # global minimum (the study's wmbo_logei_small), with the centre and the clipping or log
+    # that take Levy-9 (log f only where f > 0).
+    "logei_small": Variant(acquisition="logei", small=True),
+    "logei_small_centre": Variant(centre=True, acquisition="logei", small=True),
+    "logei_small_wins_centre": Variant(
+        centre=True, gp={"winsorize": True}, acquisition="logei", small=True
+    ),
+    "logei_small_logy_centre": Variant(
+        centre=True, gp={"log_outcome": True}, acquisition="logei", small=True
+    ),
+    "lb_small_wins_centre": Variant(centre=True, gp={"winsorize": True}, small=True),
 }
 POSITIVE = frozenset({"levy9", "levy9s", "branin"})
 """The functions > 0 over their box: log f exists (Hartmann-6 is negative, its optimum -3.32)."""
@@ -56,7 +90,7 @@ POSITIVE = frozenset({"levy9", "levy9s", "branin"})
 def variants_of(function: str, chosen: list[str]) -> list[str]:
     """The ``chosen`` variants that apply to ``function``: a GP of log f only where f > 0."""
     return [
-        v for v in chosen if function in POSITIVE or not VARIANTS[v][1].get("log_outcome", False)
+        v for v in chosen if function in POSITIVE or not VARIANTS[v].gp.get("log_outcome", False)
     ]
 
 
@@ -67,7 +101,9 @@ def run_one(task: tuple[str, str, int]) -> tuple[str, str, int, float]:
     fn = factory()
     lower, upper = fn.bounds[0].double(), fn.bounds[1].double()
     d = lower.numel()
-    centre, gp_options = VARIANTS[variant]
+    variant_ = VARIANTS[variant]
+    if variant_.small:
+        n_init, n_iter = small_init_size(d), n_init + n_iter - small_init_size(d)
 
     def f(U: torch.Tensor) -> torch.Tensor:
         return fn(lower + U * (upper - lower)).double()
@@ -77,11 +113,11 @@ def run_one(task: tuple[str, str, int]) -> tuple[str, str, int, float]:
         torch.stack([torch.zeros(d), torch.ones(d)]).double(),
         n_init=n_init,
         n_iter=n_iter,
-        acquisition="lb",
-        acq_options={"A": 2.0},
+        acquisition=variant_.acquisition,
+        acq_options={"A": 2.0} if variant_.acquisition == "lb" else None,
         seed=seed,
-        X_init=torch.full((1, d), 0.5, dtype=torch.float64) if centre else None,
-        gp_options=gp_options or None,
+        X_init=torch.full((1, d), 0.5, dtype=torch.float64) if variant_.centre else None,
+        gp_options=variant_.gp or None,
     )
     best = float(torch.nan_to_num(result.y, nan=float("inf")).min())
     return function, variant, seed, best - float(fn.optimal_value)
@@ -110,15 +146,16 @@ def main() -> None:
     lines = [
         "python experiments/centre_and_log.py " + " ".join(sys.argv[1:]),
         f"code: {code_version()}; {len(tasks)} runs in {(time.perf_counter() - start) / 60:.1f} "
-        f"min; seeds {args.seeds[0]}-{args.seeds[1] - 1}; LB (A = 2) at the study's budgets",
-        f"  {'function':<10} {'variant':<15} {'median regret':>13} {'quartiles':>20}",
+        f"min; seeds {args.seeds[0]}-{args.seeds[1] - 1}; LB (A = 2) unless named, at the "
+        "study's budgets",
+        f"  {'function':<10} {'variant':<24} {'median regret':>13} {'quartiles':>20}",
     ]
     for function in FUNCTIONS:
         for variant in variants_of(function, args.variants):
             r = [x for f, v, _, x in done if f == function and v == variant]
             q1, q3 = np.quantile(r, [0.25, 0.75])
             lines.append(
-                f"  {function:<10} {variant:<15} {statistics.median(r):>13.4g} "
+                f"  {function:<10} {variant:<24} {statistics.median(r):>13.4g} "
                 f"{f'[{q1:.3g}, {q3:.3g}]':>20}"
             )
     lines.append("every run (function, variant, seed, regret):")
