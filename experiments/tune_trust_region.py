@@ -113,6 +113,11 @@ VARIANTS: dict[str, dict[str, Any]] = {
     # large values set the lengthscales (the spin speed's 1.2-1.4, nearly flat) where the
     # log (init20_logy) compressed every value, the clipping caps only the large ones.
     "init20_wins": {"n_init": 20, "n_iter": 100, "gp": {"winsorize": True}},
+    # init20 with a Matérn-3/2 kernel (GPOptions.nu = 1.5) instead of the paper's 5/2: the
+    # objective is the largest of three competing peaks (distribution, resonance passage, the
+    # ramp's end), with kinks where the largest changes, which a twice-differentiable GP
+    # rounds off; once differentiable paths need not.
+    "init20_m32": {"n_init": 20, "n_iter": 100, "gp": {"nu": 1.5}},
 }
 """Variant name to the ``[bo]`` fields it changes in ``BASE`` (whose ``trust_region = true`` a
 variant's ``trust_region`` table replaces)."""

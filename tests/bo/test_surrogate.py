@@ -43,6 +43,35 @@ def test_kernel_is_ard_matern52_with_d_lengthscales(prior):
     assert fit.noise >= 1e-4 * (1 - 1e-6)
 
 
+@pytest.mark.parametrize("prior", ["none", "gamma", "dim_scaled"])
+@pytest.mark.parametrize("nu", [0.5, 1.5])
+def test_a_rougher_matern_is_the_documented_kernel_with_the_same_priors(nu, prior):
+    X, y, bounds = data(n=15, d=3)
+    fit = fit_gp(X, y, bounds, GPOptions(prior=prior, nu=nu))
+    kernel = fit.model.covar_module
+    assert type(kernel.base_kernel) is MaternKernel and kernel.base_kernel.nu == nu
+    plain = build_gp(X, y, bounds, GPOptions(prior=prior))
+    priors = {name: type(p).__name__ for name, _, p, _, _ in fit.model.named_priors()}
+    assert priors == {name: type(p).__name__ for name, _, p, _, _ in plain.named_priors()}
+    # The covariance by hand: s (1 + sqrt(3) r) exp(-sqrt(3) r) for 3/2, s exp(-r) for 1/2,
+    # r the distance in lengthscales of the unit cube (the inputs are normalised to the box).
+    U = (X - bounds[0]) / (bounds[1] - bounds[0])
+    ls = kernel.base_kernel.lengthscale.detach().reshape(-1)
+    r = torch.cdist(U / ls, U / ls)
+    shape = (1 + math.sqrt(3) * r) * torch.exp(-math.sqrt(3) * r) if nu == 1.5 else torch.exp(-r)
+    with torch.no_grad():
+        K = kernel(fit.model.input_transform(X)).to_dense()
+    torch.testing.assert_close(K, kernel.outputscale.detach() * shape, rtol=1e-10, atol=1e-12)
+    # And the GA's cached posterior is the model's, through the kernel's own forward.
+    fast = CachedMoments(fit.model)
+    assert fast._matern is None
+    Z = latin_hypercube(30, bounds, seed=4).unsqueeze(1)
+    with torch.no_grad():
+        exact, got = fit.model.posterior(Z), fast.posterior(Z)
+    assert torch.allclose(got.mean, exact.mean, rtol=1e-10, atol=1e-10)
+    assert torch.allclose(got.variance, exact.variance, rtol=1e-8, atol=1e-12)
+
+
 # The priors GPOptions.prior documents (its docstring and docs/bo.md, "Priors"), by
 # hyperparameter: (prior class, its two parameters) as functions of the dimension d. Gamma is
 # (concentration, rate); LogNormal is (loc, scale) of the log.
@@ -210,7 +239,14 @@ def test_warm_start_starts_from_the_given_hyperparameters():
 
 @pytest.mark.parametrize(
     "field, value",
-    [("prior", "rbf"), ("noise_floor", -1.0), ("max_iter", 0), ("ftol", 0.0), ("ftol", math.inf)],
+    [
+        ("prior", "rbf"),
+        ("noise_floor", -1.0),
+        ("max_iter", 0),
+        ("ftol", 0.0),
+        ("ftol", math.inf),
+        ("nu", 2.0),
+    ],
 )
 def test_gp_options_are_checked(field, value):
     with pytest.raises(ValueError, match=field):

@@ -247,6 +247,15 @@ def test_an_opt_in_gp_option_is_written_only_when_on(option, bad):
         config_from_dict(with_("bo.gp", {option: bad}))
 
 
+def test_the_kernels_smoothness_is_written_only_off_the_papers_and_checked():
+    assert "nu" not in config_from_dict(with_("bo.q", 1)).result_fields()["bo"]["gp"]
+    rough = config_from_dict(with_("bo.gp", {"nu": 1.5}))
+    assert rough.result_fields()["bo"]["gp"]["nu"] == 1.5
+    for bad in (2.0, "1.5"):
+        with pytest.raises(ConfigError, match=r"bo\.gp(\.|: )nu"):
+            config_from_dict(with_("bo.gp", {"nu": bad}))
+
+
 def test_a_negative_lower_bound_weight_is_a_config_error():
     with pytest.raises(ConfigError, match="bo.acquisition_options.A"):
         config_from_dict(with_("bo.acquisition_options", {"A": -2.0}))

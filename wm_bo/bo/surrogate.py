@@ -123,6 +123,14 @@ class GPOptions:
             clipped where the quartiles are equal (a plateau); a
             function of the values alone, so a resumed run clips the same. The failure GP of
             ``failure_policy="exclude"`` stays a GP of its labels. Default False.
+        nu: Smoothness of the Matérn kernel: 2.5 (the paper's Matérn-5/2, twice
+            differentiable sample paths), 1.5 (Matérn-3/2, once) or 0.5 (the exponential
+            kernel, continuous only). An objective that is a max of competing parts (the
+            washer's peak over time, whose largest peak changes with the design) has kinks
+            where the part that sets it changes; a rougher kernel need not round them off.
+            The priors stay those of ``prior``. Below 2.5 ``CachedMoments`` evaluates the
+            kernel through its own forward, not its closed form for 5/2 (slower per
+            acquisition call, the same posterior). Default 2.5.
 
     """
 
@@ -134,10 +142,13 @@ class GPOptions:
     input_warping: bool = False
     log_outcome: bool = False
     winsorize: bool = False
+    nu: float = 2.5
 
     def __post_init__(self) -> None:
         if self.prior not in ("none", "gamma", "dim_scaled"):
             raise ValueError(f"prior must be 'none', 'gamma' or 'dim_scaled', got {self.prior!r}")
+        if self.nu not in (0.5, 1.5, 2.5):
+            raise ValueError(f"nu must be 0.5, 1.5 or 2.5, got {self.nu!r}")
         # In standardised units the outputs' variance is 1: a floor of 1 or more leaves the
         # GP nothing to explain (and GPyTorch's noise bounds an empty interval).
         if not (math.isfinite(self.noise_floor) and 0 <= self.noise_floor < 1):
@@ -218,6 +229,9 @@ def _modules(d: int, options: GPOptions) -> tuple[ScaleKernel, GaussianLikelihoo
         # BoTorch returns a bare kernel here; the outputscale stays, as in the paper's model.
         covar = ScaleKernel(get_covar_module_with_dim_scaled_prior(d, use_rbf_kernel=False))
         likelihood = get_gaussian_likelihood_with_lognormal_prior()
+    # BoTorch's builders fix ν = 5/2; GPyTorch's Matérn reads ν at every call, and the priors
+    # (on the lengthscales and outputscale) do not depend on it.
+    covar.base_kernel.nu = options.nu
     initial = max(options.noise_floor * 2, float(likelihood.noise.detach().flatten()[0]))
     likelihood.noise_covar.register_constraint(
         "raw_noise", GreaterThan(options.noise_floor, transform=None, initial_value=initial)
@@ -238,7 +252,7 @@ def build_gp(
         options: GP options; defaults to ``GPOptions()``.
 
     Returns:
-        A ``SingleTaskGP`` with ``ScaleKernel(MaternKernel(nu=2.5, ard_num_dims=d))``,
+        A ``SingleTaskGP`` with ``ScaleKernel(MaternKernel(nu=options.nu, ard_num_dims=d))``,
         ``Normalize(d, bounds)`` inputs (``Warp`` with ``options.input_warping``) and
         ``Standardize(1)`` outputs.
 

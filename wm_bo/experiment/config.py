@@ -297,6 +297,8 @@ class ExperimentConfig:
         for opt_in in ("input_warping", "log_outcome", "winsorize"):
             if not getattr(gp, opt_in):  # absent when off, so that older runs still match
                 del d["bo"]["gp"][opt_in]
+        if gp.nu == GPOptions.nu:  # likewise absent at the paper's Matérn-5/2
+            del d["bo"]["gp"]["nu"]
         return d
 
 
