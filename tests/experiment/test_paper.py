@@ -10,7 +10,10 @@ import pytest
 
 from wm_bo.cli import main
 from wm_bo.design_space import SUBSETS
+from wm_bo.experiment.config import load_config
 from wm_bo.experiment.paper import FIGURES, FOLLOWUP, PAPER_RESULTS, STUDIES, reproduce
+from wm_bo.experiment.records import RunSummary
+from wm_bo.experiment.runner import BEST_TIMESERIES, STANDARD_TIMESERIES, restore_timeseries
 from wm_bo.experiment.store import RunMismatchError, read_history
 from wm_bo.experiment.sweep import run_sweep
 from wm_bo.washer.simulate import SimulationSettings
@@ -200,17 +203,30 @@ def test_a_reproduction_committed_without_its_time_series_reruns_and_restores_th
         pd.testing.assert_frame_equal(pd.read_csv(copy / rel), series)
 
 
-def test_a_time_series_that_does_not_reproduce_its_run_is_refused(tiny_paper, tmp_path):
-    """A re-simulated best design whose objective is not the recorded one (another model or
-    MuJoCo build) is an error naming the file, and no series of another model is left."""
+@pytest.mark.parametrize("point", ["best", "standard", "standard failed"])
+def test_a_time_series_that_does_not_reproduce_its_run_is_refused(tiny_paper, tmp_path, point):
+    """A re-simulated design whose objective is not the recorded one (another model or
+    MuJoCo build) is an error naming the file, and nothing is written for it; a recorded
+    failure is not checked (a fault records one for a design that simulates)."""
     out, _, configs = tiny_paper
-    copy = tmp_path / "paper"
-    shutil.copytree(out, copy)
-    run = copy / STUDIES["case1"]["EI"]
+    run = tmp_path / "run"
+    shutil.copytree(out / STUDIES["case1"]["EI"], run)
+    config = load_config(configs / f"{STUDIES['case1']['EI']}.toml")
     summary = json.loads((run / "summary.json").read_text())
-    summary["best"]["objective_mm"] += 0.01
+    key, name = ("best", BEST_TIMESERIES) if point == "best" else ("standard", STANDARD_TIMESERIES)
+    kept = pd.read_csv(run / name)
+    for series in (BEST_TIMESERIES, STANDARD_TIMESERIES):
+        (run / series).unlink()
+    if point == "standard failed":
+        summary[key]["objective_mm"] = None
+    else:
+        summary[key]["objective_mm"] += 0.01
     (run / "summary.json").write_text(json.dumps(summary))
-    (run / "best_timeseries.csv").unlink()
-    with pytest.raises(RunMismatchError, match="best_timeseries.csv gives an objective of"):
-        reproduce(copy, configs_dir=configs, workers=2, duration=2.0, progress=False)
-    assert not (run / "best_timeseries.csv").exists()
+    edited = RunSummary.from_json(run / "summary.json")
+    if point == "standard failed":
+        assert restore_timeseries(config, run, edited) == [STANDARD_TIMESERIES, BEST_TIMESERIES]
+        pd.testing.assert_frame_equal(pd.read_csv(run / name), kept)
+        return
+    with pytest.raises(RunMismatchError, match=f"the design of {name} re-simulated gives an"):
+        restore_timeseries(config, run, edited)
+    assert not (run / name).exists() and not list(run.glob("*.tmp"))

@@ -20,6 +20,7 @@ resumed run's history equals an uninterrupted one's (timing columns aside).
 from __future__ import annotations
 
 import math
+import os
 import platform
 import time
 from collections import deque
@@ -386,11 +387,25 @@ def _infill(
     )
 
 
-def _resimulate(config: ExperimentConfig, design: dict[str, float], path: Path) -> SimulationResult:
-    """Simulate ``design`` with the run's settings and write its time series to ``path``."""
+def _simulated(config: ExperimentConfig, design: dict[str, float]) -> SimulationResult:
+    """``design`` simulated with the run's settings, its time series kept."""
     result = simulate(design, config.params, config.simulation.settings())
     assert result.timeseries is not None  # simulate() returns it unless told not to
-    result.timeseries.to_csv(path, index=False)
+    return result
+
+
+def _write_series(result: SimulationResult, path: Path) -> None:
+    """Write a result's time series to ``path`` whole or not at all (a temporary, renamed)."""
+    assert result.timeseries is not None
+    tmp = path.with_name(path.name + ".tmp")
+    result.timeseries.to_csv(tmp, index=False)
+    os.replace(tmp, path)
+
+
+def _resimulate(config: ExperimentConfig, design: dict[str, float], path: Path) -> SimulationResult:
+    """Simulate ``design`` with the run's settings and write its time series to ``path``."""
+    result = _simulated(config, design)
+    _write_series(result, path)
     return result
 
 
@@ -402,7 +417,9 @@ def restore_timeseries(
     The committed ``results/`` folders leave them out (tens of MB); a figure of the standard
     against the optimum needs them. They are re-simulated from the summary's designs with the
     run's settings: the same numbers :func:`finish` wrote, since the simulation is
-    deterministic.
+    deterministic. Where the run recorded an objective, the re-simulation must give it; a
+    recorded failure (NaN) is not checked, since a fault (a timeout, a lost worker) records one
+    for a design that simulates.
 
     Args:
         config: The run's config.
@@ -413,8 +430,8 @@ def restore_timeseries(
         The names of the files written (none when both were there).
 
     Raises:
-        RunMismatchError: if a re-simulated design's objective is not the one the run
-            recorded (another model or MuJoCo build); its series is not kept.
+        RunMismatchError: if a re-simulated design does not give the objective the run
+            recorded (another model or MuJoCo build); nothing is written for it.
 
     """
     out_dir = Path(out_dir)
@@ -431,28 +448,42 @@ def restore_timeseries(
         if point is None or (out_dir / name).exists():
             continue
         design, recorded = point
-        result = _resimulate(config, design, out_dir / name)
-        if not _same_objective(result.objective_mm, recorded):
-            (out_dir / name).unlink()
-            raise RunMismatchError(
-                f"{out_dir}: the time series re-simulated for {name} gives an objective of "
-                f"{result.objective_mm:.6g} mm where the run recorded {recorded:.6g} mm, so "
-                "this model or MuJoCo build does not reproduce the run; allowed: a folder made "
-                "by this version (remove it, or its run folder, to make it again)"
+        result = _simulated(config, design)
+        if not _reproduces(result.objective_mm, recorded):
+            got = (
+                "a failed simulation"
+                if math.isnan(result.objective_mm)
+                else (f"an objective of {result.objective_mm:.6g} mm")
             )
+            raise RunMismatchError(
+                f"{out_dir}: the design of {name} re-simulated gives {got} where the run "
+                f"recorded {recorded:.6g} mm, so this model or MuJoCo build does not reproduce "
+                "the run; allowed: a folder made by this version (remove it, or its run "
+                "folder, to make it again)"
+            )
+        _write_series(result, out_dir / name)
         written.append(name)
     return written
 
 
-def _same_objective(a: float, b: float) -> bool:
-    """Whether a re-simulation's objective is the recorded one (both NaN: both failed).
+def _reproduces(simulated: float, recorded: float) -> bool:
+    """Whether a re-simulation's objective is the one a run recorded.
 
     The simulation is deterministic, so any difference beyond the last few bits (another
     MuJoCo build's rounding) means another model.
+
+    Args:
+        simulated: The re-simulation's objective (mm); NaN if it failed.
+        recorded: The run's (mm); NaN for a failed evaluation, which is not checked (a fault
+            records one for a design that simulates).
+
+    Returns:
+        True if ``recorded`` is NaN or ``simulated`` equals it to 1e-9 relative.
+
     """
-    if math.isnan(a) or math.isnan(b):
-        return math.isnan(a) and math.isnan(b)
-    return math.isclose(a, b, rel_tol=1e-9, abs_tol=0.0)
+    if math.isnan(recorded):
+        return True
+    return not math.isnan(simulated) and math.isclose(simulated, recorded, rel_tol=1e-9)
 
 
 def finish(
