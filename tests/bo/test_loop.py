@@ -402,6 +402,8 @@ def test_winsorize_clips_at_tukeys_fence_per_output_and_keeps_failures():
     # leave the GP one value.
     plateau = torch.tensor([0.0] * 10 + [1.0, 2.0], dtype=torch.float64)
     assert torch.equal(_winsorized(plateau), plateau)
+    # A composite's incumbent above the plateau still fences it, as with any spread.
+    assert _winsorized(plateau, floor=1.5).tolist() == [0.0] * 10 + [1.0, 1.5]
     # A composite's best row (max 1.0) keeps its outputs: no fence below the incumbent.
     Y = torch.tensor(
         [[1.0, 0.9], [0.1, 5.0], [0.1, 5.1], [0.2, 5.2], [0.1, 5.3]], dtype=torch.float64

@@ -762,7 +762,8 @@ def _winsorized(values: Tensor, floor: float | None = None) -> Tensor:
     Returns:
         The same shape: each finite value ``min(v, q3 + 1.5 (q3 - q1))``, with ``q1`` the
         nearest value at or below the 25th percentile and ``q3`` the nearest at or above the
-        75th (Ax's ``_get_tukey_cutoffs``); unclipped where ``q1 == q3``.
+        75th (Ax's ``_get_tukey_cutoffs``); unclipped where ``q1 == q3`` (and no ``floor``
+        lies above them). Only exact equality counts: a tiny spread is a tight fence.
 
     """
     if values.dim() == 2:
@@ -773,10 +774,11 @@ def _winsorized(values: Tensor, floor: float | None = None) -> Tensor:
     kept = values[finite]
     q1 = torch.quantile(kept, 0.25, interpolation="lower")
     q3 = torch.quantile(kept, 0.75, interpolation="higher")
-    if q3 == q1:
+    if q3 == q1 and (floor is None or floor <= q3):
         # No spread to set a fence by (most values equal, a plateau): Tukey's fence would be
         # that value, and clipping at it would flatten every value above it (a plateau at the
-        # minimum would leave the GP nothing but one value). Ax clips there; we do not.
+        # minimum would leave the GP nothing but one value). Ax clips there; we do not. A
+        # composite's floor above the plateau still sets the fence, as with any spread.
         return values
     fence = q3 + 1.5 * (q3 - q1)
     if floor is not None:
