@@ -3,16 +3,16 @@
 Reads a study folder's ``runs.csv`` (each run's wall time) and, for the washer problems, the
 runs' ``history.csv`` (each evaluation's ``sim_time_s``); prints per problem and method the
 median run time and its split, then per seed the run time of the whole study and of the set
-of runs that issue 11 asks the committed study to hold, with the lower bound on 2 cores (the
-run time over 2: both cores busy all along, no gap between runs).
+of runs that issue 11 asks the committed study to hold, with the least wall time on 2 cores
+(the run time over 2: both cores busy all along, no gap between runs).
 
     .venv/bin/python experiments/study_time.py results/study [--out results/study_time.txt]
 
 The committed runs' wall times are those of the pieces the study was run in, some beside
-other work on the same machine (``README.md`` says which); ``--rerun`` takes, for the runs a
-from-scratch rerun on an idle machine made again (the same final best; its ``runs.csv``,
-``results/study_rerun/runs_seed0.csv``), the rerun's time over the committed one of seed 0 as
-a factor on every seed's time of that method.
+other work on the same machine (``README.md`` says which). So a washer run whose simulations
+took over ``CONTENDED`` times longer per evaluation than the study's pace (the median of its
+problem's simulation-only runs: random search, the LHS, the GA, CMA-ES) is taken at that pace,
+all of its time scaled alike; the per-seed table shows the totals as run too.
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ from pathlib import Path
 import pandas as pd
 
 from wm_bo.experiment.paper import code_version
+from wm_bo.experiment.problems import WASHER_PROBLEMS
 
 REQUIRED = {
     # Issue 11, item 6 (and item 2's method list for the 9-DV washer).
@@ -46,42 +47,47 @@ GOALS = {
 }
 """The runs the issue's goals are measured on: wm-bo's best method per problem."""
 PEERS_WITH_MODELS = ("ax_default", "botorch_qlognei")
+SIMULATION_ONLY = ("random", "lhs", "ga_direct", "cma_es")
+"""Washer methods whose run time is their simulations (no model): the study's pace."""
+CONTENDED = 1.25
+"""A washer run simulating this many times slower per evaluation than the study's pace
+shared the machine with other work (the pieces' runs scatter by less, ``README.md``)."""
 
 
 def sim_seconds(study: Path, run_dir: str) -> float:
-    """The summed ``sim_time_s`` of a run's history (0 for a test function's run)."""
+    """The summed ``sim_time_s`` of a run's history (a test function's: its evaluations')."""
     history = pd.read_csv(study / run_dir / "history.csv", usecols=lambda c: c == "sim_time_s")
     return float(history["sim_time_s"].sum()) if "sim_time_s" in history else 0.0
 
 
 def main() -> None:
+    """Print (and with ``--out`` write) the tables."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("study", type=Path)
-    parser.add_argument("--rerun", type=Path, help="a rerun's runs_seed0.csv")
     parser.add_argument("--out", type=Path)
     args = parser.parse_args()
     runs = pd.read_csv(args.study / "runs.csv")
     runs["sim_s"] = [sim_seconds(args.study, d) for d in runs.run_dir]
-    if args.rerun is not None:
-        # Per method, the rerun's time over the committed one of the same run, applied to all
-        # its seeds (the rerun's runs are seed 0 only).
-        # Only where the rerun made the same run (the same final best): runs made again later
-        # with other code keep their own times.
-        rerun = pd.read_csv(args.rerun).set_index(["problem", "method"])
-        seed0 = runs[runs.seed == 0].set_index(["problem", "method"])
-        both = pd.merge(rerun, seed0, left_index=True, right_index=True, suffixes=("_rerun", ""))
-        both = both[(both.final_best_rerun - both.final_best).abs() < 1e-12]
-        factor = both.wall_time_s_rerun / both.wall_time_s
-        key = list(zip(runs.problem, runs.method, strict=True))
-        scale = pd.Series([factor.get(k, 1.0) for k in key], index=runs.index)
-        runs["wall_time_s"] *= scale
-        runs["sim_s"] *= scale
+    runs["as_run_s"] = runs.wall_time_s
+    washer = runs.problem.isin(list(WASHER_PROBLEMS))
+    per_eval = runs.sim_s / runs.n_evaluations
+    # The study's own pace: the median simulation time per evaluation of its runs that do
+    # nothing but simulate, per problem.
+    plain = washer & runs.method.isin(SIMULATION_ONLY)
+    reference = per_eval[plain].groupby(runs.problem[plain]).median()
+    pace = per_eval[washer] / runs.problem[washer].map(reference)
+    # A run that simulated far slower than that shared the machine with other work: taken at
+    # the study's pace, all of its time alike. Others as they ran.
+    scale = (1 / pace).where(pace > CONTENDED, 1.0)
+    runs.loc[washer, "wall_time_s"] *= scale
+    runs.loc[washer, "sim_s"] *= scale
     runs["other_s"] = runs.wall_time_s - runs.sim_s
     seeds = runs.seed.nunique()
     lines = [
-        f"experiments/study_time.py {args.study}"
-        + (f" --rerun {args.rerun}" if args.rerun else "")
-        + f": {len(runs)} runs, {seeds} seeds",
+        f"experiments/study_time.py {args.study}: {len(runs)} runs, {seeds} seeds; "
+        f"{int((scale < 1).sum())} washer runs at over {CONTENDED:g} times the study's "
+        f"simulation time per evaluation taken at its pace: "
+        + ", ".join(f"{m} {n}" for m, n in runs.method[washer][scale < 1].value_counts().items()),
         f"code: {code_version()}",
         "",
         "per run, median s: wall = simulations + the rest (the method's own model, "
@@ -96,36 +102,37 @@ def main() -> None:
         )
 
     def chosen(table: dict[str, list[str]]) -> pd.Series:
+        """Which runs are of a method ``table`` lists for their problem."""
         return pd.Series(
             [m in table.get(p, ()) for p, m in zip(runs.problem, runs.method, strict=True)],
             index=runs.index,
         )
 
     required, goals = chosen(REQUIRED), chosen(GOALS)
+    base = required | goals
     peers = runs.method.isin(PEERS_WITH_MODELS)
+    # (runs, seconds) per part: whole runs' wall times, or one part of each run's time.
     parts = {
-        "the whole study": runs.index == runs.index,
-        "the runs the issue asks for": required,
-        "those and wm-bo's best per problem": required | goals,
-        "  of which: simulations": None,
-        "  of which: Ax's and plain BoTorch's own time": None,
+        "the whole study": (pd.Series(True, index=runs.index), "wall_time_s"),
+        "the runs the issue asks for": (required, "wall_time_s"),
+        "those and wm-bo's best per problem": (base, "wall_time_s"),
+        "  of which: simulations": (base, "sim_s"),
+        "  of which: Ax's and plain BoTorch's own time": (base & peers, "other_s"),
     }
     lines += [
         "",
-        "per seed, s of run time (all runs' wall times summed, over the seeds); on 2 cores at "
-        "best half of it, so the study's least wall time is that times the seeds",
-        f"  {'runs':<46} {'runs/seed':>9} {'run s/seed':>10} {'2 cores, h':>10}",
+        "per seed, s of run time (all runs' wall times summed, over the seeds; 'as run': "
+        "without the scaling); on 2 cores at best half of it, so the study's least wall time "
+        "is that times the seeds",
+        f"  {'runs':<46} {'runs/seed':>9} {'run s/seed':>10} {'2 cores, h':>10} {'as run, h':>10}",
     ]
-    base = required | goals
-    for name, mask in parts.items():
-        if name.endswith("simulations"):
-            total, n = runs.sim_s[base].sum(), base.sum()
-        elif name.endswith("own time"):
-            total, n = runs.other_s[base & peers].sum(), (base & peers).sum()
-        else:
-            total, n = runs.wall_time_s[mask].sum(), mask.sum()
+    for name, (mask, column) in parts.items():
+        total = runs[column][mask].sum()
+        as_run = runs.as_run_s[mask].sum() if column == "wall_time_s" else None
         lines.append(
-            f"  {name:<46} {n / seeds:>9.0f} {total / seeds:>10.0f} {total / 2 / 3600:>10.2f}"
+            f"  {name:<46} {mask.sum() / seeds:>9.0f} {total / seeds:>10.0f} "
+            f"{total / 2 / 3600:>10.2f} "
+            + (f"{as_run / 2 / 3600:>10.2f}" if as_run is not None else f"{'':>10}")
         )
     text = "\n".join(lines) + "\n"
     print(text, end="")
