@@ -11,7 +11,7 @@
    serial, for the pool and for Dask.
 2. **Dask's overhead per evaluation**, 1 Dask worker against serial, *interleaved*: serial,
    a 1-worker process pool and the Dask worker stay open, and each of ``--rounds`` rounds
-   runs ``--round-size`` evaluations on each, in an order rotating from round to round; the
+   runs ``--round-size`` evaluations on each, the rounds cycling through the six orders; the
    end-to-end overhead is the median over rounds of Dask's wall time over serial's, minus 1,
    with a bootstrap interval (the host's speed drifts by tens of % within minutes, more than
    the overhead sought, so evaluators timed minutes apart cannot be compared, and even
@@ -58,6 +58,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import itertools
 import math
 import multiprocessing
 import statistics
@@ -174,37 +175,58 @@ def bare_s(workers: int, jobs: int, duration: float) -> tuple[float, float]:
     return elapsed, sum(busy)
 
 
-def paired_overhead(rounds: int, batch: int, duration: float) -> dict[str, dict[str, float]]:
+@dataclasses.dataclass(frozen=True)
+class Paired:
+    """Part 2's end-to-end measure.
+
+    Attributes:
+        ratios: Per pair (``"dask/serial"``, ``"process/serial"``, ``"dask/process"``): the
+            median over rounds of the first's wall time over the second's, minus 1, and its
+            95 % percentile bootstrap interval, ``(median, low, high)``.
+        stolen_s: The median time per evaluation that the evaluating thread spent off the
+            CPU (wall minus thread CPU time in the task), Dask's minus serial's.
+        rounds: One row per round and evaluator: ``round``, ``position`` in the round's
+            order, ``evaluator``, ``wall_s``.
+
+    """
+
+    ratios: dict[str, tuple[float, float, float]]
+    stolen_s: float
+    rounds: pd.DataFrame
+
+
+def paired_overhead(rounds: int, batch: int, duration: float) -> Paired:
     """Dask's overhead end to end, measured in interleaved rounds on the same clock.
 
     A 1-worker Dask ``LocalCluster``, a 1-worker process pool and the serial evaluator stay
-    open side by side; each round runs ``batch`` evaluations on each, in an order that
-    rotates from round to round. The host's speed drifts by tens of % within minutes (noisy
+    open side by side; each round runs ``batch`` evaluations on each, the rounds cycling
+    through all six orders of the three, so that no pair always runs in one order and none
+    always follows another. The host's speed drifts by tens of % within minutes (noisy
     neighbours on a shared machine), so two runs minutes apart differ by more than the
     overhead sought; a round's three parts are seconds apart. The process pool separates
-    what any evaluator that simulates in another process costs (the result's way back, a
-    process of its own on the cores) from what Dask adds to that (its scheduler, its event
-    loop beside the evaluation).
+    what any evaluator that simulates in another process costs from what Dask adds to that
+    (its scheduler, its event loop beside the evaluation). The serial evaluator shares this
+    process with the ``LocalCluster``'s scheduler (in a thread here) and the pool's driver
+    threads, as a run with those evaluators would not: Dask against the pool is the cleaner
+    comparison.
 
     Args:
-        rounds: Number of rounds.
-        batch: Evaluations per evaluator per round (each keeps two in flight, as in a run).
+        rounds: Number of rounds (a multiple of 6 gives every order equally often).
+        batch: Evaluations per evaluator per round (the Dask evaluator keeps two in flight
+            per worker, the pool one, serial one).
         duration: Simulated spin-up (s) of each evaluation.
 
     Returns:
-        Per pair ``"dask/serial"``, ``"process/serial"`` and ``"dask/process"``: ``median``,
-        the per-round ratio of the first's wall time to the second's, minus 1, with
-        ``ci_low`` and ``ci_high``, its 95 % percentile bootstrap interval (over rounds);
-        and under ``"stolen"``, ``s``: the median time per evaluation that the evaluating
-        thread spent off the CPU (wall minus thread CPU time in the task), Dask's minus
-        serial's.
+        The pairwise ratios, the off-CPU time and every round's wall times.
 
     """
     fn = partial(stamped, duration=duration)
     designs = [nominal_design()] * batch
     names = ("serial", "process", "dask")
+    orders = list(itertools.permutations(names))
     walls: dict[str, list[float]] = {name: [] for name in names}
     off_cpu: dict[str, list[float]] = {name: [] for name in names}
+    rows: list[dict[str, Any]] = []
     with (
         make_evaluator("serial") as serial,
         make_evaluator("process", 1) as process,
@@ -214,25 +236,22 @@ def paired_overhead(rounds: int, batch: int, duration: float) -> dict[str, dict[
         list(process.imap(fn, designs[:1]))  # start the workers
         list(dask.imap(fn, designs[:1]))
         for i in range(rounds):
-            for name in names[i % 3 :] + names[: i % 3]:
+            for position, name in enumerate(orders[i % len(orders)]):
                 start = time.perf_counter()
                 results = list(evaluators[name].imap(fn, designs))
-                walls[name].append(time.perf_counter() - start)
+                wall = time.perf_counter() - start
+                walls[name].append(wall)
                 off_cpu[name] += [busy - cpu for _, busy, cpu in results]
-    out: dict[str, dict[str, float]] = {}
+                rows.append({"round": i, "position": position, "evaluator": name, "wall_s": wall})
+    ratios: dict[str, tuple[float, float, float]] = {}
     for a, b in (("dask", "serial"), ("process", "serial"), ("dask", "process")):
         r = np.asarray(walls[a]) / np.asarray(walls[b]) - 1
         ci = scipy.stats.bootstrap(
             (r,), np.median, method="percentile", n_resamples=10_000, rng=np.random.default_rng(0)
         ).confidence_interval
-        out[f"{a}/{b}"] = {
-            "median": float(np.median(r)),
-            "ci_low": float(ci.low),
-            "ci_high": float(ci.high),
-        }
+        ratios[f"{a}/{b}"] = (float(np.median(r)), float(ci.low), float(ci.high))
     stolen = statistics.median(off_cpu["dask"]) - statistics.median(off_cpu["serial"])
-    out["stolen"] = {"s": stolen}
-    return out
+    return Paired(ratios, stolen, pd.DataFrame(rows))
 
 
 def noop_round_trip_s(repeats: int = 50) -> float:
@@ -517,14 +536,12 @@ def main() -> None:
     o = gap[("dask", 1)]
     noop = noop_round_trip_s()
     paired = paired_overhead(args.rounds, args.round_size, args.duration)
-    stolen = paired["stolen"]["s"]
+    stolen = paired.stolen_s
+    paired.rounds.to_csv(args.out / "paired_rounds.csv", index=False)
 
     def pair(key: str) -> str:
-        p = paired[key]
-        return (
-            f"{100 * p['median']:+.1f} % (95 % CI {100 * p['ci_low']:+.1f} to "
-            f"{100 * p['ci_high']:+.1f} %)"
-        )
+        median, low, high = paired.ratios[key]
+        return f"{100 * median:+.1f} % (95 % CI {100 * low:+.1f} to {100 * high:+.1f} %)"
 
     say(
         f"\n2. Dask overhead per evaluation, 1 worker against serial. Directly: the worker's "
@@ -533,7 +550,8 @@ def main() -> None:
         f"(Dask's threads taking the GIL) = {100 * (o + stolen) / per_eval:.1f} % of one "
         f"evaluation ({per_eval:.3f} s). End to end, interleaved in {args.rounds} rounds of "
         f"{args.round_size} evaluations on each of serial, a 1-worker process pool and 1 Dask "
-        f"worker (median of the per-round wall-time ratios): Dask against serial "
+        f"worker, every order of the three alike (median of the per-round wall-time ratios; "
+        f"serial shares its process with the cluster's scheduler): Dask against serial "
         f"{pair('dask/serial')}; the process pool against serial {pair('process/serial')}; "
         f"Dask against the process pool {pair('dask/process')}. Empty-task round trip "
         f"{noop * 1e3:.1f} ms"
