@@ -12,6 +12,9 @@ study's test functions (``wm_bo.experiment.problems.TEST_FUNCTIONS``, their budg
 seeds the study does not use (``--seeds``, default 100-109), so that no choice is made on the
 seeds that judge it; log f only where f > 0 (not on Hartmann-6). Writes ``--out`` (one
 table: median and quartiles of the final regret per function and variant, then every run's).
+The last variants ask whether one wm-bo method can lead on every test function: LogEI after
+the small LHS (which finds Hartmann-6's global minimum where LB after the study's LHS stops in
+its second-best one), with the centre first and the clipping or log f that take Levy-9.
 A one-off experiment, not a study method.
 
     .venv/bin/python experiments/centre_and_log.py --out results/centre_and_log.txt --jobs 2 \
@@ -19,11 +22,11 @@ A one-off experiment, not a study method.
     .venv/bin/python experiments/centre_and_log.py --out results/centre_and_wins.txt --jobs 2 \
         --variants lb_wins lb_wins_centre
 
-About 10 and 7 min on 2 cores (140 and 80 runs, Levy's 80 evaluations ~15 s each).
-
     .venv/bin/python experiments/centre_and_log.py --out results/one_method.txt --jobs 2 \
         --variants logei_small_centre logei_small_wins_centre logei_small_logy_centre \
         lb_small_wins_centre
+
+About 10, 7 and 25 min on 2 cores (140, 80 and 190 runs; Levy's 80 evaluations ~15 s each).
 """
 
 from __future__ import annotations
@@ -49,17 +52,22 @@ FUNCTIONS = ("levy9", "levy9s", "hartmann6", "branin")
 
 @dataclass(frozen=True)
 class Variant:
-    """One variant: where it starts, its GP, its acquisition and its initial design's size."""
+    """One variant: where it starts, its GP, its acquisition and its initial design's size.
+
+    Attributes:
+        centre: The box centre as the first point (Ax's default's first point).
+        gp: ``GPOptions`` fields.
+        acquisition: ``"lb"`` (A = 2, the paper's) or ``"logei"``.
+        small: An LHS of ``small_init_size(d)`` = max(5, d + 1) points instead of the
+            study's, the rest of the same budget as infills (the study's
+            ``wmbo_logei_small``).
+
+    """
 
     centre: bool = False
-    """The box centre as the first point (Ax's default's first point)."""
-    gp: dict[str, bool] = field(default_factory=dict)
-    """``GPOptions`` fields."""
+    gp: dict[str, bool] = field(default_factory=dict, hash=False)
     acquisition: str = "lb"
-    """``"lb"`` (A = 2, the paper's) or ``"logei"``."""
     small: bool = False
-    """An LHS of ``small_init_size(d)`` = max(5, d + 1) points instead of the study's, the
-    rest of the same budget as infills (the study's ``wmbo_logei_small``)."""
 
 
 VARIANTS: dict[str, Variant] = {
@@ -101,8 +109,8 @@ def run_one(task: tuple[str, str, int]) -> tuple[str, str, int, float]:
     fn = factory()
     lower, upper = fn.bounds[0].double(), fn.bounds[1].double()
     d = lower.numel()
-    variant_ = VARIANTS[variant]
-    if variant_.small:
+    spec = VARIANTS[variant]
+    if spec.small:
         n_init, n_iter = small_init_size(d), n_init + n_iter - small_init_size(d)
 
     def f(U: torch.Tensor) -> torch.Tensor:
@@ -113,11 +121,11 @@ def run_one(task: tuple[str, str, int]) -> tuple[str, str, int, float]:
         torch.stack([torch.zeros(d), torch.ones(d)]).double(),
         n_init=n_init,
         n_iter=n_iter,
-        acquisition=variant_.acquisition,
-        acq_options={"A": 2.0} if variant_.acquisition == "lb" else None,
+        acquisition=spec.acquisition,
+        acq_options={"A": 2.0} if spec.acquisition == "lb" else None,
         seed=seed,
-        X_init=torch.full((1, d), 0.5, dtype=torch.float64) if variant_.centre else None,
-        gp_options=variant_.gp or None,
+        X_init=torch.full((1, d), 0.5, dtype=torch.float64) if spec.centre else None,
+        gp_options=spec.gp or None,
     )
     best = float(torch.nan_to_num(result.y, nan=float("inf")).min())
     return function, variant, seed, best - float(fn.optimal_value)
