@@ -25,8 +25,11 @@ A one-off experiment, not a study method.
     .venv/bin/python experiments/centre_and_log.py --out results/one_method.txt --jobs 2 \
         --variants logei_small_centre logei_small_wins_centre logei_small_logy_centre \
         lb_small_wins_centre
+    .venv/bin/python experiments/centre_and_log.py --out results/one_method_tr.txt --jobs 2 \
+        --variants logei_tr_centre logei_tr_wins_centre
 
-About 10, 7 and 25 min on 2 cores (140, 80 and 190 runs; Levy's 80 evaluations ~15 s each).
+About 10, 7, 18 and 10 min on 2 cores (140, 80, 150 and 80 runs; Levy's 80 evaluations
+~15 s each).
 """
 
 from __future__ import annotations
@@ -61,6 +64,8 @@ class Variant:
         small: An LHS of ``small_init_size(d)`` = max(5, d + 1) points instead of the
             study's, the rest of the same budget as infills (the study's
             ``wmbo_logei_small``).
+        trust_region: The acquisition maximised in a TuRBO-1 trust region (the study's
+            ``wmbo_logei_tr``, with ``small``).
 
     """
 
@@ -68,6 +73,7 @@ class Variant:
     gp: dict[str, bool] = field(default_factory=dict, hash=False)
     acquisition: str = "lb"
     small: bool = False
+    trust_region: bool = False
 
 
 VARIANTS: dict[str, Variant] = {
@@ -90,6 +96,12 @@ VARIANTS: dict[str, Variant] = {
         centre=True, gp={"log_outcome": True}, acquisition="logei", small=True
     ),
     "lb_small_wins_centre": Variant(centre=True, gp={"winsorize": True}, small=True),
+    # The same in the trust region (the study's wmbo_logei_tr, wm-bo's best on Branin and
+    # Hartmann-6), whose box starts around the centre's basin.
+    "logei_tr_centre": Variant(centre=True, acquisition="logei", small=True, trust_region=True),
+    "logei_tr_wins_centre": Variant(
+        centre=True, gp={"winsorize": True}, acquisition="logei", small=True, trust_region=True
+    ),
 }
 POSITIVE = frozenset({"levy9", "levy9s", "branin"})
 """The functions > 0 over their box: log f exists (Hartmann-6 is negative, its optimum -3.32)."""
@@ -126,6 +138,7 @@ def run_one(task: tuple[str, str, int]) -> tuple[str, str, int, float]:
         seed=seed,
         X_init=torch.full((1, d), 0.5, dtype=torch.float64) if spec.centre else None,
         gp_options=spec.gp or None,
+        trust_region=spec.trust_region or None,
     )
     best = float(torch.nan_to_num(result.y, nan=float("inf")).min())
     return function, variant, seed, best - float(fn.optimal_value)
