@@ -88,6 +88,19 @@ def test_the_centred_method_starts_at_the_box_centre_then_the_seeds_lhs(tmp_path
         wmbo_config(washer, method, 0)
 
 
+def test_the_centred_trust_region_method_starts_at_the_centre_then_its_small_lhs(tmp_path):
+    method = METHODS["wmbo_logei_tr_centre_wins"]
+    run_one(BRANIN, method, 5, tmp_path, NO_GUARD)
+    h = read_history(tmp_path / "history.csv")
+    initial = h.loc[h["phase"] == "initial", ["u_x1", "u_x2"]].to_numpy()
+    small = initial_design(5, 2, 5)  # max(5, d + 1) points, not the problem's 4
+    assert np.array_equal(initial[0], [0.5, 0.5]) and np.array_equal(initial[1:], small[1:])
+    assert len(h) == BRANIN.budget
+    fingerprint = method.fingerprint()
+    assert fingerprint["trust_region"] is True and fingerprint["small_init"] is True
+    assert fingerprint["centre"] is True and fingerprint["gp_options"] == {"winsorize": True}
+
+
 def test_wmbo_on_the_washer_is_an_optimize_run(tmp_path):
     problem = builtin_problem("washer_5dv").with_budget(3, 1).with_duration(3.0)
     run_one(problem, METHODS["wmbo_lb"], 1, tmp_path, NO_GUARD)
