@@ -39,13 +39,12 @@ REQUIRED = {
 }
 """The runs issue 11 asks the committed study to hold."""
 GOALS = {
-    # The methods the goals are judged by: wm-bo's best on each problem.
+    # The methods the goals are judged by: wm-bo's best on the 9-DV washer, and the one that
+    # is at or below every peer on every test function.
     "washer_9dv": ["wmbo_logei_tr_2lhs"],
-    "branin": ["wmbo_logei_tr", "wmbo_lb_centre_logy"],
-    "hartmann6": ["wmbo_logei_tr"],
-    "levy9": ["wmbo_lb_centre_logy"],
+    **{f: ["wmbo_logei_tr_centre_wins"] for f in ("branin", "hartmann6", "levy9")},
 }
-"""The runs the issue's goals are measured on: wm-bo's best method per problem."""
+"""The runs the issue's goals are measured on."""
 PEERS_WITH_MODELS = ("ax_default", "botorch_qlognei")
 SIMULATION_ONLY = ("random", "lhs", "ga_direct", "cma_es")
 """Washer methods whose run time is their simulations (no model): the study's pace."""
