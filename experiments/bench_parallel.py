@@ -539,6 +539,12 @@ def main() -> None:
     stolen = paired.stolen_s
     paired.rounds.to_csv(args.out / "paired_rounds.csv", index=False)
 
+    orders = (
+        "every order of the three alike"
+        if args.rounds % 6 == 0
+        else "the six orders cycled, not all alike (rounds not a multiple of 6)"
+    )
+
     def pair(key: str) -> str:
         median, low, high = paired.ratios[key]
         return f"{100 * median:+.1f} % (95 % CI {100 * low:+.1f} to {100 * high:+.1f} %)"
@@ -550,7 +556,7 @@ def main() -> None:
         f"(Dask's threads taking the GIL) = {100 * (o + stolen) / per_eval:.1f} % of one "
         f"evaluation ({per_eval:.3f} s). End to end, interleaved in {args.rounds} rounds of "
         f"{args.round_size} evaluations on each of serial, a 1-worker process pool and 1 Dask "
-        f"worker, every order of the three alike (median of the per-round wall-time ratios; "
+        f"worker, {orders} (median of the per-round wall-time ratios; "
         f"serial shares its process with the cluster's scheduler): Dask against serial "
         f"{pair('dask/serial')}; the process pool against serial {pair('process/serial')}; "
         f"Dask against the process pool {pair('dask/process')}. Empty-task round trip "

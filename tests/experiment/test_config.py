@@ -249,6 +249,8 @@ def test_an_opt_in_gp_option_is_written_only_when_on(option, bad):
 
 def test_the_kernels_smoothness_is_written_only_off_the_papers_and_checked():
     assert "nu" not in config_from_dict(with_("bo.q", 1)).result_fields()["bo"]["gp"]
+    # Asked for by name, the paper's 2.5 matches the runs made before the option too.
+    assert "nu" not in config_from_dict(with_("bo.gp", {"nu": 2.5})).result_fields()["bo"]["gp"]
     rough = config_from_dict(with_("bo.gp", {"nu": 1.5}))
     assert rough.result_fields()["bo"]["gp"]["nu"] == 1.5
     for bad in (2.0, "1.5"):

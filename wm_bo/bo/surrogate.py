@@ -1,4 +1,4 @@
-"""Gaussian-process surrogate: ARD Matérn-5/2 ``SingleTaskGP`` (MATLAB ``fitrgp``).
+"""Gaussian-process surrogate: ARD Matérn ``SingleTaskGP`` (5/2 by default, MATLAB ``fitrgp``).
 
 The GP models the objective as given (minimisation); acquisitions take care of the sign.
 
@@ -220,7 +220,7 @@ class FittedGP:
 def _modules(d: int, options: GPOptions) -> tuple[ScaleKernel, GaussianLikelihood]:
     """Build the covariance module and likelihood for a prior choice."""
     if options.prior == "none":
-        covar = ScaleKernel(MaternKernel(nu=2.5, ard_num_dims=d))
+        covar = ScaleKernel(MaternKernel(nu=options.nu, ard_num_dims=d))
         likelihood = GaussianLikelihood()
     elif options.prior == "gamma":
         covar = get_matern_kernel_with_gamma_prior(ard_num_dims=d)
@@ -230,7 +230,7 @@ def _modules(d: int, options: GPOptions) -> tuple[ScaleKernel, GaussianLikelihoo
         covar = ScaleKernel(get_covar_module_with_dim_scaled_prior(d, use_rbf_kernel=False))
         likelihood = get_gaussian_likelihood_with_lognormal_prior()
     # BoTorch's builders fix ν = 5/2; GPyTorch's Matérn reads ν at every call, and the priors
-    # (on the lengthscales and outputscale) do not depend on it.
+    # (on the lengthscales and outputscale) do not depend on it. (A no-op for "none".)
     covar.base_kernel.nu = options.nu
     initial = max(options.noise_floor * 2, float(likelihood.noise.detach().flatten()[0]))
     likelihood.noise_covar.register_constraint(

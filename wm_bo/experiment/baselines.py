@@ -28,8 +28,8 @@ wmbo_lb_centre_wins       wm-bo, LB, the box centre as the first LHS point and t
                           point and outcome clipping; test functions only
 wmbo_lb_centre_logy       as wmbo_lb_centre_wins with the GP fitted to log f instead
                           (``GPOptions.log_outcome``); test functions whose optimum is >= 0 only
-wmbo_logei_tr_centre_wins as wmbo_logei_tr, the box centre as the first LHS point and the GP
-                          fitted to f clipped at Tukey's fence; test functions only
+wmbo_logei_tr_centre_      as wmbo_logei_tr, the box centre as the first LHS point and the GP
+wins                      fitted to f clipped at Tukey's fence; test functions only
 random                    uniform random search (no initial design)
 lhs                       one Latin hypercube of the whole budget
 ga_direct                 our GA (``wm_bo.bo.ga_maximize``) on the objective itself, no surrogate

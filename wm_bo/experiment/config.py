@@ -181,6 +181,9 @@ class EvaluatorConfig:
 
 MAX_MC_SAMPLES = 2**16
 """Most Monte-Carlo samples an acquisition may take (``bo.acquisition_options.mc_samples``)."""
+PAPER_NU = 2.5
+"""The Matérn smoothness of the paper's kernel, which every run made before ``GPOptions.nu``
+used: a run config at it leaves ``nu`` out of its result fields."""
 
 _ADDRESS = re.compile(r"((tcp|tls|ucx|ws|wss)://)?(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+)(:\d{1,5})?")
 
@@ -282,7 +285,9 @@ class ExperimentConfig:
         """The settings a history depends on (everything but names and the evaluator).
 
         GA and GP options are written out in full, defaults included, so that a run made
-        under other library defaults is not resumed (or reused) as if it were this one.
+        under other library defaults is not resumed (or reused) as if it were this one; the
+        GP options added later (``input_warping``, ``log_outcome``, ``winsorize`` when off,
+        ``nu`` at the paper's 2.5) are left out, as the runs made before them have them.
         """
         d = self.to_dict()
         for key in ("name", "description", "evaluator"):
@@ -297,7 +302,9 @@ class ExperimentConfig:
         for opt_in in ("input_warping", "log_outcome", "winsorize"):
             if not getattr(gp, opt_in):  # absent when off, so that older runs still match
                 del d["bo"]["gp"][opt_in]
-        if gp.nu == GPOptions.nu:  # likewise absent at the paper's Matérn-5/2
+        # Likewise absent at the paper's Matérn-5/2, what every run before the option had,
+        # whatever the default may become.
+        if gp.nu == PAPER_NU:
             del d["bo"]["gp"]["nu"]
         return d
 
