@@ -1,20 +1,17 @@
 """Runs the worked examples of docs/extending.md, block by block, as a user would."""
 
 import math
-import re
 from pathlib import Path
+
+from doc_blocks import python_blocks
 
 from wm_bo.bo import acquisition
 
 DOC = Path(__file__).resolve().parents[2] / "docs" / "extending.md"
 
 
-def python_blocks():
-    return re.findall(r"^```python\n(.*?)^```", DOC.read_text(), flags=re.S | re.M)
-
-
 def test_worked_examples_run_end_to_end(capsys):
-    blocks = python_blocks()
+    blocks = python_blocks(DOC)
     assert len(blocks) >= 2
     before = dict(acquisition._REGISTRY)
     namespace = {"__name__": "extending_md"}

@@ -1,15 +1,11 @@
 """Runs the README's and docs/bo.md's Python examples of ``wm_bo.bo``, as a user would."""
 
-import re
 from pathlib import Path
 
 import torch
+from doc_blocks import python_blocks
 
 ROOT = Path(__file__).resolve().parents[2]
-
-
-def python_blocks(path):
-    return re.findall(r"^```python\n(.*?)^```", path.read_text(), flags=re.S | re.M)
 
 
 def test_the_readmes_black_box_examples_run_and_find_branins_minimum(capsys):
