@@ -453,7 +453,7 @@ def restore_timeseries(
             got = (
                 "a failed simulation"
                 if math.isnan(result.objective_mm)
-                else (f"an objective of {result.objective_mm:.6g} mm")
+                else f"an objective of {result.objective_mm:.6g} mm"
             )
             raise RunMismatchError(
                 f"{out_dir}: the design of {name} re-simulated gives {got} where the run "
