@@ -309,12 +309,14 @@ def _cmd_study(args: argparse.Namespace) -> int:
         jobs=args.jobs,
         progress=not args.quiet,
         scheduler=args.scheduler,
+        cache=not args.no_cache,
     )
     command = " ".join(["wm-bo study", args.study, "--out", str(args.out)])
     command += " --quick" * args.quick + " --resume" * args.resume
     command += f" --jobs {args.jobs}" if args.jobs else ""
     command += f" --scheduler {args.scheduler}" if args.scheduler else ""
     command += f" --seeds {','.join(map(str, args.seeds))}" if args.seeds else ""
+    command += " --no-cache" * args.no_cache
     report = write_outputs(args.out, study, {**result, "command": command})
     print(f"wrote {report}")
     for key, error in result["errors"].items():
@@ -353,6 +355,13 @@ def _add_study_command(command: Callable[[str, str], argparse.ArgumentParser]) -
         metavar="A-B|A,B,...",
         help="run only these of the study's seeds now (a study in pieces: each piece's report "
         "covers its seeds; a last run without --seeds reuses them all)",
+    )
+    p.add_argument(
+        "--no-cache",
+        action="store_true",
+        help="simulate every run's starting design in that run (default: each seed's shared "
+        "starting design and the standard design are simulated once and kept in DIR/cache; "
+        "the histories are the same either way)",
     )
     p.set_defaults(func=_cmd_study)
 

@@ -18,6 +18,7 @@ import math
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from functools import partial
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -25,6 +26,9 @@ from wm_bo.design_space import DesignError, DesignSpace
 from wm_bo.evaluators import Evaluator, SerialEvaluator
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
 from wm_bo.washer.simulate import SimulationSettings, simulate
+
+if TYPE_CHECKING:
+    from wm_bo.evaluation_cache import EvaluationCache
 
 STEPS_PER_S_FLOOR = 50_000.0
 """A pessimistic simulation speed (RK4 steps per second of wall time) for the default time
@@ -106,6 +110,8 @@ class WasherObjective:
         params: Model constants.
         settings: Simulation settings (duration, integrator, failure thresholds).
         evaluator: Where the simulations run.
+        cache: Where evaluations asked for with ``reuse=True`` are looked up and kept
+            (:mod:`wm_bo.evaluation_cache`); ``None``: every design is simulated.
 
     """
 
@@ -113,16 +119,32 @@ class WasherObjective:
     params: WasherParameters = DEFAULT_PARAMETERS
     settings: SimulationSettings = field(default_factory=SimulationSettings)
     evaluator: Evaluator = field(default_factory=SerialEvaluator)
+    cache: EvaluationCache | None = None
 
     def designs(self, U: np.ndarray) -> list[dict[str, float]]:
         """Full nine-DV designs of ``n x d`` unit-cube points."""
         X = self.space.from_unit(np.atleast_2d(np.asarray(U, dtype=float)))
         return [self.space.design(x) for x in X]
 
-    def evaluate(self, U: np.ndarray) -> Iterator[Evaluation]:
-        """Simulate ``n x d`` unit-cube points; yield the evaluations in order as they finish."""
+    def evaluate(self, U: np.ndarray, *, reuse: bool = False) -> Iterator[Evaluation]:
+        """Simulate ``n x d`` unit-cube points; yield the evaluations in order as they finish.
+
+        Args:
+            U: Points, ``n x d`` in the unit cube.
+            reuse: Look the designs up in :attr:`cache` and keep what is simulated there: for
+                designs that other runs share (a seed's starting design, the standard one).
+                The cache simulates its misses one at a time through the evaluator (a study's
+                runs are parallel over runs, not within one). Without a cache, no effect.
+
+        """
         fn = partial(evaluate_design, params=self.params, settings=self.settings)
+        if reuse and self.cache is not None:
+            return self.cache.evaluate(self.designs(U), partial(self._one, fn))
         return self.evaluator.imap(fn, self.designs(U), failed=failed_evaluation)
+
+    def _one(self, fn: partial[Evaluation], design: dict[str, float]) -> Evaluation:
+        """One design through the evaluator (a fault comes back as a failed evaluation)."""
+        return next(iter(self.evaluator.imap(fn, [design], failed=failed_evaluation)))
 
     def __call__(self, U: np.ndarray) -> np.ndarray:
         """Objective values (mm) of ``n x d`` unit-cube points, NaN where a run failed."""

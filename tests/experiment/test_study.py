@@ -491,3 +491,37 @@ def test_claim_one_tests_ei_against_lb_in_that_direction():
                 assert r["p_value"] > 0.99, metric
                 assert r["effect"] > 0 and r["rank_effect"] == 1.0, metric
                 assert not r["supported"]
+
+
+def test_the_cache_simulates_each_shared_design_once_and_changes_no_history(tmp_path):
+    import tomllib
+
+    from wm_bo.experiment.study import CACHE, available_methods, run_study
+
+    # At one seed these four start from the same 4-point LHS (the wm-bo runs also from the
+    # standard design; Optuna's is enqueued one point at a time); random search's points are
+    # infill points, not kept.
+    text = 'name = "cache"\nseeds = [0]\n[problems.washer_5dv]\nn_init = 4\nn_iter = 1\n'
+    text += "duration = 5.0\n"
+    text += 'methods = ["wmbo_lb", "wmbo_ei", "ga_direct", "optuna_tpe", "random"]\n'
+    study = study_from_dict(tomllib.loads(text))
+    study, _ = available_methods(study)
+    kept, each = tmp_path / "kept", tmp_path / "each"
+    run_study(study, kept, jobs=2, progress=False)
+    run_study(study, each, jobs=2, progress=False, cache=False)
+    assert not (each / CACHE).exists()
+    (folder,) = (kept / CACHE).iterdir()
+    assert len(list(folder.glob("*.json"))) == 1 + 4  # the standard design and the LHS, once
+    for run in (each / "runs").glob("*/*/seed_*"):
+        a = read_history(run / "history.csv")
+        b = read_history(kept / run.relative_to(each) / "history.csv")
+        cols = ["phase", "objective_mm", "status"]
+        pd.testing.assert_frame_equal(a[cols], b[cols])
+
+    def lhs_times(out):  # the 4 LHS rows' simulation times (s) of each run that shares them
+        runs = ["wmbo_lb", "wmbo_ei", "ga_direct", "optuna_tpe"]
+        paths = [out / "runs" / "washer_5dv" / m / "seed_0" / "history.csv" for m in runs]
+        return [tuple(read_history(p).query("phase == 'initial'")["sim_time_s"]) for p in paths]
+
+    # Read, not simulated again: every run has the time of the one simulation of each point.
+    assert len(set(lhs_times(kept))) == 1 and len(set(lhs_times(each))) == 4

@@ -39,6 +39,7 @@ import math
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -46,6 +47,7 @@ import torch
 from botorch.test_functions import Ackley, Branin, Hartmann, Levy, Rosenbrock, StyblinskiTang
 from botorch.test_functions.synthetic import SyntheticTestFunction
 
+from wm_bo.evaluation_cache import EvaluationCache
 from wm_bo.evaluators import Evaluator, SerialEvaluator
 from wm_bo.experiment.config import ExperimentConfig, SimulationConfig, config_from_dict
 from wm_bo.objective import Evaluation, WasherObjective
@@ -155,20 +157,26 @@ class Problem:
             out["function"] = self.function
         return out
 
-    def objective(self, evaluator: Evaluator | None = None) -> Callable[[np.ndarray], Iterator]:
-        """``evaluate(U)``: ``n x d`` unit-cube points to an iterator of :class:`Evaluation`.
+    def objective(
+        self, evaluator: Evaluator | None = None, cache: str | Path | None = None
+    ) -> Callable[..., Iterator[Evaluation]]:
+        """``evaluate(U, reuse=False)``: ``n x d`` unit-cube points to :class:`Evaluation` s.
 
         Args:
             evaluator: Where washer simulations run (default: in this process).
+            cache: A cache folder for the washer's evaluations asked for with ``reuse=True``
+                (:mod:`wm_bo.evaluation_cache`); a test function ignores it.
 
         """
         if self.config is not None:
             config = self.config
+            settings = config.simulation.settings()
             washer = WasherObjective(
                 config.space,
                 config.params,
-                config.simulation.settings(),
+                settings,
                 evaluator or SerialEvaluator(),
+                None if cache is None else EvaluationCache(cache, config.params, settings),
             )
             return washer.evaluate
         return _FunctionObjective(self.function or "", self.names)
@@ -181,7 +189,8 @@ class _FunctionObjective:
         self.f = TEST_FUNCTIONS[function][0]().to(torch.float64)
         self.names = names
 
-    def __call__(self, U: np.ndarray) -> Iterator[Evaluation]:
+    def __call__(self, U: np.ndarray, *, reuse: bool = False) -> Iterator[Evaluation]:
+        # ``reuse`` is the washer's: a test function costs less than a cache lookup.
         # ``bounds`` is a registered buffer, which torch's stubs type as a Module's attribute.
         lower, upper = np.asarray(self.f.bounds)
         for u in np.atleast_2d(U):

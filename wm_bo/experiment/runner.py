@@ -42,6 +42,7 @@ from wm_bo.bo import (
     minimize,
 )
 from wm_bo.design_space import DV_BY_NAME, DesignSpace
+from wm_bo.evaluation_cache import EvaluationCache
 from wm_bo.evaluators import Evaluator, make_evaluator
 from wm_bo.experiment.config import ExperimentConfig
 from wm_bo.experiment.records import (
@@ -224,6 +225,7 @@ def run_optimization(
     evaluator: Evaluator | None = None,
     progress: bool = True,
     stop_after: int | None = None,
+    cache: str | Path | None = None,
 ) -> RunSummary:
     """Run (or resume) one case study and write its folder.
 
@@ -239,6 +241,8 @@ def run_optimization(
         progress: Show a tqdm bar (iteration, best so far, seconds per evaluation).
         stop_after: Stop once the history has this many rows (an interruption, for tests
             and for splitting a long run); the summary then says ``complete: false``.
+        cache: A cache folder (:mod:`wm_bo.evaluation_cache`) for the standard design and
+            the LHS, which other runs at this seed share; ``None``: simulate them here.
 
     Returns:
         The summary (also written to ``summary.json``).
@@ -252,7 +256,7 @@ def run_optimization(
     out_dir = Path(out_dir)
     writable_folder(out_dir)
     with run_lock(out_dir):
-        return _run_locked(config, out_dir, resume, evaluator, progress, stop_after)
+        return _run_locked(config, out_dir, resume, evaluator, progress, stop_after, cache)
 
 
 def _make_evaluator(config: ExperimentConfig) -> Evaluator:
@@ -274,6 +278,7 @@ def _run_locked(
     evaluator: Evaluator | None,
     progress: bool,
     stop_after: int | None,
+    cache: str | Path | None,
 ) -> RunSummary:
     """The body of :func:`run_optimization`, with the folder's lock held."""
     space = config.space
@@ -291,7 +296,9 @@ def _run_locked(
     own_evaluator = evaluator is None
     if evaluator is None:
         evaluator = _make_evaluator(config)
-    objective = WasherObjective(space, config.params, config.simulation.settings(), evaluator)
+    settings = config.simulation.settings()
+    kept = None if cache is None else EvaluationCache(cache, config.params, settings)
+    objective = WasherObjective(space, config.params, settings, evaluator, kept)
     start = time.perf_counter()
     bar = tqdm(
         total=total,
@@ -317,9 +324,10 @@ def _run_locked(
     try:
         if len(history) == 0 and len(history) < limit:
             u = standard_point(space)
-            tick(history.add("standard", u, next(iter(objective.evaluate(u[None])))))
+            standard = objective.evaluate(u[None], reuse=True)
+            tick(history.add("standard", u, next(iter(standard))))
         todo = U0[max(len(history) - 1, 0) : max(limit - 1, 0)]
-        for u, ev in zip(todo, objective.evaluate(todo), strict=True):
+        for u, ev in zip(todo, objective.evaluate(todo, reuse=True), strict=True):
             tick(history.add("initial", u, ev))
         if len(history) >= 1 + bo.n_init and len(history) < limit:
             _infill(config, objective, history, limit, tick)

@@ -29,6 +29,11 @@ folder each), then ``runs.csv``, ``curves.csv``, ``figures/`` and ``REPORT.md``
 with ``--scheduler``, on a Dask cluster (:mod:`wm_bo.experiment.study_dask`). ``--quick``
 keeps 2 seeds, cuts every budget to ``QUICK_N_INIT`` + ``QUICK_N_ITER`` and simulates
 ``QUICK_DURATION`` seconds: an end-to-end check, not a result.
+
+``DIR/cache/`` keeps the washer evaluations that runs share (each seed's starting design,
+which several methods start from, and the standard design that every wm-bo washer run
+simulates first), so that each is simulated once (:mod:`wm_bo.evaluation_cache`); the
+histories are the same without it (``--no-cache``), and deleting it loses nothing.
 """
 
 from __future__ import annotations
@@ -62,6 +67,8 @@ from wm_bo.experiment.store import RunMismatchError, read_own_json, write_json
 from wm_bo.experiment.study_run import OrphanedRun, ParentGuard, is_complete, run_task
 
 STUDY_JSON = "study.json"
+CACHE = "cache"
+"""``DIR/cache``: the washer evaluations the runs share (:mod:`wm_bo.evaluation_cache`)."""
 DEFAULT_SEEDS = 10
 QUICK_SEEDS = 2
 QUICK_N_INIT = 4
@@ -383,11 +390,11 @@ def _init_worker(parent: int) -> None:
     warnings.simplefilter("ignore")
 
 
-def _work(args: tuple[Task, str]) -> tuple[str, str, str]:
+def _work(args: tuple[Task, str, str | None]) -> tuple[str, str, str]:
     """Run one task in a worker; returns ``(key, status, error)``."""
-    task, run_dir = args
+    task, run_dir, cache = args
     try:
-        return task.key, *run_task(task.problem, task.method, task.seed, run_dir, _GUARD)
+        return task.key, *run_task(task.problem, task.method, task.seed, run_dir, _GUARD, cache)
     except OrphanedRun:
         os._exit(1)
 
@@ -438,7 +445,7 @@ def run_dir(out: Path, task: Task) -> Path:
 
 
 def _execute(
-    work: list[tuple[Task, str]],
+    work: list[tuple[Task, str, str | None]],
     jobs: int,
     scheduler: str,
     record: Callable[[str, str, str], None],
@@ -479,6 +486,7 @@ def run_study(
     jobs: int = 0,
     progress: bool = True,
     scheduler: str = "",
+    cache: bool = True,
 ) -> dict[str, Any]:
     """Run (or resume) every run of a study, ``jobs`` at a time in worker processes.
 
@@ -494,6 +502,10 @@ def run_study(
         jobs: Runs at a time (0: one per core); unused with a ``scheduler``.
         progress: Show a tqdm bar over runs, with the estimated time left.
         scheduler: A Dask scheduler's address (``tcp://host:port``); empty: a local pool.
+        cache: Keep the washer runs' shared designs (each seed's starting design, the
+            standard design) in ``DIR/cache`` and simulate each once
+            (:mod:`wm_bo.evaluation_cache`); False: every run simulates its own. Either way
+            every run's history is the same: a simulation is deterministic.
 
     Returns:
         ``{"notes": [...], "reused": n, "done": n, "errors": {key: message}, "wall_time_s": s}``.
@@ -536,7 +548,8 @@ def run_study(
 
     try:
         # Absolute paths: a Dask worker need not share the study's working directory.
-        work = [(t, str(run_dir(out, t).resolve())) for t in todo]
+        shared = str((out / CACHE).resolve()) if cache else None
+        work = [(t, str(run_dir(out, t).resolve()), shared) for t in todo]
         if work:
             _execute(work, jobs, scheduler, record)
     finally:

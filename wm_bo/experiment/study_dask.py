@@ -25,21 +25,23 @@ from wm_bo.errors import FaultWarning, MissingExtraError, RunStoppedError
 from wm_bo.evaluators import CONNECT_TIMEOUT_S, DEFAULT_RETRIES, POLL_S, connect
 from wm_bo.experiment.study_run import ParentGuard, run_task
 
-Work = tuple[Any, str]
-"""A task and its run folder (``(Task, str)``), as the process pool gets them."""
+Work = tuple[Any, str, "str | None"]
+"""A task, its run folder and the study's cache folder (``(Task, str, str | None)``), as the
+process pool gets them."""
 
 
 def dask_work(args: Work) -> tuple[str, str, str]:
     """One run on a Dask worker; returns ``(key, status, error)`` as the pool's worker does."""
     import torch
 
-    task, run_dir = args
+    task, run_dir, cache = args
     # As in the pool's workers: one thread per run (runs share the cores), which also keeps a
     # resumed run's floating point equal to an uninterrupted one's.
     torch.set_num_threads(1)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return task.key, *run_task(task.problem, task.method, task.seed, run_dir, ParentGuard(None))
+        guard = ParentGuard(None)
+        return task.key, *run_task(task.problem, task.method, task.seed, run_dir, guard, cache)
 
 
 class DaskRuns:
@@ -66,7 +68,7 @@ class DaskRuns:
         self.address = address
         self.retries = retries
         self.client = connect(address, "--scheduler")
-        self._work = {task.key: (task, run_dir) for task, run_dir in work}
+        self._work = {item[0].key: item for item in work}
         self._tries = dict.fromkeys(self._work, 0)
         self._run_of: dict[Any, str] = {}  # Dask task key: run key
         self._pending = [self._submit(key) for key in self._work]

@@ -170,11 +170,18 @@ class Recorder:
         problem: What is evaluated.
         done: The rows already on disk (a resumed run), answered from the file in order.
         guard: Checked before each new evaluation.
+        cache: The study's cache folder, where the initial design's washer evaluations are
+            looked up and kept (:mod:`wm_bo.evaluation_cache`); ``None``: simulate them.
 
     """
 
     def __init__(
-        self, store: RunStore, problem: Problem, done: pd.DataFrame, guard: ParentGuard
+        self,
+        store: RunStore,
+        problem: Problem,
+        done: pd.DataFrame,
+        guard: ParentGuard,
+        cache: str | Path | None = None,
     ) -> None:
         self.store = store
         self.problem = problem
@@ -183,7 +190,7 @@ class Recorder:
         self.budget = problem.budget
         self.count = 0
         self.guard = guard
-        self.objective = problem.objective(_GuardedEvaluator(guard))
+        self.objective = problem.objective(_GuardedEvaluator(guard), cache)
         self.pending: list[int] = []  # positions in rows of the rows annotate will write
 
     def _replay(self, u: np.ndarray, index: int) -> float:
@@ -237,7 +244,8 @@ class Recorder:
         fresh = U[replayed:n]
         if len(fresh):
             self.guard.check()
-            for u, ev in zip(fresh, self.objective(fresh), strict=True):
+            evaluations = self.objective(fresh, reuse=row_phase == "initial")
+            for u, ev in zip(fresh, evaluations, strict=True):
                 row = self._row(row_phase, u, ev)
                 self.rows.append(row)
                 if commit:
@@ -337,9 +345,17 @@ def _locked(run_dir: Path) -> Iterator[None]:
 
 
 def run_one(
-    problem: Problem, method: Method, seed: int, run_dir: str | Path, guard: ParentGuard
+    problem: Problem,
+    method: Method,
+    seed: int,
+    run_dir: str | Path,
+    guard: ParentGuard,
+    cache: str | Path | None = None,
 ) -> str:
     """Run, resume or reuse one run; returns ``"reused"`` or ``"done"``.
+
+    ``cache``: the study's cache folder for the washer's shared designs (the standard design,
+    the initial design), :mod:`wm_bo.evaluation_cache`; ``None``: simulate every design.
 
     Raises:
         RunMismatchError: if ``run_dir`` holds another run.
@@ -354,7 +370,12 @@ def run_one(
         if problem.is_washer and method.is_wmbo:
             config = wmbo_config(problem, method, seed)
             run_optimization(
-                config, run_dir, resume=resume, evaluator=_GuardedEvaluator(guard), progress=False
+                config,
+                run_dir,
+                resume=resume,
+                evaluator=_GuardedEvaluator(guard),
+                progress=False,
+                cache=cache,
             )
             return "done"
         store = RunStore(run_dir, run_columns(problem))
@@ -363,7 +384,7 @@ def run_one(
             store.check(fingerprint)
         else:
             store.start(fingerprint)
-        recorder = Recorder(store, problem, store.load(), guard)
+        recorder = Recorder(store, problem, store.load(), guard, cache)
         start = time.perf_counter()
         try:
             if method.is_wmbo:
@@ -379,7 +400,12 @@ def run_one(
 
 
 def run_task(
-    problem: Problem, method_id: str, seed: int, run_dir: str, guard: ParentGuard
+    problem: Problem,
+    method_id: str,
+    seed: int,
+    run_dir: str,
+    guard: ParentGuard,
+    cache: str | None = None,
 ) -> tuple[str, str]:
     """:func:`run_one` for a study worker (pool or Dask): ``(status, error)``.
 
@@ -390,7 +416,7 @@ def run_task(
 
     """
     try:
-        return run_one(problem, METHODS[method_id], seed, run_dir, guard), ""
+        return run_one(problem, METHODS[method_id], seed, run_dir, guard, cache), ""
     except OrphanedRun:
         raise
     except Exception as err:  # noqa: BLE001 - reported per run, the others go on
