@@ -13,6 +13,13 @@ other work on the same machine (``README.md`` says which). So a washer run whose
 took over ``CONTENDED`` times longer per evaluation than the study's pace (the median of its
 problem's simulation-only runs: random search, the LHS, the GA, CMA-ES) is taken at that pace,
 all of its time scaled alike; the per-seed table shows the totals as run too.
+
+The last column estimates each set's time with the evaluation cache (``wm-bo study``'s
+default since 07711ff; the committed runs were made without it): every shared evaluation (a
+washer run's standard-design and initial-design rows whose design another run of the set, at
+the same problem, also evaluated there) is paid once, the other runs' simulation seconds of it
+subtracted (a row the cache answered already has ``sim_time_s`` 0).
+``experiments/bench_study_cache.py`` measures the cache's effect side by side.
 """
 
 from __future__ import annotations
@@ -53,10 +60,38 @@ CONTENDED = 1.25
 shared the machine with other work (the pieces' runs scatter by less, ``README.md``)."""
 
 
-def sim_seconds(study: Path, run_dir: str) -> float:
-    """The summed ``sim_time_s`` of a run's history (a test function's: its evaluations')."""
+def sim_seconds(study: Path, run_dir: str) -> tuple[float, int]:
+    """A run's summed ``sim_time_s`` and how many of its rows it simulated (time > 0).
+
+    A row the evaluation cache answered has ``sim_time_s`` 0: not one of the run's
+    simulations. A test function's rows: its evaluations' time.
+    """
     history = pd.read_csv(study / run_dir / "history.csv", usecols=lambda c: c == "sim_time_s")
-    return float(history["sim_time_s"].sum()) if "sim_time_s" in history else 0.0
+    if "sim_time_s" not in history:
+        return 0.0, 0
+    return float(history["sim_time_s"].sum()), int((history["sim_time_s"] > 0).sum())
+
+
+def shared_rows(study: Path, runs: pd.DataFrame) -> pd.DataFrame:
+    """Standard- and initial-design rows of the washer runs: run index, key, ``sim_time_s``.
+
+    The key is the problem, the phase and the design's values as written: two rows with one
+    key are one simulation for the cache.
+    """
+    frames = []
+    for index, problem, run_dir in zip(runs.index, runs.problem, runs.run_dir, strict=True):
+        if problem not in WASHER_PROBLEMS:
+            continue
+        history = pd.read_csv(study / run_dir / "history.csv", dtype=str)
+        rows = history[history.phase.isin(["standard", "initial"])]
+        if rows.empty:  # random search: every point is its own
+            continue
+        names = list(history.columns[3 : history.columns.get_loc("objective_mm")])  # the DVs
+        key = problem + "|" + rows.phase + "|" + rows[names].agg(",".join, axis=1)
+        frames.append(
+            pd.DataFrame({"run": index, "key": key, "sim_s": rows.sim_time_s.astype(float)})
+        )
+    return pd.concat(frames, ignore_index=True)
 
 
 def main() -> None:
@@ -66,10 +101,10 @@ def main() -> None:
     parser.add_argument("--out", type=Path)
     args = parser.parse_args()
     runs = pd.read_csv(args.study / "runs.csv")
-    runs["sim_s"] = [sim_seconds(args.study, d) for d in runs.run_dir]
+    runs["sim_s"], simulated = zip(*(sim_seconds(args.study, d) for d in runs.run_dir), strict=True)
     runs["as_run_s"] = runs.wall_time_s
     washer = runs.problem.isin(list(WASHER_PROBLEMS))
-    per_eval = runs.sim_s / runs.n_evaluations
+    per_eval = runs.sim_s / pd.Series(simulated, index=runs.index).clip(lower=1)
     # The study's own pace: the median simulation time per evaluation of its runs that do
     # nothing but simulate, per problem.
     plain = washer & runs.method.isin(SIMULATION_ONLY)
@@ -81,6 +116,8 @@ def main() -> None:
     runs.loc[washer, "wall_time_s"] *= scale
     runs.loc[washer, "sim_s"] *= scale
     runs["other_s"] = runs.wall_time_s - runs.sim_s
+    shared = shared_rows(args.study, runs)
+    shared["sim_s"] *= shared.run.map(scale.reindex(runs.index, fill_value=1.0))
     seeds = runs.seed.nunique()
     lines = [
         f"experiments/study_time.py {args.study}: {len(runs)} runs, {seeds} seeds; "
@@ -123,15 +160,23 @@ def main() -> None:
         "per seed, s of run time (all runs' wall times summed, over the seeds; 'as run': "
         "without the scaling); on 2 cores at best half of it, so the study's least wall time "
         "is that times the seeds",
-        f"  {'runs':<46} {'runs/seed':>9} {'run s/seed':>10} {'2 cores, h':>10} {'as run, h':>10}",
+        f"  {'runs':<46} {'runs/seed':>9} {'run s/seed':>10} {'2 cores, h':>10} "
+        f"{'as run, h':>10} {'cached, h':>10}",
     ]
     for name, (mask, column) in parts.items():
         total = runs[column][mask].sum()
-        as_run = runs.as_run_s[mask].sum() if column == "wall_time_s" else None
+        whole = column == "wall_time_s"
+        as_run = runs.as_run_s[mask].sum() if whole else None
+        mine = shared[shared.run.isin(runs.index[mask])]
+        # One row per key is simulated (the longest counted), the cache answers the rest (in a
+        # study made with the cache their sim_time_s is already 0, and nothing is saved twice).
+        saved = mine.sim_s.sum() - mine.groupby("key").sim_s.max().sum()
+        cached = (total - saved) if column in ("wall_time_s", "sim_s") else total
         lines.append(
             f"  {name:<46} {mask.sum() / seeds:>9.0f} {total / seeds:>10.0f} "
             f"{total / 2 / 3600:>10.2f} "
             + (f"{as_run / 2 / 3600:>10.2f}" if as_run is not None else f"{'':>10}")
+            + f" {cached / 2 / 3600:>10.2f}"
         )
     text = "\n".join(lines) + "\n"
     print(text, end="")

@@ -43,8 +43,10 @@ def test_a_kept_evaluation_is_the_simulated_one_and_is_read_not_simulated(tmp_pa
             b.metrics,
         )
     second, again = _cached(tmp_path)  # another run: a new object, the same folder
-    assert list(second.evaluate(U, reuse=True)) == kept  # sim_time_s too: the first run's
+    read = list(second.evaluate(U, reuse=True))
     assert (again.simulated, again.reused) == (0, 3)
+    assert read == [replace(e, sim_time_s=0.0) for e in kept]  # it spent no simulation on them
+    assert all(e.sim_time_s > 0 for e in kept)
     # What is read is the file: an edited entry comes back edited.
     path = next(again.folder.glob("*.json"))
     entry = json.loads(path.read_text())
@@ -99,13 +101,34 @@ def test_a_design_claimed_elsewhere_is_taken_up_after_the_rest(tmp_path):
     evaluations = objective.evaluate(U, reuse=True)
     first = next(evaluations)  # the first design, simulated at once
     assert first.design == designs[0] and cache.simulated == 1
-    order = []
-    timer = threading.Timer(0.5, lambda: (order.append("released"), release.set()))
+    at_release = []
+    timer = threading.Timer(0.5, lambda: (at_release.append(cache.simulated), release.set()))
     timer.start()
-    rest = list(evaluations)  # the third is simulated while the second waits for its claim
+    rest = list(evaluations)
     thread.join()
     assert [e.design for e in rest] == designs[1:] and cache.simulated == 3
-    assert order == ["released"]
+    assert at_release == [2]  # the third was simulated while the second's claim was held
+
+
+def test_a_damaged_or_foreign_entry_is_simulated_again(tmp_path):
+    objective, cache = _cached(tmp_path)
+    (first,) = objective.evaluate(U[:1], reuse=True)
+    path = next(cache.folder.glob("*.json"))
+    good = path.read_text()
+    entry = json.loads(good)
+    damaged = [
+        good[: len(good) // 2],  # torn
+        json.dumps({**entry, "requested": {"K": "0x1p-1"}}),  # another design's
+        json.dumps({"requested": entry["requested"]}),  # another layout
+        json.dumps({**entry, "evaluation": {**entry["evaluation"], "metrics": None}}),
+    ]
+    for k, text in enumerate(damaged, start=1):
+        path.write_text(text)
+        (again,) = objective.evaluate(U[:1], reuse=True)
+        assert cache.simulated == 1 + k and again.objective_mm == first.objective_mm
+        rewritten = json.loads(path.read_text())  # written again, whole
+        rewritten["evaluation"]["sim_time_s"] = entry["evaluation"]["sim_time_s"]
+        assert rewritten == entry
 
 
 SCRIPT = textwrap.dedent(

@@ -11,8 +11,13 @@ simulations of eight of its nine runs that start from the shared LHS.
 Layout: ``ROOT/<model>/<design>.json``, one file per design, written through a renamed
 temporary (a reader sees a whole entry or none). ``<model>`` is a hash of everything a
 simulation depends on besides the design (:func:`model_fingerprint`: the model constants, the
-simulation settings, the MuJoCo version and the source of :mod:`wm_bo.washer`), so an entry of
-another model or code version is never read: it sits in another folder.
+simulation settings, the MuJoCo and NumPy versions, and the source of :mod:`wm_bo.washer`, of
+the design space, of the objective and of this module, which fixes the entries' layout), so an
+entry of another model or code version is not read: it sits in another folder.
+
+An evaluation read from the cache has ``sim_time_s = 0``: the time the run spent on it (the
+run that simulated it has the simulation's time), so a run's summed ``sim_time_s`` is what it
+spent simulating.
 
 Runs in parallel do not simulate a design twice either. Before simulating a design a run
 claims it (an exclusive ``flock`` on ``<design>.lock``, released by the OS if the process
@@ -20,6 +25,11 @@ dies); a design another run has claimed is left for later and the run goes on wi
 one, so two runs that start together split a shared design between them instead of both
 simulating all of it. The entry is written before the claim is released, so whoever gets the
 claim next finds it.
+
+On a file system without ``flock`` (some network and FUSE mounts), or one that does not lock
+across machines, runs go on without claims and two of them may both simulate a design; so may
+a run that waited for a claim whose holder lost its design to a fault. Their entries are the
+same, so that costs time, never a result.
 
 Only what a simulation decides is kept: an ``ok`` run and a simulated failure (divergence,
 infeasible geometry). A fault (a worker lost, a time limit) says nothing about the design and
@@ -34,6 +44,7 @@ import hashlib
 import json
 import math
 import os
+import threading
 from collections.abc import Callable, Iterator
 from dataclasses import asdict
 from functools import cache
@@ -41,20 +52,27 @@ from pathlib import Path
 from typing import IO, Any
 
 import mujoco
+import numpy as np
 
 from wm_bo.objective import Evaluation
 from wm_bo.washer.parameters import WasherParameters
 from wm_bo.washer.simulate import SimulationSettings
 
-WASHER_SOURCES = Path(__file__).resolve().parent / "washer"
-"""The simulator's source files, part of the model fingerprint."""
+_PACKAGE = Path(__file__).resolve().parent
+SOURCES: tuple[Path, ...] = (
+    *sorted((_PACKAGE / "washer").glob("*.py")),
+    _PACKAGE / "design_space.py",  # nominal values and bounds the model reads
+    _PACKAGE / "objective.py",  # evaluate_design: the evaluation and its reasons
+    Path(__file__).resolve(),  # the entries' layout
+)
+"""The source files whose text is part of the model fingerprint."""
 
 
 @cache
-def _washer_source_hash() -> str:
-    """SHA-256 over the simulator's source files (names and contents), once per process."""
+def _source_hash() -> str:
+    """SHA-256 over :data:`SOURCES` (names and contents), once per process."""
     digest = hashlib.sha256()
-    for path in sorted(WASHER_SOURCES.glob("*.py")):
+    for path in SOURCES:
         digest.update(path.name.encode())
         digest.update(path.read_bytes())
     return digest.hexdigest()
@@ -72,7 +90,8 @@ def model_fingerprint(params: WasherParameters, settings: SimulationSettings) ->
         "params": repr(params),  # dataclass reprs: every field, floats in full
         "settings": repr(settings),
         "mujoco": mujoco.__version__,
-        "washer_source": _washer_source_hash(),
+        "numpy": np.__version__,  # the geometry's linear algebra
+        "source": _source_hash(),
     }
     return hashlib.sha256(json.dumps(material, sort_keys=True).encode()).hexdigest()[:16]
 
@@ -113,22 +132,27 @@ class EvaluationCache:
         return self.folder / f"{design_key(design)}{suffix}"
 
     def get(self, design: dict[str, float]) -> Evaluation | None:
-        """The kept evaluation of ``design``, or ``None`` (no entry, or an unreadable one)."""
+        """The kept evaluation of ``design`` (``sim_time_s`` 0), or ``None``.
+
+        ``None`` also for an entry that cannot be read or is not this design's (a damaged
+        file, a hash collision): the design is then simulated, and its entry written again.
+        """
         try:
             entry = json.loads(self._path(design, ".json").read_text())
-        except (OSError, ValueError):
+            if entry["requested"] != _exact(design):
+                return None
+            fields = entry["evaluation"]
+            objective = fields["objective_mm"]
+            return Evaluation(
+                design={str(k): float(v) for k, v in fields["design"].items()},
+                status=str(fields["status"]),
+                reason=str(fields["reason"]),
+                objective_mm=math.nan if objective is None else float(objective),
+                metrics={str(k): float(v) for k, v in fields["metrics"].items()},
+                sim_time_s=0.0,  # this run spent no simulation on it
+            )
+        except (OSError, ValueError, KeyError, TypeError, AttributeError):
             return None
-        if not isinstance(entry, dict) or entry.get("requested") != _exact(design):
-            return None  # another design under the same hash, or a damaged entry: simulate
-        fields = entry["evaluation"]
-        return Evaluation(
-            design=fields["design"],
-            status=fields["status"],
-            reason=fields["reason"],
-            objective_mm=math.nan if fields["objective_mm"] is None else fields["objective_mm"],
-            metrics=fields["metrics"],
-            sim_time_s=fields["sim_time_s"],
-        )
 
     def put(self, design: dict[str, float], ev: Evaluation) -> None:
         """Keep the evaluation of ``design`` (a fault is not kept; see the module docstring)."""
@@ -140,7 +164,7 @@ class EvaluationCache:
         entry = {"requested": _exact(design), "evaluation": fields}
         self.folder.mkdir(parents=True, exist_ok=True)
         path = self._path(design, ".json")
-        tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+        tmp = path.with_name(f"{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
         tmp.write_text(json.dumps(entry))
         os.replace(tmp, path)
 
@@ -155,17 +179,25 @@ class EvaluationCache:
         """
         self.folder.mkdir(parents=True, exist_ok=True)
         path = self._path(design, ".lock")
-        with open(path, "a") as fh:
-            held = _lock(fh, wait)
-            try:
-                yield held
-            finally:
-                if held:
-                    # Unlinked while held: whoever opened it meanwhile finds the entry once it
-                    # gets the lock; whoever opens it later creates a fresh one.
-                    with contextlib.suppress(OSError):
-                        path.unlink()
-                    fcntl.flock(fh, fcntl.LOCK_UN)
+        while True:
+            with open(path, "a") as fh:
+                held = _lock(fh, wait)
+                if held and not _is_current(path, fh):
+                    # Its holder unlinked it as this process waited: the claim is the file now
+                    # at the path (its entry is written by now, unless the holder lost it).
+                    _unlock(fh)
+                    continue
+                try:
+                    yield held
+                finally:
+                    if held:
+                        # Unlinked while held: whoever opened it meanwhile finds the entry once
+                        # it gets the lock (and retries on the fresh file); whoever opens it
+                        # later creates a fresh one.
+                        with contextlib.suppress(OSError):
+                            path.unlink()
+                        _unlock(fh)
+                return
 
     def evaluate(
         self,
@@ -184,7 +216,7 @@ class EvaluationCache:
 
         Yields:
             One evaluation per design, in input order, each as soon as it and all before it
-            are known.
+            are known (a read one with ``sim_time_s`` 0).
 
         """
         known: dict[int, Evaluation] = {}
@@ -201,7 +233,8 @@ class EvaluationCache:
                 nxt += 1
         for i in passed:
             ev = self._try(designs[i], simulate, wait=True)
-            assert ev is not None  # a waited-for claim is always held
+            if ev is None:  # a waited-for claim is always held
+                raise RuntimeError(f"lost the claim on {designs[i]} while waiting for it")
             known[i] = ev
             while nxt in known:
                 yield known.pop(nxt)
@@ -238,9 +271,29 @@ def _exact(design: dict[str, float]) -> dict[str, str]:
 
 
 def _lock(fh: IO[Any], wait: bool) -> bool:
-    """``flock`` a file exclusively; False if ``wait`` is off and another process holds it."""
+    """``flock`` a file exclusively; False if ``wait`` is off and another process holds it.
+
+    True without a lock where the file system has no ``flock`` (ENOLCK, EOPNOTSUPP, ...):
+    the run then goes on unclaimed (see the module docstring).
+    """
     try:
         fcntl.flock(fh, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
     except BlockingIOError:
         return False
+    except OSError:
+        return True
     return True
+
+
+def _unlock(fh: IO[Any]) -> None:
+    """Release a :func:`_lock` (nothing to release where the file system has no locks)."""
+    with contextlib.suppress(OSError):
+        fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def _is_current(path: Path, fh: IO[Any]) -> bool:
+    """Whether ``fh`` is still the file at ``path`` (not unlinked, not replaced)."""
+    try:
+        return os.stat(path).st_ino == os.fstat(fh.fileno()).st_ino
+    except OSError:
+        return False

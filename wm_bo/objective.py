@@ -136,6 +136,10 @@ class WasherObjective:
                 The cache simulates its misses one at a time through the evaluator (a study's
                 runs are parallel over runs, not within one). Without a cache, no effect.
 
+        Returns:
+            An iterator of one :class:`Evaluation` per point, in input order (one the cache
+            answered has ``sim_time_s`` 0).
+
         """
         fn = partial(evaluate_design, params=self.params, settings=self.settings)
         if reuse and self.cache is not None:

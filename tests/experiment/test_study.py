@@ -15,6 +15,7 @@ import pytest
 
 from wm_bo.cli import main
 from wm_bo.experiment.config import ConfigError
+from wm_bo.experiment.records import HistoryRow
 from wm_bo.experiment.store import read_history
 from wm_bo.experiment.study import load_study, study_from_dict
 
@@ -515,13 +516,20 @@ def test_the_cache_simulates_each_shared_design_once_and_changes_no_history(tmp_
     for run in (each / "runs").glob("*/*/seed_*"):
         a = read_history(run / "history.csv")
         b = read_history(kept / run.relative_to(each) / "history.csv")
-        cols = ["phase", "objective_mm", "status"]
+        cols = [c for c in a.columns if c not in HistoryRow.TIMING_COLUMNS]
+        assert list(a.columns) == list(b.columns)
         pd.testing.assert_frame_equal(a[cols], b[cols])
 
-    def lhs_times(out):  # the 4 LHS rows' simulation times (s) of each run that shares them
+    def simulated(out):  # per shared row (standard, then the LHS): how many runs simulated it
         runs = ["wmbo_lb", "wmbo_ei", "ga_direct", "optuna_tpe"]
         paths = [out / "runs" / "washer_5dv" / m / "seed_0" / "history.csv" for m in runs]
-        return [tuple(read_history(p).query("phase == 'initial'")["sim_time_s"]) for p in paths]
+        times = [read_history(p).query("phase != 'infill'")["sim_time_s"].to_numpy() for p in paths]
+        # The baselines have no standard row: line the LHS rows up at the end.
+        spent = np.zeros((len(runs), 5), dtype=int)
+        for k, t in enumerate(times):
+            spent[k, 5 - len(t) :] = t > 0
+        return spent.sum(axis=0).tolist()
 
-    # Read, not simulated again: every run has the time of the one simulation of each point.
-    assert len(set(lhs_times(kept))) == 1 and len(set(lhs_times(each))) == 4
+    # A row the cache answered has sim_time_s 0: each shared design was simulated by one run.
+    assert simulated(kept) == [1, 1, 1, 1, 1]
+    assert simulated(each) == [2, 4, 4, 4, 4]
