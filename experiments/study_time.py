@@ -10,7 +10,7 @@ of runs that issue 11 asks the committed study to hold, with the least wall time
 
 The committed runs' wall times are those of the pieces the study was run in, some beside
 other work on the same machine (``README.md`` says which). So a washer run whose simulations
-took over ``CONTENDED`` times longer per evaluation than the study's pace (the median of its
+took over ``CONTENDED`` times longer per simulation than the study's pace (the median of its
 problem's simulation-only runs: random search, the LHS, the GA, CMA-ES) is taken at that pace,
 all of its time scaled alike; the per-seed table shows the totals as run too.
 
@@ -56,7 +56,7 @@ PEERS_WITH_MODELS = ("ax_default", "botorch_qlognei")
 SIMULATION_ONLY = ("random", "lhs", "ga_direct", "cma_es")
 """Washer methods whose run time is their simulations (no model): the study's pace."""
 CONTENDED = 1.25
-"""A washer run simulating this many times slower per evaluation than the study's pace
+"""A washer run simulating this many times slower per simulation than the study's pace
 shared the machine with other work (the pieces' runs scatter by less, ``README.md``)."""
 
 
@@ -104,12 +104,12 @@ def main() -> None:
     runs["sim_s"], simulated = zip(*(sim_seconds(args.study, d) for d in runs.run_dir), strict=True)
     runs["as_run_s"] = runs.wall_time_s
     washer = runs.problem.isin(list(WASHER_PROBLEMS))
-    per_eval = runs.sim_s / pd.Series(simulated, index=runs.index).clip(lower=1)
-    # The study's own pace: the median simulation time per evaluation of its runs that do
+    per_sim = runs.sim_s / pd.Series(simulated, index=runs.index).clip(lower=1)
+    # The study's own pace: the median time per simulation of its runs that do
     # nothing but simulate, per problem.
     plain = washer & runs.method.isin(SIMULATION_ONLY)
-    reference = per_eval[plain].groupby(runs.problem[plain]).median()
-    pace = per_eval[washer] / runs.problem[washer].map(reference)
+    reference = per_sim[plain].groupby(runs.problem[plain]).median()
+    pace = per_sim[washer] / runs.problem[washer].map(reference)
     # A run that simulated far slower than that shared the machine with other work: taken at
     # the study's pace, all of its time alike. Others as they ran.
     scale = (1 / pace).where(pace > CONTENDED, 1.0)
@@ -122,7 +122,7 @@ def main() -> None:
     lines = [
         f"experiments/study_time.py {args.study}: {len(runs)} runs, {seeds} seeds; "
         f"{int((scale < 1).sum())} washer runs at over {CONTENDED:g} times the study's "
-        f"simulation time per evaluation taken at its pace: "
+        f"simulation time per simulation taken at its pace: "
         + ", ".join(f"{m} {n}" for m, n in runs.method[washer][scale < 1].value_counts().items()),
         f"code: {code_version()}",
         "",
