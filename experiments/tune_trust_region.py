@@ -118,6 +118,18 @@ VARIANTS: dict[str, dict[str, Any]] = {
     # ramp's end), with kinks where the largest changes, which a twice-differentiable GP
     # rounds off; once differentiable paths need not.
     "init20_m32": {"n_init": 20, "n_iter": 100, "gp": {"nu": 1.5}},
+    # init20 with BoTorch's dimension-scaled lengthscale prior (GPOptions.prior =
+    # "dim_scaled", Hvarfner et al. 2024) instead of Gamma(3, 6): its lengthscales are longer
+    # (median e^sqrt(2) * sqrt(9) = 12 in 9-D, against the Gamma's mean of 0.5), so a mean
+    # fitted to a slope carries the slope on where Gamma's short lengthscales fall back to the
+    # mean; the runs 1-2 % above the best known stop where their GP's mean rises although the
+    # objective descends.
+    "init20_dimprior": {"n_init": 20, "n_iter": 100, "gp": {"prior": "dim_scaled"}},
+    # init20 with the acquisition maximised by BoTorch's multi-start L-BFGS-B (optimize_acqf,
+    # 20 restarts from 1024 raw samples) instead of our GA: a gradient method converges onto
+    # a smooth acquisition's maximum in the small boxes of the runs' last infills, where the
+    # GA's population has to.
+    "init20_lbfgsb": {"n_init": 20, "n_iter": 100, "optimizer": "lbfgsb"},
 }
 """Variant name to the ``[bo]`` fields it changes in ``BASE`` (whose ``trust_region = true`` a
 variant's ``trust_region`` table replaces)."""
