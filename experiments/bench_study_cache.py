@@ -8,8 +8,9 @@ is simulated once; ``--no-cache`` simulates them in every run. The histories mus
 either way, value for value (timing columns aside); this script checks that too, and against
 a committed study folder when given one.
 
-Each seed of ``configs/studies/core.toml`` (the runs issue 11 asks for and the wm-bo methods
-its goals are judged by, 42 per seed) is run from scratch both ways at ``--jobs 2``, the order
+Each seed of ``configs/studies/study.toml`` (the runs issue 11 asks for and the wm-bo methods
+its goals are judged by, 42 per seed; ``configs/studies/core.toml`` until 00aaf82, the same
+runs) is run from scratch both ways at ``--jobs 2``, the order
 alternating by seed (cache first at even positions), so that a drift of the host does not
 favour one. Printed: per seed the two wall times and their ratio, the median ratio, and each
 way's median wall time per seed times the study's 10 seeds.
@@ -41,14 +42,14 @@ from compare_study_rerun import compare  # noqa: E402 - the sibling script's che
 from wm_bo.experiment.paper import code_version  # noqa: E402
 from wm_bo.experiment.study import CACHE, available_methods, load_study, run_study  # noqa: E402
 
-CORE = Path(__file__).resolve().parents[1] / "configs" / "studies" / "core.toml"
+STUDY = Path(__file__).resolve().parents[1] / "configs" / "studies" / "study.toml"
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     parser.add_argument("--jobs", type=int, default=2)
-    parser.add_argument("--study", type=Path, default=CORE)
+    parser.add_argument("--study", type=Path, default=STUDY)
     parser.add_argument("--committed", type=Path, default=None, help="a study folder to match")
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args()
