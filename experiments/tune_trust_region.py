@@ -96,7 +96,8 @@ VARIANTS: dict[str, dict[str, Any]] = {
     # (nearly flat) while along it, at two runs' best designs, the objective falls 0.5-4 % to
     # the bound; on log f the lengthscales shorten and, refitted on a study run's first 90
     # evaluations, the GP ranks the next 30 better (median Spearman 0.26 against 0.15 over
-    # the 20 runs of wmbo_logei_tr and wmbo_logei_tr_2lhs in results/study; one-off check).
+    # the 20 runs of wmbo_logei_tr and wmbo_logei_tr_2lhs in results/candidates and
+    # results/study; one-off check).
     "init20_logy": {"n_init": 20, "n_iter": 100, "gp": {"log_outcome": True}},
     # init20 with the box never wider than its start (0.8). Of init20's runs in results/study
     # (wmbo_logei_tr_2lhs), the four that end 1.7-2.9 % above the best known still improve
