@@ -9,7 +9,7 @@ either way, value for value (timing columns aside); this script checks that too,
 a committed study folder when given one.
 
 Each seed of ``configs/studies/study.toml`` (the runs issue 11 asks for and the wm-bo methods
-its goals are judged by, 42 per seed; ``configs/studies/core.toml`` until 00aaf82, the same
+its goals are judged by, 42 per seed; ``configs/studies/core.toml`` before 6db5052, the same
 runs) is run from scratch both ways at ``--jobs 2``, the order
 alternating by seed (cache first at even positions), so that a drift of the host does not
 favour one. Printed: per seed the two wall times and their ratio, the median ratio, and each

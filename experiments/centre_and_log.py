@@ -1,21 +1,21 @@
 """What of Ax's lead on Levy-9 comes from its first point, the box centre, and what from the model?
 
-``results/study`` has Ax's default ahead of every wm-bo method on Levy-9 (median regret 0.54
-against ``wmbo_lb``'s 1.57), and ``results/centre_check`` shows that moving Levy's optimum away
-from the centre (``levy9s``) takes most of that lead away. This script asks the same of
-wm-bo's side: the paper's LB (A = 2) at the study's budget, with and without the box centre as
-its first point (the rest of the seeded LHS after it, as ``minimize``'s ``X_init`` does), and
-with and without the GP fitted to log f (``GPOptions.log_outcome``) or to f clipped at Tukey's
-fence (``GPOptions.winsorize``, as Ax's default does): Levy's values run from about 0.1 near
-its optimum to 300 at the box's corners, and a GP of f spends its lengthscales on the walls. On the
-study's test functions (``wm_bo.experiment.problems.TEST_FUNCTIONS``, their budgets) and on
-seeds the study does not use (``--seeds``, default 100-109), so that no choice is made on the
-seeds that judge it; log f only where f > 0 (not on Hartmann-6). Writes ``--out`` (one
-table: median and quartiles of the final regret per function and variant, then every run's).
-The last variants ask whether one wm-bo method can lead on every test function: LogEI after
-the small LHS (which finds Hartmann-6's global minimum where LB after the study's LHS stops in
-its second-best one), with the centre first and the clipping or log f that take Levy-9.
-A one-off experiment, not a study method.
+``results/study`` had Ax's default ahead of every wm-bo method of the paper's kind on Levy-9 (median
+regret 0.54 against ``wmbo_lb``'s 1.57; the centred trust region this script led to,
+``wmbo_logei_tr_centre_wins``, now has 0.103 there), and ``results/centre_check`` shows that moving
+Levy's optimum away from the centre (``levy9s``) takes most of that lead away. This script asks the
+same of wm-bo's side: the paper's LB (A = 2) at the study's budget, with and without the box centre
+as its first point (the rest of the seeded LHS after it, as ``minimize``'s ``X_init`` does), and
+with and without the GP fitted to log f (``GPOptions.log_outcome``) or to f clipped at Tukey's fence
+(``GPOptions.winsorize``, as Ax's default does): Levy's values run from about 0.1 near its optimum
+to 300 at the box's corners, and a GP of f spends its lengthscales on the walls. On the study's test
+functions (``wm_bo.experiment.problems.TEST_FUNCTIONS``, their budgets) and on seeds the study does
+not use (``--seeds``, default 100-109), so that no choice is made on the seeds that judge it; log f
+only where f > 0 (not on Hartmann-6). Writes ``--out`` (one table: median and quartiles of the final
+regret per function and variant, then every run's). The last variants ask whether one wm-bo method
+can lead on every test function: LogEI after the small LHS (which finds Hartmann-6's global minimum
+where LB after the study's LHS stops in its second-best one), with the centre first and the clipping
+or log f that take Levy-9. A one-off experiment, not a study method.
 
     .venv/bin/python experiments/centre_and_log.py --out results/centre_and_log.txt --jobs 2 \
         --variants lb lb_centre lb_logy lb_logy_centre
@@ -96,8 +96,8 @@ VARIANTS: dict[str, Variant] = {
         centre=True, gp={"log_outcome": True}, acquisition="logei", small=True
     ),
     "lb_small_wins_centre": Variant(centre=True, gp={"winsorize": True}, small=True),
-    # The same in the trust region (the study's wmbo_logei_tr, wm-bo's best on Branin and
-    # Hartmann-6), whose box starts around the centre's basin.
+    # The same in the trust region (wmbo_logei_tr, results/candidates, then wm-bo's best on
+    # Branin and Hartmann-6), whose box starts around the centre's basin.
     "logei_tr_centre": Variant(centre=True, acquisition="logei", small=True, trust_region=True),
     "logei_tr_wins_centre": Variant(
         centre=True, gp={"winsorize": True}, acquisition="logei", small=True, trust_region=True

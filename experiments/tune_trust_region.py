@@ -1,13 +1,13 @@
 """Tune the recommended 9-DV config's trust region, on seeds the committed study does not use.
 
-``results/study`` found ``wmbo_logei_tr`` (LogEI after 10 LHS points, maximised in a TuRBO-1
-trust region with the tutorial's schedule) the best method on the 9-DV washer, but with its
-median 1.4 % above the best known design: the runs that come within 1 % do so only in their
-last 20 evaluations. This script varies the trust region's schedule (``wm_bo.bo.TrustRegion``
-fields), the acquisition and the LHS/infill split (``VARIANTS``) of
+The study found ``wmbo_logei_tr`` (LogEI after 10 LHS points, maximised in a TuRBO-1 trust region
+with the tutorial's schedule; its runs are now in ``results/candidates``) the best method on the
+9-DV washer, but with its median 1.4 % above the best known design: the runs that come within 1 % do
+so only in their last 20 evaluations. This script varies the trust region's schedule
+(``wm_bo.bo.TrustRegion`` fields), the acquisition and the LHS/infill split (``VARIANTS``) of
 ``configs/recommended_9dv.toml`` as it was then (10 + 110, ``BASE``) at its budget of 120
-evaluations, on seeds 100 and up (``--seeds``), so that the choice is not made on the seeds
-that then judge it.
+evaluations, on seeds 100 and up (``--seeds``), so that the choice is not made on the seeds that
+then judge it.
 
 Each (variant, seed) is an ordinary run folder, ``OUT/VARIANT/seed_N`` (``history.csv``,
 ``summary.json``): a complete one is reused, an interrupted one resumed. ``--jobs`` runs go
