@@ -131,6 +131,15 @@ VARIANTS: dict[str, dict[str, Any]] = {
     # a smooth acquisition's maximum in the small boxes of the runs' last infills, where the
     # GA's population has to.
     "init20_lbfgsb": {"n_init": 20, "n_iter": 100, "optimizer": "lbfgsb"},
+    # init20 with the GP's noise floor lowered from 1e-4 (a noise standard deviation of 1 % of
+    # the observations' standard deviation, MATLAB's and BoTorch's floor) to 1e-6 (0.1 %) and
+    # 1e-5 (0.3 %). The washer's values span 2.9 to 14 mm (standard deviation about 2.8 mm),
+    # so the default floor is a noise of about 0.028 mm, 1 % of the best known design's 2.86
+    # mm: exactly the differences the 1 % target asks the GP to resolve, and the fitted noise
+    # sits on the floor in the study's runs. The integrator's own error is about 0.1 % (RK4 at
+    # 4 ms against 2 ms, docs/model.md), which 1e-6 matches.
+    "init20_floor1e6": {"n_init": 20, "n_iter": 100, "gp": {"noise_floor": 1e-6}},
+    "init20_floor1e5": {"n_init": 20, "n_iter": 100, "gp": {"noise_floor": 1e-5}},
 }
 """Variant name to the ``[bo]`` fields it changes in ``BASE`` (whose ``trust_region = true`` a
 variant's ``trust_region`` table replaces)."""
