@@ -140,6 +140,20 @@ VARIANTS: dict[str, dict[str, Any]] = {
     # 4 ms against 2 ms, docs/model.md), which 1e-6 matches.
     "init20_floor1e6": {"n_init": 20, "n_iter": 100, "gp": {"noise_floor": 1e-6}},
     "init20_floor1e5": {"n_init": 20, "n_iter": 100, "gp": {"noise_floor": 1e-5}},
+    # init20 with every fit started from the prior modes (GPOptions.warm_start = False)
+    # instead of the previous fit's hyperparameters: a warm start keeps the successive models
+    # in one mode of the likelihood, which may be the one whose mean rises along the runs'
+    # descent to the best known design.
+    "init20_cold": {"n_init": 20, "n_iter": 100, "gp": {"warm_start": False}},
+    # init20 with the box doubled after 2 improving infills in a row, not 3: a run that is
+    # descending a slope towards the best known design gets the room to follow it sooner.
+    "init20_succ2": {"n_init": 20, "n_iter": 100, "trust_region": {"success_tolerance": 2}},
+    # init20 with EI instead of LogEI in the box: the paper's acquisition, whose flat regions
+    # LogEI was chosen to avoid, may concentrate the infills closer to the incumbent.
+    "init20_ei": {"n_init": 20, "n_iter": 100, "acquisition": "ei"},
+    # init20 with batch qLogEI, 2 points per infill in the box (the issue's "batch q"): the
+    # same 120 evaluations in half the batches, so in half the wall time with 2 workers.
+    "init20_q2": {"n_init": 20, "n_iter": 100, "acquisition": "qlogei", "q": 2},
 }
 """Variant name to the ``[bo]`` fields it changes in ``BASE`` (whose ``trust_region = true`` a
 variant's ``trust_region`` table replaces)."""
