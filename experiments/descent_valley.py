@@ -1,0 +1,138 @@
+"""Is the 9-DV washer's descent to the best known design a narrow valley, oblique to the axes?
+
+The committed trust-region runs on the 9-DV washer end 0.5-4 % above the best known design;
+from each run's best design the straight line to the best known descends, and both wm-bo's GP
+and a SAAS GP predict a rise along it (``results/saas_check.txt``). One explanation is a valley
+whose floor runs obliquely to the design variables: an ARD kernel's axis-aligned lengthscales
+cannot represent it from the points a trust region puts around the incumbent, most of which
+lie on the valley's walls. This script measures the valley's width at each run's best design:
+
+- ``v``: the step from the run's best design ``u0`` (unit cube) to the best known one;
+- along it, the simulated change ``f(u0 + s v) - f(u0)`` at ``s = --step`` (default 0.25);
+- across it, ``--directions`` random unit directions orthogonal to ``v`` (seeded; in the
+  subspace of the variables not on the same bound in both designs), each scaled to the length
+  of ``s v`` and taken both ways from ``u0`` (clipped to the box).
+
+In a valley, the step along ``v`` descends while most steps of the same length across it
+rise, both ways, by more than the descent; the valley is oblique where ``v`` is not along one
+variable's axis (the share of its squared length on its largest component is well below 1).
+Writes ``--out`` (text) with the values per run and the counts over the runs (20 runs x
+(1 + 2 x directions) simulations of 120 s; about 2 min on one core).
+
+    .venv/bin/python experiments/descent_valley.py --out results/descent_valley.txt
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from wm_bo.experiment.paper import code_version
+from wm_bo.experiment.problems import builtin_problem
+
+REPO = Path(__file__).resolve().parents[1]
+RUNS = [
+    *(f"results/study/runs/washer_9dv/wmbo_logei_tr_2lhs/seed_{s}" for s in range(10)),
+    *(f"results/candidates/runs/washer_9dv/wmbo_logei_tr/seed_{s}" for s in range(10)),
+]
+"""The committed trust-region runs on the 9-DV washer (120 evaluations each)."""
+ON_BOUND = 1e-3
+"""A variable within this of the same bound (unit cube) in both designs is left out of the
+directions across: a step off the bound leaves the box there, and clipping would shorten it."""
+
+
+def _best(folder: Path, names: list[str]) -> tuple[np.ndarray, float]:
+    """A run's best design (unit cube) and its value (mm)."""
+    h = pd.read_csv(folder / "history.csv")
+    h = h[h["status"] == "ok"]
+    row = h.loc[h["objective_mm"].idxmin()]
+    return row[[f"u_{n}" for n in names]].to_numpy(dtype=float), float(row["objective_mm"])
+
+
+def _across(v: np.ndarray, free: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray:
+    """``k x d`` random unit directions orthogonal to ``v``, zero outside ``free``."""
+    out = []
+    v_free = np.where(free, v, 0.0)
+    v_free /= np.linalg.norm(v_free)
+    for _ in range(k):
+        w = np.where(free, rng.standard_normal(v.size), 0.0)
+        w -= (w @ v_free) * v_free  # Gram-Schmidt against the free part of v
+        out.append(w / np.linalg.norm(w))
+    return np.array(out)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=Path("results/descent_valley.txt"))
+    parser.add_argument("--step", type=float, default=0.25, help="fraction of the way, s")
+    parser.add_argument("--directions", type=int, default=4, help="directions across, each way")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    problem = builtin_problem("washer_9dv")
+    space = problem.config.space  # type: ignore[union-attr]
+    names = list(space.names)
+    best = json.loads((REPO / "results" / "best_known.json").read_text())["washer_9dv"]
+    u_best = space.to_unit(np.array([best["design"][n] for n in names]))
+    evaluate = problem.objective()
+    rng = np.random.default_rng(args.seed)
+    lines = [
+        "python experiments/descent_valley.py " + " ".join(sys.argv[1:]),
+        f"code: {code_version()}; best known {best['value']:.4f} mm; step s = {args.step}, "
+        f"{args.directions} directions across, both ways; changes in % of the run's best",
+        "",
+    ]
+    along_down, across_up, wider, axis_share = 0, [], 0, []
+    for run in RUNS:
+        u0, f0 = _best(REPO / run, names)
+        v = u_best - u0
+        free = ~(
+            ((u0 < ON_BOUND) & (u_best < ON_BOUND))
+            | ((u0 > 1 - ON_BOUND) & (u_best > 1 - ON_BOUND))
+        )
+        step = args.step * v
+        # How oblique v is: the share of its squared length on its largest component (1: along
+        # one variable's axis; 1/d: equally on all d).
+        share = v**2 / float(v @ v)
+        axis_share.append(float(share.max()))
+        w = _across(v, free, args.directions, rng) * np.linalg.norm(step)
+        points = np.vstack([u0 + step, np.clip(u0 + w, 0, 1), np.clip(u0 - w, 0, 1)])
+        f = np.array([e.objective_mm for e in evaluate(points)])
+        change = 100 * (f / f0 - 1)
+        d_along, d_across = change[0], change[1:]
+        along_down += int(d_along < 0)
+        up = int((d_across > 0).sum())
+        across_up.append(up / d_across.size)
+        # The valley is narrower than the step across it where the median step across rises
+        # by more than the step along it descends.
+        wider += int(np.nanmedian(d_across) > -d_along)
+        lines += [
+            f"{run}: best {f0:.4f} mm; step length {np.linalg.norm(step):.3f}; "
+            f"variables across: {' '.join(n for n, fr in zip(names, free, strict=True) if fr)}; "
+            "v's largest components: "
+            + " ".join(f"{names[i]} {share[i]:.2f}" for i in np.argsort(-share)[:3]),
+            f"  along: {d_along:+.2f} %; across: "
+            + " ".join(f"{c:+.2f}" for c in d_across)
+            + f" % ({up} of {d_across.size} rise)",
+        ]
+        print("\n".join(lines[-2:]), flush=True)
+    n = len(RUNS)
+    lines += [
+        "",
+        f"the step along descends in {along_down} of {n} runs; steps across rise in a median "
+        f"{100 * statistics.median(across_up):.0f} % of the directions; the median step across "
+        f"rises by more than the step along descends in {wider} of {n} runs",
+        f"v's largest component holds a median {statistics.median(axis_share):.2f} of its squared "
+        f"length (1: along one axis), at most {max(axis_share):.2f}",
+    ]
+    args.out.write_text("\n".join(lines) + "\n")
+    print("\n".join(lines[-2:]))
+
+
+if __name__ == "__main__":
+    main()
