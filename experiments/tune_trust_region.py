@@ -19,9 +19,11 @@ run: variant, seed, final best, evaluations to within 1 % of the best known) and
 
     .venv/bin/python experiments/tune_trust_region.py --out results/tuning --jobs 2
 
-At the defaults (12 variants x 8 seeds, 120 evaluations of 120 s each): about 2.5 h on an
-otherwise idle 2-core machine (a run takes 3-5 min on one core,
-``init20_ts`` about 10); ``--variants`` picks some.
+At the defaults (24 variants x 8 seeds, 120 evaluations of 120 s each): about 4 h on an
+otherwise idle 2-core machine, from the committed runs' own simulation, fit and acquisition
+times (the medians per run: about 1 min for most ``init20_*`` variants, 3-7 min for the first
+five rows, ``init30``, ``init20_composite`` and ``init20_q2``, 10 min for ``init20_ts``);
+``--variants`` picks some.
 """
 
 from __future__ import annotations
