@@ -5,7 +5,7 @@ the way to the best known design is a narrow valley, oblique to the design varia
 ``results/saas_check.txt`` that neither wm-bo's GP (ARD Matérn-5/2) nor a SAAS GP predicts the
 descent along it. An ARD kernel has one lengthscale per variable; a valley that mixes several
 needs a metric with other axes. This script tries the cheapest such metric, one a run could
-compute from its own data at every infill without a new hyperparameter: rotate the unit-cube
+compute from its own data at every infill with one setting, the elite's share: rotate the unit-cube
 inputs onto the principal axes of the run's best points (the ``--elite`` fraction of them,
 the way CMA-ES estimates its search covariance from its best samples; Hansen, "The CMA
 Evolution Strategy: A Tutorial", 2016) and fit wm-bo's GP, unchanged, to the rotated inputs.
@@ -54,7 +54,10 @@ STEPS = (0.25, 0.5, 0.75, 1.0)
 def _data(folder: Path, names: list[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Unit-cube points, values (mm) and iterations of a run's successful evaluations."""
     h = pd.read_csv(folder / "history.csv")
-    h = h[h["status"] == "ok"]
+    # The runs' GPs were fitted to neither the standard design (``include_standard = false``)
+    # nor, as values, their failed simulations (imputed as the worst value so far, which
+    # these checks leave out).
+    h = h[(h["status"] == "ok") & (h["phase"] != "standard")]
     X = h[[f"u_{n}" for n in names]].to_numpy(dtype=float)
     return X, h["objective_mm"].to_numpy(dtype=float), h["iteration"].to_numpy()
 

@@ -18,14 +18,15 @@ Matérn-5/2, Gamma(3, 6) lengthscale priors, MAP):
    sent it to better ones.
 2. **The descent the runs miss.** The straight line from a run's best design (after all 120
    evaluations) to the best known design (``results/best_known.json``) descends in the
-   objective; wm-bo's GP predicts a rise along it (README, "The recommended method misses the
-   1 % goal by one evaluation"). The script simulates the line at quarter steps and compares
+   objective; wm-bo's GP predicts a rise along it (README, the tuning section: "Where the runs
+   that end above 1 % sit"). The script simulates the line at quarter steps and compares
    both models' means (fitted to all 120 evaluations) with the simulated values: a model that
    predicts the descent would let an acquisition follow it.
 
 Writes ``--out`` (text): per run the two Spearman rhos, the lengthscales' medians, and along
 the line the simulated values against the two models' means; then medians over the runs.
-Needs BoTorch's fully Bayesian extra (``pip install jax numpyro``, not a wm-bo dependency).
+Needs BoTorch's fully Bayesian extra, ``pip install "botorch[fully_bayesian]"`` (JAX and
+NumPyro; not a wm-bo dependency).
 
     .venv/bin/python experiments/saas_check.py --out results/saas_check.txt
 """
@@ -61,7 +62,10 @@ STEPS = (0.25, 0.5, 0.75, 1.0)
 def _data(folder: Path, names: list[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Unit-cube points, values (mm) and iterations of a run's successful evaluations."""
     h = pd.read_csv(folder / "history.csv")
-    h = h[h["status"] == "ok"]
+    # The runs' GPs were fitted to neither the standard design (``include_standard = false``)
+    # nor, as values, their failed simulations (imputed as the worst value so far, which
+    # these checks leave out).
+    h = h[(h["status"] == "ok") & (h["phase"] != "standard")]
     return (
         h[[f"u_{n}" for n in names]].to_numpy(),
         h["objective_mm"].to_numpy(),
@@ -89,12 +93,11 @@ def _saas_mean(
     from botorch.models.fully_bayesian import SaasFullyBayesianSingleTaskGP
     from botorch.models.transforms.outcome import Standardize
 
-    torch.manual_seed(seed)
     model = SaasFullyBayesianSingleTaskGP(
         torch.from_numpy(X), torch.from_numpy(y).unsqueeze(-1), outcome_transform=Standardize(m=1)
     )
     fit_fully_bayesian_model_nuts(
-        model, warmup_steps=512, num_samples=256, thinning=16, disable_progbar=True
+        model, warmup_steps=512, num_samples=256, thinning=16, disable_progbar=True, seed=seed
     )
     with torch.no_grad():
         # The mixture's mean: the mean over the hyperparameter samples' posterior means.
