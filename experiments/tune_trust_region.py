@@ -19,11 +19,10 @@ run: variant, seed, final best, evaluations to within 1 % of the best known) and
 
     .venv/bin/python experiments/tune_trust_region.py --out results/tuning --jobs 2
 
-At the defaults (24 variants x 8 seeds, 120 evaluations of 120 s each): about 4 h on an
-otherwise idle 2-core machine, from the committed runs' own simulation, fit and acquisition
-times (the medians per run: about 1 min for most ``init20_*`` variants, 3-7 min for the first
-five rows, ``init30``, ``init20_composite`` and ``init20_q2``, 10 min for ``init20_ts``);
-``--variants`` picks some.
+At the defaults (24 variants x 8 seeds, 120 evaluations of 120 s each) on an otherwise idle
+2-core machine: the last six variants took 9 and 20 min for 16 and 32 runs (at e39c7f0 and
+c06927a, about 1 min per run, 2 min for ``init20_q2``); the earlier ones, run at older commits
+with slower simulations, 2-7 min per run and 10 for ``init20_ts``. ``--variants`` picks some.
 """
 
 from __future__ import annotations
@@ -135,8 +134,8 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "init20_lbfgsb": {"n_init": 20, "n_iter": 100, "optimizer": "lbfgsb"},
     # init20 with the GP's noise floor lowered from 1e-4 (a noise standard deviation of 1 % of
     # the observations' standard deviation, MATLAB's and BoTorch's floor) to 1e-6 (0.1 %) and
-    # 1e-5 (0.3 %). The washer's values span 2.9 to 14 mm (standard deviation about 2.8 mm),
-    # so the default floor is a noise of about 0.028 mm, 1 % of the best known design's 2.86
+    # 1e-5 (0.3 %). The values a 9-DV run fits span 2.9 to 16-22 mm (standard deviation
+    # 2.3-3.2 mm), so the default floor is a noise of about 0.027 mm, 1 % of the best known 2.86
     # mm: exactly the differences the 1 % target asks the GP to resolve, and the fitted noise
     # sits on the floor in the study's runs. The integrator's own error is about 0.1 % (RK4 at
     # 4 ms against 2 ms, docs/model.md), which 1e-6 matches.
@@ -154,7 +153,9 @@ VARIANTS: dict[str, dict[str, Any]] = {
     # LogEI was chosen to avoid, may concentrate the infills closer to the incumbent.
     "init20_ei": {"n_init": 20, "n_iter": 100, "acquisition": "ei"},
     # init20 with batch qLogEI, 2 points per infill in the box (the issue's "batch q"): the
-    # same 120 evaluations in half the batches, so in half the wall time with 2 workers.
+    # same 120 evaluations in half the batches, so in about half the wall time with 2 workers
+    # where the simulations dominate it (here the batch acquisition costs more than the
+    # 0.34 s simulations: run serially, these runs take twice init20's time).
     "init20_q2": {"n_init": 20, "n_iter": 100, "acquisition": "qlogei", "q": 2},
 }
 """Variant name to the ``[bo]`` fields it changes in ``BASE`` (whose ``trust_region = true`` a
