@@ -70,6 +70,11 @@ def elite_axes(X: np.ndarray, y: np.ndarray, fraction: float) -> np.ndarray:
         y: ``n`` values (minimised).
         fraction: Share of the points that make the elite (at least ``d + 1`` of them).
 
+    Returns:
+        The eigenvectors of the elite's sample covariance, one per column, ordered by
+        decreasing eigenvalue: an orthogonal matrix ``R`` whose ``x @ R`` are the coordinates
+        along those axes.
+
     """
     k = max(X.shape[1] + 1, int(np.ceil(fraction * len(y))))
     elite = X[np.argsort(y)[:k]]
@@ -115,7 +120,10 @@ def main() -> None:
         f"{100 * args.elite:g} % of the points",
         "",
     ]
-    cosines, rho_gp, rho_rot, down_gp, down_rot = [], [], [], 0, 0
+    cosines: list[float] = []
+    rho_gp: list[float] = []
+    rho_rot: list[float] = []
+    down_gp, down_rot = 0, 0
     for run in RUNS:
         X, y, it = _data(REPO / run, names)
         start = X[np.argmin(y)]

@@ -123,7 +123,9 @@ def main() -> None:
         f"code: {code_version()}; best known {best['value']:.4f} mm",
         "",
     ]
-    rho_map, rho_saas, hits_map, hits_saas = [], [], 0, 0
+    rho_map: list[float] = []
+    rho_saas: list[float] = []
+    hits_map, hits_saas = 0, 0
     for run in RUNS[: args.runs]:
         X, y, it = _data(REPO / run, names)
         fit, test = it <= args.n_fit, it > args.n_fit
