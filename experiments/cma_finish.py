@@ -25,7 +25,6 @@ wins. Needs the ``peers`` extra (``cma``). 20 runs x (120 - START) simulations p
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import multiprocessing
 import statistics
@@ -37,16 +36,14 @@ import numpy as np
 import pandas as pd
 import torch
 
-from wm_bo.bo.loop import TrustRegion
-from wm_bo.experiment.paper import code_version
-from wm_bo.experiment.problems import builtin_problem
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-REPO = Path(__file__).resolve().parents[1]
-RUNS = [
-    *(f"results/study/runs/washer_9dv/wmbo_logei_tr_2lhs/seed_{s}" for s in range(10)),
-    *(f"results/candidates/runs/washer_9dv/wmbo_logei_tr/seed_{s}" for s in range(10)),
-]
-"""The committed trust-region runs on the 9-DV washer (120 evaluations each)."""
+from tr_runs import REPO, RUNS, best_known_9dv  # noqa: E402 - the sibling module
+
+from wm_bo.bo.loop import TrustRegion  # noqa: E402
+from wm_bo.experiment.paper import code_version  # noqa: E402
+from wm_bo.experiment.problems import builtin_problem  # noqa: E402
+
 BUDGET = 120
 """Evaluations of a run, the paper's 9-DV budget."""
 
@@ -99,7 +96,7 @@ def main() -> None:
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--seed", type=int, default=1, help="CMA-ES's seed (cma: not 0)")
     args = parser.parse_args()
-    best = json.loads((REPO / "results" / "best_known.json").read_text())["washer_9dv"]["value"]
+    best, _ = best_known_9dv(builtin_problem("washer_9dv").config.space)  # type: ignore[union-attr]
     target = 1.01 * best
     tasks = [(run, start, args.seed) for start in args.starts for run in RUNS]
     ctx = multiprocessing.get_context("spawn")

@@ -26,23 +26,19 @@ Writes ``--out`` (text) with the values per run and the counts over the runs (20
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import sys
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
-from wm_bo.experiment.paper import code_version
-from wm_bo.experiment.problems import builtin_problem
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-REPO = Path(__file__).resolve().parents[1]
-RUNS = [
-    *(f"results/study/runs/washer_9dv/wmbo_logei_tr_2lhs/seed_{s}" for s in range(10)),
-    *(f"results/candidates/runs/washer_9dv/wmbo_logei_tr/seed_{s}" for s in range(10)),
-]
-"""The committed trust-region runs on the 9-DV washer (120 evaluations each)."""
+from tr_runs import REPO, RUNS, best_known_9dv, run_points  # noqa: E402 - the sibling module
+
+from wm_bo.experiment.paper import code_version  # noqa: E402
+from wm_bo.experiment.problems import builtin_problem  # noqa: E402
+
 ON_BOUND = 1e-3
 """A variable within this of a bound (unit cube) at the run's best design is left out of the
 directions across (the spin speed, the spring angle, the counterweight density and the
@@ -50,14 +46,6 @@ damping mostly sit on a bound there)."""
 TRIES = 10_000
 """Random directions drawn per run, at most, to find ``--directions`` whose steps both ways
 stay inside the box (a step that left it would have to be clipped, shortened and turned)."""
-
-
-def _best(folder: Path, names: list[str]) -> tuple[np.ndarray, float]:
-    """A run's best design (unit cube) and its value (mm)."""
-    h = pd.read_csv(folder / "history.csv")
-    h = h[h["status"] == "ok"]
-    row = h.loc[h["objective_mm"].idxmin()]
-    return row[[f"u_{n}" for n in names]].to_numpy(dtype=float), float(row["objective_mm"])
 
 
 def _across(
@@ -101,13 +89,12 @@ def main() -> None:
     problem = builtin_problem("washer_9dv")
     space = problem.config.space  # type: ignore[union-attr]
     names = list(space.names)
-    best = json.loads((REPO / "results" / "best_known.json").read_text())["washer_9dv"]
-    u_best = space.to_unit(np.array([best["design"][n] for n in names]))
+    best_value, u_best = best_known_9dv(space)
     evaluate = problem.objective()
     rng = np.random.default_rng(args.seed)
     lines = [
         "python experiments/descent_valley.py " + " ".join(sys.argv[1:]),
-        f"code: {code_version()}; best known {best['value']:.4f} mm; step s = {args.step}, "
+        f"code: {code_version()}; best known {best_value:.4f} mm; step s = {args.step}, "
         f"{args.directions} directions across, both ways; changes in % of the run's best",
         "",
     ]
@@ -115,7 +102,8 @@ def main() -> None:
     across_up: list[float] = []
     axis_share: list[float] = []
     for run in RUNS:
-        u0, f0 = _best(REPO / run, names)
+        X, y, _ = run_points(REPO / run, names)
+        u0, f0 = X[np.argmin(y)], float(y.min())
         v = u_best - u0
         free = (u0 > ON_BOUND) & (u0 < 1 - ON_BOUND)
         step = args.step * v

@@ -26,40 +26,25 @@ what it did. On the 20 runs of ``results/saas_check.txt``:
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import statistics
 import sys
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 import torch
 from scipy.stats import spearmanr
 
-from wm_bo.bo.surrogate import GPOptions, fit_gp
-from wm_bo.experiment.paper import code_version
-from wm_bo.experiment.problems import builtin_problem
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-REPO = Path(__file__).resolve().parents[1]
-RUNS = [
-    *(f"results/study/runs/washer_9dv/wmbo_logei_tr_2lhs/seed_{s}" for s in range(10)),
-    *(f"results/candidates/runs/washer_9dv/wmbo_logei_tr/seed_{s}" for s in range(10)),
-]
-"""The committed trust-region runs on the 9-DV washer (120 evaluations each)."""
+from tr_runs import REPO, RUNS, best_known_9dv, run_points  # noqa: E402 - the sibling module
+
+from wm_bo.bo.surrogate import GPOptions, fit_gp  # noqa: E402
+from wm_bo.experiment.paper import code_version  # noqa: E402
+from wm_bo.experiment.problems import builtin_problem  # noqa: E402
+
 STEPS = (0.25, 0.5, 0.75, 1.0)
 """Fractions of the way from a run's best design to the best known design."""
-
-
-def _data(folder: Path, names: list[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Unit-cube points, values (mm) and iterations of a run's successful evaluations."""
-    h = pd.read_csv(folder / "history.csv")
-    # The runs' GPs were fitted to neither the standard design (``include_standard = false``)
-    # nor, as values, their failed simulations (imputed as the worst value so far, which
-    # these checks leave out).
-    h = h[(h["status"] == "ok") & (h["phase"] != "standard")]
-    X = h[[f"u_{n}" for n in names]].to_numpy(dtype=float)
-    return X, h["objective_mm"].to_numpy(dtype=float), h["iteration"].to_numpy()
 
 
 def elite_axes(X: np.ndarray, y: np.ndarray, fraction: float) -> np.ndarray:
@@ -112,11 +97,10 @@ def main() -> None:
     torch.set_num_threads(1)
     space = builtin_problem("washer_9dv").config.space  # type: ignore[union-attr]
     names = list(space.names)
-    best = json.loads((REPO / "results" / "best_known.json").read_text())["washer_9dv"]
-    u_best = space.to_unit(np.array([best["design"][n] for n in names]))
+    best_value, u_best = best_known_9dv(space)
     lines = [
         "python experiments/rotation_check.py " + " ".join(sys.argv[1:]),
-        f"code: {code_version()}; best known {best['value']:.4f} mm; elite: the best "
+        f"code: {code_version()}; best known {best_value:.4f} mm; elite: the best "
         f"{100 * args.elite:g} % of the points",
         "",
     ]
@@ -125,7 +109,7 @@ def main() -> None:
     rho_rot: list[float] = []
     down_gp, down_rot = 0, 0
     for run in RUNS:
-        X, y, it = _data(REPO / run, names)
+        X, y, it = run_points(REPO / run, names)
         start = X[np.argmin(y)]
         v = u_best - start
         R_all = elite_axes(X, y, args.elite)

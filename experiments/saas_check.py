@@ -34,43 +34,25 @@ NumPyro; not a wm-bo dependency).
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 import torch
 from scipy.stats import spearmanr
 
-from wm_bo.bo.surrogate import GPOptions, fit_gp
-from wm_bo.experiment.paper import code_version
-from wm_bo.experiment.problems import builtin_problem
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-REPO = Path(__file__).resolve().parents[1]
-RUNS = [
-    *(f"results/study/runs/washer_9dv/wmbo_logei_tr_2lhs/seed_{s}" for s in range(10)),
-    *(f"results/candidates/runs/washer_9dv/wmbo_logei_tr/seed_{s}" for s in range(10)),
-]
-"""The committed trust-region runs on the 9-DV washer (120 evaluations each)."""
+from tr_runs import REPO, RUNS, best_known_9dv, run_points  # noqa: E402 - the sibling module
+
+from wm_bo.bo.surrogate import GPOptions, fit_gp  # noqa: E402
+from wm_bo.experiment.paper import code_version  # noqa: E402
+from wm_bo.experiment.problems import builtin_problem  # noqa: E402
+
 STEPS = (0.25, 0.5, 0.75, 1.0)
 """Fractions of the way from a run's best design to the best known design."""
-
-
-def _data(folder: Path, names: list[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Unit-cube points, values (mm) and iterations of a run's successful evaluations."""
-    h = pd.read_csv(folder / "history.csv")
-    # The runs' GPs were fitted to neither the standard design (``include_standard = false``)
-    # nor, as values, their failed simulations (imputed as the worst value so far, which
-    # these checks leave out).
-    h = h[(h["status"] == "ok") & (h["phase"] != "standard")]
-    return (
-        h[[f"u_{n}" for n in names]].to_numpy(),
-        h["objective_mm"].to_numpy(),
-        h["iteration"].to_numpy(),
-    )
 
 
 def _map_mean(X: np.ndarray, y: np.ndarray, Xt: np.ndarray) -> np.ndarray:
@@ -115,19 +97,18 @@ def main() -> None:
     problem = builtin_problem("washer_9dv")
     space = problem.config.space  # type: ignore[union-attr]
     names = list(space.names)
-    best = json.loads((REPO / "results" / "best_known.json").read_text())["washer_9dv"]
-    u_best = space.to_unit(np.array([best["design"][n] for n in names]))
+    best_value, u_best = best_known_9dv(space)
     evaluate = problem.objective()
     lines = [
         "python experiments/saas_check.py " + " ".join(sys.argv[1:]),
-        f"code: {code_version()}; best known {best['value']:.4f} mm",
+        f"code: {code_version()}; best known {best_value:.4f} mm",
         "",
     ]
     rho_map: list[float] = []
     rho_saas: list[float] = []
     hits_map, hits_saas = 0, 0
     for run in RUNS[: args.runs]:
-        X, y, it = _data(REPO / run, names)
+        X, y, it = run_points(REPO / run, names)
         fit, test = it <= args.n_fit, it > args.n_fit
         t0 = time.perf_counter()
         r_map = spearmanr(_map_mean(X[fit], y[fit], X[test]), y[test]).statistic
