@@ -37,9 +37,8 @@ from scipy.stats import spearmanr
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from tr_runs import REPO, RUNS, best_known_9dv, run_points  # noqa: E402 - the sibling module
+from tr_runs import REPO, RUNS, best_known_9dv, gp_mean, run_points  # noqa: E402 - the sibling module
 
-from wm_bo.bo.surrogate import GPOptions, fit_gp  # noqa: E402
 from wm_bo.experiment.paper import code_version  # noqa: E402
 from wm_bo.experiment.problems import builtin_problem  # noqa: E402
 
@@ -74,13 +73,7 @@ def _mean(X: np.ndarray, y: np.ndarray, Xt: np.ndarray, R: np.ndarray | None) ->
     """
     if R is not None:
         X, Xt = (X - 0.5) @ R + 0.5, (Xt - 0.5) @ R + 0.5
-    d = X.shape[1]
-    # Unit bounds: Normalize is then the identity, and the rotated points (some outside the
-    # cube) keep their distances.
-    bounds = torch.stack([torch.zeros(d), torch.ones(d)]).double()
-    gp = fit_gp(torch.tensor(X), torch.tensor(y), bounds, GPOptions()).model
-    with torch.no_grad():
-        return gp.posterior(torch.tensor(Xt)).mean.flatten().numpy()
+    return gp_mean(X, y, Xt)
 
 
 def _random_cos(d: int) -> float:

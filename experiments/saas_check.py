@@ -45,23 +45,13 @@ from scipy.stats import spearmanr
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from tr_runs import REPO, RUNS, best_known_9dv, run_points  # noqa: E402 - the sibling module
+from tr_runs import REPO, RUNS, best_known_9dv, gp_mean, run_points  # noqa: E402 - the sibling module
 
-from wm_bo.bo.surrogate import GPOptions, fit_gp  # noqa: E402
 from wm_bo.experiment.paper import code_version  # noqa: E402
 from wm_bo.experiment.problems import builtin_problem  # noqa: E402
 
 STEPS = (0.25, 0.5, 0.75, 1.0)
 """Fractions of the way from a run's best design to the best known design."""
-
-
-def _map_mean(X: np.ndarray, y: np.ndarray, Xt: np.ndarray) -> np.ndarray:
-    """wm-bo's GP (library defaults), fitted to ``X, y``: its posterior mean at ``Xt`` (mm)."""
-    d = X.shape[1]
-    bounds = torch.stack([torch.zeros(d), torch.ones(d)]).double()
-    gp = fit_gp(torch.from_numpy(X), torch.from_numpy(y), bounds, GPOptions()).model
-    with torch.no_grad():
-        return gp.posterior(torch.from_numpy(Xt)).mean.flatten().numpy()
 
 
 def _saas_mean(
@@ -111,7 +101,7 @@ def main() -> None:
         X, y, it = run_points(REPO / run, names)
         fit, test = it <= args.n_fit, it > args.n_fit
         t0 = time.perf_counter()
-        r_map = spearmanr(_map_mean(X[fit], y[fit], X[test]), y[test]).statistic
+        r_map = spearmanr(gp_mean(X[fit], y[fit], X[test]), y[test]).statistic
         saas, ls = _saas_mean(X[fit], y[fit], X[test], seed=0)
         r_saas = spearmanr(saas, y[test]).statistic
         rho_map.append(r_map)
@@ -120,7 +110,7 @@ def main() -> None:
         start = X[np.argmin(y)]
         line = np.array([start + t * (u_best - start) for t in STEPS])
         true = np.array([e.objective_mm for e in evaluate(line)])
-        on_map = _map_mean(X, y, line)
+        on_map = gp_mean(X, y, line)
         on_saas, _ = _saas_mean(X, y, line, seed=0)
         # Does the model predict the descent: its mean at the far end below the run's best?
         hits_map += int(on_map[-1] < y.min())

@@ -12,7 +12,9 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import torch
 
+from wm_bo.bo.surrogate import GPOptions, fit_gp
 from wm_bo.design_space import DesignSpace
 
 REPO = Path(__file__).resolve().parents[1]
@@ -49,3 +51,24 @@ def best_known_9dv(space: DesignSpace) -> tuple[float, np.ndarray]:
     """The 9-DV washer's best known value (mm) and design (``d`` unit-cube coordinates)."""
     best = json.loads((REPO / "results" / "best_known.json").read_text())["washer_9dv"]
     return float(best["value"]), space.to_unit(np.array([best["design"][n] for n in space.names]))
+
+
+def gp_mean(X: np.ndarray, y: np.ndarray, Xt: np.ndarray) -> np.ndarray:
+    """wm-bo's GP (library defaults) fitted to ``X, y``: its posterior mean at ``Xt`` (mm).
+
+    Args:
+        X: ``n x d`` inputs in unit-cube coordinates (rotated ones may lie outside the cube:
+            the bounds given to the GP are the unit cube, so its ``Normalize`` is the identity
+            and distances are kept).
+        y: ``n`` values (mm).
+        Xt: ``m x d`` points to predict at, in the same coordinates.
+
+    Returns:
+        ``m`` posterior means (mm).
+
+    """
+    d = X.shape[1]
+    bounds = torch.stack([torch.zeros(d), torch.ones(d)]).double()
+    gp = fit_gp(torch.tensor(X), torch.tensor(y), bounds, GPOptions()).model
+    with torch.no_grad():
+        return gp.posterior(torch.tensor(Xt)).mean.flatten().numpy()
