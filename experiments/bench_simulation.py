@@ -1,35 +1,51 @@
-"""Benchmark of one washer evaluation. Medians, measured side by side.
+"""Benchmark of one washer evaluation against MuJoCo's own speed. Medians, side by side.
 
-Goals: our code adds at most 10 % to a bare rollout (ratio <= 1.1); a 120 s evaluation at
-the converged setting of ``experiments/convergence_study.py`` costs at most 1 s on one core;
-2 workers give at least 1.8x the throughput of one. Measured:
+Goals: ``simulate()`` costs at most 1.15x the CPU time of a C-speed rollout of the same
+model (``mujoco.rollout`` of the exported MJCF, MuJoCo's stage timers off); 2 workers give
+at least 1.8x the throughput of one. Measured, in interleaved rounds, as thread CPU time of
+this process (so another process on the machine slows every variant alike):
 
-- wall time of a full 120 s ``simulate`` call (model build + rollout + metrics) and steps/s;
-- its ratio to a bare ``mujoco.rollout`` of the same compiled model and control sequence;
-- the bare rollout against one of the same model with MuJoCo's constraint stage run (the
-  model skips it when the dampers have no friction, its only constraint: the steps are the
-  same bit for bit);
-- throughput (evaluations/s) of a process pool with 2 workers against 1, and as a control the
-  same for bare rollouts (no wm-bo code): what the machine's two cores give to any
-  CPU-bound MuJoCo job, so the two ratios separate our overhead from the hardware's scaling.
+- µs per step of the bare rollout of the exported MJCF (``wm-bo export``'s model: no wm-bo
+  code in the loop, the whole trajectory written out, as ``mujoco.rollout`` does by default);
+- µs per step of ``simulate()`` of the same design (model build, rollout in pieces, checks,
+  metrics) and its ratio to the bare rollout;
+- the bare rollout with MuJoCo's stage timers on (the clock the Python bindings install at
+  import, which ``wm_bo.washer.runtime`` clears), against off;
+- a design that strikes the cabinet at about 26 s, simulated with and without the stop at the
+  first collision (``SimulationSettings.stop_at_collision``);
+- throughput (evaluations/s, wall time) of a process pool with 2 workers against 1, and as a
+  control the same for bare rollouts: what the machine's two cores give any CPU-bound MuJoCo
+  job, which separates our overhead from the hardware's scaling.
 
-    .venv/bin/python experiments/bench_simulation.py [--repeats 5] [--jobs 8]
+    .venv/bin/python experiments/bench_simulation.py [--repeats 7] [--jobs 8]
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import statistics
 import time
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 
 import mujoco
 from mujoco import rollout
 
-from wm_bo.design_space import nominal_design
+from wm_bo.design_space import make_design, nominal_design
 from wm_bo.washer.model import build_model
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS
-from wm_bo.washer.simulate import SimulationSettings, control_sequence, initial_state, simulate
+from wm_bo.washer.runtime import configure_mujoco
+from wm_bo.washer.simulate import (
+    SimulationSettings,
+    control_sequence,
+    initial_state,
+    simulate,
+    stage_timers,
+)
+
+COLLIDING = {"C": 0.1, "K": 0.65}
+"""Soft springs, little damping: the tub strikes the cabinet's side at about 26 s."""
 
 
 def evaluate(_: int) -> float:
@@ -39,19 +55,25 @@ def evaluate(_: int) -> float:
 _BARE: tuple | None = None
 
 
+def exported_rollout_inputs(design: dict[str, float]) -> tuple:
+    """``(model, data, state, control)`` of a bare rollout of the exported MJCF of a design."""
+    settings = SimulationSettings()
+    wm = build_model(design, DEFAULT_PARAMETERS, settings.solver)
+    model = mujoco.MjModel.from_xml_string(wm.mjcf)  # what `wm-bo export` writes, read back
+    control = control_sequence(design, DEFAULT_PARAMETERS, settings)[None]
+    return model, mujoco.MjData(model), initial_state(wm)[None], control
+
+
 def bare_rollout(_: int) -> float:
     """One bare ``mujoco.rollout`` of the nominal model (built once per worker)."""
     global _BARE
     if _BARE is None:
-        settings, design = SimulationSettings(), nominal_design()
-        wm = build_model(design, DEFAULT_PARAMETERS, settings.solver)
-        control = control_sequence(design, DEFAULT_PARAMETERS, settings)[None]
-        _BARE = (wm.model, mujoco.MjData(wm.model), initial_state(wm)[None], control)
+        _BARE = exported_rollout_inputs(nominal_design())
     _, sensordata = rollout.rollout(*_BARE)
     return float(sensordata[0, -1, 0])
 
 
-def throughput(workers: int, jobs: int, job=evaluate) -> float:
+def throughput(workers: int, jobs: int, job: Callable[[int], float] = evaluate) -> float:
     with ProcessPoolExecutor(workers) as pool:
         list(pool.map(job, range(workers)))  # warm the workers (imports, model)
         start = time.perf_counter()
@@ -59,52 +81,70 @@ def throughput(workers: int, jobs: int, job=evaluate) -> float:
         return jobs / (time.perf_counter() - start)
 
 
+def cpu_time(fn: Callable[[], object]) -> float:
+    start = time.thread_time()
+    fn()
+    return time.thread_time() - start
+
+
+def timers_on() -> None:
+    """The bindings' own clock, as after ``import mujoco`` (``set_mjcb_time(None)`` puts it)."""
+    mujoco.set_mjcb_time(None)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--jobs", type=int, default=8)
     args = parser.parse_args()
     settings = SimulationSettings()
     design = nominal_design()
-    wm = build_model(design, DEFAULT_PARAMETERS, settings.solver)
-    control = control_sequence(design, DEFAULT_PARAMETERS, settings)[None]
-    state0 = initial_state(wm)[None]
-    data = mujoco.MjData(wm.model)
-    # The same model with the constraint stage run, although it has nothing to solve.
-    staged = mujoco.MjModel.from_xml_string(wm.mjcf)
-    staged.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
-    staged_data = mujoco.MjData(staged)
-    bare, full, with_stage = [], [], []
-    simulate(design, timeseries=False)  # warm-up
+    bare_inputs = exported_rollout_inputs(design)
+    colliding = make_design(COLLIDING)
+    ran_on = dataclasses.replace(settings, stop_at_collision=False)
+    hit = simulate(colliding, timeseries=False)
+    assert hit.reason.startswith("collision"), hit.reason
+    timers_on()
+    assert stage_timers()[0] > 0.0
+    configure_mujoco()
+    assert stage_timers()[0] == 0.0
+
+    cases: dict[str, Callable[[], object]] = {
+        "bare": lambda: rollout.rollout(*bare_inputs),
+        "simulate": lambda: simulate(design, timeseries=False),
+        "bare_timers_on": lambda: (timers_on(), rollout.rollout(*bare_inputs), configure_mujoco()),
+        "collide_stop": lambda: simulate(colliding, timeseries=False),
+        "collide_full": lambda: simulate(colliding, settings=ran_on, timeseries=False),
+    }
+    for fn in cases.values():  # warm-up
+        fn()
+    times: dict[str, list[float]] = {name: [] for name in cases}
     for _ in range(args.repeats):
-        start = time.perf_counter()
-        rollout.rollout(wm.model, data, state0, control)
-        bare.append(time.perf_counter() - start)
-        start = time.perf_counter()
-        simulate(design, timeseries=False)
-        full.append(time.perf_counter() - start)
-        start = time.perf_counter()
-        rollout.rollout(staged, staged_data, state0, control)
-        with_stage.append(time.perf_counter() - start)
-    b, f = statistics.median(bare), statistics.median(full)
-    s = statistics.median(with_stage)
+        for name, fn in cases.items():
+            times[name].append(cpu_time(fn))
+    med = {name: statistics.median(t) for name, t in times.items()}
+    us = {name: 1e6 * t / settings.nstep for name, t in med.items()}
     print(
         f"solver: {settings.solver.integrator}, dt = {settings.solver.timestep * 1e3:g} ms, "
-        f"{settings.nstep} steps per 120 s run"
+        f"{settings.nstep} steps per 120 s run; thread CPU time, medians of {args.repeats}"
     )
-    print(f"bare mujoco.rollout      median {b:.3f} s  ({settings.nstep / b / 1e3:.0f} k steps/s)")
+    print(f"bare rollout of the exported MJCF, timers off: {us['bare']:.2f} us/step")
+    print(f"simulate() of the same design:                 {us['simulate']:.2f} us/step")
+    print(f"ratio simulate / bare rollout: {med['simulate'] / med['bare']:.3f}")
     print(
-        f"simulate (build+run+metrics) median {f:.3f} s  ({settings.nstep / f / 1e3:.0f} k steps/s)"
+        f"bare rollout with MuJoCo's stage timers on: {us['bare_timers_on']:.2f} us/step, "
+        f"ratio off / on {med['bare'] / med['bare_timers_on']:.3f}"
     )
-    print(f"ratio simulate / bare rollout: {f / b:.3f}")
     print(
-        f"bare rollout with the constraint stage run: median {s:.3f} s, "
-        f"ratio skipped / run {b / s:.3f}"
+        f"a design that collides at {hit.reason.rsplit('t = ', 1)[1]}: stopped there "
+        f"{med['collide_stop']:.3f} s, run to the end {med['collide_full']:.3f} s, "
+        f"ratio {med['collide_stop'] / med['collide_full']:.3f}"
     )
     one = throughput(1, args.jobs)
     two = throughput(2, args.jobs)
     print(
-        f"throughput 1 worker {one:.2f} eval/s, 2 workers {two:.2f} eval/s, ratio {two / one:.2f}"
+        f"throughput (wall) 1 worker {one:.2f} eval/s, 2 workers {two:.2f} eval/s, "
+        f"ratio {two / one:.2f}"
     )
     one_bare = throughput(1, args.jobs, bare_rollout)
     two_bare = throughput(2, args.jobs, bare_rollout)

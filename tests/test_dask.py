@@ -21,6 +21,7 @@ from wm_bo.evaluators import WORKER_ENVIRON, WORKER_INTERVALS, WORKER_PROFILE, D
 from wm_bo.experiment.config import load_config
 from wm_bo.experiment.runner import run_optimization
 from wm_bo.experiment.store import read_history
+from wm_bo.washer.simulate import stage_timers
 
 distributed = pytest.importorskip("distributed")
 pytestmark = procs.linux_only
@@ -404,3 +405,11 @@ def test_workers_get_the_malloc_thresholds_of_a_pool_worker_and_no_profiler(clus
         assert _worker_settings(local._client) == [expected]
     with distributed.Client(cluster.address, timeout=30) as client:
         assert _worker_settings(client) == [expected] * 2
+
+
+def test_dask_workers_simulate_with_the_stage_timers_off(cluster):
+    # Workers started by hand (as the README says) and a local cluster's alike.
+    for evaluator in (DaskEvaluator(cluster.address), DaskEvaluator(workers=1)):
+        with evaluator:
+            for seconds, calls in evaluator.imap(stage_timers, [0.04, 0.04]):
+                assert seconds == 0.0 and calls > 0

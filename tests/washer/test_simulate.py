@@ -6,21 +6,27 @@ returned time series or from the rollout's own sensor data, never read back from
 
 import dataclasses
 import math
+import time
 
 import mujoco
 import numpy as np
+import pandas as pd
 import pytest
 
 from wm_bo.design_space import make_design
+from wm_bo.evaluators import ProcessEvaluator
 from wm_bo.washer.geometry import DAMPER_NAMES, SPRING_NAMES
 from wm_bo.washer.model import SolverSettings, build_model
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS as P
+from wm_bo.washer.runtime import configure_mujoco
 from wm_bo.washer.simulate import (
+    COLLISION_CHECK_S,
     SimulationSettings,
     control_sequence,
     element_forces,
     run_rollout,
     simulate,
+    stage_timers,
 )
 
 # An undamped design spun to the top speed: it moves far enough in 3 s to trip a tightened
@@ -150,3 +156,67 @@ def test_skipping_the_constraint_stage_without_friction_changes_no_step():
     with_friction, data = run_rollout(wf, control_sequence(design, rubbing, settings))
     assert data.nefc == len(DAMPER_NAMES)  # one friction row per damper
     assert np.abs(with_friction - kept).max() > 1e-6
+
+
+def test_mujoco_stage_timers_are_off_and_a_callback_would_turn_them_on():
+    # What the model module's import leaves: MuJoCo counts its stages but times none.
+    seconds, calls = stage_timers()
+    assert seconds == 0.0 and calls > 0
+    # The control: with a clock installed the same run times its stages, so the check above
+    # tells "off" from "on".
+    mujoco.set_mjcb_time(time.perf_counter)
+    try:
+        assert stage_timers()[0] > 0.0
+    finally:
+        # set_mjcb_time(None) puts the bindings' own clock back, which configure_mujoco
+        # clears again.
+        mujoco.set_mjcb_time(None)
+        configure_mujoco()
+    assert stage_timers()[0] == 0.0
+
+
+def test_a_pool_worker_simulates_with_the_stage_timers_off():
+    with ProcessEvaluator(workers=1) as pool:
+        [(seconds, calls)] = list(pool.imap(stage_timers, [0.04]))
+    assert seconds == 0.0 and calls > 0
+
+
+def _collides_late():
+    """Soft springs and little damping: the tub strikes the cabinet's side at about 26 s."""
+    return make_design({"C": 0.1, "K": 0.65})
+
+
+def test_stopping_at_a_collision_keeps_its_reason_and_changes_no_other_run():
+    settings = SimulationSettings(duration=30.0)
+    full = dataclasses.replace(settings, stop_at_collision=False)
+    # A design that collides: the same first failure and time whether the run stops there or
+    # runs to its end; stopped, its time series ends within a piece of the collision.
+    stopped = simulate(_collides_late(), settings=settings)
+    ran_on = simulate(_collides_late(), settings=full)
+    assert stopped.status == ran_on.status == "failed"
+    assert stopped.reason == ran_on.reason and stopped.reason.startswith("collision: lateral")
+    t_hit = float(stopped.reason.rsplit("t = ", 1)[1].rstrip(" s"))
+    assert ran_on.timeseries["time_s"].iloc[-1] > settings.duration - 0.01  # the whole run
+    assert 20.0 < t_hit < 28.0  # several pieces in, and pieces left to skip
+    end = stopped.timeseries["time_s"].iloc[-1]
+    assert t_hit <= end < t_hit + COLLISION_CHECK_S
+    # Where it stopped, the sensor is past the side gap, as the reason says.
+    assert stopped.timeseries["x_mm"].abs().max() > settings.max_lateral_mm
+    # A design that does not collide: the same floats, stopped or not.
+    a = simulate(make_design({"W": 1700.0}), settings=settings)
+    b = simulate(make_design({"W": 1700.0}), settings=full)
+    assert a.status == "ok"
+    assert a.objective_mm == b.objective_mm and a.metrics == b.metrics
+    pd.testing.assert_frame_equal(a.timeseries, b.timeseries, check_exact=True)
+
+
+def test_a_run_in_pieces_is_one_rollout_bit_for_bit():
+    design = make_design({"W": 1700.0, "C": 1.5})
+    solver = SolverSettings()
+    settings = SimulationSettings(duration=7.0, solver=solver, output_interval=solver.timestep)
+    assert settings.duration > 3 * COLLISION_CHECK_S  # several pieces, one of them partial
+    wm = build_model(design, P, solver)
+    sensordata, _ = run_rollout(wm, control_sequence(design, P, settings))
+    disp = (sensordata[:, wm.sensor_slices["sensor_pos"]] - wm.sensor_start) * 1e3
+    ts = simulate(design, settings=settings).timeseries
+    np.testing.assert_array_equal(ts[["x_mm", "y_mm", "z_mm"]].to_numpy(), disp)

@@ -33,7 +33,14 @@ from wm_bo.washer.geometry import (
 )
 from wm_bo.washer.mass import MassPart, composite, mass_parts
 from wm_bo.washer.parameters import WasherParameters
+from wm_bo.washer.runtime import configure_mujoco
 from wm_bo.washer.springs import spring_rest_lengths, spring_stiffness
+
+configure_mujoco()
+
+STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
+"""What a simulation's start state holds: time, positions, velocities (the model has no
+actuator state, mocap bodies or plugins)."""
 
 MM = 1e-3  # m per mm
 
@@ -88,6 +95,9 @@ class WasherModel:
         damper_friction: Coulomb friction force (N), per damper.
         sensor_start: Start position of the front-top sensor (m).
         sensor_slices: Sensor name to its slice of ``sensordata``, read from the compiled model.
+        data: The model's one ``MjData``, which simulations roll out on.
+        initial_state: The start state (static equilibrium, drum at rest), ``nstate``
+            (:data:`STATE_SPEC`).
 
     """
 
@@ -103,6 +113,8 @@ class WasherModel:
     damper_friction: float
     sensor_start: np.ndarray
     sensor_slices: dict[str, slice]
+    data: mujoco.MjData
+    initial_state: np.ndarray
 
 
 def _inertial(body: mujoco.MjsBody, mass: float, inertia: np.ndarray | None = None) -> None:
@@ -391,18 +403,24 @@ def add_suspension(
     return k, rest, c
 
 
-def _has_constraints(model: mujoco.MjModel) -> bool:
-    """Whether ``model`` can make a constraint row: friction loss, a limit or an equality.
+def _limited(element: mujoco.MjsJoint | mujoco.MjsTendon) -> bool:
+    """Whether a joint or tendon of a spec will have a limit (MuJoCo's ``autolimits`` rule)."""
+    if element.limited == mujoco.mjtLimited.mjLIMITED_AUTO:
+        return bool(element.range[0] < element.range[1])
+    return bool(element.limited == mujoco.mjtLimited.mjLIMITED_TRUE)
+
+
+def has_constraints(spec: mujoco.MjSpec) -> bool:
+    """Whether ``spec`` can make a constraint row: friction loss, a limit or an equality.
 
     (Contacts are disabled in :func:`_set_options`.) Of these the washer has only the dampers'
-    optional Coulomb friction.
+    optional Coulomb friction. Read from the spec, so that the model is compiled once.
     """
+    elements = [*spec.joints, *spec.tendons]
     return bool(
-        model.neq
-        or model.dof_frictionloss.any()
-        or model.tendon_frictionloss.any()
-        or model.jnt_limited.any()
-        or model.tendon_limited.any()
+        spec.equalities
+        or any(e.frictionloss > 0.0 for e in elements)
+        or any(_limited(e) for e in elements)
     )
 
 
@@ -444,8 +462,7 @@ def build_model(
         add_drive(spec, params)
     add_sensors(spec, drum_speed=not lock_drum, spring_speed=params.spring_damping != 0.0)
 
-    compiled = spec.compile()
-    if not _has_constraints(compiled):
+    if not has_constraints(spec):
         # Nothing for the constraint stage to solve: skipping it leaves every step bit for bit
         # the same, 3-6 % faster (experiments/bench_simulation.py; tests/washer/test_simulate.py).
         spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
@@ -458,6 +475,8 @@ def build_model(
     model = mujoco.MjModel.from_xml_string(mjcf)
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
+    state = np.empty(mujoco.mj_stateSize(model, STATE_SPEC))
+    mujoco.mj_getState(model, data, state, STATE_SPEC)
     return WasherModel(
         model=model,
         mjcf=mjcf,
@@ -471,4 +490,6 @@ def build_model(
         damper_friction=params.damper_friction_n,
         sensor_start=data.site("front_top_sensor").xpos.copy(),
         sensor_slices=sensor_slices(model),
+        data=data,
+        initial_state=state,
     )

@@ -1,7 +1,9 @@
 """One spin-up simulation of a design: run, failure detection, metrics.
 
-The whole run is one ``mujoco.rollout`` call over the precomputed servo targets, so a Python
-evaluation costs little more than the bare rollout (``experiments/bench_simulation.py``).
+The run is a few ``mujoco.rollout`` calls over the precomputed servo targets, each a piece of
+:data:`COLLISION_CHECK_S` of simulated time, so a Python evaluation costs little more than the
+bare rollout (``experiments/bench_simulation.py``), and a design whose tub strikes the cabinet
+stops there instead of running to the end.
 """
 
 from __future__ import annotations
@@ -17,16 +19,16 @@ from mujoco import rollout
 
 from wm_bo.design_space import make_design
 from wm_bo.washer.geometry import DAMPER_NAMES, SPRING_NAMES
-from wm_bo.washer.model import SolverSettings, WasherModel, build_model
+from wm_bo.washer.model import STATE_SPEC, SolverSettings, WasherModel, build_model
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
 from wm_bo.washer.spin import RPM_TO_RAD_S, speed_rpm
 
-STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
-
-# MuJoCo's default handler prints each warning and appends it to MUJOCO_LOG.TXT in the working
-# directory. Warnings are still counted in MjData.warning, and a run with any is reported as
-# failed with the warning's name, so the text adds nothing but noise under progress bars.
-mujoco.set_mju_user_warning(lambda _message: None)
+COLLISION_CHECK_S = 2.0
+"""With ``SimulationSettings.stop_at_collision``, the run is rolled out in pieces of this much
+simulated time (s), and it ends after the first piece in which the tub struck the cabinet, a
+step diverged or MuJoCo warned. Each piece starts from the full physics state the last one
+ended in, so a run that does not fail is the same bit for bit as one rollout of it; the pieces
+cost 1-3 % of the run."""
 
 X_PEAK_WINDOWS = 6
 """The run is cut into this many equal time windows (20 s each of a 120 s run), and
@@ -61,6 +63,10 @@ class SimulationSettings:
             beyond it the servo lost the drum and the run fails.
         output_interval: Sampling interval (s) of the returned time series; metrics always use
             every step.
+        stop_at_collision: End the run at the first :data:`COLLISION_CHECK_S` piece in which
+            the tub struck the cabinet, instead of simulating a failed run to its end (a run
+            that diverges ends where it diverged either way). The reason is the same either
+            way: the first failure, and when.
 
     """
 
@@ -70,6 +76,7 @@ class SimulationSettings:
     max_lateral_mm: float = 23.0
     speed_tolerance: float = 0.02
     output_interval: float = 0.01
+    stop_at_collision: bool = True
 
     def __post_init__(self) -> None:
         if not (0.0 < self.duration <= 3600.0):
@@ -135,59 +142,184 @@ def control_sequence(
 
 def initial_state(wm: WasherModel) -> np.ndarray:
     """The model's start state (static equilibrium, drum at rest), shape ``nstate``."""
-    data = mujoco.MjData(wm.model)
-    state = np.empty(mujoco.mj_stateSize(wm.model, STATE_SPEC))
-    mujoco.mj_getState(wm.model, data, state, STATE_SPEC)
-    return state
+    return wm.initial_state.copy()
+
+
+_ROLLOUT = rollout.Rollout(nthread=0)
+"""Rolls out on the calling thread; checks are skipped, so no state trajectory is written."""
+
+
+def _roll(
+    wm: WasherModel, data: mujoco.MjData, state: np.ndarray, control: np.ndarray, out: np.ndarray
+) -> None:
+    """Roll ``len(control)`` steps from ``state`` (``1 x nstate``) into ``out``.
+
+    ``out`` is ``1 x len(control) x nsensor``, C-contiguous (a slice of a run's array);
+    ``data`` ends in the last step's state.
+    """
+    _ROLLOUT.rollout(
+        [wm.model],
+        [data],
+        state,
+        control[None],
+        skip_checks=True,
+        nstep=len(control),
+        sensordata=out,
+    )
 
 
 def run_rollout(
     wm: WasherModel, control: np.ndarray, data: mujoco.MjData | None = None
 ) -> tuple[np.ndarray, mujoco.MjData]:
-    """Roll the model out from its start state; returns ``sensordata`` (``nstep x nsensor``)."""
+    """Roll the model out from its start state; returns ``sensordata`` (``nstep x nsensor``).
+
+    ``data`` defaults to a fresh ``MjData`` of ``wm.model`` (which may have been changed since
+    ``wm`` was built); :func:`simulate` rolls out on ``wm.data``.
+    """
     data = data or mujoco.MjData(wm.model)
-    _, sensordata = rollout.rollout(wm.model, data, initial_state(wm)[None], control[None])
+    sensordata = np.empty((1, len(control), wm.model.nsensordata))
+    _roll(wm, data, wm.initial_state[None].copy(), np.ascontiguousarray(control), sensordata)
     return sensordata[0], data
 
 
-def _failure(
-    sensordata: np.ndarray,
-    data: mujoco.MjData,
-    disp_mm: np.ndarray,
-    speed: np.ndarray,
-    target: np.ndarray,
-    settings: SimulationSettings,
-) -> str:
-    """The reason a run failed, or ``""``."""
-    bad = ~np.isfinite(sensordata).all(axis=1)
-    if bad.any():
-        return (
-            f"diverged: non-finite state at t = {np.argmax(bad) * settings.solver.timestep:.3f} s"
-        )
-    warned = [mujoco.mjtWarning(i).name for i, w in enumerate(data.warning) if w.number > 0]
-    if warned:
+def _diverged(sensordata: np.ndarray, start: int, data: mujoco.MjData, dt: float) -> str:
+    """Why steps from ``start`` on diverged (a non-finite sensor, a MuJoCo warning), or ``""``.
+
+    ``mujoco.rollout`` ends a rollout at a step that warns and repeats its last values to the
+    end, so the warnings stand for the whole rest of the run.
+    """
+    if not np.isfinite(sensordata).all():
+        bad = ~np.isfinite(sensordata).all(axis=1)
+        return f"diverged: non-finite state at t = {(start + np.argmax(bad)) * dt:.3f} s"
+    counts = data.warning.number  # one array; iterating the warnings is 100x slower
+    if counts.any():
+        warned = [mujoco.mjtWarning(i).name for i in np.flatnonzero(counts)]
         return f"diverged: MuJoCo warned {', '.join(warned)}"
-    peak = np.abs(disp_mm).max()
-    if peak > settings.max_displacement_mm:
+    return ""
+
+
+def _first(over: np.ndarray) -> int:
+    """Index of the first true entry of ``over``, or its length when there is none."""
+    return int(np.argmax(over)) if over.any() else len(over)
+
+
+def collision(disp_mm: np.ndarray, settings: SimulationSettings, start_s: float = 0.0) -> str:
+    """Why the tub struck the cabinet in part of a run, or ``""``.
+
+    Args:
+        disp_mm: The front-top sensor's displacement from its start, ``nstep x 3`` (mm), of
+            steps at ``start_s`` (s) and after, one solver step apart.
+        settings: The clearances.
+        start_s: Time (s) of the first step of ``disp_mm``.
+
+    Returns:
+        The first clearance the sensor passes and when; at one step, the cabinet's top
+        (``max_displacement_mm``, any direction) before its side (``max_lateral_mm``).
+
+    """
+    top = _first(np.abs(disp_mm).max(axis=1) > settings.max_displacement_mm)
+    side = _first(np.abs(disp_mm[:, 0]) > settings.max_lateral_mm)
+    dt = settings.solver.timestep
+    if top < len(disp_mm) and top <= side:
         return (
-            f"collision: sensor displacement {peak:.0f} mm exceeds the "
-            f"{settings.max_displacement_mm:g} mm the tub has before it strikes the cabinet"
+            f"collision: sensor displacement exceeds the {settings.max_displacement_mm:g} mm "
+            f"the tub has before it strikes the cabinet at t = {start_s + top * dt:.2f} s"
         )
-    lateral = np.abs(disp_mm[:, 0]).max()
-    if lateral > settings.max_lateral_mm:
+    if side < len(disp_mm):
         return (
-            f"collision: lateral sensor displacement {lateral:.0f} mm exceeds the "
-            f"{settings.max_lateral_mm:g} mm gap between the tub and the cabinet's side"
+            f"collision: lateral sensor displacement exceeds the {settings.max_lateral_mm:g} mm "
+            f"gap between the tub and the cabinet's side at t = {start_s + side * dt:.2f} s"
         )
+    return ""
+
+
+def _servo(speed: np.ndarray, target: np.ndarray, settings: SimulationSettings) -> str:
+    """Why the drum lost its profile by the end of the run, or ``""``."""
     err = abs(speed[-1] - target[-1]) / max(abs(target[-1]), SERVO_SPEED_FLOOR_RAD_S)
     if err > settings.speed_tolerance:
         return f"servo: final drum speed off its target by {100 * err:.1f} %"
     return ""
 
 
+def _run(
+    wm: WasherModel, control: np.ndarray, settings: SimulationSettings
+) -> tuple[np.ndarray, np.ndarray, str]:
+    """Roll a run out piece by piece; returns ``(sensordata, disp_mm, reason)``.
+
+    ``sensordata`` (``nstep x nsensor``) and ``disp_mm`` (the front-top sensor's displacement
+    from its start, ``nstep x 3``) hold the whole run, or end with the piece it stopped in:
+    the first that diverged, or with ``settings.stop_at_collision`` the first that failed.
+    ``reason`` is the first failure, the same whether or not the run stopped there (in a
+    piece, a divergence before a collision).
+    """
+    n, dt = len(control), settings.solver.timestep
+    piece = max(1, int(round(COLLISION_CHECK_S / dt)))
+    reason = ""
+    sensordata = np.empty((1, n, wm.model.nsensordata))
+    disp_mm = np.empty((n, 3))
+    pos = wm.sensor_slices["sensor_pos"]
+    state = wm.initial_state[None].copy()
+    for k0 in range(0, n, piece):
+        k1 = min(n, k0 + piece)
+        if k0:
+            mujoco.mj_getState(wm.model, wm.data, state[0], STATE_SPEC)
+        _roll(wm, wm.data, state, control[k0:k1], sensordata[:, k0:k1])
+        chunk = sensordata[0, k0:k1]
+        disp_mm[k0:k1] = (chunk[:, pos] - wm.sensor_start) * 1000.0
+        diverged = _diverged(chunk, k0, wm.data, dt)
+        reason = reason or diverged or collision(disp_mm[k0:k1], settings, k0 * dt)
+        if diverged or (reason and settings.stop_at_collision):
+            return sensordata[0, :k1], disp_mm[:k1], reason
+    return sensordata[0], disp_mm, reason
+
+
 def _row_norm(v: np.ndarray) -> np.ndarray:
-    """Euclidean norm of each row of an ``n x 3`` array (2-3x faster than ``linalg.norm``)."""
-    return np.sqrt(np.einsum("ij,ij->i", v, v))
+    """Euclidean norm along the last axis of a ``... x 3`` array (2-3x faster than ``norm``)."""
+    return np.sqrt(np.einsum("...j,...j->...", v, v))
+
+
+def _element_major(wm: WasherModel, sensordata: np.ndarray, names: list[str]) -> np.ndarray:
+    """The named sensors (of one width each) as one C-contiguous ``sensors x nstep x width``."""
+    sl = wm.sensor_slices
+    start, stop = sl[names[0]].start, sl[names[-1]].stop
+    width = sl[names[0]].stop - start
+    if [sl[n].start for n in names] == list(range(start, stop, width)):
+        block = sensordata[:, start:stop]  # adjacent sensors (as add_sensors adds them): a view
+    else:
+        block = sensordata[:, np.concatenate([np.arange(sl[n].start, sl[n].stop) for n in names])]
+    return np.ascontiguousarray(block.reshape(len(sensordata), -1, width).transpose(1, 0, 2))
+
+
+def _force_arrays(wm: WasherModel, sensordata: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The springs' and the dampers' forces on their fixed ends (N), as :func:`element_forces`.
+
+    Element-major, so that each element's ``nstep x 3`` block is contiguous: the norms of a
+    contiguous and of a strided block differ in the last bit (``einsum`` sums them in other
+    orders), and the metrics are to stay those of one element at a time.
+
+    Returns:
+        ``(springs 2 x nstep x 3, dampers 4 x nstep x 3)``, in :data:`SPRING_NAMES` and
+        :data:`DAMPER_NAMES` order.
+
+    """
+    springs = [f"spring_{s}" for s in SPRING_NAMES]
+    dampers = [f"damper_{d}" for d in DAMPER_NAMES]
+    # In place where an array is not needed again: the same floats, fewer fresh pages.
+    spring = _element_major(wm, sensordata, [f"{s}_tub_pos" for s in springs])
+    length = _element_major(wm, sensordata, [f"{s}_length" for s in springs])
+    spring -= wm.geometry.spring_cabinet[:, None] * 1e-3
+    spring /= length  # the unit vector from the cabinet end to the tub end
+    tension = wm.spring_stiffness * (length - wm.spring_rest_length[:, None, None])
+    if wm.spring_damping:
+        speed = _element_major(wm, sensordata, [f"{s}_speed" for s in springs])
+        tension = tension + wm.spring_damping * speed
+    spring *= tension
+    damper = _element_major(wm, sensordata, [f"{d}_tub_pos" for d in dampers])
+    damper -= wm.geometry.damper_floor[:, None] * 1e-3
+    damper /= _row_norm(damper)[:, :, None]
+    speed = _element_major(wm, sensordata, [f"{d}_speed" for d in dampers])
+    damper *= wm.damper_coefficient * speed + wm.damper_friction * np.sign(speed)
+    return spring, damper
 
 
 def element_forces(wm: WasherModel, sensordata: np.ndarray) -> dict[str, np.ndarray]:
@@ -200,48 +332,42 @@ def element_forces(wm: WasherModel, sensordata: np.ndarray) -> dict[str, np.ndar
     friction is taken at its full value F sign(v) whenever the damper moves: exact while it
     slides, an upper bound in the brief sticking spells.
     """
-    sl = wm.sensor_slices
-    out: dict[str, np.ndarray] = {}
-    for s, name in enumerate(SPRING_NAMES):
-        tub_end = sensordata[:, sl[f"spring_{name}_tub_pos"]]
-        length = sensordata[:, sl[f"spring_{name}_length"]]
-        unit = (tub_end - wm.geometry.spring_cabinet[s] * 1e-3) / length
-        tension = wm.spring_stiffness * (length - wm.spring_rest_length[s])
-        if wm.spring_damping:
-            tension = tension + wm.spring_damping * sensordata[:, sl[f"spring_{name}_speed"]]
-        out[f"spring_{name}"] = tension * unit
-    for d, name in enumerate(DAMPER_NAMES):
-        tub_end = sensordata[:, sl[f"damper_{name}_tub_pos"]]
-        unit = tub_end - wm.geometry.damper_floor[d] * 1e-3
-        unit /= _row_norm(unit)[:, None]
-        speed = sensordata[:, sl[f"damper_{name}_speed"]]
-        force = wm.damper_coefficient * speed + wm.damper_friction * np.sign(speed)
-        out[f"damper_{name}"] = force * unit
+    springs, dampers = _force_arrays(wm, sensordata)
+    out = {f"spring_{name}": springs[s] for s, name in enumerate(SPRING_NAMES)}
+    out.update({f"damper_{name}": dampers[d] for d, name in enumerate(DAMPER_NAMES)})
     return out
 
 
 def _metrics(wm: WasherModel, sensordata: np.ndarray, disp_mm: np.ndarray) -> dict[str, float]:
-    forces = element_forces(wm, sensordata)
+    springs, dampers = _force_arrays(wm, sensordata)
     peak = np.abs(disp_mm).max(axis=0)
     metrics = {"max_abs_x_mm": peak[0], "max_abs_y_mm": peak[1], "max_abs_z_mm": peak[2]}
     metrics["max_abs_disp_mm"] = float(_row_norm(disp_mm).max())
-    for name, f in forces.items():
-        metrics[f"peak_{name}_force_N"] = float(_row_norm(f).max())
-    cabinet = np.sum([forces[f"spring_{n}"] for n in SPRING_NAMES], axis=0)
-    floor = np.sum([forces[f"damper_{n}"] for n in DAMPER_NAMES], axis=0)
+    spring_peaks, damper_peaks = _row_norm(springs).max(axis=1), _row_norm(dampers).max(axis=1)
+    for s, name in enumerate(SPRING_NAMES):
+        metrics[f"peak_spring_{name}_force_N"] = spring_peaks[s]
+    for d, name in enumerate(DAMPER_NAMES):
+        metrics[f"peak_damper_{name}_force_N"] = damper_peaks[d]
+    # Summed one element after another, in order: the same floats as the elements' own sum.
+    cabinet, floor = springs[0], dampers[0]
+    for spring in springs[1:]:
+        cabinet = cabinet + spring
+    for damper in dampers[1:]:
+        floor = floor + damper
     # The static part of the cabinet load is the machine's weight; what shakes the cabinet is
     # the dynamic part.
     metrics["peak_cabinet_dynamic_force_N"] = float(_row_norm(cabinet - cabinet[0]).max())
     metrics["peak_floor_force_N"] = float(_row_norm(floor).max())
     x = disp_mm[:, 0]
+    abs_x = np.abs(x)
     # Window k holds steps [k n / K, (k + 1) n / K): every step in exactly one window, so the
     # largest window peak is max_abs_x_mm exactly. A window with no step (a run of fewer than
     # K steps) has peak 0, the neutral value of a max of magnitudes.
     edges = np.linspace(0, len(x), X_PEAK_WINDOWS + 1).round().astype(int)
     for k in range(X_PEAK_WINDOWS):
-        window = np.abs(x[edges[k] : edges[k + 1]])
+        window = abs_x[edges[k] : edges[k + 1]]
         metrics[f"max_abs_x_mm_window_{k}"] = float(window.max()) if window.size else 0.0
-    metrics["time_of_max_x_s"] = float(np.argmax(np.abs(x)) * wm.model.opt.timestep)
+    metrics["time_of_max_x_s"] = float(np.argmax(abs_x) * wm.model.opt.timestep)
     # Quasi-steady amplitude: half the peak-to-peak X over the last 10 % of the run.
     tail = x[int(0.9 * len(x)) :]
     metrics["steady_x_amplitude_mm"] = float((tail.max() - tail.min()) / 2.0)
@@ -249,6 +375,26 @@ def _metrics(wm: WasherModel, sensordata: np.ndarray, disp_mm: np.ndarray) -> di
     metrics["front_damper_z_mm"] = wm.geometry.front_damper_z
     metrics["rear_damper_z_mm"] = wm.geometry.rear_damper_z
     return {k: float(v) for k, v in metrics.items()}
+
+
+def stage_timers(duration: float = 0.04) -> tuple[float, int]:
+    """MuJoCo's stage timers after a short run of the standard design, in this process.
+
+    Module-level (picklable), so that a test can ask a pool or Dask worker.
+
+    Args:
+        duration: Simulated time (s).
+
+    Returns:
+        ``(seconds timed, stage calls counted)`` over every ``MjData.timer`` entry: 0 s with
+        a positive count while the timers are off (:mod:`wm_bo.washer.runtime`).
+
+    """
+    settings = SimulationSettings(duration=duration)
+    wm = build_model(make_design(None), DEFAULT_PARAMETERS, settings.solver)
+    _run(wm, control_sequence(wm.design, DEFAULT_PARAMETERS, settings), settings)
+    timers = [wm.data.timer[i] for i in range(len(wm.data.timer))]
+    return float(sum(t.duration for t in timers)), int(sum(t.number for t in timers))
 
 
 def simulate(
@@ -275,7 +421,9 @@ def simulate(
         ``max_abs_x_mm_window_<k>`` (the largest |X| in each of :data:`X_PEAK_WINDOWS` equal
         time windows; the largest of them is ``max_abs_x_mm``), ``time_of_max_x_s``,
         ``steady_x_amplitude_mm``, ``total_mass_kg`` and the dampers' floor-end Z (Table 3).
-        A run that diverges is ``status="failed"`` with its reason and NaN objective.
+        A run that fails (it diverges, the tub strikes the cabinet, the servo loses the drum)
+        is ``status="failed"`` with its reason, NaN objective and no metrics; with
+        ``settings.stop_at_collision`` its time series ends where the run stopped.
 
     Raises:
         DesignError: for an invalid design or a suspension geometry with no real solution.
@@ -286,10 +434,9 @@ def simulate(
     start = time.perf_counter()
     wm = build_model(full, params, settings.solver)
     control = control_sequence(full, params, settings)
-    sensordata, data = run_rollout(wm, control)
-    disp_mm = (sensordata[:, wm.sensor_slices["sensor_pos"]] - wm.sensor_start) * 1000.0
+    sensordata, disp_mm, reason = _run(wm, control, settings)
     speed = sensordata[:, wm.sensor_slices["drum_speed"]][:, 0]
-    reason = _failure(sensordata, data, disp_mm, speed, control[:, 0], settings)
+    reason = reason or _servo(speed, control[:, 0], settings)
     if reason:
         metrics: dict[str, float] = {}
         objective = float("nan")
@@ -299,7 +446,7 @@ def simulate(
     series = None
     if timeseries:
         every = max(1, int(round(settings.output_interval / settings.solver.timestep)))
-        idx = np.arange(0, settings.nstep, every)
+        idx = np.arange(0, len(disp_mm), every)
         series = pd.DataFrame(
             {
                 "time_s": idx * settings.solver.timestep,
