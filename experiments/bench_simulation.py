@@ -12,7 +12,7 @@ this process (so another process on the machine slows every variant alike):
 - the bare rollout with MuJoCo's stage timers on (the clock the Python bindings install at
   import, which ``wm_bo.washer.runtime`` clears), against off;
 - a design that strikes the cabinet at about 26 s, simulated with and without the stop at the
-  first collision (``SimulationSettings.stop_at_collision``);
+  first collision (``simulate(..., stop_at_collision=False)``);
 - throughput (evaluations/s, wall time) of a process pool with 2 workers against 1, and as a
   control the same for bare rollouts: what the machine's two cores give any CPU-bound MuJoCo
   job, which separates our overhead from the hardware's scaling.
@@ -23,7 +23,6 @@ this process (so another process on the machine slows every variant alike):
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import statistics
 import time
 from collections.abc import Callable
@@ -101,7 +100,6 @@ def main() -> None:
     design = nominal_design()
     bare_inputs = exported_rollout_inputs(design)
     colliding = make_design(COLLIDING)
-    ran_on = dataclasses.replace(settings, stop_at_collision=False)
     hit = simulate(colliding, timeseries=False)
     assert hit.reason.startswith("collision"), hit.reason
     timers_on()
@@ -114,7 +112,7 @@ def main() -> None:
         "simulate": lambda: simulate(design, timeseries=False),
         "bare_timers_on": lambda: (timers_on(), rollout.rollout(*bare_inputs), configure_mujoco()),
         "collide_stop": lambda: simulate(colliding, timeseries=False),
-        "collide_full": lambda: simulate(colliding, settings=ran_on, timeseries=False),
+        "collide_full": lambda: simulate(colliding, timeseries=False, stop_at_collision=False),
     }
     for fn in cases.values():  # warm-up
         fn()

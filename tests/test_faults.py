@@ -7,6 +7,7 @@ with no hook in the code under test. Each run's history is compared with a seria
 same config and seed.
 """
 
+import math
 import os
 import signal
 import subprocess
@@ -17,7 +18,7 @@ import procs
 import pytest
 from procs import N_ROWS, SHORT_S, SMOKE, fault_config
 
-from wm_bo.experiment.store import read_history
+from wm_bo.experiment.store import RunStore, read_history
 
 pytestmark = procs.linux_only
 
@@ -64,6 +65,27 @@ def test_a_hung_simulation_is_stopped_and_recorded_as_timeout(tmp_path):
     assert timed_out["sim_time_s"].iloc[0] >= 8.0
     assert (h.drop(index=timed_out.index)["status"] == "ok").all()
     assert not survived, "the hung worker was left behind"
+
+
+def test_a_paused_job_is_not_a_hang_and_its_history_is_unchanged(reference, tmp_path):
+    # Ctrl-Z or a batch scheduler's suspend: the run and its workers stop together, mid-
+    # evaluation, for three times the time limit; continued, the evaluation finishes.
+    out = tmp_path / "run"
+    config = fault_config(tmp_path / "c.toml", timeout_s=3.0)
+    proc = procs.start("optimize", config, "--out", out, "--quiet", start_new_session=True)
+    try:
+        procs.wait_rows(proc, out, 2)
+        assert procs.busy_worker([proc.pid]) is not None, "no evaluation in flight"
+        os.killpg(proc.pid, signal.SIGSTOP)
+        time.sleep(9.0)
+        os.killpg(proc.pid, signal.SIGCONT)
+        status, _, err = procs.finish(proc)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert status == 0, err
+    assert "timeout" not in err, err
+    pd.testing.assert_frame_equal(procs.history(out), reference)
 
 
 def _partial_copy(reference_out, out, n_rows):
@@ -166,7 +188,77 @@ def test_a_torn_row_before_the_last_is_refused(short_run, tmp_path):
     path.write_text("".join(lines))
     status, _, err = procs.finish(procs.start("optimize", config, "--out", out, "--resume"))
     assert status == 2
-    assert err.strip().splitlines() == [err.strip()] and "row 1 is not a complete row" in err
+    assert err.strip().splitlines() == [err.strip()] and "row 1 is not a row wm-bo wrote" in err
+
+
+def _rewritten(run, out, n_rows, edit):
+    """A run folder with ``run``'s first ``n_rows`` rows, passed through ``edit(records)`` and
+    written as a run writes rows (each with its CRC): damage the CRC cannot see."""
+    out.mkdir()
+    (out / "config.json").write_text((run / "config.json").read_text())
+    records = read_history(run / "history.csv").iloc[:n_rows].to_dict("records")
+    store = RunStore(out, list(records[0]))
+    store.start({})
+    (out / "config.json").write_text((run / "config.json").read_text())
+    for record in edit(records):
+        store.append(record)
+    return out
+
+
+def _one_error_line(config, out):
+    status, _, err = procs.finish(procs.start("optimize", config, "--out", out, "--resume"))
+    lines = err.strip().splitlines()
+    assert status == 2 and len(lines) == 1 and lines[0].startswith("error: "), err
+    return lines[0]
+
+
+def _replace(k, **cells):
+    return lambda records: [{**r, **cells} if i == k else r for i, r in enumerate(records)]
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf], ids=["nan", "inf"])
+def test_an_ok_row_without_a_finite_objective_before_the_last_is_refused(
+    short_run, tmp_path, value
+):
+    config = fault_config(tmp_path / "c.toml", "serial", SHORT_S)
+    out = _rewritten(short_run, tmp_path / "run", 5, _replace(2, objective_mm=value))
+    assert "row 3 is not a row wm-bo wrote (status ok" in _one_error_line(config, out)
+
+
+def test_a_repeated_row_is_refused(short_run, tmp_path):
+    config = fault_config(tmp_path / "c.toml", "serial", SHORT_S)
+    twice = lambda records: [*records[:4], records[3], *records[4:]]  # noqa: E731
+    out = _rewritten(short_run, tmp_path / "run", 5, twice)
+    assert "row 5 is not a row wm-bo wrote (iteration 3 after 3)" in _one_error_line(config, out)
+
+
+def test_a_row_outside_the_unit_box_is_refused(short_run, tmp_path):
+    config = fault_config(tmp_path / "c.toml", "serial", SHORT_S)
+    u = next(c for c in read_history(short_run / "history.csv").columns if c.startswith("u_"))
+    out = _rewritten(short_run, tmp_path / "run", 5, _replace(2, **{u: 1.5}))
+    assert f"{u} = 1.5 outside the unit box" in _one_error_line(config, out)
+
+
+def test_a_changed_cell_fails_its_crc_and_is_refused(short_run, tmp_path):
+    config = fault_config(tmp_path / "c.toml", "serial", SHORT_S)
+    path = _partial_copy(short_run, tmp_path / "run", 5)
+    lines = path.read_text().splitlines(keepends=True)
+    cells = lines[3].split(",")
+    cells[4] = repr(float(cells[4]) * 1.001)  # a DV's value, nowhere else checked
+    lines[3] = ",".join(cells)
+    path.write_text("".join(lines))
+    assert "row 3 is not a row wm-bo wrote (its crc32 does not match" in _one_error_line(
+        config, path.parent
+    )
+
+
+@pytest.mark.parametrize("reason", ["timeout: still running after 4 s", "worker lost: died"])
+def test_an_evaluation_lost_to_a_fault_is_redone_on_resume(short_run, short, tmp_path, reason):
+    # Not the design's doing: the row and the rows after it (proposed knowing it) are redone.
+    config = fault_config(tmp_path / "c.toml", "serial", SHORT_S)
+    lost = _replace(3, status="failed", reason=reason, objective_mm=math.nan)
+    out = _rewritten(short_run, tmp_path / "run", 6, lost)
+    _resumes_with_one_warning(config, out, short, "row 4 was lost to a fault")
 
 
 @pytest.mark.parametrize("command", ["optimize", "simulate", "sweep", "export"])
@@ -312,3 +404,9 @@ def test_the_workers_of_a_run_killed_by_sigkill_end_with_it(tmp_path):
     for pid in left:  # not to leave them behind when the test fails
         os.kill(pid, signal.SIGKILL)
     assert left == [], "workers outlived the killed run"
+
+
+def test_a_history_without_its_first_row_is_refused(short_run, tmp_path):
+    config = fault_config(tmp_path / "c.toml", "serial", SHORT_S)
+    out = _rewritten(short_run, tmp_path / "run", 5, lambda records: records[1:])
+    assert "row 1 is not the standard design" in _one_error_line(config, out)

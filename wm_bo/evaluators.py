@@ -16,7 +16,9 @@ death is the run's, which ``--resume`` continues, and it cannot stop a simulatio
 - An evaluation running longer than ``timeout_s`` is stopped by killing its worker, and
   ``failed`` records it with a reason starting ``timeout``. It is not retried: a simulation
   that hangs once hangs again.
-- The timeout counts from the moment an item starts on a worker, not from its submission.
+- The timeout counts from the moment an item starts on a worker, not from its submission, and
+  only the time in which this process was running (:mod:`wm_bo.run_clock`): a job paused as a
+  whole (Ctrl-Z, a batch scheduler's suspend) is not a hang when it is continued.
   The process pool has one item in flight per worker, which starts at once. Dask keeps a
   second task waiting on each worker thread, so that the worker need not wait a round trip
   to the client between evaluations; each task reports its own start (a Dask event), and
@@ -47,6 +49,7 @@ from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Protocol, TypeVar
 
 from wm_bo.errors import FaultWarning, MissingExtraError, RunStoppedError, UserInputError
+from wm_bo.run_clock import running_time
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -237,7 +240,7 @@ class _Backend(Protocol):
         ...
 
     def running_since(self, handles: list[Any]) -> dict[Any, float]:
-        """``time.monotonic()`` at which each handle that has started on a worker started."""
+        """:func:`~wm_bo.run_clock.running_time` at which each started handle started."""
         ...
 
     def abandon(self, handles: list[Any]) -> None:
@@ -277,12 +280,12 @@ def _drive(
                 while queue and len(running) < backend.capacity():
                     i = queue.popleft()
                     attempts[i] += 1
-                    running[backend.submit(fn, todo[i])] = (i, time.monotonic())
+                    running[backend.submit(fn, todo[i])] = (i, running_time())
                 since = backend.running_since(list(running)) if timeout_s is not None else {}
                 wait_s = POLL_S
                 if since:
                     first = min(since.values())
-                    wait_s = min(wait_s, max(0.0, first + limit - time.monotonic()))
+                    wait_s = min(wait_s, max(0.0, first + limit - running_time()))
                 for handle in backend.wait(list(running), wait_s):
                     i, t0 = running.pop(handle)
                     started = handle in backend.running_since([handle])
@@ -304,9 +307,9 @@ def _drive(
                         queue.appendleft(i)
                     else:
                         tries = f"{attempts[i]} attempt{'s' * (attempts[i] > 1)}"
-                        lose(i, f"worker lost: {value} ({tries})", time.monotonic() - t0)
+                        lose(i, f"worker lost: {value} ({tries})", running_time() - t0)
                 backend.check()
-                now = time.monotonic()
+                now = running_time()
                 for handle, t0 in since.items():
                     # One that ended since the wait is collected on the next pass, not stopped.
                     if handle in running and now - t0 > limit and not handle.done():
@@ -463,7 +466,7 @@ class ProcessEvaluator(_Closing):
             self._load(worker, fn, item)
             future = worker.pool.submit(fn, item)
         self._busy[future] = worker
-        self._since[future] = time.monotonic()  # the worker is up: it starts at once
+        self._since[future] = running_time()  # the worker is up: it starts at once
         return future
 
     def _load(self, worker: _PoolWorker, fn: Callable[[Any], Any], item: Any) -> None:
@@ -641,7 +644,7 @@ class DaskEvaluator(_Closing):
             if isinstance(msg, dict) and msg.get("probe") == self._client.id:
                 heard.set()
             elif isinstance(msg, dict) and msg.get("key") in self._mine:
-                self._since.setdefault(msg["key"], time.monotonic())
+                self._since.setdefault(msg["key"], running_time())
                 self._where[msg["key"]] = msg["worker"]
 
         self._client.subscribe_topic(START_TOPIC, on_event)
@@ -683,7 +686,7 @@ class DaskEvaluator(_Closing):
         if n or not self._mine:
             self._no_workers_since = None
         elif self._no_workers_since is None:
-            self._no_workers_since = now
+            self._no_workers_since = running_time()  # a paused job is not a scheduler left alone
 
     def submit(self, fn: Callable[[Any], Any], item: Any) -> Any:
         """Submit one task, which reports its start."""
@@ -829,7 +832,7 @@ class DaskEvaluator(_Closing):
         except OSError as err:
             raise RunStoppedError(f"lost the Dask scheduler at {self.address}: {err}") from None
         since = self._no_workers_since
-        if self._mine and since is not None and time.monotonic() - since > NO_WORKERS_S:
+        if self._mine and since is not None and running_time() - since > NO_WORKERS_S:
             raise RunStoppedError(
                 f"the Dask scheduler at {self.address} has had no worker for "
                 f"{NO_WORKERS_S:g} s; every finished evaluation is recorded: start workers "

@@ -22,7 +22,7 @@ from wm_bo.experiment.records import (
     best_of,
 )
 from wm_bo.experiment.runner import history_columns
-from wm_bo.experiment.store import RunStore, json_ready, read_history
+from wm_bo.experiment.store import CRC_COLUMN, RunStore, json_ready, read_history
 from wm_bo.washer.simulate import X_PEAK_WINDOWS
 
 REPO = Path(__file__).resolve().parents[2]
@@ -120,7 +120,10 @@ def test_committed_history_rows_write_back_to_the_same_bytes(path, tmp_path):
     # (x1, x2, ...), which its header gives.
     header = path.read_text().split("\n", 1)[0].split(",")
     washer = all(n in DV_BY_NAME for n in summary.dvs)
-    store = RunStore(tmp_path, history_columns(summary.space, n_outputs) if washer else header)
+    columns = history_columns(summary.space, n_outputs) if washer else header
+    # Committed before the CRC column existed, or after: written back in its own format.
+    crc = header[-1].strip() == CRC_COLUMN
+    store = RunStore(tmp_path, columns[:-1] if crc and not washer else columns, crc=crc)
     store.start({})
     for row in rows:
         assert list(row.to_record()) == store.columns
@@ -132,12 +135,12 @@ def test_committed_history_rows_write_back_to_the_same_bytes(path, tmp_path):
 def test_a_history_row_round_trips_bit_exactly(tmp_path):
     names = ("K", "C")
     row = HistoryRow(
-        iteration=3,
+        iteration=1,  # a history's rows are checked: a first row is 0 (the standard) or 1
         infill_iteration=1,
         phase="infill",
         design={"K": 0.1 + 0.2, "C": 1 / 3},
-        objective_mm=9.3749e-06,
-        best_so_far_mm=math.pi * 1e5,
+        objective_mm=math.nan,  # failed: no objective
+        best_so_far_mm=9.3749e-06,
         status="failed",
         reason="diverged, at  t = 3 s",  # written on one line, spaces collapsed
         sim_time_s=1.25,
@@ -153,7 +156,7 @@ def test_a_history_row_round_trips_bit_exactly(tmp_path):
     store.append(row.to_record())
     (back,) = HistoryRow.from_frame(store.load(), names)
     assert back.design == row.design and back.unit == row.unit
-    assert back.objective_mm == row.objective_mm and back.best_so_far_mm == row.best_so_far_mm
+    assert math.isnan(back.objective_mm) and back.best_so_far_mm == row.best_so_far_mm
     assert math.copysign(1.0, back.acq_value) == -1.0
     assert back.reason == "diverged, at t = 3 s"
     assert back.gp_lengthscales["K"] == 0.7 and math.isnan(back.gp_lengthscales["C"])
@@ -361,3 +364,22 @@ def test_a_missing_or_unreadable_summary(tmp_path):
     (tmp_path / "summary.json").write_text("[1, 2]")
     with pytest.raises(RecordError, match="table"):
         RunSummary.from_json(tmp_path / "summary.json")
+
+
+@pytest.mark.parametrize(
+    ("study_file", "folder"),
+    [("study.toml", "study"), ("candidates.toml", "candidates")],
+)
+def test_every_committed_study_run_is_complete_under_the_current_code(study_file, folder):
+    # A run counts as done only if its stored settings equal what this code would write for
+    # it: a setting added without care would make a resumed study redo every run.
+    from wm_bo.experiment.baselines import METHODS
+    from wm_bo.experiment.study import load_study, run_dir
+    from wm_bo.experiment.study_run import is_complete
+
+    study = load_study(REPO / "configs" / "studies" / study_file)
+    tasks = study.tasks()
+    assert len(tasks) >= 150
+    for task in tasks:
+        where = run_dir(RESULTS / folder, task)
+        assert is_complete(where, task.problem, METHODS[task.method], task.seed), task.key

@@ -31,7 +31,7 @@ def test_cut_off_last_line_is_dropped(tmp_path):
     df = store.load()
     assert df["iteration"].tolist() == [0]
     # Cut in place: the complete rows stay byte for byte (csv's \r\n line ends included).
-    assert store.history_path.read_bytes() == whole and whole.endswith(b"1.5\r\n")
+    assert store.history_path.read_bytes() == whole and whole.endswith(b"\r\n")
 
 
 def test_a_run_config_without_a_history_resumes_from_its_header(tmp_path):

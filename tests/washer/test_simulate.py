@@ -188,11 +188,10 @@ def _collides_late():
 
 def test_stopping_at_a_collision_keeps_its_reason_and_changes_no_other_run():
     settings = SimulationSettings(duration=30.0)
-    full = dataclasses.replace(settings, stop_at_collision=False)
     # A design that collides: the same first failure and time whether the run stops there or
     # runs to its end; stopped, its time series ends within a piece of the collision.
     stopped = simulate(_collides_late(), settings=settings)
-    ran_on = simulate(_collides_late(), settings=full)
+    ran_on = simulate(_collides_late(), settings=settings, stop_at_collision=False)
     assert stopped.status == ran_on.status == "failed"
     assert stopped.reason == ran_on.reason and stopped.reason.startswith("collision: lateral")
     t_hit = float(stopped.reason.rsplit("t = ", 1)[1].rstrip(" s"))
@@ -204,7 +203,7 @@ def test_stopping_at_a_collision_keeps_its_reason_and_changes_no_other_run():
     assert stopped.timeseries["x_mm"].abs().max() > settings.max_lateral_mm
     # A design that does not collide: the same floats, stopped or not.
     a = simulate(make_design({"W": 1700.0}), settings=settings)
-    b = simulate(make_design({"W": 1700.0}), settings=full)
+    b = simulate(make_design({"W": 1700.0}), settings=settings, stop_at_collision=False)
     assert a.status == "ok"
     assert a.objective_mm == b.objective_mm and a.metrics == b.metrics
     pd.testing.assert_frame_equal(a.timeseries, b.timeseries, check_exact=True)

@@ -195,7 +195,13 @@ def _open_store(
     run_config = config.result_fields()
     if resume:
         store.check(run_config)
-        return store, store.load()
+        done = store.load()
+        if len(done) and done["phase"].iloc[0] != "standard":
+            raise RunMismatchError(
+                f"--resume: {store.history_path} row 1 is not the standard design (a run's "
+                "first row); allowed: a history written by wm-bo optimize, or a new --out"
+            )
+        return store, done
     if store.exists():
         raise RunMismatchError(
             f"--out {out_dir} already holds a run; allowed: --resume to continue it, or a new --out"

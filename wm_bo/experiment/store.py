@@ -22,6 +22,7 @@ import math
 import os
 import tempfile
 import warnings
+import zlib
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -286,21 +287,26 @@ def _differences(stored: Any, current: Any, where: str = "") -> list[str]:
 
 TEXT_COLUMNS = ("phase", "acquisition", "status", "reason")
 INT_COLUMNS = ("iteration", "infill_iteration")
+CRC_COLUMN = "crc32"
+"""The last column of a history: the CRC-32 of the rest of its row as written (8 hex digits).
+
+A row whose cells were changed after it was written (a bit flip, an edit) no longer matches it
+and is refused. Histories written before the column existed are read without it."""
+PHASE_ORDER = {"standard": 0, "initial": 1, "infill": 2}
+"""The phases of a history, in the order its rows go through them."""
+LOST_REASONS = ("timeout:", "worker lost:")
+"""Reasons of an evaluation lost to a fault, not to its design (``wm_bo.objective``); such a
+row is redone on ``--resume``."""
 
 
-def read_history(source: str | Path | io.TextIOBase) -> pd.DataFrame:
-    """Read a ``history.csv`` with bit-exact floats (Python's ``float``, not pandas' parser).
+class HistoryError(RunMismatchError):
+    """A history whose rows before the last are damaged; the message names the row."""
 
-    Text columns stay strings (empty when unset), iteration columns are integers and every
-    other column is a float (``nan`` where a value does not exist).
-    """
-    with open(source, newline="") if isinstance(source, str | Path) else source as fh:
-        reader = csv.reader(fh)
-        header = next(reader, [])
-        rows = list(reader)
 
-    data = {c: [_parse(c, row[i]) for row in rows] for i, c in enumerate(header)}
-    return pd.DataFrame(data, columns=header)
+def _crc(cells: Sequence[str]) -> str:
+    line = io.StringIO(newline="")
+    csv.writer(line).writerow(cells)
+    return f"{zlib.crc32(line.getvalue().encode()):08x}"
 
 
 def _parse(col: str, cell: str) -> Any:
@@ -309,19 +315,132 @@ def _parse(col: str, cell: str) -> Any:
     return int(cell) if col in INT_COLUMNS else float(cell or "nan")
 
 
-def _whole_row(line: str, header: Sequence[str]) -> bool:
-    """Whether one line of a history is a complete row: ended, all cells there and readable."""
-    if not line.endswith("\n") or "\0" in line:
-        return False
-    row = next(csv.reader([line]), [])
-    if len(row) != len(header):
-        return False
+def _cells(header: Sequence[str], cells: Sequence[str]) -> dict[str, Any]:
+    """A row's parsed cells by column, its CRC left out."""
+    return {c: _parse(c, cell) for c, cell in zip(header, cells, strict=True) if c != CRC_COLUMN}
+
+
+def _row_fault(cells: list[str], header: Sequence[str], previous: dict[str, Any] | None) -> str:
+    """Why one row of a history is not a row wm-bo wrote after ``previous``, or ``""``."""
+    if len(cells) != len(header):
+        return f"{len(cells)} cells where the header has {len(header)}"
+    if header[-1] == CRC_COLUMN and cells[-1] != _crc(cells[:-1]):
+        return f"its {CRC_COLUMN} does not match its cells (changed after it was written)"
     try:
-        for col, cell in zip(header, row, strict=True):
-            _parse(col, cell)
-    except ValueError:
-        return False
-    return True
+        row = _cells(header, cells)
+    except ValueError as err:
+        return f"a cell cannot be read ({err})"
+    checks = [
+        (row.get("status", "ok") in ("ok", "failed"), f"status {row.get('status')!r}"),
+        (row.get("phase", "infill") in PHASE_ORDER, f"phase {row.get('phase')!r}"),
+    ]
+    if "status" in row and "objective_mm" in row:
+        finite = math.isfinite(row["objective_mm"])
+        ok = row["status"] == "ok"
+        checks.append(
+            (finite == ok, f"status {row['status']} with objective {row['objective_mm']}")
+        )
+        checks.append(((row.get("reason", "") == "") == ok, f"status {row['status']} with reason"))
+    units = [(c, v) for c, v in row.items() if c.startswith("u_")]
+    checks += [(0.0 <= v <= 1.0, f"{c} = {v} outside the unit box") for c, v in units]
+    if "iteration" in row:
+        # Row 0 is the standard design where a run has one; other runs start at 1.
+        standard = row.get("phase") == "standard"
+        checks.append((row["iteration"] == 0 or not standard, "a standard row after row 0"))
+        if previous is None:
+            checks.append((row["iteration"] in (0, 1), f"iteration {row['iteration']} first"))
+        else:
+            checks.append(
+                (row["iteration"] == previous["iteration"] + 1,
+                 f"iteration {row['iteration']} after {previous['iteration']}")
+            )  # fmt: skip
+    if previous is not None and "phase" in row and row["phase"] in PHASE_ORDER:
+        back = PHASE_ORDER[row["phase"]] < PHASE_ORDER.get(previous.get("phase", ""), 0)
+        checks.append((not back, f"phase {row['phase']} after {previous.get('phase')}"))
+    return next((why for good, why in checks if not good), "")
+
+
+@dataclasses.dataclass(frozen=True)
+class HistoryText:
+    """A history file's rows, checked.
+
+    Attributes:
+        header: Its columns, as written (with :data:`CRC_COLUMN` where it has one).
+        rows: The whole rows (cell strings), in order.
+        torn: Bytes of a torn last row (power lost mid-write: cut short, or NUL bytes) after
+            them, ``b""`` for none.
+
+    """
+
+    header: list[str]
+    rows: list[list[str]]
+    torn: bytes
+
+    @classmethod
+    def read(cls, data: bytes, path: str | Path) -> HistoryText:
+        """Check every row of a history's bytes.
+
+        Raises:
+            HistoryError: if a row before the last is not one wm-bo wrote (cut, changed,
+                out of order, repeated), naming it.
+
+        """
+        raw = data.splitlines(keepends=True)
+        lines = [line.decode(errors="replace") for line in raw]
+        header = next(csv.reader(lines[:1]), [])
+        rows: list[list[str]] = []
+        previous: dict[str, Any] | None = None
+        for number, line in enumerate(lines[1:], start=1):
+            cells = next(csv.reader([line]), [])
+            whole = line.endswith("\n") and "\0" not in line
+            why = _row_fault(cells, header, previous) if whole else "it is cut short"
+            if why and number == len(lines) - 1 and not whole:
+                return cls(header, rows, raw[-1])
+            if why:
+                raise HistoryError(
+                    f"{path} row {number} is not a row wm-bo wrote ({why}); allowed: a history "
+                    "written by wm-bo (only its last row may be torn), or a new --out"
+                )
+            rows.append(cells)
+            previous = _cells(header, cells)
+        return cls(header, rows, b"")
+
+    def frame(self) -> pd.DataFrame:
+        """The rows as :func:`read_history` returns them (no :data:`CRC_COLUMN`)."""
+        columns = [c for c in self.header if c != CRC_COLUMN]
+        data = {
+            c: [_parse(c, row[i]) for row in self.rows]
+            for i, c in enumerate(self.header)
+            if c != CRC_COLUMN
+        }
+        return pd.DataFrame(data, columns=columns)
+
+
+def read_history(source: str | Path | io.TextIOBase) -> pd.DataFrame:
+    """Read a ``history.csv`` with bit-exact floats (Python's ``float``, not pandas' parser).
+
+    Text columns stay strings (empty when unset), iteration columns are integers and every
+    other column is a float (``nan`` where a value does not exist). Every row is checked
+    (:class:`HistoryText`); a torn last row is left out with a :class:`FaultWarning`, and the
+    file is not changed.
+
+    Raises:
+        HistoryError: if a row before the last is damaged.
+
+    """
+    if isinstance(source, str | Path):
+        data, where = Path(source).read_bytes(), source
+    else:
+        data, where = source.read().encode(), "the history"
+    text = HistoryText.read(data, where)
+    if text.torn:
+        warnings.warn(
+            f"{where}: the last row ({len(text.rows) + 1}) is torn (the run stopped while "
+            "writing it); it is left out",
+            FaultWarning,
+            stacklevel=2,
+        )
+    return text.frame()
 
 
 class RunStore:
@@ -330,13 +449,18 @@ class RunStore:
     Args:
         root: The run folder (created if missing).
         columns: The history's columns, in order.
+        crc: Write each row's :data:`CRC_COLUMN`; ``False`` writes the format of the
+            histories made before it (a resumed one is written on in its own format).
 
     """
 
-    def __init__(self, root: str | Path, columns: Sequence[str]) -> None:
+    def __init__(self, root: str | Path, columns: Sequence[str], *, crc: bool = True) -> None:
         self.root = Path(root)
         self.columns = list(columns)
         self.history_path = self.root / HISTORY
+        # What the file holds: the columns and their CRC, or (written before the CRC existed)
+        # the columns alone, which a resumed run goes on writing (check() finds out).
+        self.header = [*self.columns, CRC_COLUMN] if crc else self.columns
 
     def exists(self) -> bool:
         """Whether the folder already holds a run (a history or a run config)."""
@@ -360,14 +484,14 @@ class RunStore:
 
     def _write_header(self) -> None:
         with open(self.history_path, "w", newline="") as fh:
-            csv.writer(fh).writerow(self.columns)
+            csv.writer(fh).writerow(self.header)
             fh.flush()
             os.fsync(fh.fileno())
 
     def _torn_header(self, text: str) -> bool:
         """Whether ``text`` is this run's header cut short or NUL-padded, and nothing else."""
         line = io.StringIO(newline="")
-        csv.writer(line).writerow(self.columns)
+        csv.writer(line).writerow(self.header)
         whole = line.getvalue()
         kept = text.rstrip("\0")
         return text != whole and "\n" not in kept[:-1] and whole.startswith(kept)
@@ -421,53 +545,71 @@ class RunStore:
             self._write_header()
             return
         header = next(csv.reader(io.StringIO(text, newline="")), [])
-        if header != self.columns:
+        if header == self.columns:  # written before the CRC column existed
+            self.header = self.columns
+        elif header != self.header:
             raise RunMismatchError(
                 f"--resume: {self.history_path} has columns {header}, this run writes "
-                f"{self.columns}; allowed: the same design variables, or a new --out"
+                f"{self.header}; allowed: the same design variables, or a new --out"
             )
 
     def load(self) -> pd.DataFrame:
-        """The rows written so far.
+        """The rows written so far, checked, less any the run is to redo.
 
         A torn last row (power lost mid-write: cut short, or NUL bytes where its end should
-        be) is dropped from the file with a :class:`~wm_bo.errors.FaultWarning`; the run then
-        redoes that evaluation.
+        be) is cut off the file with a :class:`~wm_bo.errors.FaultWarning`, and so is the
+        first row of an evaluation lost to a fault rather than to its design (a timeout, a
+        worker lost: :data:`LOST_REASONS`) with every row after it, which were proposed
+        knowing it; the run then redoes them.
 
         Raises:
-            RunMismatchError: if a row before the last one is not a complete row.
+            HistoryError: if a row before the last one is damaged (cut, changed after it was
+                written, out of order or repeated, an ok row without a finite objective, a
+                point outside the unit box).
 
         """
         data = self.history_path.read_bytes()
-        raw = data.splitlines(keepends=True)
-        lines = [line.decode(errors="replace") for line in raw]
-        header = next(csv.reader(lines[:1]), [])
-        if len(lines) > 1 and not _whole_row(lines[-1], header):
+        text = HistoryText.read(data, self.history_path)
+        keep = len(data) - len(text.torn)
+        if text.torn:
             warnings.warn(
-                f"{self.history_path}: the last row ({len(lines) - 1}) is torn (the run "
+                f"{self.history_path}: the last row ({len(text.rows) + 1}) is torn (the run "
                 "stopped while writing it); it is dropped and that evaluation is redone",
                 FaultWarning,
                 stacklevel=2,
             )
-            lines.pop()
+        reasons = text.header.index("reason") if "reason" in text.header else -1
+        lost = next(
+            (k for k, row in enumerate(text.rows) if reasons >= 0
+             and row[reasons].startswith(LOST_REASONS)),
+            None,
+        )  # fmt: skip
+        if lost is not None:
+            warnings.warn(
+                f"{self.history_path}: row {lost + 1} was lost to a fault, not to its design "
+                f"({text.rows[lost][reasons]}); it and the {len(text.rows) - lost - 1} rows "
+                "after it are dropped and redone",
+                FaultWarning,
+                stacklevel=2,
+            )
+            keep = len(b"".join(data.splitlines(keepends=True)[: lost + 1]))
+            text = dataclasses.replace(text, rows=text.rows[:lost])
+        if keep < len(data):
             # Cut the file in place, the rows before untouched: a rewrite would empty it first,
             # and a stop or a full disk mid-rewrite would lose every row.
             with open(self.history_path, "r+b") as fh:
-                fh.truncate(len(data) - len(raw[-1]))
+                fh.truncate(keep)
                 fh.flush()
                 os.fsync(fh.fileno())
-        for number, line in enumerate(lines[1:], start=1):
-            if not _whole_row(line, header):
-                raise RunMismatchError(
-                    f"--resume: {self.history_path} row {number} is not a complete row; "
-                    "allowed: a history written by wm-bo (only its last row may be torn)"
-                )
-        return read_history(io.StringIO("".join(lines)))
+        return dataclasses.replace(text, torn=b"").frame()
 
     def append(self, row: Mapping[str, Any]) -> None:
-        """Append one row (missing columns empty) and force it to disk."""
+        """Append one row (missing columns empty), with its CRC, and force it to disk."""
+        cells = [str(_cell(row.get(c))) for c in self.columns]
+        if self.header[-1] == CRC_COLUMN:
+            cells.append(_crc(cells))
         with open(self.history_path, "a", newline="") as fh:
-            csv.writer(fh).writerow([_cell(row.get(c)) for c in self.columns])
+            csv.writer(fh).writerow(cells)
             fh.flush()
             os.fsync(fh.fileno())
 

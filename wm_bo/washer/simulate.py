@@ -24,11 +24,11 @@ from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
 from wm_bo.washer.spin import RPM_TO_RAD_S, speed_rpm
 
 COLLISION_CHECK_S = 2.0
-"""With ``SimulationSettings.stop_at_collision``, the run is rolled out in pieces of this much
-simulated time (s), and it ends after the first piece in which the tub struck the cabinet, a
-step diverged or MuJoCo warned. Each piece starts from the full physics state the last one
-ended in, so a run that does not fail is the same bit for bit as one rollout of it; the pieces
-cost 1-3 % of the run."""
+"""The run is rolled out in pieces of this much simulated time (s); with ``simulate``'s
+``stop_at_collision`` (the default) it ends after the first piece in which the tub struck the
+cabinet, and any run ends after the first piece that diverged. Each piece starts from the full
+physics state the last one ended in, so a run is the same bit for bit as one rollout of it;
+the pieces cost 1-3 % of the run."""
 
 X_PEAK_WINDOWS = 6
 """The run is cut into this many equal time windows (20 s each of a 120 s run), and
@@ -63,10 +63,6 @@ class SimulationSettings:
             beyond it the servo lost the drum and the run fails.
         output_interval: Sampling interval (s) of the returned time series; metrics always use
             every step.
-        stop_at_collision: End the run at the first :data:`COLLISION_CHECK_S` piece in which
-            the tub struck the cabinet, instead of simulating a failed run to its end (a run
-            that diverges ends where it diverged either way). The reason is the same either
-            way: the first failure, and when.
 
     """
 
@@ -76,7 +72,6 @@ class SimulationSettings:
     max_lateral_mm: float = 23.0
     speed_tolerance: float = 0.02
     output_interval: float = 0.01
-    stop_at_collision: bool = True
 
     def __post_init__(self) -> None:
         if not (0.0 < self.duration <= 3600.0):
@@ -242,13 +237,16 @@ def _servo(speed: np.ndarray, target: np.ndarray, settings: SimulationSettings) 
 
 
 def _run(
-    wm: WasherModel, control: np.ndarray, settings: SimulationSettings
+    wm: WasherModel,
+    control: np.ndarray,
+    settings: SimulationSettings,
+    stop_at_collision: bool = True,
 ) -> tuple[np.ndarray, np.ndarray, str]:
     """Roll a run out piece by piece; returns ``(sensordata, disp_mm, reason)``.
 
     ``sensordata`` (``nstep x nsensor``) and ``disp_mm`` (the front-top sensor's displacement
     from its start, ``nstep x 3``) hold the whole run, or end with the piece it stopped in:
-    the first that diverged, or with ``settings.stop_at_collision`` the first that failed.
+    the first that diverged, or with ``stop_at_collision`` the first that failed.
     ``reason`` is the first failure, the same whether or not the run stopped there (in a
     piece, a divergence before a collision).
     """
@@ -268,7 +266,7 @@ def _run(
         disp_mm[k0:k1] = (chunk[:, pos] - wm.sensor_start) * 1000.0
         diverged = _diverged(chunk, k0, wm.data, dt)
         reason = reason or diverged or collision(disp_mm[k0:k1], settings, k0 * dt)
-        if diverged or (reason and settings.stop_at_collision):
+        if diverged or (reason and stop_at_collision):
             return sensordata[0, :k1], disp_mm[:k1], reason
     return sensordata[0], disp_mm, reason
 
@@ -403,6 +401,7 @@ def simulate(
     settings: SimulationSettings | None = None,
     *,
     timeseries: bool = True,
+    stop_at_collision: bool = True,
 ) -> SimulationResult:
     """Simulate one spin-up run of a design.
 
@@ -412,6 +411,11 @@ def simulate(
         params: Model constants.
         settings: Duration, integrator, failure thresholds.
         timeseries: Return the sampled time series as well.
+        stop_at_collision: End the run at the first :data:`COLLISION_CHECK_S` piece in which
+            the tub struck the cabinet, instead of simulating a failed run to its end (a run
+            that diverges ends where it diverged either way). The result is the same either
+            way (the reason names the first failure and when), but for the time series'
+            length; it changes no setting a result depends on.
 
     Returns:
         The result; ``metrics`` holds ``max_abs_x_mm``, ``max_abs_y_mm``, ``max_abs_z_mm``
@@ -423,7 +427,7 @@ def simulate(
         ``steady_x_amplitude_mm``, ``total_mass_kg`` and the dampers' floor-end Z (Table 3).
         A run that fails (it diverges, the tub strikes the cabinet, the servo loses the drum)
         is ``status="failed"`` with its reason, NaN objective and no metrics; with
-        ``settings.stop_at_collision`` its time series ends where the run stopped.
+        ``stop_at_collision`` its time series ends where the run stopped.
 
     Raises:
         DesignError: for an invalid design or a suspension geometry with no real solution.
@@ -434,7 +438,7 @@ def simulate(
     start = time.perf_counter()
     wm = build_model(full, params, settings.solver)
     control = control_sequence(full, params, settings)
-    sensordata, disp_mm, reason = _run(wm, control, settings)
+    sensordata, disp_mm, reason = _run(wm, control, settings, stop_at_collision)
     speed = sensordata[:, wm.sensor_slices["drum_speed"]][:, 0]
     reason = reason or _servo(speed, control[:, 0], settings)
     if reason:
