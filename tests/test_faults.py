@@ -18,7 +18,7 @@ import procs
 import pytest
 from procs import N_ROWS, SHORT_S, SMOKE, fault_config
 
-from wm_bo.experiment.store import RunStore, read_history
+from wm_bo.experiment.store import RunStore, read_history, read_json
 
 pytestmark = procs.linux_only
 
@@ -409,4 +409,83 @@ def test_the_workers_of_a_run_killed_by_sigkill_end_with_it(tmp_path):
 def test_a_history_without_its_first_row_is_refused(short_run, tmp_path):
     config = fault_config(tmp_path / "c.toml", "serial", SHORT_S)
     out = _rewritten(short_run, tmp_path / "run", 5, lambda records: records[1:])
-    assert "row 1 is not the standard design" in _one_error_line(config, out)
+    assert "row 1 is not a row wm-bo wrote (iteration 1 first)" in _one_error_line(config, out)
+
+
+def _refused_in_use(args):
+    status, _, err = procs.finish(procs.start(*args))
+    lines = err.strip().splitlines()
+    assert status == 2 and len(lines) == 1 and "is in use by wm-bo process" in lines[0], err
+
+
+def test_a_second_simulate_into_a_folder_being_written_is_refused(tmp_path):
+    # Seen: the second exited 0 with "wrote ...", then the first overwrote its files.
+    out = tmp_path / "sim"
+    first = procs.start("simulate", "--set", "K=0.7", "--duration", "1500", "--out", out)
+    try:
+        deadline = time.time() + 60
+        while not (out / ".lock").exists() and time.time() < deadline:
+            time.sleep(0.05)
+        _refused_in_use(["simulate", "--set", "K=1.7", "--duration", "1", "--out", out])
+        status, _, err = procs.finish(first)
+    finally:
+        if first.poll() is None:
+            first.kill()
+    assert status == 0, err
+    assert read_json(out / "summary.json")["design"]["K"] == 0.7
+
+
+def test_a_second_study_into_a_folder_being_written_is_refused(tmp_path):
+    from wm_bo.experiment.store import run_lock
+
+    study = tmp_path / "s.toml"
+    study.write_text('name = "s"\nseeds = 1\n[problems.branin]\nmethods = ["random"]\n')
+    out = tmp_path / "study"
+    with run_lock(out):  # a study in progress holds its folder for as long as it runs
+        _refused_in_use(["study", study, "--out", out, "--quick"])
+        assert not (out / "study.json").exists()
+
+
+def test_a_refused_resume_leaves_no_folder_behind(tmp_path):
+    out = tmp_path / "new"
+    status, _, err = procs.finish(procs.start("optimize", SMOKE, "--out", out, "--resume"))
+    assert status == 2, err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("command", ["simulate", "optimize"])
+def test_an_out_that_is_a_dangling_link_is_one_error_line(tmp_path, command):
+    link = tmp_path / "dangling"
+    link.symlink_to(tmp_path / "gone")
+    args = ["simulate", "--duration", "1"] if command == "simulate" else ["optimize", SMOKE]
+    status, _, err = procs.finish(procs.start(*args, "--out", link))
+    lines = err.strip().splitlines()
+    assert status == 2 and len(lines) == 1, err
+    assert lines[0].startswith("error: --out") and "symbolic link" in lines[0], err
+    assert link.is_symlink() and not (tmp_path / "gone").exists()
+
+
+@pytest.mark.parametrize("tear", ["cut", "nul"])
+def test_figures_of_a_run_killed_mid_write_draw_its_whole_rows(short_run, tmp_path, tear):
+    # The state after a power cut, before --resume: the figures of what is whole, and a
+    # warning naming what was left out; the files as they were.
+    out = tmp_path / "run"
+    path = _partial_copy(short_run, out, 5)
+    text = path.read_text()
+    cut = len(text) - len(text.rstrip("\n").rsplit("\n", 1)[1]) // 2 - 1
+    torn = text[:cut] + ("\0" * (len(text) - cut) if tear == "nul" else "")
+    path.write_text(torn)
+    status, printed, err = procs.finish(procs.start("figures", out))
+    assert status == 0, err
+    assert "warning:" in err and "the last row (5) is torn" in err and "left out" in err, err
+    assert (out / "figures" / "convergence.png").stat().st_size > 0
+    assert path.read_text() == torn
+
+
+def test_figures_of_a_run_with_a_torn_config_is_one_error_line(short_run, tmp_path):
+    out = tmp_path / "run"
+    _partial_copy(short_run, out, 3)
+    (out / "config.json").write_text((out / "config.json").read_text()[:40])
+    status, _, err = procs.finish(procs.start("figures", out))
+    lines = err.strip().splitlines()
+    assert status == 2 and len(lines) == 1 and "config.json cannot be read as JSON" in err, err

@@ -542,6 +542,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     FOLDER_MARKERS,
                     OutputFolderError,
                     check_folder_command,
+                    run_lock,
                     writable_folder,
                 )
 
@@ -553,6 +554,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                 writable_folder(Path(out).parent if args.command == "export" else out)
                 if args.command in FOLDER_MARKERS:
                     check_folder_command(out, args.command)
+                # One writer per folder, the whole command long (the library functions that
+                # Python callers use take the same lock, nested).
+                if args.command in FOLDER_MARKERS:
+                    with run_lock(out):
+                        return args.func(args)
             return args.func(args)
     except UserInputError as err:
         _print_error(err)

@@ -44,7 +44,6 @@ import hashlib
 import json
 import math
 import os
-import threading
 from collections.abc import Callable, Iterator
 from dataclasses import asdict
 from functools import cache
@@ -54,6 +53,7 @@ from typing import IO, Any
 import mujoco
 import numpy as np
 
+from wm_bo.files import atomic_write
 from wm_bo.objective import Evaluation
 from wm_bo.washer.parameters import WasherParameters
 from wm_bo.washer.simulate import SimulationSettings
@@ -164,9 +164,7 @@ class EvaluationCache:
         entry = {"requested": _exact(design), "evaluation": fields}
         self.folder.mkdir(parents=True, exist_ok=True)
         path = self._path(design, ".json")
-        tmp = path.with_name(f"{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
-        tmp.write_text(json.dumps(entry))
-        os.replace(tmp, path)
+        atomic_write(path, json.dumps(entry))
 
     @contextlib.contextmanager
     def claim(self, design: dict[str, float], *, wait: bool) -> Iterator[bool]:

@@ -33,6 +33,7 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
 from wm_bo.design_space import DV_BY_NAME, DesignSpace
+from wm_bo.files import atomic_write
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
 from wm_bo.washer.simulate import SimulationSettings
 from wm_bo.washer.spin import speed_rpm
@@ -49,7 +50,10 @@ def _save(fig: Figure, path: str | Path, title: str = "") -> Path:
         fig.suptitle(title)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120, bbox_inches="tight")
+    # The format from the target's name: the temporary file's name ends in .tmp.
+    atomic_write(
+        path, lambda p: fig.savefig(p, dpi=120, bbox_inches="tight", format=path.suffix[1:])
+    )
     return path
 
 
@@ -375,6 +379,6 @@ def write_table(table: pd.DataFrame, stem: str | Path, index_name: str = "symbol
     stem = Path(stem)
     stem.parent.mkdir(parents=True, exist_ok=True)
     csv_path, md_path = stem.with_suffix(".csv"), stem.with_suffix(".md")
-    table.to_csv(csv_path, index_label=index_name)
-    md_path.write_text(markdown_table(table, index_name))
+    atomic_write(csv_path, lambda p: table.to_csv(p, index_label=index_name))
+    atomic_write(md_path, markdown_table(table, index_name))
     return [csv_path, md_path]

@@ -70,6 +70,10 @@ def test_defaults():
         ("bo.n_inti", 3, ["bo.n_inti", "n_init"]),
         ("bo.n_init", "3", ["bo.n_init", "integer"]),
         ("bo.n_init", 0, ["bo.n_init", ">= 1"]),
+        # Failed only after the run's config and header were written (224 GiB of LHS).
+        ("bo.n_init", 10**10, ["bo.n_init", "at most 10000"]),
+        ("bo.n_iter", 10**10, ["bo.n_iter", "at most 10000"]),
+        ("bo.q", 10**6, ["bo.q", "[1, 1000]"]),
         ("bo.n_iter", 1.5, ["bo.n_iter", "integer"]),
         ("bo.q", True, ["bo.q", "integer"]),
         ("bo.acquisition", "pi", ["bo.acquisition", "ei", "lb"]),

@@ -135,7 +135,7 @@ def test_committed_history_rows_write_back_to_the_same_bytes(path, tmp_path):
 def test_a_history_row_round_trips_bit_exactly(tmp_path):
     names = ("K", "C")
     row = HistoryRow(
-        iteration=1,  # a history's rows are checked: a first row is 0 (the standard) or 1
+        iteration=1,  # a history's rows are checked: a study's run without a standard row
         infill_iteration=1,
         phase="infill",
         design={"K": 0.1 + 0.2, "C": 1 / 3},
@@ -151,7 +151,7 @@ def test_a_history_row_round_trips_bit_exactly(tmp_path):
         gp_noise=1e-6,
         gp_lengthscales={"K": 0.7},  # no C: NaN in the file
     )
-    store = RunStore(tmp_path, HistoryRow.columns(names))
+    store = RunStore(tmp_path, HistoryRow.columns(names), first=1)
     store.start({})
     store.append(row.to_record())
     (back,) = HistoryRow.from_frame(store.load(), names)

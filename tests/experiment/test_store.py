@@ -13,7 +13,8 @@ def test_rows_round_trip_exactly(tmp_path):
     store.start({"seed": 0})
     values = [0.1 + 0.2, 1 / 3, 9.3749e-06, math.pi * 1e5]
     for i, v in enumerate(values):
-        store.append({"iteration": i, "phase": "initial", "x": v, "reason": "a, b" if i else ""})
+        phase = "initial" if i else "standard"
+        store.append({"iteration": i, "phase": phase, "x": v, "reason": "a, b" if i else ""})
     store.append({"iteration": 4, "phase": "infill", "x": math.nan, "reason": "diverged"})
     df = store.load()
     assert df["x"].iloc[:4].tolist() == values  # bit-identical

@@ -179,6 +179,13 @@ class EvaluatorConfig:
     timeout_s: float = 0.0
 
 
+MAX_EVALUATIONS = 10_000
+"""Largest ``bo.n_init`` and ``bo.n_iter`` (and a study problem's): an exact GP on 10 000 points
+holds a 10^4 x 10^4 kernel matrix (0.8 GB of float64) and takes minutes a fit, so a larger
+budget would not end; 10^10 LHS points would fail only after the run's config and header were
+written (numpy's out-of-memory error)."""
+MAX_BATCH = 1_000
+"""Largest ``bo.q``: every point of a batch is one more input of a joint acquisition."""
 MAX_MC_SAMPLES = 2**16
 """Most Monte-Carlo samples an acquisition may take (``bo.acquisition_options.mc_samples``)."""
 PAPER_NU = 2.5
@@ -447,6 +454,18 @@ def _design_table(table: Any) -> DesignSpace:
     return space
 
 
+def check_budget(where: str, n_init: int, n_iter: int) -> None:
+    """``n_init`` in [1, :data:`MAX_EVALUATIONS`], ``n_iter`` in [0, it]; ``where`` names them.
+
+    Raises:
+        ConfigError: naming the field and the range.
+
+    """
+    top = MAX_EVALUATIONS
+    _range(f"{where}.n_init", n_init, 1 <= n_init <= top, f"an integer >= 1, at most {top}")
+    _range(f"{where}.n_iter", n_iter, 0 <= n_iter <= top, f"an integer >= 0, at most {top}")
+
+
 def _bo_table(table: Any, space: DesignSpace) -> BOConfig:
     """``[bo]``: budget, acquisition and its options, GA and GP options."""
     bo_hints = {
@@ -460,9 +479,9 @@ def _bo_table(table: Any, space: DesignSpace) -> BOConfig:
     for key in ("n_init", "n_iter"):
         if key not in bo:
             raise ConfigError(f"bo.{key} is missing; it is required")
-    _range("bo.n_init", bo["n_init"], bo["n_init"] >= 1, "an integer >= 1")
-    _range("bo.n_iter", bo["n_iter"], bo["n_iter"] >= 0, "an integer >= 0")
-    _range("bo.q", bo.get("q", 1), bo.get("q", 1) >= 1, "an integer >= 1")
+    check_budget("bo", bo["n_init"], bo["n_iter"])
+    q = bo.get("q", 1)
+    _range("bo.q", q, 1 <= q <= MAX_BATCH, f"an integer in [1, {MAX_BATCH}]")
     acquisition = bo.get("acquisition", "ei")
     if not isinstance(acquisition, str):
         raise ConfigError(f"bo.acquisition = {acquisition!r} is not allowed; it must be a string")

@@ -52,6 +52,7 @@ from wm_bo.figures import (
     plot_standard_vs_optimum,
     write_table,
 )
+from wm_bo.files import atomic_write
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
 from wm_bo.washer.simulate import SimulationResult, SimulationSettings
 
@@ -234,7 +235,7 @@ def write_report(
     lines += _report_acquisitions(summaries)
     lines += _REPORT_FOOTER
     path = out_dir / "REPORT.md"
-    path.write_text("\n".join(lines))
+    atomic_write(path, "\n".join(lines))
     return path
 
 

@@ -15,7 +15,13 @@ from wm_bo.errors import MissingFileError
 from wm_bo.experiment.records import BestPoint, RunSummary, SimulationSummary
 from wm_bo.experiment.runner import BEST_TIMESERIES, STANDARD_TIMESERIES
 from wm_bo.experiment.single import RESPONSE_PLOT, TIMESERIES
-from wm_bo.experiment.store import HISTORY, RUN_CONFIG, SUMMARY, read_history, read_json
+from wm_bo.experiment.store import (
+    HISTORY,
+    RUN_CONFIG,
+    SUMMARY,
+    read_history,
+    read_own_json,
+)
 from wm_bo.experiment.sweep import SWEEP_CSV, SWEEP_PLOT, trend_directions
 from wm_bo.figures import (
     optimum_table,
@@ -98,7 +104,7 @@ def _summary_or_config(run_dir: Path) -> RunSummary:
     """
     if (run_dir / SUMMARY).exists() or not (run_dir / RUN_CONFIG).exists():
         return RunSummary.from_json(run_dir / SUMMARY)
-    config = read_json(run_dir / RUN_CONFIG)
+    config = read_own_json(run_dir / RUN_CONFIG)  # a torn one: one error line, exit 2
     if not isinstance(config, dict) or "dvs" not in config:
         raise MissingFileError(
             f"{run_dir / SUMMARY} does not exist; allowed: a finished run, or an optimize "

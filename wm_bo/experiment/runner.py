@@ -20,7 +20,6 @@ resumed run's history equals an uninterrupted one's (timing columns aside).
 from __future__ import annotations
 
 import math
-import os
 import platform
 import time
 from collections import deque
@@ -60,6 +59,7 @@ from wm_bo.experiment.store import (
     run_lock,
     writable_folder,
 )
+from wm_bo.files import atomic_write
 from wm_bo.objective import Evaluation, WasherObjective, default_timeout_s
 from wm_bo.washer.simulate import SimulationResult, simulate
 
@@ -195,13 +195,7 @@ def _open_store(
     run_config = config.result_fields()
     if resume:
         store.check(run_config)
-        done = store.load()
-        if len(done) and done["phase"].iloc[0] != "standard":
-            raise RunMismatchError(
-                f"--resume: {store.history_path} row 1 is not the standard design (a run's "
-                "first row); allowed: a history written by wm-bo optimize, or a new --out"
-            )
-        return store, done
+        return store, store.load()
     if store.exists():
         raise RunMismatchError(
             f"--out {out_dir} already holds a run; allowed: --resume to continue it, or a new --out"
@@ -411,9 +405,8 @@ def _simulated(config: ExperimentConfig, design: dict[str, float]) -> Simulation
 def _write_series(result: SimulationResult, path: Path) -> None:
     """Write a result's time series to ``path`` whole or not at all (a temporary, renamed)."""
     assert result.timeseries is not None
-    tmp = path.with_name(path.name + ".tmp")
-    result.timeseries.to_csv(tmp, index=False)
-    os.replace(tmp, path)
+    series = result.timeseries
+    atomic_write(path, lambda tmp: series.to_csv(tmp, index=False))
 
 
 def _resimulate(config: ExperimentConfig, design: dict[str, float], path: Path) -> SimulationResult:

@@ -18,6 +18,7 @@ from wm_bo.experiment.store import (
     RunMismatchError,
     writable_folder,
 )
+from wm_bo.files import atomic_write
 from wm_bo.washer.model import SolverSettings, build_model
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
 from wm_bo.washer.simulate import SimulationResult, SimulationSettings, simulate
@@ -67,7 +68,7 @@ def simulate_to_dir(
     SimulationSummary.from_dict({**result.to_dict(), "settings": run_settings}).write(out / SUMMARY)
     series = result.timeseries
     assert series is not None  # simulate() was asked for it
-    series.to_csv(out / TIMESERIES, index=False)
+    atomic_write(out / TIMESERIES, lambda p: series.to_csv(p, index=False))
     return result
 
 

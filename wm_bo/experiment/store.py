@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING, Any
 import pandas as pd
 
 from wm_bo.errors import FaultWarning, MissingFileError, UserInputError
+from wm_bo.files import atomic_write
 
 if TYPE_CHECKING:  # records imports this module
     from wm_bo.experiment.records import RunSummary
@@ -50,18 +51,28 @@ class FolderInUseError(UserInputError):
     """Another process holds the run folder (two writers would interleave its history)."""
 
 
+_HELD: set[Path] = set()
+"""Lock files this process holds: a nested :func:`run_lock` of the same folder passes through."""
+
+
 @contextlib.contextmanager
 def run_lock(root: str | Path) -> Iterator[None]:
-    """Hold an exclusive lock on ``root/.lock`` while a run writes the folder.
+    """Hold an exclusive lock on ``root/.lock`` while a command writes the folder.
 
     The lock is the operating system's (``flock``): it goes with the process, so a killed run
-    leaves no stale lock behind.
+    leaves no stale lock behind. Within one process it nests (the CLI holds a command's folder,
+    and the library function it calls takes the same lock). A folder this call created and
+    nothing else wrote (the command was refused) is removed again with its lock file.
 
     Raises:
         FolderInUseError: if another process holds it.
 
     """
-    path = Path(root) / LOCK
+    path = (Path(root) / LOCK).absolute()
+    if path in _HELD:
+        yield
+        return
+    created = not path.parent.exists()
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "a+") as fh:
         try:
@@ -70,15 +81,20 @@ def run_lock(root: str | Path) -> Iterator[None]:
             fh.seek(0)
             owner = fh.read().strip() or "another process"
             raise FolderInUseError(
-                f"--out {root} is in use by {owner}; allowed: one wm-bo run per folder"
+                f"--out {root} is in use by {owner}; allowed: one wm-bo command per folder"
             ) from None
         fh.seek(0)
         fh.truncate()
         fh.write(f"wm-bo process {os.getpid()}")
         fh.flush()
+        _HELD.add(path)
         try:
             yield
         finally:
+            _HELD.discard(path)
+            if created and [p.name for p in path.parent.iterdir()] == [LOCK]:
+                path.unlink()
+                path.parent.rmdir()
             fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
 
 
@@ -100,6 +116,11 @@ def writable_folder(path: str | Path, option: str = "--out") -> Path:
     path = Path(path)
     existing = path.absolute()
     while not existing.exists() and existing != existing.parent:
+        if existing.is_symlink():
+            raise OutputFolderError(
+                f"{option} {path} is a symbolic link to {os.readlink(existing)}, which does not "
+                "exist; allowed: a folder, a link to one, or a path that does not exist yet"
+            )
         existing = existing.parent
     try:
         if not existing.is_dir():
@@ -193,13 +214,8 @@ def json_ready(obj: Any) -> Any:
 
 
 def write_json(path: Path, obj: Any) -> None:
-    """Write JSON atomically (a temporary file renamed over the target)."""
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w") as fh:
-        fh.write(json.dumps(json_ready(obj), indent=2) + "\n")
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    """Write JSON atomically (:func:`~wm_bo.files.atomic_write`)."""
+    atomic_write(path, json.dumps(json_ready(obj), indent=2) + "\n")
 
 
 def read_json(path: Path) -> Any:
@@ -315,13 +331,24 @@ def _parse(col: str, cell: str) -> Any:
     return int(cell) if col in INT_COLUMNS else float(cell or "nan")
 
 
+def _dtype(col: str) -> str:
+    """A history column's dtype, the same with no rows as with some."""
+    return "object" if col in TEXT_COLUMNS else "int64" if col in INT_COLUMNS else "float64"
+
+
 def _cells(header: Sequence[str], cells: Sequence[str]) -> dict[str, Any]:
     """A row's parsed cells by column, its CRC left out."""
     return {c: _parse(c, cell) for c, cell in zip(header, cells, strict=True) if c != CRC_COLUMN}
 
 
-def _row_fault(cells: list[str], header: Sequence[str], previous: dict[str, Any] | None) -> str:
-    """Why one row of a history is not a row wm-bo wrote after ``previous``, or ``""``."""
+def _row_fault(
+    cells: list[str], header: Sequence[str], previous: dict[str, Any] | None, first: int
+) -> str:
+    """Why one row of a history is not a row wm-bo wrote after ``previous``, or ``""``.
+
+    ``first`` is the iteration of a history's first row: 0 (the standard design) for a run
+    of ``optimize``, 1 for a study's run of another method.
+    """
     if len(cells) != len(header):
         return f"{len(cells)} cells where the header has {len(header)}"
     if header[-1] == CRC_COLUMN and cells[-1] != _crc(cells[:-1]):
@@ -344,11 +371,14 @@ def _row_fault(cells: list[str], header: Sequence[str], previous: dict[str, Any]
     units = [(c, v) for c, v in row.items() if c.startswith("u_")]
     checks += [(0.0 <= v <= 1.0, f"{c} = {v} outside the unit box") for c, v in units]
     if "iteration" in row:
-        # Row 0 is the standard design where a run has one; other runs start at 1.
-        standard = row.get("phase") == "standard"
-        checks.append((row["iteration"] == 0 or not standard, "a standard row after row 0"))
+        # Iteration 0 is the standard design, in the runs that have one.
+        if "phase" in row:
+            standard, zero = row["phase"] == "standard", row["iteration"] == 0
+            checks.append(
+                (standard == zero, f"phase {row['phase']} at iteration {row['iteration']}")
+            )
         if previous is None:
-            checks.append((row["iteration"] in (0, 1), f"iteration {row['iteration']} first"))
+            checks.append((row["iteration"] == first, f"iteration {row['iteration']} first"))
         else:
             checks.append(
                 (row["iteration"] == previous["iteration"] + 1,
@@ -377,8 +407,14 @@ class HistoryText:
     torn: bytes
 
     @classmethod
-    def read(cls, data: bytes, path: str | Path) -> HistoryText:
+    def read(cls, data: bytes, path: str | Path, first: int | None = None) -> HistoryText:
         """Check every row of a history's bytes.
+
+        Args:
+            data: The file's bytes.
+            path: Its name, for the errors.
+            first: The first row's iteration (0 where row 0 is the standard design); None
+                takes the first row's (a reader that does not know the run).
 
         Raises:
             HistoryError: if a row before the last is not one wm-bo wrote (cut, changed,
@@ -393,7 +429,9 @@ class HistoryText:
         for number, line in enumerate(lines[1:], start=1):
             cells = next(csv.reader([line]), [])
             whole = line.endswith("\n") and "\0" not in line
-            why = _row_fault(cells, header, previous) if whole else "it is cut short"
+            if first is None:
+                first = 0 if cells[:1] == ["0"] else 1
+            why = _row_fault(cells, header, previous, first) if whole else "it is cut short"
             if why and number == len(lines) - 1 and not whole:
                 return cls(header, rows, raw[-1])
             if why:
@@ -409,7 +447,7 @@ class HistoryText:
         """The rows as :func:`read_history` returns them (no :data:`CRC_COLUMN`)."""
         columns = [c for c in self.header if c != CRC_COLUMN]
         data = {
-            c: [_parse(c, row[i]) for row in self.rows]
+            c: pd.Series([_parse(c, row[i]) for row in self.rows], dtype=_dtype(c))
             for i, c in enumerate(self.header)
             if c != CRC_COLUMN
         }
@@ -451,12 +489,17 @@ class RunStore:
         columns: The history's columns, in order.
         crc: Write each row's :data:`CRC_COLUMN`; ``False`` writes the format of the
             histories made before it (a resumed one is written on in its own format).
+        first: The iteration of the history's first row: 0, the standard design, for a run
+            of ``optimize``; 1 for a study's run of another method, which has none.
 
     """
 
-    def __init__(self, root: str | Path, columns: Sequence[str], *, crc: bool = True) -> None:
+    def __init__(
+        self, root: str | Path, columns: Sequence[str], *, crc: bool = True, first: int = 0
+    ) -> None:
         self.root = Path(root)
         self.columns = list(columns)
+        self.first = first
         self.history_path = self.root / HISTORY
         # What the file holds: the columns and their CRC, or (written before the CRC existed)
         # the columns alone, which a resumed run goes on writing (check() finds out).
@@ -483,10 +526,9 @@ class RunStore:
         self._write_header()
 
     def _write_header(self) -> None:
-        with open(self.history_path, "w", newline="") as fh:
-            csv.writer(fh).writerow(self.header)
-            fh.flush()
-            os.fsync(fh.fileno())
+        line = io.StringIO(newline="")
+        csv.writer(line).writerow(self.header)
+        atomic_write(self.history_path, line.getvalue())
 
     def _torn_header(self, text: str) -> bool:
         """Whether ``text`` is this run's header cut short or NUL-padded, and nothing else."""
@@ -569,7 +611,7 @@ class RunStore:
 
         """
         data = self.history_path.read_bytes()
-        text = HistoryText.read(data, self.history_path)
+        text = HistoryText.read(data, self.history_path, self.first)
         keep = len(data) - len(text.torn)
         if text.torn:
             warnings.warn(

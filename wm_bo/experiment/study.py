@@ -56,14 +56,21 @@ from tqdm.auto import tqdm
 from wm_bo.errors import MissingFileError
 from wm_bo.evaluators import available_cores, check_workers
 from wm_bo.experiment.baselines import METHODS, Method
-from wm_bo.experiment.config import ConfigError, _range, _typed_table, load_config, read_toml
+from wm_bo.experiment.config import (
+    ConfigError,
+    _range,
+    _typed_table,
+    check_budget,
+    load_config,
+    read_toml,
+)
 from wm_bo.experiment.problems import (
     BUILTIN_PROBLEMS,
     Problem,
     builtin_problem,
     config_problem,
 )
-from wm_bo.experiment.store import RunMismatchError, read_own_json, write_json
+from wm_bo.experiment.store import RunMismatchError, read_own_json, run_lock, write_json
 from wm_bo.experiment.study_run import OrphanedRun, ParentGuard, is_complete, run_task
 
 STUDY_JSON = "study.json"
@@ -225,8 +232,7 @@ def _problem(problem_id: str, table: Any, base: Path) -> tuple[Problem, Any]:
         except ValueError as err:
             raise ConfigError(f"{where}: {err}") from None
     n_init, n_iter = table.get("n_init", problem.n_init), table.get("n_iter", problem.n_iter)
-    _range(f"{where}.n_init", n_init, n_init >= 1, "an integer >= 1")
-    _range(f"{where}.n_iter", n_iter, n_iter >= 0, "an integer >= 0")
+    check_budget(where, n_init, n_iter)
     problem = problem.with_budget(n_init, n_iter)
     if "duration" in table:
         if not problem.is_washer:
@@ -512,11 +518,26 @@ def run_study(
 
     Raises:
         RunMismatchError: ``out`` holds another study, or a run folder of another run.
+        FolderInUseError: another process is running a study in ``out``.
         UserInputError: for ``jobs`` outside :func:`~wm_bo.evaluators.check_workers`' range.
 
     """
     jobs = check_workers(jobs, "jobs")  # before anything is written, as the CLI's --jobs
     out = Path(out)
+    with run_lock(out):  # one study per folder: a second would write the same files
+        return _run_locked(study, out, resume, jobs, progress, scheduler, cache)
+
+
+def _run_locked(
+    study: Study,
+    out: Path,
+    resume: bool,
+    jobs: int,
+    progress: bool,
+    scheduler: str,
+    cache: bool,
+) -> dict[str, Any]:
+    """The body of :func:`run_study`, with the study folder's lock held."""
     _start(study, out, resume)
     study, notes = available_methods(study)
     for note in notes:

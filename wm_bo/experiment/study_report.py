@@ -49,6 +49,7 @@ from wm_bo.experiment.records import RunSummary
 from wm_bo.experiment.stats import ALPHA, Comparison, holm, paired_lower, unpaired_lower
 from wm_bo.experiment.store import HISTORY, SUMMARY, read_history
 from wm_bo.experiment.study import BestKnown, Study, Task, run_dir
+from wm_bo.files import atomic_write
 from wm_bo.study_figures import (
     plot_ecdf,
     plot_final_best,
@@ -550,7 +551,7 @@ def write_report(
     ]
     lines += [f"- `{f.relative_to(out)}`" for f in figures]
     path = out / REPORT
-    path.write_text("\n".join(lines) + "\n")
+    atomic_write(path, "\n".join(lines) + "\n")
     return path
 
 
@@ -565,11 +566,11 @@ def write_outputs(out: str | Path, study: Study, context: Mapping[str, Any]) -> 
     table = runs_table(runs, best)
     if table.empty:
         table = pd.DataFrame(columns=["problem", "method", "seed", "complete", "final_best"])
-    table.to_csv(out / RUNS_CSV, index=False)
+    atomic_write(out / RUNS_CSV, lambda p: table.to_csv(p, index=False))
     curves = curves_table(runs)
-    curves.to_csv(out / CURVES_CSV, index=False)
+    atomic_write(out / CURVES_CSV, lambda p: curves.to_csv(p, index=False))
     tests = claim_tests(table, runs)
-    tests.to_csv(out / "claims.csv", index=False)
+    atomic_write(out / "claims.csv", lambda p: tests.to_csv(p, index=False))
     figures: list[Path] = []
     for p in study.problems:
         rows = table[(table["problem"] == p.id) & table["complete"].astype(bool)]

@@ -378,7 +378,7 @@ def run_one(
                 cache=cache,
             )
             return "done"
-        store = RunStore(run_dir, run_columns(problem))
+        store = RunStore(run_dir, run_columns(problem), first=1)  # no standard design
         fingerprint = run_fingerprint(problem, method, seed)
         if resume:
             store.check(fingerprint)

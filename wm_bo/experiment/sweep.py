@@ -17,6 +17,7 @@ from tqdm.auto import tqdm
 from wm_bo.design_space import DV_BY_NAME, DV_NAMES, make_design
 from wm_bo.evaluators import Evaluator, SerialEvaluator
 from wm_bo.experiment.store import made_with, made_with_path, write_json
+from wm_bo.files import atomic_write
 from wm_bo.objective import evaluate_design, failed_evaluation
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
 from wm_bo.washer.simulate import SimulationSettings
@@ -103,7 +104,7 @@ def run_sweep(
         )
     sweep = pd.DataFrame(rows)
     out.mkdir(parents=True, exist_ok=True)
-    sweep.to_csv(out / SWEEP_CSV, index=False)
+    atomic_write(out / SWEEP_CSV, lambda p: sweep.to_csv(p, index=False))
     write_json(record, made_with(settings, params))
     return sweep
 

@@ -30,6 +30,7 @@ from wm_bo.experiment.sensitivity import constant_sensitivity, unbounded
 from wm_bo.experiment.store import made_with, made_with_path, reusable, write_json
 from wm_bo.experiment.sweep import SWEEP_CSV, run_sweep, trend_directions
 from wm_bo.figures import markdown_table
+from wm_bo.files import atomic_write
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS
 from wm_bo.washer.simulate import SimulationSettings, simulate
 
@@ -228,9 +229,9 @@ def run_variants(
     table = pd.DataFrame([r["row"] for r in results]).set_index("variant")
     directions = pd.concat([r["trends"] for r in results])
     mech = pd.concat([r["mechanism"] for r in results])
-    table.to_csv(out / "variants.csv")
-    directions.rename_axis("dv").to_csv(out / "directions.csv")
-    mech.rename_axis("dv").to_csv(out / "mechanism.csv")
+    atomic_write(out / "variants.csv", table.to_csv)
+    atomic_write(out / "directions.csv", directions.rename_axis("dv").to_csv)
+    atomic_write(out / "mechanism.csv", mech.rename_axis("dv").to_csv)
     sens_csv = out / "sensitivity.csv"
     sens_made_with = made_with(settings, DEFAULT_PARAMETERS)
     if reusable(sens_csv, sens_made_with, _ALLOWED):
@@ -241,7 +242,7 @@ def run_variants(
         made_with_path(sens_csv).unlink(missing_ok=True)
         with make_evaluator("process", workers) as evaluator:
             sens = constant_sensitivity(DEFAULT_PARAMETERS, settings, evaluator)
-        sens.to_csv(sens_csv, index=False)
+        atomic_write(sens_csv, lambda p: sens.to_csv(p, index=False))
         write_json(made_with_path(sens_csv), sens_made_with)
     return write_variants_report(
         out, table, directions, mech, sens, base, budget, settings.duration,
@@ -361,5 +362,5 @@ def write_variants_report(
     ]
     lines += _sensitivity_lines(sens)
     path = out / "REPORT.md"
-    path.write_text("\n".join(lines))
+    atomic_write(path, "\n".join(lines))
     return path
