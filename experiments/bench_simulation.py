@@ -13,11 +13,11 @@ this process (so another process on the machine slows every variant alike):
   import, which ``wm_bo.washer.runtime`` clears), against off;
 - a design that strikes the cabinet at about 26 s, simulated with and without the stop at the
   first collision (``simulate(..., stop_at_collision=False)``);
-- throughput (evaluations/s, wall time) of a process pool with 2 workers against 1, and as a
-  control the same for bare rollouts: what the machine's two cores give any CPU-bound MuJoCo
-  job, which separates our overhead from the hardware's scaling.
+- throughput (evaluations/s, wall time) of a process pool with 2 workers against 1, medians
+  over fresh pools, and as a control the same for bare rollouts: what the machine's two cores
+  give any CPU-bound MuJoCo job, which separates our overhead from the hardware's scaling.
 
-    .venv/bin/python experiments/bench_simulation.py [--repeats 7] [--jobs 8]
+    .venv/bin/python experiments/bench_simulation.py [--repeats 9] [--jobs 8] [--rounds 5]
 """
 
 from __future__ import annotations
@@ -95,6 +95,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--jobs", type=int, default=8)
+    parser.add_argument("--rounds", type=int, default=5)
     args = parser.parse_args()
     settings = SimulationSettings()
     design = nominal_design()
@@ -138,14 +139,21 @@ def main() -> None:
         f"{med['collide_stop']:.3f} s, run to the end {med['collide_full']:.3f} s, "
         f"ratio {med['collide_stop'] / med['collide_full']:.3f}"
     )
-    one = throughput(1, args.jobs)
-    two = throughput(2, args.jobs)
+    # Fresh pools, 1 and 2 workers alternately, several rounds: a pool's speed varies from
+    # one start to the next on a shared host (a process's pages, its core), so one
+    # back-to-back pair says little.
+    rates: dict[tuple[str, int], list[float]] = {}
+    for _ in range(args.rounds):
+        for name, job in (("simulate", evaluate), ("bare", bare_rollout)):
+            for workers in (1, 2):
+                rates.setdefault((name, workers), []).append(throughput(workers, args.jobs, job))
+    rate = {key: statistics.median(values) for key, values in rates.items()}
+    one, two = rate[("simulate", 1)], rate[("simulate", 2)]
     print(
-        f"throughput (wall) 1 worker {one:.2f} eval/s, 2 workers {two:.2f} eval/s, "
-        f"ratio {two / one:.2f}"
+        f"throughput (wall, medians of {args.rounds} pools each) 1 worker {one:.2f} eval/s, "
+        f"2 workers {two:.2f} eval/s, ratio {two / one:.2f}"
     )
-    one_bare = throughput(1, args.jobs, bare_rollout)
-    two_bare = throughput(2, args.jobs, bare_rollout)
+    one_bare, two_bare = rate[("bare", 1)], rate[("bare", 2)]
     print(
         f"control, bare rollouts: 1 worker {one_bare:.2f}/s, 2 workers {two_bare:.2f}/s, "
         f"ratio {two_bare / one_bare:.2f}"

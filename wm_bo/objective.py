@@ -32,8 +32,8 @@ if TYPE_CHECKING:
 
 STEPS_PER_S_FLOOR = 50_000.0
 """A pessimistic simulation speed (RK4 steps per second of wall time) for the default time
-limit: half of what one core of the reference machine does (``results/bench/simulation.txt``:
-about 85 k steps/s: a 120 s run at 4 ms in about 0.35 s)."""
+limit: a third of what one core of the project's machines does (``experiments/bench_simulation.py``,
+``results/bench/simulation.txt``)."""
 TIMEOUT_FACTOR = 20.0
 """The default time limit is this many times the pessimistic cost of one simulation..."""
 TIMEOUT_MIN_S = 60.0
@@ -43,9 +43,9 @@ TIMEOUT_MIN_S = 60.0
 def default_timeout_s(settings: SimulationSettings) -> float:
     """The default ``evaluator.timeout_s`` for simulations with these settings (s).
 
-    ``max(60 s, 20 x steps / 50 000 steps/s)``: a 120 s run at 4 ms (30 000 steps, about
-    0.35 s on the reference machine) may take 60 s; wherever the floor does not apply, the
-    limit is forty times the measured cost.
+    ``max(60 s, 20 x steps / 50 000 steps/s)``: a 120 s run at 4 ms (30 000 steps, a fraction
+    of a second) may take 60 s; wherever the floor does not apply, the limit is 20 times a
+    pessimistic estimate of the cost.
     """
     return max(TIMEOUT_MIN_S, TIMEOUT_FACTOR * settings.nstep / STEPS_PER_S_FLOOR)
 
