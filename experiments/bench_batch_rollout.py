@@ -4,9 +4,10 @@
 (``nthread``), so a batch of q designs could run in one process on 2 threads instead of on 2
 pool workers. Measured side by side in one run, wall time per batch, medians over rounds in
 which the two alternate: the designs of a batch built once each (the model build and the
-metrics stay under the GIL either way), then either one 2-thread rollout of all q, or q
-``simulate`` calls on a 2-worker pool (workers warm), the bare rollouts of a 2-worker pool as
-the control. The trajectories are compared bit for bit.
+metrics stay under the GIL either way), then either one 2-thread rollout of all q, or the q
+designs' builds and rollouts on a 2-worker pool (workers warm, each sending back a hash of its
+trajectory, as an evaluation sends back a few numbers). The trajectories are compared bit for
+bit.
 
     .venv/bin/python experiments/bench_batch_rollout.py [--q 4 8] [--rounds 5]
 """
@@ -14,6 +15,7 @@ the control. The trajectories are compared bit for bit.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import statistics
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -41,21 +43,26 @@ def designs(q: int, seed: int) -> list[dict[str, float]]:
     return out
 
 
-def one_design(design: dict[str, float]) -> np.ndarray:
-    """A pool worker's job: build the model and roll it out whole (its sensors)."""
+def digest(sensordata: np.ndarray) -> str:
+    """A hash of a trajectory: what a worker sends back (as an evaluation's few numbers)."""
+    return hashlib.sha256(np.ascontiguousarray(sensordata).tobytes()).hexdigest()
+
+
+def one_design(design: dict[str, float]) -> str:
+    """A pool worker's job: build the model and roll it out whole."""
     wm = build_model(design, DEFAULT_PARAMETERS, SETTINGS.solver)
     sensordata, _ = run_rollout(wm, control_sequence(design, DEFAULT_PARAMETERS, SETTINGS))
-    return sensordata
+    return digest(sensordata)
 
 
-def threaded(batch: list[dict[str, float]], nthread: int) -> np.ndarray:
+def threaded(batch: list[dict[str, float]], nthread: int) -> list[str]:
     """Build every model here, then one ``mujoco.rollout`` of all of them on ``nthread``."""
     models = [build_model(d, DEFAULT_PARAMETERS, SETTINGS.solver) for d in batch]
     control = np.stack([control_sequence(d, DEFAULT_PARAMETERS, SETTINGS) for d in batch])
     state = np.stack([wm.initial_state for wm in models])
     data = [mujoco.MjData(models[0].model) for _ in range(nthread)]
     _, sensordata = rollout.rollout([wm.model for wm in models], data, state, control)
-    return sensordata
+    return [digest(s) for s in sensordata]
 
 
 def main() -> None:
@@ -71,12 +78,12 @@ def main() -> None:
             pooled, threads = [], []
             for _ in range(args.rounds):
                 start = time.perf_counter()
-                by_pool = np.stack(list(pool.map(one_design, batch)))
+                by_pool = list(pool.map(one_design, batch))
                 pooled.append(time.perf_counter() - start)
                 start = time.perf_counter()
                 by_threads = threaded(batch, 2)
                 threads.append(time.perf_counter() - start)
-            same = np.array_equal(by_pool, by_threads)
+            same = by_pool == by_threads
             p, t = statistics.median(pooled), statistics.median(threads)
             print(
                 f"q = {q}: process pool (2 workers) {p:.3f} s, one rollout on 2 threads "
