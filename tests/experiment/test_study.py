@@ -32,6 +32,20 @@ methods = ["wmbo_ei", "wmbo_lb", "random", "ga_direct"]
 [problems.washer_5dv]
 [problems.washer_9dv]
 methods = ["wmbo_ei", "wmbo_lb"]
+[[claims]]
+kind = "paired_faster"
+a = "wmbo_ei"
+b = "wmbo_lb"
+name = "EI faster than LB"
+title = "EI converges faster than LB"
+labels = ["EI", "LB"]
+[[claims]]
+kind = "lower_final"
+a = "washer_9dv"
+b = "washer_5dv"
+name = "9 DVs lower than 5"
+title = "9 DVs reach a lower displacement than 5"
+labels = ["9 DV", "5 DV"]
 """
 
 
@@ -464,8 +478,12 @@ def _toy_runs(hits):
 
 
 def test_claim_one_tests_ei_against_lb_in_that_direction():
+    from wm_bo.experiment.claims import Claim, claim_tests
     from wm_bo.experiment.study import BestKnown
-    from wm_bo.experiment.study_report import EI, LB, claim_tests, runs_table
+    from wm_bo.experiment.study_report import runs_table
+
+    EI, LB = "wmbo_ei", "wmbo_lb"
+    claim = Claim("paired_faster", EI, LB, "EI faster than LB", "EI converges faster", ("EI", "LB"))
 
     # EI reaches the optimum at evaluation 4 on every seed, LB 2 to 9 evaluations later (all
     # the differences distinct, so no ties): EI is faster on every one of the 8 seeds.
@@ -473,7 +491,7 @@ def test_claim_one_tests_ei_against_lb_in_that_direction():
     best = {"toy": BestKnown(0.0, "known optimum")}
     for hits, faster in [({EI: fast, LB: slow}, True), ({EI: slow, LB: fast}, False)]:
         runs = _toy_runs(hits)
-        claims = claim_tests(runs_table(runs, best), runs).set_index("metric")
+        claims = claim_tests(runs_table(runs, best), runs, [claim]).set_index("metric")
         assert list(claims.index) == ["evals_to_1pct", "area"]
         assert (claims["claim"] == "EI faster than LB").all()
         assert (claims["note"] == "LHS identical in 8 of 8 pairs").all()

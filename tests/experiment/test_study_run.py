@@ -41,7 +41,11 @@ def _truncate(run, rows):
     (run / "history.csv").write_text("".join(lines[: rows + 1]) + lines[rows + 1][:15])
 
 
-@pytest.mark.parametrize("method", available([m for m in METHODS if not METHODS[m].composite]))
+# Every method that runs on a test function: not the washer-only ones.
+ON_FUNCTIONS = [m for m in METHODS if not (METHODS[m].composite or METHODS[m].own_settings)]
+
+
+@pytest.mark.parametrize("method", available(ON_FUNCTIONS))
 def test_each_method_resumes_to_the_uninterrupted_history(tmp_path, method):
     full = tmp_path / "full"
     assert run_one(BRANIN, METHODS[method], 3, full, NO_GUARD) == "done"

@@ -30,6 +30,8 @@ wmbo_lb_centre_logy       as wmbo_lb_centre_wins with the GP fitted to log f ins
                           (``GPOptions.log_outcome``); test functions whose optimum is >= 0 only
 wmbo_logei_tr_centre_      as wmbo_logei_tr, the box centre as the first LHS point and the GP
 wins                      fitted to f clipped at Tukey's fence; test functions only
+wmbo_config               wm-bo with a washer problem's own ``[bo]`` settings (a run config's:
+                          its acquisition, budget, GA and GP options); washer only
 random                    uniform random search (no initial design)
 lhs                       one Latin hypercube of the whole budget
 ga_direct                 our GA (``wm_bo.bo.ga_maximize``) on the objective itself, no surrogate
@@ -314,6 +316,8 @@ class Method:
             initial design, the seeded LHS's points 2 .. n_init after it (Ax's default starts
             at the centre; a washer run starts with its standard design instead).
         gp_options: wm-bo only: ``GPOptions`` fields for every fit (e.g. ``winsorize``).
+        own_settings: wm-bo on a washer problem with the problem's own ``[bo]`` settings (a
+            run config's, as ``wm-bo optimize`` runs it) instead of the fields above.
 
     """
 
@@ -331,6 +335,7 @@ class Method:
     composite: bool = False
     centre: bool = False
     gp_options: Mapping[str, Any] = field(default_factory=dict)
+    own_settings: bool = False
 
     def initial_size(self, n_init: int, d: int, budget: int) -> int:
         """The LHS size of this method on a problem whose own is ``n_init`` in ``d`` dims.
@@ -343,8 +348,8 @@ class Method:
 
     @property
     def is_wmbo(self) -> bool:
-        """Whether this is one of wm-bo's own methods."""
-        return self.acquisition is not None
+        """Whether this runs wm-bo's loop."""
+        return self.acquisition is not None or self.own_settings
 
     def missing(self) -> str | None:
         """A one-line note if the method's package is not installed, else None."""
@@ -370,6 +375,8 @@ class Method:
                 out["centre"] = True
             if self.gp_options:
                 out["gp_options"] = dict(self.gp_options)
+            if self.own_settings:
+                out["own_settings"] = True
         if self.package is not None:
             out["version"] = metadata.version(self.package)
         return out
@@ -455,6 +462,11 @@ METHODS: dict[str, Method] = {
             trust_region=True,
             centre=True,
             gp_options={"winsorize": True},
+        ),
+        Method(
+            "wmbo_config",
+            "wm-bo with the problem's own [bo] settings (a run config's, as optimize runs it)",
+            own_settings=True,
         ),
         Method("random", "random search", run_random),
         Method("lhs", "one LHS of the whole budget", run_lhs),

@@ -7,6 +7,8 @@ allowed. Layout (every table and key optional unless marked)::
     name = "case1_5dv_ei"            # required
     description = "..."
     seed = 0                         # integer >= 0; the CLI's --seed overrides it
+    imports = ["mylab.acq"]          # modules imported first (the config's folder on the
+                                     # Python path): an acquisition that registers itself
 
     [design]
     dvs = "5dv"                      # a subset name or a list of DV names (required)
@@ -89,9 +91,10 @@ from wm_bo.bo import (
     get_acquisition,
 )
 from wm_bo.bo.loop import BatchStrategy, FailurePolicy, OptimizerName
-from wm_bo.design_space import DV_BY_NAME, DesignError, DesignSpace
+from wm_bo.design_space import DV_BY_NAME, DV_NAMES, DesignError, DesignSpace
 from wm_bo.errors import UserInputError
 from wm_bo.evaluators import EVALUATOR_KINDS, check_workers
+from wm_bo.experiment.imports import add_to_path, import_modules
 from wm_bo.washer.model import INTEGRATORS, SolverSettings, build_model
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
 from wm_bo.washer.simulate import X_PEAK_WINDOWS, SimulationSettings
@@ -226,6 +229,8 @@ class ExperimentConfig:
         simulation: Simulation settings.
         model: Overrides of :class:`WasherParameters` fields.
         evaluator: Where the simulations run.
+        imports: Modules imported before the config is checked and before a run (a study's
+            worker too): one's own acquisition that registers itself.
 
     """
 
@@ -238,6 +243,7 @@ class ExperimentConfig:
     simulation: SimulationConfig = field(default_factory=lambda: SimulationConfig.from_mapping({}))
     model: dict[str, Any] = field(default_factory=dict)
     evaluator: EvaluatorConfig = field(default_factory=EvaluatorConfig)
+    imports: tuple[str, ...] = ()
 
     @property
     def space(self) -> DesignSpace:
@@ -270,6 +276,9 @@ class ExperimentConfig:
         d = dataclasses.asdict(self)
         d["dvs"] = list(self.dvs)
         d["simulation"] = dict(self.simulation.values)
+        d["imports"] = list(self.imports)
+        if not self.imports:  # written only when given: a run's config.json as it was before
+            del d["imports"]
         # Written only when not the default: runs made before the options existed still match.
         if not self.bo.trust_region:
             del d["bo"]["trust_region"]
@@ -289,7 +298,7 @@ class ExperimentConfig:
         return X_PEAK_WINDOWS if self.bo.composite else 0
 
     def result_fields(self) -> dict[str, Any]:
-        """The settings a history depends on (everything but names and the evaluator).
+        """The settings a history depends on (everything but names, imports and the evaluator).
 
         GA and GP options are written out in full, defaults included, so that a run made
         under other library defaults is not resumed (or reused) as if it were this one; the
@@ -299,6 +308,7 @@ class ExperimentConfig:
         d = self.to_dict()
         for key in ("name", "description", "evaluator"):
             d.pop(key)
+        d.pop("imports", None)  # where the code comes from, not what it does
         ga, gp = GAOptions(**self.bo.ga), GPOptions(**self.bo.gp)
         # Defaults that depend on other options are written as what the run does.
         d["bo"]["ga"] = {
@@ -345,8 +355,13 @@ def _matches(value: Any, hint: Any) -> bool:
     return isinstance(value, hint)
 
 
-def _typed_table(table: Any, hints: Mapping[str, Any], where: str) -> dict[str, Any]:
-    """Check a table's keys against ``hints`` and its values against their types."""
+def typed_table(table: Any, hints: Mapping[str, Any], where: str) -> dict[str, Any]:
+    """Check a table's keys against ``hints`` and its values against their types.
+
+    Raises:
+        ConfigError: naming the first unknown key (and the known ones) or mistyped value.
+
+    """
     if not isinstance(table, Mapping):
         raise ConfigError(f"{where} must be a table")
     out: dict[str, Any] = {}
@@ -366,12 +381,24 @@ def _typed_table(table: Any, hints: Mapping[str, Any], where: str) -> dict[str, 
     return out
 
 
-def _range(where: str, value: float, ok: bool, allowed: str) -> None:
+def check_range(where: str, value: float, ok: bool, allowed: str) -> None:
+    """Refuse a value that is not ``ok`` (or a non-finite float), naming ``where`` and the range.
+
+    Raises:
+        ConfigError: ``<where> = <value> is out of range; allowed: <allowed>``.
+
+    """
     if not ok or (isinstance(value, float) and not math.isfinite(value)):
         raise ConfigError(f"{where} = {value!r} is out of range; allowed: {allowed}")
 
 
-def _one_of(where: str, value: str, allowed: typing.Iterable[str]) -> None:
+def check_one_of(where: str, value: str, allowed: typing.Iterable[str]) -> None:
+    """Refuse a value outside ``allowed``, naming ``where`` and the choices.
+
+    Raises:
+        ConfigError: ``<where> = <value> is not known; allowed: <the choices>``.
+
+    """
     allowed = list(allowed)
     if value not in allowed:
         raise ConfigError(f"{where} = {value!r} is not known; allowed: {', '.join(allowed)}")
@@ -411,12 +438,17 @@ def config_from_dict(raw: Mapping[str, Any]) -> ExperimentConfig:
         "simulation": dict,
         "model": dict,
         "evaluator": dict,
+        "imports": list,
     }
-    raw = _typed_table(raw, top, "config")
+    raw = typed_table(raw, top, "config")
     for key in ("name", "design", "bo"):
         if key not in raw:
             raise ConfigError(f"config.{key} is missing; it is required")
-    _range("seed", raw.get("seed", 0), raw.get("seed", 0) >= 0, "an integer >= 0")
+    check_range("seed", raw.get("seed", 0), raw.get("seed", 0) >= 0, "an integer >= 0")
+    imports = raw.get("imports", [])
+    if not all(isinstance(v, str) for v in imports):
+        raise ConfigError("imports must be a list of module names, such as 'mylab.acq'")
+    import_modules(imports, "imports")  # before [bo]: an acquisition they register is known
 
     space = _design_table(raw["design"])
     bo = _bo_table(raw["bo"], space)
@@ -433,12 +465,13 @@ def config_from_dict(raw: Mapping[str, Any]) -> ExperimentConfig:
         simulation=sim_cfg,
         model=model,
         evaluator=ev_cfg,
+        imports=tuple(imports),
     )
 
 
 def _design_table(table: Any) -> DesignSpace:
     """``[design]``: the varied DVs and the fixed values."""
-    design = _typed_table(table, {"dvs": str | list, "fixed": dict}, "design")
+    design = typed_table(table, {"dvs": str | list, "fixed": dict}, "design")
     if "dvs" not in design:
         raise ConfigError("design.dvs is missing; allowed: a subset name (5dv, 9dv) or DV names")
     for name, value in (design.get("fixed") or {}).items():
@@ -462,8 +495,8 @@ def check_budget(where: str, n_init: int, n_iter: int) -> None:
 
     """
     top = MAX_EVALUATIONS
-    _range(f"{where}.n_init", n_init, 1 <= n_init <= top, f"an integer >= 1, at most {top}")
-    _range(f"{where}.n_iter", n_iter, 0 <= n_iter <= top, f"an integer >= 0, at most {top}")
+    check_range(f"{where}.n_init", n_init, 1 <= n_init <= top, f"an integer >= 1, at most {top}")
+    check_range(f"{where}.n_iter", n_iter, 0 <= n_iter <= top, f"an integer >= 0, at most {top}")
 
 
 def _bo_table(table: Any, space: DesignSpace) -> BOConfig:
@@ -475,13 +508,13 @@ def _bo_table(table: Any, space: DesignSpace) -> BOConfig:
         "ga": dict,
         "gp": dict,
     }
-    bo = _typed_table(table, bo_hints, "bo")
+    bo = typed_table(table, bo_hints, "bo")
     for key in ("n_init", "n_iter"):
         if key not in bo:
             raise ConfigError(f"bo.{key} is missing; it is required")
     check_budget("bo", bo["n_init"], bo["n_iter"])
     q = bo.get("q", 1)
-    _range("bo.q", q, 1 <= q <= MAX_BATCH, f"an integer in [1, {MAX_BATCH}]")
+    check_range("bo.q", q, 1 <= q <= MAX_BATCH, f"an integer in [1, {MAX_BATCH}]")
     acquisition = bo.get("acquisition", "ei")
     if not isinstance(acquisition, str):
         raise ConfigError(f"bo.acquisition = {acquisition!r} is not allowed; it must be a string")
@@ -498,7 +531,7 @@ def _bo_table(table: Any, space: DesignSpace) -> BOConfig:
                 f"{', '.join(available_acquisitions())} or 'package.module:attribute'"
             ) from None
     else:
-        _one_of(
+        check_one_of(
             "bo.acquisition",
             acquisition,
             [*available_acquisitions(), "or 'package.module:attribute'"],
@@ -520,7 +553,7 @@ def _bo_table(table: Any, space: DesignSpace) -> BOConfig:
                 f"bo.composite = true needs a Monte-Carlo acquisition, but bo.acquisition = "
                 f"{acquisition!r}; allowed: {', '.join(sorted(COMPOSITE_ACQUISITIONS))}"
             )
-    bo["acquisition_options"] = _typed_table(
+    bo["acquisition_options"] = typed_table(
         bo.get("acquisition_options", {}),
         _acquisition_hints(acquisition),
         "bo.acquisition_options",
@@ -532,14 +565,14 @@ def _bo_table(table: Any, space: DesignSpace) -> BOConfig:
     if ":" not in acquisition and samples is not None:
         # Each sample is a posterior draw at every point the GA scores: 2^16 of them already
         # take GBs at a population of hundreds.
-        _range(
+        check_range(
             "bo.acquisition_options.mc_samples",
             samples,
             1 <= samples <= MAX_MC_SAMPLES,
             f"an integer in [1, {MAX_MC_SAMPLES}]",
         )
     for key, cls in (("ga", GAOptions), ("gp", GPOptions)):
-        bo[key] = _typed_table(bo.get(key, {}), _hints(cls), f"bo.{key}")
+        bo[key] = typed_table(bo.get(key, {}), _hints(cls), f"bo.{key}")
         try:
             options = cls(**bo[key])
             if isinstance(options, GAOptions):
@@ -547,7 +580,7 @@ def _bo_table(table: Any, space: DesignSpace) -> BOConfig:
         except (ValueError, TypeError) as err:
             raise ConfigError(f"bo.{key}: {err}") from None
     if isinstance(bo.get("trust_region"), dict):
-        region = _typed_table(bo["trust_region"], _hints(TrustRegion), "bo.trust_region")
+        region = typed_table(bo["trust_region"], _hints(TrustRegion), "bo.trust_region")
         try:
             TrustRegion(**region)
         except ValueError as err:
@@ -558,6 +591,23 @@ def _bo_table(table: Any, space: DesignSpace) -> BOConfig:
     return BOConfig(**bo)
 
 
+def check_bo_fields(where: str, fields: Mapping[str, Any]) -> BOConfig:
+    """Check fields of a ``[bo]`` table given elsewhere (a study's method), named ``where``.
+
+    The same checks as a run config's ``[bo]`` (the acquisition is imported, its options are
+    its factory's keyword arguments, ...), with the budget left out: a method has none.
+
+    Raises:
+        ConfigError: naming ``<where>.<field>`` and what is allowed.
+
+    """
+    space = DesignSpace.from_names(DV_NAMES, {})
+    try:
+        return _bo_table({**fields, "n_init": 1, "n_iter": 0}, space)
+    except ConfigError as err:
+        raise ConfigError(str(err).replace("bo.", f"{where}.")) from None
+
+
 def _simulation_table(table: Any) -> SimulationConfig:
     """``[simulation]``: the simulator's scalar settings."""
     sim_hints = {
@@ -565,11 +615,11 @@ def _simulation_table(table: Any) -> SimulationConfig:
         **typing.get_type_hints(SolverSettings),
     }
     sim_hints = {k: sim_hints[k] for k in SimulationConfig.defaults()}
-    sim_cfg = SimulationConfig.from_mapping(_typed_table(table, sim_hints, "simulation"))
-    _one_of("simulation.integrator", sim_cfg.values["integrator"], INTEGRATORS)
+    sim_cfg = SimulationConfig.from_mapping(typed_table(table, sim_hints, "simulation"))
+    check_one_of("simulation.integrator", sim_cfg.values["integrator"], INTEGRATORS)
     for key, value in sim_cfg.values.items():
         if isinstance(value, float):
-            _range(f"simulation.{key}", value, value > 0, "a number > 0")
+            check_range(f"simulation.{key}", value, value > 0, "a number > 0")
     try:
         sim_cfg.settings()
     except ValueError as err:
@@ -580,10 +630,10 @@ def _simulation_table(table: Any) -> SimulationConfig:
 
 def _model_table(table: Any, space: DesignSpace, sim_cfg: SimulationConfig) -> dict[str, Any]:
     """``[model]``: overrides of the model's constants; the standard design must build."""
-    model = _typed_table(table, _scalar_param_hints(), "model")
+    model = typed_table(table, _scalar_param_hints(), "model")
     for key, value in model.items():
         if isinstance(value, float):
-            _range(f"model.{key}", value, True, "a finite number")
+            check_range(f"model.{key}", value, True, "a finite number")
     try:
         params = DEFAULT_PARAMETERS.with_(**model)
         _ = params.damping_factor
@@ -605,9 +655,9 @@ def _model_table(table: Any, space: DesignSpace, sim_cfg: SimulationConfig) -> d
 
 def _evaluator_table(table: Any) -> EvaluatorConfig:
     """``[evaluator]``: where the simulations run, retries and time limit."""
-    ev = _typed_table(table, _hints(EvaluatorConfig), "evaluator")
+    ev = typed_table(table, _hints(EvaluatorConfig), "evaluator")
     ev_cfg = EvaluatorConfig(**ev)
-    _one_of("evaluator.kind", ev_cfg.kind, EVALUATOR_KINDS)
+    check_one_of("evaluator.kind", ev_cfg.kind, EVALUATOR_KINDS)
     # The bound every --workers shares (check_workers says why); a cluster's workers come
     # through its address.
     try:
@@ -615,8 +665,8 @@ def _evaluator_table(table: Any) -> EvaluatorConfig:
     except UserInputError as err:
         raise ConfigError(str(err)) from None
     retries, timeout_s = ev_cfg.retries, ev_cfg.timeout_s
-    _range("evaluator.retries", retries, 0 <= retries <= 100, "an integer in [0, 100]")
-    _range("evaluator.timeout_s", timeout_s, timeout_s >= 0, "seconds >= 0 (0: automatic)")
+    check_range("evaluator.retries", retries, 0 <= retries <= 100, "an integer in [0, 100]")
+    check_range("evaluator.timeout_s", timeout_s, timeout_s >= 0, "seconds >= 0 (0: automatic)")
     if ev_cfg.address:
         check_address(ev_cfg.address)
         if ev_cfg.kind != "dask":
@@ -653,6 +703,8 @@ def load_config(path: str | Path) -> ExperimentConfig:
     """
     path = Path(path)
     raw = read_toml(path, "config")
+    if "imports" in raw:
+        add_to_path(path.parent)  # a package beside the config is found
     try:
         return config_from_dict(raw)
     except ConfigError as err:

@@ -35,9 +35,10 @@ config's ``bo.include_standard`` is true.
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import math
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -97,8 +98,11 @@ class Problem:
         n_iter: Evaluations after it; the budget is ``n_init + n_iter``.
         config: The washer case study (None for a test function); its seed is replaced by
             each run's.
-        function: The test function's id (None for the washer).
+        function: The test function: a built-in id, or ``"package.module:attribute"``
+            (:func:`resolve_function`); None for the washer.
         optimum: The known optimal value (test functions), else None.
+        bounds: The box of a plain function of one's own (``d`` pairs), else None.
+        unit: The objective's unit, for reports (the washer's: mm).
 
     """
 
@@ -109,6 +113,8 @@ class Problem:
     config: ExperimentConfig | None = None
     function: str | None = None
     optimum: float | None = None
+    bounds: tuple[tuple[float, float], ...] | None = None
+    unit: str = ""
 
     @property
     def dim(self) -> int:
@@ -155,6 +161,8 @@ class Problem:
             out["washer"] = fields
         else:
             out["function"] = self.function
+            if self.bounds is not None:  # absent for a function with its own box
+                out["bounds"] = [list(b) for b in self.bounds]
         return out
 
     def objective(
@@ -179,24 +187,113 @@ class Problem:
                 None if cache is None else EvaluationCache(cache, config.params, settings),
             )
             return washer.evaluate
-        return _FunctionObjective(self.function or "", self.names)
+        return _FunctionObjective(self.function or "", self.names, self.bounds)
+
+
+@dataclass(frozen=True)
+class UserFunction:
+    """A study file's ``function = "package.module:attribute"``, resolved.
+
+    Attributes:
+        f: ``n x d`` points (float64, in the box) to ``n`` values, to be minimised.
+        bounds: ``2 x d`` box.
+        optimum: The known optimal value, if the function states one.
+
+    """
+
+    f: Callable[[torch.Tensor], Any]
+    bounds: torch.Tensor
+    optimum: float | None
+
+
+class FunctionSpecError(ValueError):
+    """A ``function`` that names nothing usable: bad input, not an error of the function."""
+
+
+def _import(spec: str) -> Any:
+    module, _, attribute = spec.partition(":")
+    if not module or not attribute or ":" in attribute:
+        raise FunctionSpecError(f"{spec!r} is not 'package.module:attribute'")
+    try:
+        found = importlib.import_module(module)
+    except ModuleNotFoundError as err:
+        if err.name is None or not (module == err.name or module.startswith(f"{err.name}.")):
+            raise  # a module it imports is missing: the module's own error
+        raise FunctionSpecError(f"module {module!r} cannot be imported ({err})") from None
+    if not hasattr(found, attribute):
+        raise FunctionSpecError(f"module {module!r} has no attribute {attribute!r}")
+    return getattr(found, attribute)
+
+
+def _box(bounds: Any) -> torch.Tensor:
+    pairs = isinstance(bounds, list | tuple) and all(
+        isinstance(b, list | tuple) and len(b) == 2 and all(isinstance(v, int | float) for v in b)
+        for b in bounds
+    )
+    box = torch.as_tensor(bounds, dtype=torch.float64).T if pairs and bounds else None
+    if box is None or not bool(torch.isfinite(box).all() and (box[0] < box[1]).all()):
+        raise FunctionSpecError(
+            f"bounds = {bounds!r}; allowed: a list of [lower, upper] pairs, lower < upper"
+        )
+    return box
+
+
+def resolve_function(spec: str, bounds: Sequence[Sequence[float]] | None = None) -> UserFunction:
+    """The function ``"package.module:attribute"`` names.
+
+    The attribute is a BoTorch ``SyntheticTestFunction`` (an instance, or a class called with
+    no arguments; its ``bounds`` and ``optimal_value`` are used) or any callable of ``n x d``
+    points, whose ``bounds`` (``d`` pairs ``[lower, upper]``) must then be given.
+
+    Raises:
+        FunctionSpecError: if the module or attribute does not exist, or it is no function,
+            or the bounds are missing, given twice or not a box. An error raised by the
+            function's own code (its constructor) is raised as it is.
+
+    """
+    found = _import(spec)
+    if isinstance(found, type) and issubclass(found, SyntheticTestFunction):
+        found = found()  # the user's constructor: its errors are its own
+    if isinstance(found, SyntheticTestFunction):
+        if bounds is not None:
+            raise FunctionSpecError("its bounds are the test function's own; allowed: no bounds")
+        f = found.to(torch.float64)
+        optimum = getattr(f, "_optimal_value", None)
+        box = torch.as_tensor(f.bounds).clone()  # a registered buffer, typed as a Module's
+        return UserFunction(f, box, None if optimum is None else float(optimum))
+    if not callable(found):
+        raise FunctionSpecError(f"{spec} is not callable")
+    if bounds is None:
+        raise FunctionSpecError("a plain function needs bounds = [[lower, upper], ...]")
+    return UserFunction(found, _box(bounds), None)
 
 
 class _FunctionObjective:
-    """A botorch test function of unit-cube points, as washer-like :class:`Evaluation` s."""
+    """A test function of unit-cube points, as washer-like :class:`Evaluation` s."""
 
-    def __init__(self, function: str, names: tuple[str, ...]) -> None:
-        self.f = TEST_FUNCTIONS[function][0]().to(torch.float64)
+    def __init__(
+        self,
+        function: str,
+        names: tuple[str, ...],
+        bounds: Sequence[Sequence[float]] | None = None,
+    ) -> None:
+        self.f: Callable[[torch.Tensor], Any]
+        if ":" in function:
+            user = resolve_function(function, bounds)
+            self.f, box = user.f, user.bounds
+        else:
+            test = TEST_FUNCTIONS[function][0]().to(torch.float64)
+            self.f, box = test, torch.as_tensor(test.bounds)
+        self.lower, self.upper = np.asarray(box)
         self.names = names
 
     def __call__(self, U: np.ndarray, *, reuse: bool = False) -> Iterator[Evaluation]:
         # ``reuse`` is the washer's: a test function costs less than a cache lookup.
-        # ``bounds`` is a registered buffer, which torch's stubs type as a Module's attribute.
-        lower, upper = np.asarray(self.f.bounds)
+        lower, upper = self.lower, self.upper
         for u in np.atleast_2d(U):
             x = lower + np.asarray(u, dtype=float) * (upper - lower)
             start = time.perf_counter()
-            value = float(self.f(torch.as_tensor(x[None])).item())
+            value = float(torch.as_tensor(self.f(torch.as_tensor(x[None]))).reshape(-1)[0])
             seconds = time.perf_counter() - start
             ok = math.isfinite(value)
             yield Evaluation(
@@ -230,6 +327,33 @@ def builtin_problem(problem_id: str) -> Problem:
     raise ValueError(
         f"problem {problem_id!r} is not known; allowed: {', '.join(BUILTIN_PROBLEMS)}, or a "
         "table with config = 'run_config.toml'"
+    )
+
+
+def function_problem(
+    problem_id: str,
+    spec: str,
+    n_init: int,
+    n_iter: int,
+    *,
+    bounds: Sequence[Sequence[float]] | None = None,
+    optimum: float | None = None,
+    unit: str = "",
+) -> Problem:
+    """A problem of one's own function, ``"package.module:attribute"`` (:func:`resolve_function`).
+
+    ``optimum`` is its known optimal value, if any (a test function's own is used otherwise).
+
+    Raises:
+        FunctionSpecError: as :func:`resolve_function`.
+
+    """
+    user = resolve_function(spec, bounds)
+    names = tuple(f"x{i + 1}" for i in range(user.bounds.shape[-1]))
+    box = None if bounds is None else tuple((float(lo), float(hi)) for lo, hi in bounds)
+    best = optimum if optimum is not None else user.optimum
+    return Problem(
+        problem_id, names, n_init, n_iter, function=spec, optimum=best, bounds=box, unit=unit
     )
 
 

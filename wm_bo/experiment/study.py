@@ -5,8 +5,13 @@ A study file (TOML)::
     name = "claims"                   # required
     description = ""
     seeds = 10                        # n (seeds 0 .. n-1) or a list of integers >= 0
-    methods = ["wmbo_ei", "wmbo_lb"]  # method ids (wm_bo.experiment.baselines)
+    methods = ["wmbo_ei", "wmbo_lb"]  # method ids (wm_bo.experiment.baselines) ...
+    imports = ["mylab.acq"]           # modules imported first, here and in every worker
     best_known = "best_known.json"    # optional, relative to this file; see below
+
+    [methods.my_ucb]                  # ... or methods of one's own, as data (then a problem
+    kind = "wmbo"                     # without its own list runs every declared method;
+    acquisition = "mylab.acq:gp_ucb"  # wm_bo.experiment.methods)
 
     [problems.washer_9dv]             # a built-in problem id (wm_bo.experiment.problems) ...
     [problems.branin]
@@ -16,6 +21,16 @@ A study file (TOML)::
     [problems.case1_paper]            # ... or any id with a run config: its DVs, budget,
     config = "../case1_5dv_ei.toml"   # model, simulation and BO options (relative path)
     duration = 20.0                   # washer problems: simulated seconds of each run
+    [problems.bumpy]                  # ... or a function of one's own:
+    function = "mylab.problems:bumpy" # a callable of n x d points, or a SyntheticTestFunction
+    bounds = [[0.0, 1.0], [0.0, 1.0]] # (a callable's box), optimum = 0.0, unit = "J",
+    n_init = 6                        # and its budget (required)
+    n_iter = 10
+
+    [[claims]]                        # claims the report tests (wm_bo.experiment.claims);
+    kind = "paired_faster"            # without any, the report has no claims' sections
+    a = "wmbo_ei"
+    b = "wmbo_lb"
 
 ``best_known`` is a JSON object from problem id to its best known value (a number, or
 ``{"value": v, "source": "how it was found"}``); without an entry, a test function's best
@@ -56,19 +71,24 @@ from tqdm.auto import tqdm
 from wm_bo.errors import MissingFileError
 from wm_bo.evaluators import available_cores, check_workers
 from wm_bo.experiment.baselines import METHODS, Method
+from wm_bo.experiment.claims import Claim, claims_from_list
 from wm_bo.experiment.config import (
     ConfigError,
-    _range,
-    _typed_table,
     check_budget,
+    check_range,
     load_config,
     read_toml,
+    typed_table,
 )
+from wm_bo.experiment.imports import add_to_path, import_modules
+from wm_bo.experiment.methods import method_catalog
 from wm_bo.experiment.problems import (
     BUILTIN_PROBLEMS,
+    FunctionSpecError,
     Problem,
     builtin_problem,
     config_problem,
+    function_problem,
 )
 from wm_bo.experiment.store import RunMismatchError, read_own_json, run_lock, write_json
 from wm_bo.experiment.study_run import OrphanedRun, ParentGuard, is_complete, run_task
@@ -102,11 +122,33 @@ class BestKnown:
 
 @dataclass(frozen=True)
 class Task:
-    """One run of a study."""
+    """One run of a study.
+
+    Attributes:
+        problem: The problem.
+        method: The method's id (a built-in's or one the study file declares).
+        seed: The run seed.
+        spec: The method itself (it travels with the task to a worker); default: the
+            built-in method of that id.
+        imports: Modules a worker imports before it runs (the study file's ``imports``).
+
+    """
 
     problem: Problem
     method: str
     seed: int
+    spec: Method | None = None
+    imports: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.spec is None:
+            object.__setattr__(self, "spec", METHODS[self.method])
+
+    @property
+    def method_spec(self) -> Method:
+        """The method (``spec``, filled in)."""
+        assert self.spec is not None  # __post_init__ fills it
+        return self.spec
 
     @property
     def key(self) -> str:
@@ -124,8 +166,14 @@ class Study:
         seeds: The run seeds.
         problems: The problems, in file order.
         methods: Problem id to its method ids.
+        catalog: Method id to method: the built-in ones and those the study file declares.
         best_known: Problem id to the value the best-known file gives.
         path: The study file.
+        imports: Modules imported before the study runs, here and in every worker (where a
+            researcher's acquisition registers itself, say).
+        notes: One line each on what the study changes of its problems' own settings.
+        claims: The claims its report tests (:mod:`wm_bo.experiment.claims`); none: no
+            claims' sections.
 
     """
 
@@ -136,6 +184,10 @@ class Study:
     description: str = ""
     best_known: dict[str, BestKnown] = field(default_factory=dict)
     path: str = ""
+    catalog: dict[str, Method] = field(default_factory=lambda: dict(METHODS))
+    imports: tuple[str, ...] = ()
+    notes: tuple[str, ...] = ()
+    claims: tuple[Claim, ...] = ()
 
     def tasks(self) -> list[Task]:
         """Every (problem, method, seed), seed by seed.
@@ -143,7 +195,10 @@ class Study:
         A study stopped part way is then a smaller study over every problem and method.
         """
         return [
-            Task(p, m, s) for s in self.seeds for p in self.problems for m in self.methods[p.id]
+            Task(p, m, s, self.catalog[m], self.imports)
+            for s in self.seeds
+            for p in self.problems
+            for m in self.methods[p.id]
         ]
 
     def quick(self) -> Study:
@@ -161,6 +216,9 @@ class Study:
             self, seeds=self.seeds[:QUICK_SEEDS], problems=problems, best_known=best
         )
 
+    def _declared(self) -> list[str]:
+        return [m for m in self.catalog if m not in METHODS]
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form (``study.json``)."""
         return {
@@ -170,7 +228,13 @@ class Study:
             "seeds": list(self.seeds),
             "problems": [p.fingerprint() for p in self.problems],
             "methods": {k: list(v) for k, v in self.methods.items()},
+            **(
+                {"declared": {m: self.catalog[m].fingerprint() for m in self._declared()}}
+                if self._declared()
+                else {}
+            ),
             "best_known": {k: dataclasses.asdict(v) for k, v in self.best_known.items()},
+            **({"claims": [dataclasses.asdict(c) for c in self.claims]} if self.claims else {}),
         }
 
 
@@ -190,7 +254,7 @@ def _ids(where: str, value: Any, allowed: Mapping[str, Any]) -> tuple[str, ...]:
 
 def _seeds(value: Any) -> tuple[int, ...]:
     if isinstance(value, int) and not isinstance(value, bool):
-        _range("seeds", value, value >= 1, "an integer >= 1 or a list of integers >= 0")
+        check_range("seeds", value, value >= 1, "an integer >= 1 or a list of integers >= 0")
         return tuple(range(value))
     ok = (
         isinstance(value, list)
@@ -206,20 +270,68 @@ def _seeds(value: Any) -> tuple[int, ...]:
     return tuple(value)
 
 
-_PROBLEM_ID = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
+_FOLDER_ID = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
+
+
+def _folder_name(where: str, value: str) -> None:
+    """A problem's or method's id names run folders: no path separators, no leading dot."""
+    if not _FOLDER_ID.fullmatch(value):
+        raise ConfigError(
+            f"{where}: the id names its run folders; allowed: letters, digits, '_', '.' and "
+            "'-', not starting with '.' or '-'"
+        )
+
+
+def _imports(value: Any, base: Path) -> tuple[str, ...]:
+    """``imports``: module names, imported now (with the study file's folder on the path)."""
+    if not all(isinstance(v, str) for v in value):
+        raise ConfigError("imports must be a list of module names, such as 'mylab.acq'")
+    names = tuple(value)
+    add_to_path(base)
+    import_modules(names, "imports")
+    return names
+
+
+def replaced_settings(
+    problems: list[Problem], methods: Mapping[str, tuple[str, ...]], catalog: Mapping[str, Method]
+) -> list[str]:
+    """A note for each wm-bo method that replaces a run config's own acquisition settings."""
+    notes = []
+    for p in problems:
+        if p.config is None or p.id in BUILTIN_PROBLEMS:
+            continue
+        bo = p.config.bo
+        own = (bo.acquisition, bo.q, dict(bo.acquisition_options))
+        for m in methods[p.id]:
+            method = catalog[m]
+            theirs = (method.acquisition, method.q, dict(method.acq_options))
+            if method.is_wmbo and not method.own_settings and theirs != own:
+                notes.append(
+                    f"problems.{p.id}: method {m} runs acquisition {method.acquisition!r} "
+                    f"(q = {method.q}) in place of the run config's {bo.acquisition!r} "
+                    f"(q = {bo.q})"
+                )
+    return notes
 
 
 def _problem(problem_id: str, table: Any, base: Path) -> tuple[Problem, Any]:
     where = f"problems.{problem_id}"
-    # The id names the run folders (DIR/runs/<id>/...): no path separators, no leading dot.
-    if not _PROBLEM_ID.fullmatch(problem_id):
-        raise ConfigError(
-            f"problems.{problem_id!r}: the id names its run folders; allowed: letters, digits, "
-            "'_', '.' and '-', not starting with '.' or '-'"
-        )
-    hints = {"config": str, "n_init": int, "n_iter": int, "duration": float, "methods": list}
-    table = _typed_table(table, hints, where)
-    if "config" in table:
+    _folder_name(f"problems.{problem_id!r}", problem_id)
+    hints = {
+        "config": str,
+        "function": str,
+        "bounds": list,
+        "optimum": float,
+        "unit": str,
+        "n_init": int,
+        "n_iter": int,
+        "duration": float,
+        "methods": list,
+    }
+    table = typed_table(table, hints, where)
+    if "function" in table:
+        problem = _function_problem(problem_id, table)
+    elif "config" in table:
         if problem_id in BUILTIN_PROBLEMS:
             raise ConfigError(
                 f"{where}.config: {problem_id!r} is a built-in problem; allowed: another id "
@@ -238,9 +350,40 @@ def _problem(problem_id: str, table: Any, base: Path) -> tuple[Problem, Any]:
         if not problem.is_washer:
             raise ConfigError(f"{where}.duration: {problem_id} is not a washer problem")
         d = table["duration"]
-        _range(f"{where}.duration", d, 0 < d <= 3600, "seconds in (0, 3600]")
+        check_range(f"{where}.duration", d, 0 < d <= 3600, "seconds in (0, 3600]")
         problem = problem.with_duration(d)
     return problem, table.get("methods")
+
+
+def _function_problem(problem_id: str, table: Mapping[str, Any]) -> Problem:
+    """``[problems.<id>] function = "package.module:attribute"``: one's own function.
+
+    Raises:
+        ConfigError: for a function that names nothing usable, or a missing budget; an error
+            of the function's own code is raised as it is (a bug, not bad input).
+
+    """
+    where = f"problems.{problem_id}"
+    if "config" in table or problem_id in BUILTIN_PROBLEMS:
+        raise ConfigError(
+            f"{where}.function: a problem is a function or a run config, and {problem_id!r} "
+            "must not be a built-in id; allowed: function with another id"
+        )
+    for key in ("n_init", "n_iter"):
+        if key not in table:
+            raise ConfigError(f"{where}.{key} is missing; it is required for a function")
+    try:
+        return function_problem(
+            problem_id,
+            table["function"],
+            table["n_init"],
+            table["n_iter"],
+            bounds=table.get("bounds"),
+            optimum=table.get("optimum"),
+            unit=table.get("unit", ""),
+        )
+    except FunctionSpecError as err:
+        raise ConfigError(f"{where}.function = {table['function']!r}: {err}") from None
 
 
 def _shown(path: Path) -> str:
@@ -294,6 +437,8 @@ def _same_settings(best: dict[str, BestKnown], problems: list[Problem]) -> dict[
 
 def _misplaced(method: Method, problem: Problem) -> str | None:
     """Why ``method`` cannot run on ``problem`` (the rest of a one-line error), or None."""
+    if method.own_settings and not problem.is_washer:
+        return "which runs a run config's own [bo] settings; allowed: it on a washer problem"
     if method.composite and not problem.is_washer:
         return "which models the washer's window peaks; allowed: it on a washer problem only"
     if method.centre and problem.is_washer:
@@ -320,29 +465,42 @@ def study_from_dict(raw: Mapping[str, Any], base: Path = Path(".")) -> Study:
         "name": str,
         "description": str,
         "seeds": int | list,
-        "methods": list,
+        "methods": list | dict,
+        "imports": list,
         "best_known": str,
         "problems": dict,
+        "claims": list,
     }
-    raw = _typed_table(raw, top, "study")
+    raw = typed_table(raw, top, "study")
     for key in ("name", "problems"):
         if key not in raw:
             raise ConfigError(f"study.{key} is missing; it is required")
     if not raw["problems"]:
         raise ConfigError("problems is empty; allowed: at least one [problems.<id>] table")
+    imports = _imports(raw.get("imports", []), base)
     seeds = _seeds(raw.get("seeds", DEFAULT_SEEDS))
-    default_methods = _ids("methods", raw["methods"], METHODS) if "methods" in raw else None
+    given = raw.get("methods")
+    declared: dict[str, Any] = given if isinstance(given, dict) else {}
+    for method_id in declared:
+        _folder_name(f"methods.{method_id!r}", method_id)
+    catalog = method_catalog(declared)
+    # methods = [...]: every problem's default; [methods.<id>] tables: the declared ones.
+    default_methods = (
+        _ids("methods", raw["methods"], catalog)
+        if isinstance(raw.get("methods"), list)
+        else tuple(declared) or None
+    )
     problems, methods = [], {}
     for problem_id, table in raw["problems"].items():
         problem, own = _problem(problem_id, table, base)
         if own is not None:
-            methods[problem_id] = _ids(f"problems.{problem_id}.methods", own, METHODS)
+            methods[problem_id] = _ids(f"problems.{problem_id}.methods", own, catalog)
         elif default_methods is not None:
             methods[problem_id] = default_methods
         else:
             raise ConfigError(f"problems.{problem_id}.methods is missing and so is study.methods")
         for method_id in methods[problem_id]:
-            why = _misplaced(METHODS[method_id], problem)
+            why = _misplaced(catalog[method_id], problem)
             if why:
                 raise ConfigError(f"problems.{problem_id}.methods has {method_id!r}, {why}")
         problems.append(problem)
@@ -359,6 +517,10 @@ def study_from_dict(raw: Mapping[str, Any], base: Path = Path(".")) -> Study:
         problems=tuple(problems),
         methods=methods,
         best_known=best_known,
+        catalog=catalog,
+        imports=imports,
+        notes=tuple(replaced_settings(problems, methods, catalog)),
+        claims=claims_from_list(raw.get("claims", []), list(catalog), [p.id for p in problems]),
     )
 
 
@@ -399,8 +561,11 @@ def _init_worker(parent: int) -> None:
 def _work(args: tuple[Task, str, str | None]) -> tuple[str, str, str]:
     """Run one task in a worker; returns ``(key, status, error)``."""
     task, run_dir, cache = args
+    import_modules(task.imports, "imports")
     try:
-        return task.key, *run_task(task.problem, task.method, task.seed, run_dir, _GUARD, cache)
+        return task.key, *run_task(
+            task.problem, task.method_spec, task.seed, run_dir, _GUARD, cache
+        )
     except OrphanedRun:
         os._exit(1)
 
@@ -431,12 +596,12 @@ def _start(study: Study, out: Path, resume: bool) -> None:
 
 def available_methods(study: Study) -> tuple[Study, list[str]]:
     """The study without the methods whose package is missing, and a note for each."""
-    notes: list[str] = []
+    notes: list[str] = list(study.notes)
     methods = {}
     for problem_id, ids in study.methods.items():
         kept = []
         for m in ids:
-            note = METHODS[m].missing()
+            note = study.catalog[m].missing()
             if note is None:
                 kept.append(m)
             elif note not in notes:
@@ -543,9 +708,7 @@ def _run_locked(
     for note in notes:
         print(note, file=sys.stderr)
     tasks = study.tasks()
-    todo = [
-        t for t in tasks if not is_complete(run_dir(out, t), t.problem, METHODS[t.method], t.seed)
-    ]
+    todo = [t for t in tasks if not is_complete(run_dir(out, t), t.problem, t.method_spec, t.seed)]
     summary: dict[str, Any] = {"notes": notes, "reused": len(tasks) - len(todo), "done": 0}
     errors: dict[str, str] = {}
     jobs = min(jobs or available_cores(), max(len(todo), 1))

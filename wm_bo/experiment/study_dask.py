@@ -23,6 +23,7 @@ from typing import Any
 
 from wm_bo.errors import FaultWarning, MissingExtraError, RunStoppedError
 from wm_bo.evaluators import CONNECT_TIMEOUT_S, DEFAULT_RETRIES, POLL_S, connect
+from wm_bo.experiment.imports import import_modules
 from wm_bo.experiment.study_run import ParentGuard, run_task
 
 Work = tuple[Any, str, "str | None"]
@@ -41,7 +42,8 @@ def dask_work(args: Work) -> tuple[str, str, str]:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         guard = ParentGuard(None)
-        return task.key, *run_task(task.problem, task.method, task.seed, run_dir, guard, cache)
+        import_modules(task.imports, "imports")
+        return task.key, *run_task(task.problem, task.method_spec, task.seed, run_dir, guard, cache)
 
 
 class DaskRuns:

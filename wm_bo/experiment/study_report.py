@@ -20,15 +20,8 @@ Definitions (fixed before any run; the report repeats them):
   success the run's worst value stands in.
 - **Regret**: final best − f*.
 
-The claims (one-sided tests, :mod:`wm_bo.experiment.stats`, Holm-corrected together):
-
-1. "EI converges faster than LB": on each problem with both ``wmbo_ei`` and ``wmbo_lb``,
-   paired by seed (the seed fixes the LHS; the report checks that the paired runs' initial
-   designs are identical), a Wilcoxon signed-rank test that EI's evaluations to 1 % and
-   EI's area are lower than LB's.
-2. "9 DVs reach a lower displacement than 5": for each method run on both ``washer_9dv``
-   and ``washer_5dv``, a Mann-Whitney U test that the 9-DV final bests are lower (the two
-   problems have different designs, so seeds do not pair them).
+The claims: only those the study file declares (``[[claims]]``, :mod:`wm_bo.experiment.claims`),
+one-sided tests Holm-corrected together; a study that declares none has no claims' sections.
 """
 
 from __future__ import annotations
@@ -43,10 +36,10 @@ import numpy as np
 import pandas as pd
 
 from wm_bo.experiment.baselines import METHODS
+from wm_bo.experiment.claims import Claim, censored, claim_tests, definitions, equal_budget_tests
 from wm_bo.experiment.paper import code_version
 from wm_bo.experiment.problems import Problem
 from wm_bo.experiment.records import RunSummary
-from wm_bo.experiment.stats import ALPHA, Comparison, holm, paired_lower, unpaired_lower
 from wm_bo.experiment.store import HISTORY, SUMMARY, read_history
 from wm_bo.experiment.study import BestKnown, Study, Task, run_dir
 from wm_bo.files import atomic_write
@@ -61,8 +54,6 @@ RUNS_CSV = "runs.csv"
 CURVES_CSV = "curves.csv"
 REPORT = "REPORT.md"
 TARGETS = (0.01, 0.05)
-EI, LB = "wmbo_ei", "wmbo_lb"
-FIVE, NINE = "washer_5dv", "washer_9dv"
 
 
 @dataclass(frozen=True)
@@ -247,79 +238,6 @@ def curves_table(runs: list[RunData]) -> pd.DataFrame:
 # --- the claims ------------------------------------------------------------------------------
 
 
-def _censored(values: pd.Series, budget: int) -> np.ndarray:
-    return values.fillna(budget + 1).to_numpy(dtype=float)
-
-
-def claim_tests(table: pd.DataFrame, runs: list[RunData]) -> pd.DataFrame:
-    """Both claims' tests on the complete runs, Holm-corrected together (one row per test)."""
-    done = table[table["complete"]]
-    rows: list[dict[str, Any]] = []
-
-    def add(claim: str, subject: str, metric: str, result: Comparison, note: str) -> None:
-        rows.append(
-            {"claim": claim, "subject": subject, "metric": metric, **vars(result), "note": note}
-        )
-
-    initial = {(r.task.problem.id, r.task.method, r.task.seed): r.initial for r in runs}
-    for problem_id in dict.fromkeys(done["problem"]):
-        d = done[done["problem"] == problem_id]
-        ei = d[d["method"] == EI].set_index("seed")
-        lb = d[d["method"] == LB].set_index("seed")
-        seeds = sorted(set(ei.index) & set(lb.index))
-        if len(seeds) < 2:
-            continue
-        same = sum(
-            np.array_equal(initial[(problem_id, EI, s)], initial[(problem_id, LB, s)])
-            for s in seeds
-        )
-        note = f"LHS identical in {same} of {len(seeds)} pairs"
-        budget = int(d["budget"].iloc[0])
-        for metric in ("evals_to_1pct", "area"):
-            a, b = ei.loc[seeds, metric], lb.loc[seeds, metric]
-            if metric == "evals_to_1pct":
-                a, b = _censored(a, budget), _censored(b, budget)
-            add("EI faster than LB", problem_id, metric, paired_lower(a, b), note)
-    five, nine = done[done["problem"] == FIVE], done[done["problem"] == NINE]
-    for method in dict.fromkeys(nine["method"]):
-        a = nine.loc[nine["method"] == method, "final_best"].dropna()
-        b = five.loc[five["method"] == method, "final_best"].dropna()
-        if len(a) >= 2 and len(b) >= 2:
-            add("9 DVs lower than 5", method, "final_best", unpaired_lower(a, b), "")
-    columns = ["claim", "subject", "metric", "test", "n", "statistic", "p_value", "effect"]
-    out = pd.DataFrame(rows, columns=[*columns, "ci_low", "ci_high", "rank_effect", "note"])
-    out["p_holm"] = holm(out["p_value"].tolist()) if len(out) else []
-    out["supported"] = out["p_holm"] < ALPHA
-    return out
-
-
-def equal_budget_tests(table: pd.DataFrame, runs: list[RunData]) -> pd.DataFrame:
-    """Claim 2's test at equal evaluations: the 9-DV best so far after the 5-DV budget.
-
-    A check of how much of the claim is the larger 9-DV budget; not one of the claims'
-    tests (no Holm correction). One row per method run on both problems.
-    """
-    done = table[table["complete"]]
-    five = done[done["problem"] == FIVE]
-    rows: list[dict[str, Any]] = []
-    if five.empty:
-        return pd.DataFrame(rows)
-    budget = int(five["budget"].iloc[0])
-    for method in dict.fromkeys(done.loc[done["problem"] == NINE, "method"]):
-        a = np.array(
-            [
-                r.best_so_far[budget - 1]
-                for r in runs
-                if r.complete and r.task.problem.id == NINE and r.task.method == method
-            ]
-        )
-        a = a[np.isfinite(a)]
-        b = five.loc[five["method"] == method, "final_best"].dropna()
-        if len(a) >= 2 and len(b) >= 2:
-            rows.append({"subject": method, "evaluations": budget, **vars(unpaired_lower(a, b))})
-    return pd.DataFrame(rows)
-
-
 # --- writing ---------------------------------------------------------------------------------
 
 
@@ -337,7 +255,7 @@ def _median_iqr(values: pd.Series) -> str:
 
 def _median_evals(values: pd.Series, budget: int) -> str:
     """Median evaluations to a target, a run that misses it counted as ``budget + 1``."""
-    median = float(np.median(_censored(values, budget)))
+    median = float(np.median(censored(values, budget)))
     return f"> {budget}" if median > budget else _g(median)
 
 
@@ -378,7 +296,8 @@ def _who_wins(table: pd.DataFrame, problem_id: str) -> str:
         return "No complete run yet."
     best = medians.index[0]
     text = f"Lowest median final best: **{best}** ({_g(medians.iloc[0])})."
-    ours = medians[[m for m in medians.index if METHODS[m].is_wmbo]]
+    # "wm-bo's best": of the package's own methods, not a study's methods on wm-bo's loop.
+    ours = medians[[m for m in medians.index if m in METHODS and METHODS[m].is_wmbo]]
     if not ours.empty:
         top = ours.index[0]
         beaten = [m for m in medians.index if medians[m] < ours.iloc[0]]
@@ -387,12 +306,12 @@ def _who_wins(table: pd.DataFrame, problem_id: str) -> str:
     return text
 
 
-def _claim_text(tests: pd.DataFrame, claim: str) -> list[str]:
-    t = tests[tests["claim"] == claim]
+def _claim_text(tests: pd.DataFrame, claim: Claim) -> list[str]:
+    t = tests[tests["claim"] == claim.name]
     if t.empty:
         return ["Not tested: the study has no complete pair of runs for it.", ""]
     lines = []
-    effect = "EI − LB" if claim.startswith("EI") else "9 DV − 5 DV"
+    effect = claim.effect
     shown = t.assign(
         **{
             f"effect ({effect}), 95 % CI": [
@@ -422,19 +341,20 @@ def _claim_text(tests: pd.DataFrame, claim: str) -> list[str]:
     return lines
 
 
-def _equal_budget_text(t: pd.DataFrame) -> list[str]:
+def _equal_budget_text(t: pd.DataFrame, claim: Claim) -> list[str]:
+    t = t[t["claim"] == claim.name] if len(t) else t
     if t.empty:
         return []
     budget = int(t["evaluations"].iloc[0])
     lines = [
-        f"At equal evaluations (the 9-DV best so far after {budget}, the 5-DV budget; a check "
-        "outside the Holm family, p uncorrected):",
+        f"At equal evaluations (the best so far on {claim.a} after {budget}, {claim.b}'s "
+        "budget; a check outside the Holm family, p uncorrected):",
         "",
     ]
     for _, r in t.iterrows():
         lines.append(
             f"- {r['subject']}: one-sided p = {_g(r['p_value'], 3)}, the median difference "
-            f"9 DV − 5 DV is {_g(r['effect'])} [{_g(r['ci_low'])}, {_g(r['ci_high'])}]."
+            f"{claim.effect} is {_g(r['effect'])} [{_g(r['ci_low'])}, {_g(r['ci_high'])}]."
         )
     return [*lines, ""]
 
@@ -479,7 +399,8 @@ def write_report(
 ) -> Path:
     """``REPORT.md`` in plain words; every number in it comes from the tables above.
 
-    ``equal`` is :func:`equal_budget_tests`'s table, reported under claim 2.
+    ``equal`` is :func:`~wm_bo.experiment.claims.equal_budget_tests`' table, reported under
+    its claims.
     """
     n_complete = int(table["complete"].sum()) if len(table) else 0
     lines = [
@@ -513,37 +434,29 @@ def write_report(
         "- Area: the mean over the budget of (best so far − f*) / max(|f*|, 1); lower means "
         "faster convergence. Before a run's first success its worst value stands in, here "
         "and in the best-so-far curves.",
-        '- Claim 1, "EI converges faster than LB": EI needs fewer evaluations to 1 % and has '
-        "a lower area, paired by seed (same seed, same LHS), one-sided Wilcoxon signed-rank.",
-        '- Claim 2, "9 DVs reach a lower displacement than 5": the 9-DV final bests are lower '
-        "than the 5-DV ones, per method, one-sided Mann-Whitney U, each at its own budget "
-        "(the paper's: more evaluations for 9 DVs). The same test of the 9-DV best so far "
-        "after the 5-DV budget is reported beside it, outside the Holm family.",
-        f"- Holm correction over all the tests of both claims; a test supports its claim when "
-        f"its Holm p < {ALPHA}. Effects come with a 95 % percentile bootstrap interval.",
-        "- rank_effect: under claim 1 (paired), the matched-pairs rank-biserial correlation "
-        "of EI − LB, from −1 to 1, negative in the claim's direction; under claim 2 "
-        "(unpaired), the probability that a 9-DV run's final best is below a 5-DV run's "
-        "(ties count half), from 0 to 1, above 0.5 in the claim's direction.",
+        *definitions(study.claims),
         "",
         "## Best known values",
         "",
     ]
     lines += _best_known_lines(study, table, best)
+    lines += ["", "## Methods", ""]
+    used = dict.fromkeys(m for p in study.problems for m in study.methods.get(p.id, ()))
+    lines += [f"- {m}: {study.catalog[m].description}" for m in used if m in study.catalog]
     lines += ["", "## Results per problem", ""]
     summary = method_summary(table) if len(table) else pd.DataFrame()
     for p in study.problems:
-        lines += [f"### {p.id} ({p.dim} variables, budget {p.n_init} + {p.n_iter})", ""]
+        unit = ", max |X| in mm" if p.is_washer else f", f in {p.unit}" if p.unit else ""
+        lines += [f"### {p.id} ({p.dim} variables{unit}, budget {p.n_init} + {p.n_iter})", ""]
         if summary.empty or p.id not in set(summary["problem"]):
             lines += ["No complete run yet.", ""]
             continue
         lines += [_markdown(summary[summary["problem"] == p.id].drop(columns="problem")), ""]
         lines += [_who_wins(table, p.id), ""]
-    lines += ["## Claim 1: EI converges faster than LB", ""]
-    lines += _claim_text(tests, "EI faster than LB")
-    lines += ["## Claim 2: 9 DVs reach a lower displacement than 5", ""]
-    lines += _claim_text(tests, "9 DVs lower than 5")
-    lines += _equal_budget_text(pd.DataFrame() if equal is None else equal)
+    for k, claim in enumerate(study.claims, start=1):
+        lines += [f"## Claim {k}: {claim.title}", ""]
+        lines += _claim_text(tests, claim)
+        lines += _equal_budget_text(pd.DataFrame() if equal is None else equal, claim)
     lines += [
         "## Files",
         "",
@@ -569,14 +482,14 @@ def write_outputs(out: str | Path, study: Study, context: Mapping[str, Any]) -> 
     atomic_write(out / RUNS_CSV, lambda p: table.to_csv(p, index=False))
     curves = curves_table(runs)
     atomic_write(out / CURVES_CSV, lambda p: curves.to_csv(p, index=False))
-    tests = claim_tests(table, runs)
+    tests = claim_tests(table, runs, study.claims)
     atomic_write(out / "claims.csv", lambda p: tests.to_csv(p, index=False))
     figures: list[Path] = []
     for p in study.problems:
         rows = table[(table["problem"] == p.id) & table["complete"].astype(bool)]
         if rows.empty:
             continue
-        unit = "max |X| (mm)" if p.is_washer else "f(x)"
+        unit = "max |X| (mm)" if p.is_washer else f"f(x) ({p.unit})" if p.unit else "f(x)"
         fig_dir = out / "figures" / p.id
         figures.append(
             plot_study_convergence(
@@ -602,5 +515,5 @@ def write_outputs(out: str | Path, study: Study, context: Mapping[str, Any]) -> 
             ]
         )
         figures.append(plot_final_designs(designs, p.names, fig_dir / "final_designs.png"))
-    equal = equal_budget_tests(table, runs) if len(table) else pd.DataFrame()
+    equal = equal_budget_tests(table, runs, study.claims) if len(table) else pd.DataFrame()
     return write_report(out, study, table, tests, best, figures, context, equal)

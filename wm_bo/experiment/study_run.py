@@ -33,7 +33,8 @@ import torch
 
 from wm_bo.bo import EvaluationRecord, minimize
 from wm_bo.evaluators import Failed, SerialEvaluator
-from wm_bo.experiment.baselines import METHODS, BudgetExhausted, Method, unit_bounds
+from wm_bo.experiment.baselines import BudgetExhausted, Method, unit_bounds
+from wm_bo.experiment.imports import import_modules
 from wm_bo.experiment.problems import Problem
 from wm_bo.experiment.records import (
     BestPoint,
@@ -116,7 +117,11 @@ def function_of_run(run_dir: str | Path) -> str | None:
 
 def wmbo_config(problem: Problem, method: Method, seed: int) -> Any:
     """The case-study config of a wm-bo method on a washer problem."""
-    assert problem.config is not None and method.acquisition is not None
+    assert problem.config is not None and method.is_wmbo
+    name = f"{problem.id}_{method.id}_seed{seed}"
+    if method.own_settings:  # the problem's own [bo], as `wm-bo optimize` runs it
+        return dataclasses.replace(problem.config, name=name, seed=seed)
+    assert method.acquisition is not None
     if method.centre:  # the study file's check makes this unreachable from a study
         raise ValueError(
             f"{method.id} starts at the box centre; {problem.id} starts at its standard design"
@@ -139,7 +144,6 @@ def wmbo_config(problem: Problem, method: Method, seed: int) -> Any:
         q=method.q,
         acquisition_options=dict(method.acq_options),
     )
-    name = f"{problem.id}_{method.id}_seed{seed}"
     return dataclasses.replace(config, name=name, bo=bo, seed=seed)
 
 
@@ -363,6 +367,8 @@ def run_one(
 
     """
     run_dir = Path(run_dir)
+    if problem.config is not None:  # its acquisition may be registered by them
+        import_modules(problem.config.imports, f"problems.{problem.id}: imports")
     with _locked(run_dir):
         if is_complete(run_dir, problem, method, seed):
             return "reused"
@@ -401,7 +407,7 @@ def run_one(
 
 def run_task(
     problem: Problem,
-    method_id: str,
+    method: Method,
     seed: int,
     run_dir: str,
     guard: ParentGuard,
@@ -416,7 +422,7 @@ def run_task(
 
     """
     try:
-        return run_one(problem, METHODS[method_id], seed, run_dir, guard, cache), ""
+        return run_one(problem, method, seed, run_dir, guard, cache), ""
     except OrphanedRun:
         raise
     except Exception as err:  # noqa: BLE001 - reported per run, the others go on

@@ -1,0 +1,112 @@
+"""Methods as data: a study file's ``[methods.<id>]`` tables, beside the built-in ones.
+
+A study file may declare methods of its own, each a table::
+
+    [methods.my_ucb]
+    kind = "wmbo"                              # wm-bo's loop, with these settings:
+    acquisition = "mylab.acq:gp_ucb"           # a registered name or "package.module:attribute"
+    acquisition_options = { beta = 4.0 }       # the factory's keyword options
+    q = 1                                      # points per batch
+    trust_region = false                       # true, or a table of TrustRegion's fields
+    gp = { winsorize = true }                  # GPOptions fields
+    small_init = false                         # an LHS of max(5, d + 1) points ...
+    small_init_factor = 1                      # ... times this, the rest of the budget infills
+    centre = false                             # the box centre first (test functions)
+    description = "GP-UCB, beta = 4"
+
+    [methods.tpe_again]
+    kind = "optuna_tpe"                        # a built-in method under another id
+
+``kind`` is ``"wmbo"`` or the id of a built-in method (:data:`~wm_bo.experiment.baselines.METHODS`),
+whose settings a wm-bo method's table then changes; a peer's table takes a ``description``
+only. The fields are checked as a run config's ``[bo]`` table is: an acquisition is imported
+and its options are its factory's keyword arguments, so a typo is one ``error:`` line before
+any run starts.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from typing import Any
+
+from wm_bo.experiment.baselines import METHODS, Method
+from wm_bo.experiment.config import ConfigError, check_bo_fields, check_range, typed_table
+
+WMBO_KIND = "wmbo"
+"""``kind`` of a method that runs wm-bo's loop from the defaults (EI)."""
+_WMBO_FIELDS: dict[str, Any] = {
+    "kind": str,
+    "description": str,
+    "acquisition": str,
+    "acquisition_options": dict,
+    "q": int,
+    "trust_region": bool | dict,
+    "gp": dict,
+    "small_init": bool,
+    "small_init_factor": int,
+    "centre": bool,
+}
+"""The keys of a wm-bo method's table."""
+
+
+def declared_method(method_id: str, table: Any) -> Method:
+    """The method a study file's ``[methods.<method_id>]`` table declares.
+
+    Raises:
+        ConfigError: naming the offending key and what is allowed.
+
+    """
+    where = f"methods.{method_id}"
+    if method_id in METHODS:
+        raise ConfigError(
+            f"{where}: {method_id!r} is a built-in method's id; allowed: another id (use the "
+            "built-in as it is by naming it in a problem's methods)"
+        )
+    kinds = [WMBO_KIND, *METHODS]
+    if not isinstance(table, Mapping) or "kind" not in table:
+        raise ConfigError(f"{where}.kind is missing; allowed: {', '.join(kinds)}")
+    kind = table["kind"]
+    if kind not in kinds:
+        raise ConfigError(f"{where}.kind = {kind!r} is not known; allowed: {', '.join(kinds)}")
+    base = Method(method_id, "", acquisition="ei") if kind == WMBO_KIND else METHODS[kind]
+    settable = base.is_wmbo and not base.own_settings  # a peer's, or a run config's own
+    hints = _WMBO_FIELDS if settable else {"kind": str, "description": str}
+    fields = typed_table(table, hints, where)
+    description = fields.get("description", base.description or f"wm-bo ({kind})")
+    method = dataclasses.replace(base, id=method_id, description=description)
+    if not settable:
+        return method
+    factor = fields.get("small_init_factor", method.small_init_factor)
+    check_range(f"{where}.small_init_factor", factor, 1 <= factor <= 100, "an integer in [1, 100]")
+    bo = check_bo_fields(
+        where,
+        {
+            "acquisition": fields.get("acquisition", method.acquisition),
+            "acquisition_options": fields.get("acquisition_options", dict(method.acq_options)),
+            "q": fields.get("q", method.q),
+            "trust_region": fields.get("trust_region", method.trust_region),
+            "gp": fields.get("gp", dict(method.gp_options)),
+        },
+    )
+    return dataclasses.replace(
+        method,
+        acquisition=bo.acquisition,
+        acq_options=bo.acquisition_options,
+        q=bo.q,
+        trust_region=bo.trust_region,
+        gp_options=bo.gp,
+        small_init=fields.get("small_init", method.small_init),
+        small_init_factor=factor,
+        centre=fields.get("centre", method.centre),
+    )
+
+
+def method_catalog(tables: Mapping[str, Any]) -> dict[str, Method]:
+    """The built-in methods and those a study file declares, by id.
+
+    Raises:
+        ConfigError: for a declared method that is not valid.
+
+    """
+    return {**METHODS, **{k: declared_method(k, v) for k, v in tables.items()}}
