@@ -203,3 +203,41 @@ def test_ei_asked_for_by_name_does_not_warn_that_logei_exists(context, q):
         warnings.simplefilter("always")
         build_acquisition("ei", batch)
     assert not [w for w in caught if issubclass(w.category, NumericsWarning)]
+
+
+def test_an_acquisition_declares_what_it_can_do_and_minimize_and_a_config_check_it():
+    import math
+
+    import pytest
+    import torch
+
+    from wm_bo.bo import acquisition, capabilities, minimize, register_acquisition
+    from wm_bo.bo.acquisition import expected_improvement
+    from wm_bo.experiment.config import ConfigError, check_bo_fields
+
+    before = dict(acquisition._REGISTRY)
+    try:
+        register_acquisition("one_at_a_time", expected_improvement, joint_batch=False)
+        assert not capabilities("one_at_a_time").joint_batch
+        assert capabilities("ei").composite and capabilities("ts").joint_batch is False
+        bounds = torch.tensor([[0.0, 0.0], [1.0, 1.0]], dtype=torch.float64)
+
+        def f(X):
+            return (X - 0.3).pow(2).sum(-1)
+
+        with pytest.raises(ValueError, match="takes one point at a time"):
+            minimize(f, bounds, n_init=3, n_iter=2, acquisition="one_at_a_time", q=2)
+        with pytest.raises(ConfigError, match="one_at_a_time' takes one point at a time"):
+            check_bo_fields("bo", {"acquisition": "one_at_a_time", "q": 2})
+        # With the believer each point is scored alone: allowed, and it runs.
+        result = minimize(
+            f, bounds, n_init=3, n_iter=2, acquisition="one_at_a_time", q=2,
+            batch_strategy="believer", ga_options={"population_size": 20, "polish": False},
+        )  # fmt: skip
+        assert result.X.shape == (5, 2) and math.isfinite(float(result.best_y))
+        # Registered without composite=True: refused for the composite max, by both.
+        with pytest.raises(ValueError, match="no Monte-Carlo form for composite"):
+            minimize(f, bounds, n_init=3, n_iter=1, acquisition="one_at_a_time", composite="max")
+    finally:
+        acquisition._REGISTRY.clear()
+        acquisition._REGISTRY.update(before)

@@ -5,12 +5,12 @@ Knows nothing of washing machines: ``minimize(f, bounds, ...)`` works on any fun
 """
 
 from wm_bo.bo.acquisition import (
-    COMPOSITE_ACQUISITIONS,
-    ONE_POINT_ACQUISITIONS,
     AcquisitionContext,
     AcquisitionFactory,
+    Capabilities,
     available_acquisitions,
     build_acquisition,
+    capabilities,
     get_acquisition,
     register_acquisition,
 )
@@ -36,11 +36,10 @@ from wm_bo.bo.surrogate import (
 )
 
 __all__ = [
-    "COMPOSITE_ACQUISITIONS",
-    "ONE_POINT_ACQUISITIONS",
     "TrustRegion",
     "AcquisitionContext",
     "AcquisitionFactory",
+    "Capabilities",
     "BOResult",
     "EvaluationRecord",
     "FittedGP",
@@ -52,6 +51,7 @@ __all__ = [
     "available_acquisitions",
     "build_acquisition",
     "build_gp",
+    "capabilities",
     "composite_value",
     "derive_seed",
     "fit_gp",

@@ -17,7 +17,7 @@ Built-in names (``q`` is the batch size the loop asks for):
 - With ``composite="max"`` (the objective is the largest of several modelled outputs,
   Astudillo & Frazier, "Bayesian Optimization of Composite Functions", ICML 2019), ``lb``,
   ``ei`` and ``logei`` take their Monte-Carlo forms on the max of the outputs' samples
-  (:data:`COMPOSITE_ACQUISITIONS`); a factory of one's own uses ``context.mc_objective``.
+  (registered with ``composite=True``); a factory of one's own uses ``context.mc_objective``.
 - ``"ts"``: Thompson sampling, one draw of the GP posterior as a function (BoTorch's
   ``PathwiseThompsonSampling``, a Matheron-rule path), negated; maximising it gives the draw's
   minimiser. TuRBO's own acquisition (Eriksson et al. 2019). q = 1; a batch takes the Kriging
@@ -99,23 +99,55 @@ class AcquisitionContext:
 AcquisitionFactory = Callable[..., AcquisitionFunction]
 """``factory(context: AcquisitionContext, **options) -> AcquisitionFunction`` (maximised)."""
 
-_REGISTRY: dict[str, AcquisitionFactory] = {}
+
+@dataclass(frozen=True)
+class Capabilities:
+    """What an acquisition can do, declared where it is registered.
+
+    Attributes:
+        joint_batch: It scores a batch of q > 1 points jointly (``context.q``); without it a
+            batch of q > 1 needs the Kriging believer (``batch_strategy="believer"``).
+        composite: It takes ``composite="max"`` (a Monte-Carlo form on
+            ``context.mc_objective``, the max of the modelled outputs).
+
+    """
+
+    joint_batch: bool = True
+    composite: bool = False
+
+
+OWN_FACTORY = Capabilities(joint_batch=True, composite=True)
+"""What a factory passed by itself or as ``"module:attribute"`` is taken to do: it declares
+nothing, so it is trusted to read ``context.q`` and ``context.composite``."""
+
+_REGISTRY: dict[str, tuple[AcquisitionFactory, Capabilities]] = {}
+"""Name to its factory and what it declared it can do (one entry, replaced together)."""
 
 
 @overload
 def register_acquisition(
-    name: str, *, replace: bool = False
+    name: str, *, replace: bool = False, joint_batch: bool = True, composite: bool = False
 ) -> Callable[[AcquisitionFactory], AcquisitionFactory]: ...
 
 
 @overload
 def register_acquisition(
-    name: str, factory: AcquisitionFactory, *, replace: bool = False
+    name: str,
+    factory: AcquisitionFactory,
+    *,
+    replace: bool = False,
+    joint_batch: bool = True,
+    composite: bool = False,
 ) -> AcquisitionFactory: ...
 
 
 def register_acquisition(
-    name: str, factory: AcquisitionFactory | None = None, *, replace: bool = False
+    name: str,
+    factory: AcquisitionFactory | None = None,
+    *,
+    replace: bool = False,
+    joint_batch: bool = True,
+    composite: bool = False,
 ) -> AcquisitionFactory | Callable[[AcquisitionFactory], AcquisitionFactory]:
     """Register an acquisition factory under a name, as a decorator or a plain call.
 
@@ -126,6 +158,8 @@ def register_acquisition(
         replace: Allow replacing a factory already registered under ``name`` (a built-in
             one included). Without it, a name that is taken is an error, so that two
             modules choosing the same name cannot silently change each other's runs.
+        joint_batch: It scores q > 1 points jointly (:class:`Capabilities`).
+        composite: It takes ``composite="max"`` (:class:`Capabilities`).
 
     Returns:
         The factory (so the decorator leaves the function usable), or the decorator.
@@ -137,14 +171,50 @@ def register_acquisition(
 
     def add(fn: AcquisitionFactory) -> AcquisitionFactory:
         # Registering the very same factory twice changes nothing, so it is no conflict.
-        if name in _REGISTRY and _REGISTRY[name] is not fn and not replace:
+        if name in _REGISTRY and _REGISTRY[name][0] is not fn and not replace:
             raise ValueError(
                 f"acquisition {name!r} is already registered; pass replace=True to replace it"
             )
-        _REGISTRY[name] = fn
+        _REGISTRY[name] = (fn, Capabilities(joint_batch=joint_batch, composite=composite))
         return fn
 
     return add if factory is None else add(factory)
+
+
+def capabilities(acquisition: str | AcquisitionFactory) -> Capabilities:
+    """What a registered name declared; :data:`OWN_FACTORY` for anything else."""
+    if isinstance(acquisition, str) and acquisition in _REGISTRY:
+        return _REGISTRY[acquisition][1]
+    return OWN_FACTORY
+
+
+def acquisition_misfit(
+    acquisition: str | AcquisitionFactory, *, q: int, believer: bool, composite: bool
+) -> str:
+    """The capability an acquisition lacks to run so, or ``""``: the one check of them.
+
+    Args:
+        acquisition: A registered name, ``"module:attribute"`` or a factory.
+        q: Points per batch.
+        believer: The batch is built by the Kriging believer (one point per model).
+        composite: The objective is the max of several modelled outputs.
+
+    Returns:
+        ``"joint_batch"`` (q > 1 jointly, which it cannot score), ``"composite"`` (no form
+        for the max of several outputs) or ``""``.
+
+    """
+    can = capabilities(acquisition)
+    if q > 1 and not believer and not can.joint_batch:
+        return "joint_batch"
+    if composite and not can.composite:
+        return "composite"
+    return ""
+
+
+def composite_acquisitions() -> list[str]:
+    """Registered names that take ``composite="max"``, sorted."""
+    return sorted(n for n, (_, can) in _REGISTRY.items() if can.composite)
 
 
 def available_acquisitions() -> list[str]:
@@ -168,7 +238,7 @@ def get_acquisition(name: str) -> AcquisitionFactory:
 
     """
     if name in _REGISTRY:
-        return _REGISTRY[name]
+        return _REGISTRY[name][0]
     if ":" in name:
         module, _, attribute = name.partition(":")
         return getattr(importlib.import_module(module), attribute)
@@ -299,24 +369,22 @@ def thompson_sampling(context: AcquisitionContext) -> AcquisitionFunction:
     return PathwiseThompsonSampling(context.model, objective=GenericMCObjective(_negate))
 
 
-register_acquisition("lb", lower_bound)
-register_acquisition("qlb", partial(lower_bound, mc=True))
-register_acquisition("ei", expected_improvement)
-register_acquisition("qei", partial(expected_improvement, mc=True))
-register_acquisition("logei", partial(expected_improvement, log=True))
-register_acquisition("qlogei", partial(expected_improvement, log=True, mc=True))
-register_acquisition("ts", thompson_sampling)
-
-ONE_POINT_ACQUISITIONS = frozenset({"ts"})
-"""Built-in names with no joint q > 1 form: a batch of them needs the Kriging believer."""
-
-COMPOSITE_ACQUISITIONS = frozenset({"lb", "qlb", "ei", "qei", "logei", "qlogei"})
-"""Built-in names that take ``composite="max"`` (their Monte-Carlo forms on the max)."""
+register_acquisition("lb", lower_bound, composite=True)
+register_acquisition("qlb", partial(lower_bound, mc=True), composite=True)
+register_acquisition("ei", expected_improvement, composite=True)
+register_acquisition("qei", partial(expected_improvement, mc=True), composite=True)
+register_acquisition("logei", partial(expected_improvement, log=True), composite=True)
+register_acquisition("qlogei", partial(expected_improvement, log=True, mc=True), composite=True)
+# One posterior draw scores one point: a batch of draws needs the believer.
+register_acquisition("ts", thompson_sampling, joint_batch=False)
 
 __all__ = [
-    "COMPOSITE_ACQUISITIONS",
-    "ONE_POINT_ACQUISITIONS",
+    "OWN_FACTORY",
     "AcquisitionContext",
+    "Capabilities",
+    "acquisition_misfit",
+    "capabilities",
+    "composite_acquisitions",
     "AcquisitionFactory",
     "available_acquisitions",
     "build_acquisition",

@@ -63,11 +63,11 @@ from botorch.optim import optimize_acqf
 from torch import Tensor
 
 from wm_bo.bo.acquisition import (
-    COMPOSITE_ACQUISITIONS,
-    ONE_POINT_ACQUISITIONS,
     AcquisitionContext,
     AcquisitionFactory,
+    acquisition_misfit,
     build_acquisition,
+    composite_acquisitions,
 )
 from wm_bo.bo.ga import GAOptions, optimize_acqf_ga
 from wm_bo.bo.initial import latin_hypercube
@@ -433,14 +433,24 @@ class MinimizeInputs:
             raise ValueError(
                 f"batch_strategy must be 'mc' or 'believer', got {self.batch_strategy!r}"
             )
-        one_point = isinstance(self.acquisition, str) and self.acquisition in ONE_POINT_ACQUISITIONS
-        if one_point and self.q > 1 and self.batch_strategy == "mc":
+        if self.composite is not None:
+            self._check_composite()
+        misfit = acquisition_misfit(
+            self.acquisition,
+            q=self.q,
+            believer=self.batch_strategy == "believer",
+            composite=self.composite is not None,
+        )
+        if misfit == "joint_batch":
             raise ValueError(
                 f"acquisition {self.acquisition!r} takes one point at a time; for q > 1 use "
                 "batch_strategy='believer'"
             )
-        if self.composite is not None:
-            self._check_composite()
+        if misfit == "composite":
+            raise ValueError(
+                f"acquisition {self.acquisition!r} has no Monte-Carlo form for composite='max'; "
+                f"allowed: {', '.join(composite_acquisitions())} or a factory"
+            )
         if not (callable(self.optimizer) or self.optimizer in get_args(OptimizerName)):
             raise ValueError(
                 f"optimizer must be 'ga', 'lbfgsb' or a callable, got {self.optimizer!r}"
@@ -472,12 +482,6 @@ class MinimizeInputs:
             raise ValueError(f"composite must be 'max' or None, got {self.composite!r}")
         if self.batch_strategy == "believer":
             raise ValueError("composite='max' takes batch_strategy='mc' (the believer is one GP's)")
-        acq = self.acquisition
-        if isinstance(acq, str) and ":" not in acq and acq not in COMPOSITE_ACQUISITIONS:
-            raise ValueError(
-                f"acquisition {acq!r} has no Monte-Carlo form for composite='max'; allowed: "
-                f"{', '.join(sorted(COMPOSITE_ACQUISITIONS))} or a factory"
-            )
 
     @cached_property
     def dtype(self) -> torch.dtype:

@@ -82,14 +82,13 @@ else:  # Python 3.10: the same parser, from PyPI
     import tomli as tomllib
 
 from wm_bo.bo import (
-    COMPOSITE_ACQUISITIONS,
-    ONE_POINT_ACQUISITIONS,
     GAOptions,
     GPOptions,
     TrustRegion,
     available_acquisitions,
     get_acquisition,
 )
+from wm_bo.bo.acquisition import acquisition_misfit, composite_acquisitions
 from wm_bo.bo.loop import BatchStrategy, FailurePolicy, OptimizerName
 from wm_bo.design_space import DV_BY_NAME, DV_NAMES, DesignError, DesignSpace
 from wm_bo.errors import UserInputError
@@ -537,22 +536,24 @@ def _bo_table(table: Any, space: DesignSpace) -> BOConfig:
             [*available_acquisitions(), "or 'package.module:attribute'"],
         )
     q, strategy = bo.get("q", 1), bo.get("batch_strategy", "mc")
-    if acquisition in ONE_POINT_ACQUISITIONS and q > 1 and strategy == "mc":
+    if bo.get("composite", False) and strategy == "believer":
+        raise ConfigError(
+            "bo.composite = true takes bo.batch_strategy = 'mc'; allowed: 'mc' "
+            "(the Kriging believer conditions one GP, not one per output)"
+        )
+    misfit = acquisition_misfit(
+        acquisition, q=q, believer=strategy == "believer", composite=bo.get("composite", False)
+    )
+    if misfit == "joint_batch":
         raise ConfigError(
             f"bo.acquisition = {acquisition!r} takes one point at a time, but bo.q = {q} with "
             "bo.batch_strategy = 'mc'; allowed: bo.batch_strategy = 'believer' (or q = 1)"
         )
-    if bo.get("composite", False):
-        if strategy == "believer":
-            raise ConfigError(
-                "bo.composite = true takes bo.batch_strategy = 'mc'; allowed: 'mc' "
-                "(the Kriging believer conditions one GP, not one per output)"
-            )
-        if ":" not in acquisition and acquisition not in COMPOSITE_ACQUISITIONS:
-            raise ConfigError(
-                f"bo.composite = true needs a Monte-Carlo acquisition, but bo.acquisition = "
-                f"{acquisition!r}; allowed: {', '.join(sorted(COMPOSITE_ACQUISITIONS))}"
-            )
+    if misfit == "composite":
+        raise ConfigError(
+            f"bo.composite = true needs a Monte-Carlo acquisition, but bo.acquisition = "
+            f"{acquisition!r}; allowed: {', '.join(composite_acquisitions())}"
+        )
     bo["acquisition_options"] = typed_table(
         bo.get("acquisition_options", {}),
         _acquisition_hints(acquisition),
