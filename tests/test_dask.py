@@ -104,18 +104,26 @@ def test_a_separate_scheduler_and_workers_through_scheduler_option(cluster, refe
 
 
 def test_a_killed_dask_worker_is_retried_and_the_history_is_unchanged(cluster, reference, tmp_path):
-    out = tmp_path / "run"
-    args = ["optimize", fault_config(tmp_path / "c.toml"), "--out", out, "--quiet"]
-    args += ["--scheduler", cluster.address]
-    # The worker processes are the children of the `dask worker` processes (their nannies).
-    victim, status, err, _ = procs.hit_a_worker(
-        out, args, signal.SIGKILL, parents=cluster.nanny_pids
-    )
-    assert status == 0, err
-    assert "its Dask worker died; retrying it on a fresh worker (retry 1 of 1)" in err, err
-    pd.testing.assert_frame_equal(procs.history(out), reference)
-    with distributed.Client(cluster.address, timeout=30) as client:
-        client.wait_for_workers(2, timeout=60)  # the nanny replaced it
+    # A worker seen computing can finish its evaluation before the signal lands (a colliding
+    # design stops within milliseconds), and a worker killed between tasks leaves nothing to
+    # retry: up to three tries, each run's history the reference's, one of them retried.
+    retried = []
+    for attempt in range(3):
+        out = tmp_path / f"run{attempt}"
+        args = ["optimize", fault_config(tmp_path / "c.toml"), "--out", out, "--quiet"]
+        args += ["--scheduler", cluster.address]
+        # The worker processes are the children of the `dask worker` processes (their nannies).
+        victim, status, err, _ = procs.hit_a_worker(
+            out, args, signal.SIGKILL, parents=cluster.nanny_pids
+        )
+        assert status == 0, err
+        pd.testing.assert_frame_equal(procs.history(out), reference)
+        with distributed.Client(cluster.address, timeout=30) as client:
+            client.wait_for_workers(2, timeout=60)  # the nanny replaced it
+        retried.append("its Dask worker died; retrying it on a fresh worker (retry 1 of 1)" in err)
+        if retried[-1]:
+            break
+    assert any(retried), err
 
 
 def test_a_hung_dask_worker_is_stopped_and_recorded_as_timeout(cluster, tmp_path):

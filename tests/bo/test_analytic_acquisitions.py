@@ -21,7 +21,7 @@ from gpytorch.kernels import MaternKernel, ScaleKernel
 from gpytorch.mlls import ExactMarginalLogLikelihood
 
 from wm_bo.bo import fit_gp, latin_hypercube, optimize_acqf_ga
-from wm_bo.bo.ga import _fast_moments
+from wm_bo.bo.fast_posterior import fast_posterior as _fast_moments
 
 CLASSES = sorted(
     (
@@ -144,7 +144,9 @@ def test_ga_maximises_every_analytic_acquisition(problem, cls):
 
 
 @pytest.mark.parametrize(
-    "cls", __import__("wm_bo.bo.ga", fromlist=["x"]).FAST_MC_ACQUISITIONS, ids=lambda c: c.__name__
+    "cls",
+    __import__("wm_bo.bo.fast_posterior", fromlist=["x"]).FAST_MC_ACQUISITIONS,
+    ids=lambda c: c.__name__,
 )
 def test_monte_carlo_fast_path_matches_the_model_with_pending_points(problem, cls):
     from botorch.acquisition.objective import GenericMCObjective

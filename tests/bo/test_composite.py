@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from wm_bo.bo import AcquisitionContext, build_acquisition, composite_value, minimize
-from wm_bo.bo.ga import _fast_moments
+from wm_bo.bo.fast_posterior import fast_posterior as _fast_moments
 from wm_bo.bo.loop import MinimizeInputs, _fit_outputs
 
 BOX = torch.tensor([[0.0, 0.0], [1.0, 1.0]], dtype=torch.float64)

@@ -16,7 +16,7 @@ from wm_bo.bo import (
     latin_hypercube,
     surrogate,
 )
-from wm_bo.bo.surrogate import CachedMoments, supports_cached_moments
+from wm_bo.bo.fast_posterior import CachedMoments, supports_cached_moments
 
 
 def data(n=20, d=4, seed=0):

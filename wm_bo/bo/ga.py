@@ -46,32 +46,17 @@ from __future__ import annotations
 import math
 import time
 import warnings
-from collections.abc import Callable, Iterator, Mapping
-from contextlib import contextmanager
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, fields, replace
 from typing import Any
 
 import torch
 from botorch.acquisition import AcquisitionFunction
-from botorch.acquisition.analytic import AnalyticAcquisitionFunction
-from botorch.acquisition.logei import qLogExpectedImprovement
-from botorch.acquisition.monte_carlo import (
-    MCAcquisitionFunction,
-    qExpectedImprovement,
-    qProbabilityOfImprovement,
-    qSimpleRegret,
-    qUpperConfidenceBound,
-)
 from botorch.exceptions.warnings import OptimizationWarning
 from botorch.generation.gen import gen_candidates_scipy
 from torch import Tensor
 
-from wm_bo.bo.surrogate import (
-    CachedMoments,
-    CachedMomentsList,
-    supports_cached_moments,
-    supports_cached_moments_list,
-)
+from wm_bo.bo.fast_posterior import fast_posterior
 
 POLISHED_STALL_GENERATIONS = 20
 """Default stall window when L-BFGS-B polishes the GA's result (``docs/bo.md`` section 7.1)."""
@@ -280,53 +265,6 @@ def ga_maximize(
     return GAResult(population=pop, fitness=fit, generations=generation)
 
 
-FAST_MC_ACQUISITIONS: tuple[type[MCAcquisitionFunction], ...] = (
-    qExpectedImprovement,
-    qLogExpectedImprovement,
-    qProbabilityOfImprovement,
-    qUpperConfidenceBound,
-    qSimpleRegret,
-)
-"""Monte-Carlo acquisitions that read the model only through ``posterior(X)``, and so run on
-``CachedMoments`` (``tests/bo/test_analytic_acquisitions.py`` checks each, with pending
-points). The noisy ones (``qNoisyExpectedImprovement`` and its log) cache the model's
-internals and are left as they are."""
-
-
-@contextmanager
-def _fast_moments(acq_function: AcquisitionFunction, q: int) -> Iterator[None]:
-    """Evaluate an acquisition on a ``SingleTaskGP`` through ``CachedMoments``.
-
-    Same values to rounding, several times faster per generation; the model is restored on
-    exit. ``CachedMoments`` stands in for the whole model (what it does not compute itself
-    it takes from the model), so this holds for any analytic acquisition at ``q = 1``
-    (``tests/bo/test_analytic_acquisitions.py`` runs every one in BoTorch) and for the
-    Monte-Carlo ones of :data:`FAST_MC_ACQUISITIONS` at any ``q``. A composite's
-    ``ModelListGP`` of such GPs goes through ``CachedMomentsList`` for those Monte-Carlo
-    acquisitions at ``q = 1`` (``tests/bo/test_composite.py``). Anything else (other
-    acquisitions, other models) is left as it is.
-    """
-    model = getattr(acq_function, "model", None)
-    analytic = q == 1 and isinstance(acq_function, AnalyticAcquisitionFunction)
-    fast_mc = type(acq_function) in FAST_MC_ACQUISITIONS
-    stand_in: torch.nn.Module
-    if (analytic or fast_mc) and supports_cached_moments(model):
-        stand_in = CachedMoments(model)
-    elif q == 1 and fast_mc and supports_cached_moments_list(model):
-        # A composite's outputs at one point: independent normals (CachedMomentsList).
-        stand_in = CachedMomentsList(model)
-    else:
-        yield
-        return
-    # A stand-in, not a ``Model`` subclass: Model's own properties would shadow what
-    # CachedMoments takes from the model it wraps.
-    acq_function.model = stand_in  # type: ignore[assignment]
-    try:
-        yield
-    finally:
-        acq_function.model = model  # type: ignore[assignment]
-
-
 def _acquisition_ga(
     acq_function: AcquisitionFunction,
     bounds: Tensor,
@@ -339,7 +277,7 @@ def _acquisition_ga(
     timeout_sec: float | None,
 ) -> tuple[Tensor, Tensor]:
     """Run ``n_runs`` GAs on ``q x d`` candidate sets; return ``R x q x d`` and ``R`` values."""
-    with _fast_moments(acq_function, q):
+    with fast_posterior(acq_function, q):
         d = bounds.shape[-1]
 
         def fitness(Z: Tensor) -> Tensor:

@@ -69,9 +69,10 @@ from wm_bo.bo.acquisition import (
     build_acquisition,
     composite_acquisitions,
 )
+from wm_bo.bo.fast_posterior import CachedMoments
 from wm_bo.bo.ga import GAOptions, optimize_acqf_ga
 from wm_bo.bo.initial import latin_hypercube
-from wm_bo.bo.surrogate import CachedMoments, FittedGP, GPHyperparameters, GPOptions, fit_gp
+from wm_bo.bo.surrogate import FittedGP, GPHyperparameters, GPOptions, fit_gp
 
 Phase = Literal["given", "initial", "infill"]
 FailurePolicy = Literal["worst", "exclude"]
