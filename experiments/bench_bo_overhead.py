@@ -56,7 +56,7 @@ def main() -> None:
                 n_init=args.n,
                 n_iter=args.iters + 1,
                 acquisition=acquisition,
-                gp_options={"prior": prior},
+                gp={"prior": prior},
                 X_init=X0,
                 y_init=y0,
                 seed=0,

@@ -54,7 +54,7 @@ def run(args: tuple[str, str, str, int]) -> tuple[str, str, int, float, float]:
     name, compare, variant, seed = args
     f, bounds, opt, n_init, n_iter = problem(name)
     options = VARIANTS[compare][variant]
-    result = minimize(f, bounds, n_init=n_init, n_iter=n_iter, seed=seed, gp_options=options)
+    result = minimize(f, bounds, n_init=n_init, n_iter=n_iter, seed=seed, gp=options)
     fit = statistics.median(r.fit_time_s for r in result.history if r.phase == "infill")
     return name, variant, seed, result.best_y - opt, fit
 

@@ -22,11 +22,11 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from wm_bo.bo import GAOptions, GPOptions, ga_maximize
+from wm_bo.bo.settings import BOSettings
 from wm_bo.cli import main, parse_sets
 from wm_bo.design_space import DV_BY_NAME, DV_NAMES, SUBSETS, DesignError, DesignSpace, make_design
 from wm_bo.errors import UserInputError
 from wm_bo.experiment.config import (
-    BOConfig,
     ConfigError,
     EvaluatorConfig,
     SimulationConfig,
@@ -73,7 +73,7 @@ def _keys(table):
     return {
         "": ["name", "description", "seed", "design", "bo", "simulation", "model", "evaluator"],
         "design": ["dvs", "fixed"],
-        "bo": [*BOConfig.__dataclass_fields__, "gpu"],
+        "bo": [*BOSettings.__dataclass_fields__, "include_standard", "gpu"],
         "bo.ga": [*GAOptions.__dataclass_fields__],
         "bo.gp": [*GPOptions.__dataclass_fields__],
         "bo.acquisition_options": ["A", "eta", "num_samples", "beta"],

@@ -232,12 +232,12 @@ def test_an_acquisition_declares_what_it_can_do_and_minimize_and_a_config_check_
         # With the believer each point is scored alone: allowed, and it runs.
         result = minimize(
             f, bounds, n_init=3, n_iter=2, acquisition="one_at_a_time", q=2,
-            batch_strategy="believer", ga_options={"population_size": 20, "polish": False},
+            batch_strategy="believer", ga={"population_size": 20, "polish": False},
         )  # fmt: skip
         assert result.X.shape == (5, 2) and math.isfinite(float(result.best_y))
         # Registered without composite=True: refused for the composite max, by both.
         with pytest.raises(ValueError, match="no Monte-Carlo form for composite"):
-            minimize(f, bounds, n_init=3, n_iter=1, acquisition="one_at_a_time", composite="max")
+            minimize(f, bounds, n_init=3, n_iter=1, acquisition="one_at_a_time", composite=True)
     finally:
         acquisition._REGISTRY.clear()
         acquisition._REGISTRY.update(before)

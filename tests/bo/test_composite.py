@@ -1,4 +1,4 @@
-"""Composite objectives: ``minimize(..., composite="max")``, a GP per output and the max."""
+"""Composite objectives: ``minimize(..., composite=True)``, a GP per output and the max."""
 
 import math
 
@@ -8,6 +8,7 @@ import torch
 from wm_bo.bo import AcquisitionContext, build_acquisition, composite_value, minimize
 from wm_bo.bo.fast_posterior import fast_posterior as _fast_moments
 from wm_bo.bo.loop import MinimizeInputs, _fit_outputs
+from wm_bo.bo.settings import BOSettings
 
 BOX = torch.tensor([[0.0, 0.0], [1.0, 1.0]], dtype=torch.float64)
 
@@ -21,7 +22,7 @@ def two_bowls(X: torch.Tensor) -> torch.Tensor:
 
 
 def test_the_objective_is_the_max_of_the_outputs_and_the_records_carry_them():
-    result = minimize(two_bowls, BOX, n_init=5, n_iter=3, acquisition="logei", composite="max")
+    result = minimize(two_bowls, BOX, n_init=5, n_iter=3, acquisition="logei", composite=True)
     assert result.Y is not None and result.Y.shape == (8, 2)
     torch.testing.assert_close(result.y, two_bowls(result.X).amax(-1), rtol=0, atol=0)
     for record, row in zip(result.history, result.Y, strict=True):
@@ -37,8 +38,8 @@ def test_a_composite_finds_the_kink_that_one_gp_of_the_max_misses():
     runs = {
         name: minimize(f, BOX, n_init=6, n_iter=10, acquisition="logei", seed=1, composite=comp)
         for name, f, comp in (
-            ("composite", two_bowls, "max"),
-            ("one_gp", lambda X: two_bowls(X).amax(-1), None),
+            ("composite", two_bowls, True),
+            ("one_gp", lambda X: two_bowls(X).amax(-1), False),
         )
     }
     best = {name: r.best_y for name, r in runs.items()}
@@ -48,7 +49,7 @@ def test_a_composite_finds_the_kink_that_one_gp_of_the_max_misses():
 
 
 def test_a_composite_run_resumes_exactly_from_its_outputs():
-    kwargs = dict(n_init=5, n_iter=5, acquisition="logei", seed=3, composite="max", q=2)
+    kwargs = dict(n_init=5, n_iter=5, acquisition="logei", seed=3, composite=True, q=2)
     full = minimize(two_bowls, BOX, trust_region=True, **kwargs)
     part = minimize(
         two_bowls, BOX, trust_region=True, X_init=full.X[:8], y_init=full.Y[:8], **kwargs
@@ -70,7 +71,7 @@ def test_a_failed_point_is_nan_and_the_run_goes_on():
             n_init=8,
             n_iter=3,
             acquisition="logei",
-            composite="max",
+            composite=True,
             failure_policy=policy,
         )
         failed = result.X[:, 0] > 0.75
@@ -89,7 +90,7 @@ def test_the_fast_moments_of_a_model_list_give_botorchs_values(name):
     Y = torch.stack([((X - 0.2) ** 2).sum(-1), ((X - 0.7) ** 2).sum(-1), 0.3 * X[:, 0]], -1)
     y = Y.amax(-1)
     box = torch.stack([torch.zeros(3), torch.ones(3)]).double()
-    inputs = MinimizeInputs(two_bowls, box, n_init=5, n_iter=5, composite="max")
+    inputs = MinimizeInputs(two_bowls, box, BOSettings(5, 5, composite=True))
     _, model = _fit_outputs(inputs, X, y, Y, 1)
     context = AcquisitionContext(model, X, y, float(y.min()), box, 1, 7, composite=True)
     acq = build_acquisition(name, context)
@@ -112,16 +113,16 @@ def test_what_a_composite_cannot_take_is_refused_before_any_evaluation():
 
     bad = [
         dict(composite="min"),
-        dict(composite="max", acquisition="ts"),
-        dict(composite="max", q=2, batch_strategy="believer"),
-        dict(composite="max", X_init=BOX, y_init=torch.ones(2, dtype=torch.float64)),
+        dict(composite=True, acquisition="ts"),
+        dict(composite=True, q=2, batch_strategy="believer"),
+        dict(composite=True, X_init=BOX, y_init=torch.ones(2, dtype=torch.float64)),
     ]
     for kwargs in bad:
         with pytest.raises(ValueError):
             minimize(f, BOX, n_init=3, n_iter=1, **{"acquisition": "logei", **kwargs})
     assert calls == []
     with pytest.raises(ValueError, match="2 x m outputs"):
-        minimize(lambda X: X[:, 0], BOX, n_init=2, n_iter=0, composite="max")
+        minimize(lambda X: X[:, 0], BOX, n_init=2, n_iter=0, composite=True)
 
 
 def test_a_record_is_fit_ok_only_if_every_outputs_fit_is(monkeypatch):
@@ -141,14 +142,14 @@ def test_a_record_is_fit_ok_only_if_every_outputs_fit_is(monkeypatch):
 
     monkeypatch.setattr(surrogate, "fit_gpytorch_mll", fit_failing_for_output_0)
     with pytest.warns(surrogate.GPFitWarning):
-        result = minimize(shifted, BOX, n_init=5, n_iter=2, acquisition="logei", composite="max")
+        result = minimize(shifted, BOX, n_init=5, n_iter=2, acquisition="logei", composite=True)
     infill = [r for r in result.history if r.phase == "infill"]
     assert len(infill) == 2 and all(r.fit_ok is False for r in infill)
     assert all(math.isfinite(r.acq_value) for r in infill)
 
 
 def test_a_resume_whose_outputs_do_not_match_is_a_clear_error():
-    full = minimize(two_bowls, BOX, n_init=4, n_iter=1, acquisition="logei", composite="max")
+    full = minimize(two_bowls, BOX, n_init=4, n_iter=1, acquisition="logei", composite=True)
     three = torch.cat([full.Y[:3], full.Y[:3, :1]], dim=-1)  # 3 outputs; two_bowls gives 2
     with pytest.raises(ValueError, match="same number of outputs: 3 so far"):
         minimize(
@@ -157,7 +158,7 @@ def test_a_resume_whose_outputs_do_not_match_is_a_clear_error():
             n_init=4,
             n_iter=1,
             acquisition="logei",
-            composite="max",
+            composite=True,
             X_init=full.X[:3],
             y_init=three,
         )
@@ -167,8 +168,8 @@ def test_log_outcome_fits_each_output_to_its_log():
     def positive(X):
         return two_bowls(X) + 0.1
 
-    kwargs = dict(n_init=5, n_iter=3, acquisition="logei", composite="max", seed=4)
-    logged = minimize(positive, BOX, gp_options={"log_outcome": True}, **kwargs)
+    kwargs = dict(n_init=5, n_iter=3, acquisition="logei", composite=True, seed=4)
+    logged = minimize(positive, BOX, gp={"log_outcome": True}, **kwargs)
     of_log = minimize(lambda X: torch.log(positive(X)), BOX, **kwargs)
     assert torch.equal(logged.X, of_log.X)  # each output's GP saw the same data
     torch.testing.assert_close(logged.Y, positive(logged.X))

@@ -104,7 +104,7 @@ def test_same_seed_same_history_and_resume_reproduces_it():
             fn, bounds, X_init=full.X[:k], y_init=full.y[:k], hyperparameters_init=[], **kwargs
         )
     # Cold fits need no hyperparameters to resume exactly.
-    cold = dict(kwargs, gp_options={"warm_start": False})
+    cold = dict(kwargs, gp={"warm_start": False})
     full_cold = minimize(fn, bounds, **cold)
     resumed_cold = minimize(fn, bounds, X_init=full_cold.X[:k], y_init=full_cold.y[:k], **cold)
     assert torch.equal(resumed_cold.X, full_cold.X)
@@ -184,7 +184,7 @@ def test_failed_gp_fit_warns_and_the_run_goes_on():
     gp = {"prior": "dim_scaled", "noise_floor": 0.0}
     with pytest.warns(GPFitWarning, match="GP fit failed"):
         result = minimize(
-            fn, bounds, n_init=10, n_iter=2, seed=0, X_init=X_init, y_init=y_init, gp_options=gp
+            fn, bounds, n_init=10, n_iter=2, seed=0, X_init=X_init, y_init=y_init, gp=gp
         )
     infill = result.history[10:]
     assert len(infill) == 2 and all(r.fit_ok is False for r in infill)
@@ -321,7 +321,7 @@ def test_log_outcome_fits_the_gp_to_log_f_and_records_f():
     def f(X):
         return fn(X) + 1.0  # > 1 everywhere; Branin spans 0.4 to 300 over its box
 
-    logged = minimize(f, bounds, n_init=6, n_iter=5, seed=0, gp_options={"log_outcome": True})
+    logged = minimize(f, bounds, n_init=6, n_iter=5, seed=0, gp={"log_outcome": True})
     of_log = minimize(lambda X: torch.log(f(X)), bounds, n_init=6, n_iter=5, seed=0)
     # The GP of the first run saw exactly the data of the second: the same points follow.
     assert torch.equal(logged.X, of_log.X)
@@ -330,9 +330,7 @@ def test_log_outcome_fits_the_gp_to_log_f_and_records_f():
     infill = [r for r in logged.history if r.phase == "infill"]
     assert len(infill) == 5 and all(math.isfinite(r.acq_value) for r in infill)
     with pytest.raises(ValueError, match="log_outcome.*> 0"):
-        minimize(
-            lambda X: -f(X), bounds, n_init=6, n_iter=1, seed=0, gp_options={"log_outcome": True}
-        )
+        minimize(lambda X: -f(X), bounds, n_init=6, n_iter=1, seed=0, gp={"log_outcome": True})
 
 
 def test_log_outcome_refuses_a_given_value_at_or_below_zero_before_evaluating():
@@ -352,7 +350,7 @@ def test_log_outcome_refuses_a_given_value_at_or_below_zero_before_evaluating():
             n_iter=2,
             X_init=X0,
             y_init=torch.tensor([3.0, -1.0], dtype=torch.float64),
-            gp_options={"log_outcome": True},
+            gp={"log_outcome": True},
         )
     assert calls == []
 
@@ -367,7 +365,7 @@ def test_log_outcome_with_a_trust_region_and_failures_resumes_exactly():
         acquisition="logei",
         trust_region=True,
         failure_policy="exclude",
-        gp_options={"log_outcome": True},
+        gp={"log_outcome": True},
     )
 
     def f(X):
@@ -422,7 +420,7 @@ def test_winsorize_fits_the_gp_to_the_clipped_values_and_records_f():
     def clipped(X):
         return fn(X).clamp(max=fence)
 
-    wins = minimize(fn, bounds, n_init=10, n_iter=1, seed=3, gp_options={"winsorize": True})
+    wins = minimize(fn, bounds, n_init=10, n_iter=1, seed=3, gp={"winsorize": True})
     of_clipped = minimize(clipped, bounds, n_init=10, n_iter=1, seed=3)
     # The first infill's GP saw the initial design clipped at its fence: the same point.
     assert torch.equal(wins.X, of_clipped.X)
@@ -441,12 +439,12 @@ def test_winsorize_with_failures_resumes_exactly():
         # Branin with a wall 100 times as high in its top band: values above the fence.
         return failing_branin(X) * torch.where(X[:, 1] > 11.0, 100.0, 1.0)
 
-    kwargs = dict(n_init=6, n_iter=4, seed=1, acquisition="lb", gp_options={"winsorize": True})
+    kwargs = dict(n_init=6, n_iter=4, seed=1, acquisition="lb", gp={"winsorize": True})
     _, bounds = branin()
     full = minimize(walled, bounds, **kwargs)
     assert (~torch.isfinite(full.y)).any()
     # The clipping acts: without it the same seed proposes other points.
-    plain = minimize(walled, bounds, **{**kwargs, "gp_options": None})
+    plain = minimize(walled, bounds, **{**kwargs, "gp": {}})
     assert not torch.equal(plain.X, full.X)
     hyper = [recorded_hyperparameters(r) for r in full.history[:8]]
     part = minimize(
@@ -464,7 +462,7 @@ def test_input_warping_with_the_exclude_policy_runs_past_a_failure():
         n_iter=3,
         seed=0,
         failure_policy="exclude",
-        gp_options={"input_warping": True},
+        gp={"input_warping": True},
     )
     assert (~torch.isfinite(result.y[:6])).any()  # the LHS hits the failing region
     infill = [r for r in result.history if r.phase == "infill"]

@@ -4,8 +4,8 @@ from pathlib import Path
 
 import pytest
 
-from wm_bo.bo.loop import BatchStrategy, FailurePolicy, OptimizerName
-from wm_bo.experiment.config import BOConfig, ConfigError, config_from_dict, load_config
+from wm_bo.bo.settings import BatchStrategy, BOSettings, FailurePolicy, OptimizerName
+from wm_bo.experiment.config import ConfigError, config_from_dict, load_config
 from wm_bo.washer.simulate import SimulationSettings
 
 REPO = Path(__file__).resolve().parents[2]
@@ -56,7 +56,7 @@ def test_paper_case_sizes():
 
 def test_defaults():
     config = config_from_dict(BASE)
-    assert config.bo.include_standard is False
+    assert config.include_standard is False
     assert config.simulation.duration == 120.0
     assert config.simulation.settings() == SimulationSettings()
     assert config.evaluator.kind == "process"
@@ -117,15 +117,16 @@ def test_invalid_values_name_the_key(path, value, words):
 
 
 def test_bo_choices_are_the_loops_literals():
-    """BOConfig's fields are minimize's Literal types; the errors list their values."""
-    hints = typing.get_type_hints(BOConfig)
+    """BOSettings' fields are minimize's Literal types; the errors list their values."""
+    hints = typing.get_type_hints(BOSettings)
     literals = (
         ("failure_policy", FailurePolicy),
         ("optimizer", OptimizerName),
         ("batch_strategy", BatchStrategy),
     )
     for key, literal in literals:
-        assert hints[key] == literal
+        # optimizer also takes a callable from Python; a file names one of the literals
+        assert hints[key] == literal or literal in typing.get_args(hints[key])
         with pytest.raises(ConfigError) as err:
             config_from_dict(with_(f"bo.{key}", "nope"))
         assert all(repr(value) in str(err.value) for value in typing.get_args(literal))
@@ -162,11 +163,22 @@ def test_with_seed():
         config.with_seed(-1)
 
 
-def test_the_batch_strategy_is_in_a_runs_config_only_when_not_the_default():
-    # Runs made before the option existed hold no batch_strategy: they must still resume.
-    assert "batch_strategy" not in config_from_dict(BASE).to_dict()["bo"]
+def test_a_runs_config_writes_every_setting_and_its_fingerprint_only_what_is_changed():
+    # config.json is read by people: every setting, defaults included. The fingerprint a
+    # resume checks holds the changed ones only, so a new option leaves older runs matching.
+    plain = config_from_dict(BASE)
+    written = plain.to_dict()["bo"]
+    assert written["batch_strategy"] == "mc" and written["trust_region"] is False
+    assert config_from_dict({**BASE, "bo": written}).bo == plain.bo
+    assert plain.result_fields()["bo"] == {
+        "n_init": 3,
+        "n_iter": 2,
+        "acquisition": "lb",
+        "acquisition_options": {"A": 2.0},
+    }
     believer = config_from_dict(with_("bo.batch_strategy", "believer"))
     assert believer.to_dict()["bo"]["batch_strategy"] == "believer"
+    assert believer.result_fields()["bo"]["batch_strategy"] == "believer"
 
 
 def test_a_trust_region_is_true_or_a_table_of_its_fields():
@@ -176,7 +188,11 @@ def test_a_trust_region_is_true_or_a_table_of_its_fields():
     tuned = config_from_dict(with_("bo.trust_region", {"failure_tolerance": 4, "length_init": 1}))
     assert tuned.bo.trust_region == {"failure_tolerance": 4, "length_init": 1.0}
     assert tuned.to_dict()["bo"]["trust_region"] == {"failure_tolerance": 4, "length_init": 1.0}
-    assert "trust_region" not in config_from_dict(BASE).to_dict()["bo"]
+    assert tuned.result_fields()["bo"]["trust_region"] == {
+        "failure_tolerance": 4,
+        "length_init": 1.0,
+    }
+    assert "trust_region" not in config_from_dict(BASE).result_fields()["bo"]
 
 
 @pytest.mark.parametrize(
@@ -214,10 +230,10 @@ def test_thompson_batches_must_take_the_believer():
     assert config_from_dict(batch).bo.acquisition == "ts"
 
 
-def test_a_composite_takes_a_monte_carlo_acquisition_and_is_written_only_when_on():
+def test_a_composite_takes_a_monte_carlo_acquisition_and_is_fingerprinted_only_when_on():
     plain = config_from_dict(with_("bo.q", 1))
     assert not plain.bo.composite and plain.n_outputs == 0
-    assert "composite" not in plain.to_dict()["bo"]  # runs made before the option still match
+    assert "composite" not in plain.result_fields()["bo"]  # runs made before it still match
     on = copy.deepcopy(with_("bo.q", 1))
     on["bo"]["composite"] = True
     config = config_from_dict(on)
@@ -242,19 +258,19 @@ def test_a_composite_takes_a_monte_carlo_acquisition_and_is_written_only_when_on
 
 
 @pytest.mark.parametrize(("option", "bad"), [("input_warping", 1), ("log_outcome", "yes")])
-def test_an_opt_in_gp_option_is_written_only_when_on(option, bad):
+def test_an_opt_in_gp_option_is_fingerprinted_only_when_on(option, bad):
     plain = config_from_dict(with_("bo.q", 1))
-    assert option not in plain.result_fields()["bo"]["gp"]  # older runs still match
+    assert "gp" not in plain.result_fields()["bo"]  # older runs still match
     on = config_from_dict(with_("bo.gp", {option: True}))
     assert on.result_fields()["bo"]["gp"][option] is True
     with pytest.raises(ConfigError, match=f"bo.gp.{option}"):
         config_from_dict(with_("bo.gp", {option: bad}))
 
 
-def test_the_kernels_smoothness_is_written_only_off_the_papers_and_checked():
-    assert "nu" not in config_from_dict(with_("bo.q", 1)).result_fields()["bo"]["gp"]
+def test_the_kernels_smoothness_is_fingerprinted_only_off_the_papers_and_checked():
+    assert "gp" not in config_from_dict(with_("bo.q", 1)).result_fields()["bo"]
     # Asked for by name, the paper's 2.5 matches the runs made before the option too.
-    assert "nu" not in config_from_dict(with_("bo.gp", {"nu": 2.5})).result_fields()["bo"]["gp"]
+    assert "gp" not in config_from_dict(with_("bo.gp", {"nu": 2.5})).result_fields()["bo"]
     rough = config_from_dict(with_("bo.gp", {"nu": 1.5}))
     assert rough.result_fields()["bo"]["gp"]["nu"] == 1.5
     for bad in (2.0, "1.5"):

@@ -368,7 +368,13 @@ def test_a_missing_or_unreadable_summary(tmp_path):
 
 @pytest.mark.parametrize(
     ("study_file", "folder"),
-    [("study.toml", "study"), ("candidates.toml", "candidates")],
+    [
+        ("study.toml", "study"),
+        ("candidates.toml", "candidates"),
+        ("centre_check.toml", "centre_check"),
+        ("long_budget.toml", "long_budget"),
+        ("best_known.toml", "best_known"),
+    ],
 )
 def test_every_committed_study_run_is_complete_under_the_current_code(study_file, folder):
     # A run counts as done only if its stored settings equal what this code would write for
@@ -379,7 +385,7 @@ def test_every_committed_study_run_is_complete_under_the_current_code(study_file
 
     study = load_study(REPO / "configs" / "studies" / study_file)
     tasks = study.tasks()
-    assert len(tasks) >= 150
+    assert len(tasks) >= 8 and len(tasks) == len(list((RESULTS / folder).glob("runs/*/*/seed_*")))
     for task in tasks:
         where = run_dir(RESULTS / folder, task)
         assert is_complete(where, task.problem, METHODS[task.method], task.seed), task.key

@@ -6,8 +6,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from wm_bo.bo.settings import BOSettings
 from wm_bo.design_space import DV_BY_NAME
-from wm_bo.experiment.config import BOConfig, ConfigError, SimulationConfig, config_from_dict
+from wm_bo.experiment.config import ConfigError, SimulationConfig, config_from_dict
 from wm_bo.experiment.runner import TIMING_COLUMNS, history_columns, run_optimization
 from wm_bo.experiment.store import RunMismatchError, read_history, read_json
 
@@ -117,7 +118,7 @@ def test_failed_evaluations_are_recorded(smoke_config, tmp_path):
     """Every run fails (a 1 um runaway threshold): rows carry the reason, NaN values."""
     config = dataclasses.replace(
         smoke_config,
-        bo=BOConfig(n_init=2, n_iter=0),
+        bo=BOSettings(n_init=2, n_iter=0),
         simulation=SimulationConfig.from_mapping(
             {**smoke_config.simulation.values, "duration": 2.0, "max_displacement_mm": 1e-3}
         ),
@@ -195,3 +196,24 @@ def test_a_composite_run_records_its_window_peaks_and_resumes_exactly(smoke_conf
         read_history(part / "history.csv").drop(columns=TIMING), history.drop(columns=TIMING)
     )
     assert json.loads((whole / "config.json").read_text())["bo"]["composite"] is True
+
+
+def test_a_centre_first_washer_run_starts_at_the_box_centre_and_resumes(smoke_config, tmp_path):
+    # bo.initial_design = "centre": the design variables' mid-range first (the unit cube's
+    # 0.5), then the seeded LHS's points 2 .. n_init, as for a test function.
+    bo = dataclasses.replace(smoke_config.bo, n_iter=1, initial_design="centre")
+    simulation = SimulationConfig.from_mapping({**smoke_config.simulation.values, "duration": 2.0})
+    config = dataclasses.replace(smoke_config, bo=bo, simulation=simulation)
+    whole, part = tmp_path / "whole", tmp_path / "part"
+    run_optimization(config, whole, progress=False)
+    history = read_history(whole / "history.csv")
+    first = history[history["phase"] == "initial"].iloc[0]
+    space = config.space
+    centre = (space.lower + space.upper) / 2
+    np.testing.assert_allclose(first[list(space.names)].to_numpy(float), centre, rtol=1e-12)
+    run_optimization(config, part, progress=False, stop_after=2)
+    run_optimization(config, part, progress=False, resume=True)
+    pd.testing.assert_frame_equal(
+        read_history(part / "history.csv").drop(columns=TIMING), history.drop(columns=TIMING)
+    )
+    assert json.loads((whole / "config.json").read_text())["bo"]["initial_design"] == "centre"

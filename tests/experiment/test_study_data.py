@@ -154,7 +154,7 @@ def test_a_declared_method_and_function_problem_run_under_their_own_names(lab):
     )
     study = load_study(path)
     assert study.methods["bowl2"] == ("ucb", "tpe_copy")
-    assert study.catalog["ucb"].acq_options == {"beta": 9.0}
+    assert study.catalog["ucb"].settings["acquisition_options"] == {"beta": 9.0}
     assert study.catalog["tpe_copy"].description == "random search again"
     out = folder / "out"
     status, err = _cli("study", path, "--out", out, "--jobs", "2", "--quiet")

@@ -42,7 +42,11 @@ def _truncate(run, rows):
 
 
 # Every method that runs on a test function: not the washer-only ones.
-ON_FUNCTIONS = [m for m in METHODS if not (METHODS[m].composite or METHODS[m].own_settings)]
+ON_FUNCTIONS = [
+    m
+    for m in METHODS
+    if not ((METHODS[m].settings or {}).get("composite") or METHODS[m].own_settings)
+]
 
 
 @pytest.mark.parametrize("method", available(ON_FUNCTIONS))
@@ -84,12 +88,12 @@ def test_the_centred_method_starts_at_the_box_centre_then_the_seeds_lhs(tmp_path
     lhs = initial_design(BRANIN.n_init, 2, 5)
     assert np.array_equal(initial[0], [0.5, 0.5]) and np.array_equal(initial[1:], lhs[1:])
     assert h.loc[0, ["x1", "x2"]].tolist() == [2.5, 7.5]  # Branin's box [-5, 10] x [0, 15]
-    assert method.fingerprint()["centre"] is True
-    assert method.fingerprint()["gp_options"] == {"winsorize": True}
-    assert "centre" not in METHODS["wmbo_lb"].fingerprint()
+    assert method.fingerprint()["settings"]["initial_design"] == "centre"
+    assert method.fingerprint()["settings"]["gp"] == {"winsorize": True}
+    assert "initial_design" not in METHODS["wmbo_lb"].fingerprint()["settings"]
+    # On a washer problem too: the standard design, then the centre and the LHS's rest.
     washer = builtin_problem("washer_5dv").with_budget(2, 2).with_duration(1.0)
-    with pytest.raises(ValueError, match="standard design"):
-        wmbo_config(washer, method, 0)
+    assert wmbo_config(washer, method, 0).bo.initial_design == "centre"
 
 
 def test_the_centred_trust_region_method_starts_at_the_centre_then_its_small_lhs(tmp_path):
@@ -101,8 +105,9 @@ def test_the_centred_trust_region_method_starts_at_the_centre_then_its_small_lhs
     assert np.array_equal(initial[0], [0.5, 0.5]) and np.array_equal(initial[1:], small[1:])
     assert len(h) == BRANIN.budget
     fingerprint = method.fingerprint()
-    assert fingerprint["trust_region"] is True and fingerprint["small_init"] is True
-    assert fingerprint["centre"] is True and fingerprint["gp_options"] == {"winsorize": True}
+    assert fingerprint["settings"]["trust_region"] is True and fingerprint["small_init"] is True
+    assert fingerprint["settings"]["initial_design"] == "centre"
+    assert fingerprint["settings"]["gp"] == {"winsorize": True}
 
 
 def test_wmbo_on_the_washer_is_an_optimize_run(tmp_path):
@@ -140,8 +145,8 @@ def test_a_small_init_method_keeps_the_budget_and_draws_its_own_lhs(tmp_path):
     assert (twice.bo.n_init, twice.bo.n_iter, twice.bo.trust_region) == (20, 100, True)
     # A standard design that trains the GP is one of the budget's evaluations.
     problem = builtin_problem("washer_5dv")
-    bo = dataclasses.replace(problem.config.bo, include_standard=True)
-    with_standard = dataclasses.replace(problem, config=dataclasses.replace(problem.config, bo=bo))
+    config = dataclasses.replace(problem.config, include_standard=True)
+    with_standard = dataclasses.replace(problem, config=config)
     own = wmbo_config(with_standard, METHODS["wmbo_ei"], 0)
     assert 1 + own.bo.n_init + own.bo.n_iter == problem.budget == 70
     # The factor is part of the run's fingerprint, and absent where it is 1 (older runs).
@@ -165,9 +170,9 @@ def test_the_composite_method_runs_on_the_washer_only_and_resumes(tmp_path):
     cols = [c for c in h.columns if c not in TIMING]
     assert read_history(resumed / "history.csv")[cols].equals(h[cols])
     assert run_one(problem, method, 0, resumed, NO_GUARD) == "reused"
-    assert method.fingerprint()["composite"] is True
-    assert "composite" not in METHODS["wmbo_logei_tr_2lhs"].fingerprint()
-    with pytest.raises(ValueError, match="window peaks"):
+    assert method.fingerprint()["settings"]["composite"] is True
+    assert "composite" not in METHODS["wmbo_logei_tr_2lhs"].fingerprint()["settings"]
+    with pytest.raises(ValueError, match="branin has none"):
         run_one(BRANIN, method, 0, tmp_path / "branin", NO_GUARD)
 
 

@@ -19,13 +19,13 @@ from wm_bo.bo.initial import latin_hypercube
 from wm_bo.bo.loop import (
     BOResult,
     EvaluationRecord,
-    TrustRegion,
     composite_value,
     derive_seed,
     minimize,
     recorded_hyperparameters,
     training_data,
 )
+from wm_bo.bo.settings import BOSettings, settings_from_table
 from wm_bo.bo.surrogate import (
     FittedGP,
     GPFitWarning,
@@ -34,13 +34,14 @@ from wm_bo.bo.surrogate import (
     build_gp,
     fit_gp,
 )
+from wm_bo.bo.trust_region import TrustRegion
 
 __all__ = [
-    "TrustRegion",
     "AcquisitionContext",
     "AcquisitionFactory",
     "Capabilities",
     "BOResult",
+    "BOSettings",
     "EvaluationRecord",
     "FittedGP",
     "GAOptions",
@@ -63,5 +64,7 @@ __all__ = [
     "optimize_acqf_ga",
     "recorded_hyperparameters",
     "register_acquisition",
+    "settings_from_table",
     "training_data",
+    "TrustRegion",
 ]

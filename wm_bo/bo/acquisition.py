@@ -14,7 +14,7 @@ Built-in names (``q`` is the batch size the loop asks for):
 - ``"logei"``: log of EI, same maximiser, numerically stable where EI underflows
   (``LogExpectedImprovement``); ``qLogExpectedImprovement`` for q > 1.
 - ``"qlb"``, ``"qei"``, ``"qlogei"``: the Monte-Carlo versions for any q.
-- With ``composite="max"`` (the objective is the largest of several modelled outputs,
+- With ``composite=True`` (the objective is the largest of several modelled outputs,
   Astudillo & Frazier, "Bayesian Optimization of Composite Functions", ICML 2019), ``lb``,
   ``ei`` and ``logei`` take their Monte-Carlo forms on the max of the outputs' samples
   (registered with ``composite=True``); a factory of one's own uses ``context.mc_objective``.
@@ -70,7 +70,7 @@ class AcquisitionContext:
         seed: Seed for this iteration's Monte-Carlo samplers (derived from the run seed
             and the iteration, so a resumed run draws the same samples).
         composite: The objective is the largest of the model's outputs (``minimize(...,
-            composite="max")``): ``model`` has one output per part, ``train_y`` and
+            composite=True)``): ``model`` has one output per part, ``train_y`` and
             ``best_f`` are of the objective itself. Only Monte-Carlo acquisitions can take
             the max of several outputs; :attr:`mc_objective` is the one to use.
 
@@ -107,7 +107,7 @@ class Capabilities:
     Attributes:
         joint_batch: It scores a batch of q > 1 points jointly (``context.q``); without it a
             batch of q > 1 needs the Kriging believer (``batch_strategy="believer"``).
-        composite: It takes ``composite="max"`` (a Monte-Carlo form on
+        composite: It takes ``composite=True`` (a Monte-Carlo form on
             ``context.mc_objective``, the max of the modelled outputs).
 
     """
@@ -159,7 +159,7 @@ def register_acquisition(
             one included). Without it, a name that is taken is an error, so that two
             modules choosing the same name cannot silently change each other's runs.
         joint_batch: It scores q > 1 points jointly (:class:`Capabilities`).
-        composite: It takes ``composite="max"`` (:class:`Capabilities`).
+        composite: It takes ``composite=True`` (:class:`Capabilities`).
 
     Returns:
         The factory (so the decorator leaves the function usable), or the decorator.
@@ -213,7 +213,7 @@ def acquisition_misfit(
 
 
 def composite_acquisitions() -> list[str]:
-    """Registered names that take ``composite="max"``, sorted."""
+    """Registered names that take ``composite=True``, sorted."""
     return sorted(n for n, (_, can) in _REGISTRY.items() if can.composite)
 
 
@@ -365,7 +365,7 @@ def thompson_sampling(context: AcquisitionContext) -> AcquisitionFunction:
             "acquisition 'ts' takes one point at a time; for q > 1 set batch_strategy = 'believer'"
         )
     if context.composite:
-        raise ValueError("acquisition 'ts' draws one output; it does not take composite='max'")
+        raise ValueError("acquisition 'ts' draws one output; it does not take composite=True")
     return PathwiseThompsonSampling(context.model, objective=GenericMCObjective(_negate))
 
 

@@ -347,7 +347,7 @@ class _IndependentMoments(Posterior):
 class CachedMomentsList(_StandIn):
     """:class:`CachedMoments` of each GP of a ``ModelListGP``: the outputs at one point.
 
-    A composite objective's acquisition (``minimize(..., composite="max")``) samples every
+    A composite objective's acquisition (``minimize(..., composite=True)``) samples every
     output at each candidate; BoTorch's ``ModelListGP`` forms each output's posterior through
     GPyTorch, which in a GA costs about 40 times the objective's own acquisition. At one point
     per batch the outputs are independent normals of their marginal moments

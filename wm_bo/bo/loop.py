@@ -28,7 +28,7 @@ acquisition (analytic EI for ``"ei"``) of the GP conditioned on the points befor
 predicted mean, with the hyperparameters kept; cheaper per point than a Monte-Carlo batch, so a
 batch spends less time in BO overhead while the workers wait (``experiments/bench_parallel.py``).
 
-Composite objectives (``composite="max"``): ``f`` returns ``n x m`` outputs and the
+Composite objectives (``composite=True``): ``f`` returns ``n x m`` outputs and the
 objective is the largest of them (a maximum over parts, as a peak over time windows is).
 Astudillo and Frazier, "Bayesian Optimization of Composite Functions" (ICML 2019): a GP per
 output, each smooth where the max has a kink (where two parts are equal, and one GP of the
@@ -72,21 +72,19 @@ from wm_bo.bo.acquisition import (
 from wm_bo.bo.fast_posterior import CachedMoments
 from wm_bo.bo.ga import GAOptions, optimize_acqf_ga
 from wm_bo.bo.initial import latin_hypercube
+from wm_bo.bo.settings import (
+    RENAMED,
+    BatchStrategy,
+    BOSettings,
+    FailurePolicy,
+    Optimizer,
+    OptimizerName,
+)
 from wm_bo.bo.surrogate import FittedGP, GPHyperparameters, GPOptions, fit_gp
+from wm_bo.bo.trust_region import TrustRegion
 
 Phase = Literal["given", "initial", "infill"]
-FailurePolicy = Literal["worst", "exclude"]
-AcqOptimizer = Callable[..., tuple[Tensor, Tensor]]
-"""``optimizer(acq_function, bounds, q, *, seed) -> (q x d candidates, values)``, the
-signature of :func:`~wm_bo.bo.ga.optimize_acqf_ga` (and of ``optimize_acqf`` up to ``seed``)."""
-BatchStrategy = Literal["mc", "believer"]
-"""How an infill batch of ``q > 1`` points is chosen (module docstring, "Batches")."""
-OptimizerName = Literal["ga", "lbfgsb"]
-"""The built-in acquisition optimisers, by name."""
-Optimizer = OptimizerName | AcqOptimizer
 Callback = Callable[["EvaluationRecord"], bool | None]
-Composite = Literal["max"]
-"""How ``f``'s outputs make the objective (module docstring, "Composite objectives")."""
 
 INFEASIBLE_VALUE = -1e12
 """Acquisition value where ``failure_policy="exclude"`` predicts failure: below any real
@@ -227,7 +225,7 @@ def training_data(X: Tensor, y: Tensor, policy: FailurePolicy = "worst") -> tupl
 
 
 def _evaluate(
-    f: Callable[[Tensor], Any], X: Tensor, dtype: torch.dtype, composite: Composite | None = None
+    f: Callable[[Tensor], Any], X: Tensor, dtype: torch.dtype, composite: bool = False
 ) -> tuple[Tensor, Tensor | None, float]:
     """``f`` at ``X`` (float64), called in ``dtype``; values as ``dtype`` holds them, float64.
 
@@ -239,14 +237,14 @@ def _evaluate(
     seconds = time.perf_counter() - start
     out = torch.as_tensor(values, dtype=X.dtype, device=X.device).detach()
     n = X.shape[0]
-    if composite is None:
+    if not composite:
         y = out.reshape(-1)
         if y.numel() != n:
             raise ValueError(f"f returned {y.numel()} values for {n} points")
         return y.to(dtype).to(X.dtype), None, seconds
     if out.ndim != 2 or out.shape[0] != n or out.shape[1] < 1:
         raise ValueError(
-            f"with composite={composite!r}, f must return {n} x m outputs, got {tuple(out.shape)}"
+            f"with composite=True, f must return {n} x m outputs, got {tuple(out.shape)}"
         )
     Y = out.to(dtype).to(X.dtype)
     return composite_value(Y), Y, seconds
@@ -269,112 +267,6 @@ def _options(cls: type, options: Any) -> Any:
 def _held(t: Tensor, dtype: torch.dtype) -> Tensor:
     """Float64 values as ``dtype`` holds them (no change for float64)."""
     return t.to(dtype).to(torch.float64)
-
-
-@dataclass(frozen=True)
-class TrustRegion:
-    """TuRBO-1's trust region: the acquisition is maximised in a box around the best point.
-
-    From Eriksson et al., "Scalable Global Optimization via Local Bayesian Optimization"
-    (NeurIPS 2019), as BoTorch's TuRBO tutorial writes it: a box centred at the incumbent, of
-    side ``length`` in the unit cube shared out by the GP's ARD lengthscales (their geometric
-    mean is 1), doubled after ``success_tolerance`` improving batches in a row, halved after
-    ``failure_tolerance`` batches without one, and reset to ``length_init`` once below
-    ``length_min`` (the data are kept; TuRBO's restart draws a new design instead). The GP is
-    still fitted to all the data. The length is a function of the values so far alone
-    (:meth:`length`), so a resumed run finds the same box. With ``global_every``, every
-    ``global_every``-th infill batch is maximised over the whole box instead (not TuRBO's: a
-    way out of the incumbent's basin); its result counts towards the length like any other.
-
-    Attributes:
-        length_init: Side length after the initial design (unit cube).
-        length_min: Below this the length is reset.
-        length_max: Upper limit of the length.
-        success_tolerance: Improving batches in a row that double the length.
-        failure_tolerance: Batches in a row without improvement that halve it; None:
-            ``ceil(max(4 / q, d / q))``, the tutorial's.
-        global_every: Maximise every ``global_every``-th infill batch (the 1st is batch 1)
-            over the whole box; None: never.
-
-    """
-
-    length_init: float = 0.8
-    length_min: float = 0.5**7
-    length_max: float = 1.6
-    success_tolerance: int = 3
-    failure_tolerance: int | None = None
-    global_every: int | None = None
-
-    def __post_init__(self) -> None:
-        if not 0 < self.length_min <= self.length_init <= self.length_max:
-            raise ValueError("trust region lengths must satisfy 0 < min <= init <= max")
-        if self.success_tolerance < 1 or (
-            self.failure_tolerance is not None and self.failure_tolerance < 1
-        ):
-            raise ValueError("trust region tolerances must be >= 1")
-        if self.global_every is not None and self.global_every < 2:
-            raise ValueError("trust region global_every must be >= 2 (or None)")
-
-    def is_global(self, batch: int) -> bool:
-        """Whether infill batch ``batch`` (0-based) searches the whole box."""
-        return self.global_every is not None and (batch + 1) % self.global_every == 0
-
-    def length(self, y: Tensor, n_init: int, q: int, d: int) -> float:
-        """The side length for the next batch, replayed over the batches after ``n_init``.
-
-        Args:
-            y: Every value so far (non-finite for failures), in order.
-            n_init: Where the infill batches start.
-            q: Points per batch.
-            d: Dimension.
-
-        """
-        failure_tolerance = self.failure_tolerance or math.ceil(max(4.0 / q, d / q))
-        length, successes, failures = self.length_init, 0, 0
-        finite = torch.where(torch.isfinite(y), y, torch.full_like(y, math.inf))
-        best = float(finite[:n_init].min()) if n_init > 0 else math.inf
-        for start in range(n_init, y.numel(), q):
-            batch = float(finite[start : start + q].min())
-            # (inf - inf is NaN: the first finite batch after only failures is a success.)
-            first_finite = math.isinf(best) and math.isfinite(batch)
-            if first_finite or batch < best - 1e-3 * abs(best):
-                successes, failures = successes + 1, 0
-            else:
-                successes, failures = 0, failures + 1
-            best = min(best, batch)
-            if successes == self.success_tolerance:
-                length, successes = min(2.0 * length, self.length_max), 0
-            elif failures == failure_tolerance:
-                length, failures = length / 2.0, 0
-            if length < self.length_min:
-                length = self.length_init
-        return length
-
-    def box(
-        self, X: Tensor, y: Tensor, bounds: Tensor, lengthscales: Tensor, length: float
-    ) -> Tensor:
-        """``2 x d`` box of side ``length`` (unit cube) around the best point, clipped.
-
-        Args:
-            X: ``n x d`` points (units of ``bounds``).
-            y: ``n`` values; the best finite one is the centre.
-            bounds: ``2 x d`` search box.
-            lengthscales: ``d`` ARD lengthscales of the GP (unit cube).
-            length: The side length.
-
-        """
-        lower, width = bounds[0], bounds[1] - bounds[0]
-        finite = torch.where(torch.isfinite(y), y, torch.full_like(y, math.inf))
-        centre = (X[int(torch.argmin(finite))] - lower) / width
-        weights = lengthscales / lengthscales.mean()
-        weights = weights / weights.prod().pow(1.0 / weights.numel())
-        unit = torch.stack(
-            [
-                (centre - weights * length / 2).clamp(0, 1),
-                (centre + weights * length / 2).clamp(0, 1),
-            ]
-        )
-        return lower + width * unit
 
 
 @dataclass(frozen=True)
@@ -402,28 +294,21 @@ class MinimizeInputs:
 
     f: Callable[[Tensor], Any]
     bounds: Tensor
-    n_init: int
-    n_iter: int
-    acquisition: str | AcquisitionFactory = "ei"
-    q: int = 1
+    settings: BOSettings
     seed: int = 0
-    acq_options: dict[str, Any] | None = None
-    ga_options: GAOptions | Mapping[str, Any] | None = None
-    gp_options: GPOptions | Mapping[str, Any] | None = None
     callback: Callback | None = None
     X_init: Tensor | None = None
     y_init: Tensor | None = None
     hyperparameters_init: Sequence[GPHyperparameters | None] | None = None
-    failure_policy: FailurePolicy = "worst"
-    optimizer: Optimizer = "ga"
-    trust_region: TrustRegion | None = None
-    batch_strategy: BatchStrategy = "mc"
-    composite: Composite | None = None
 
     def __post_init__(self) -> None:
         box = self.box
         if box.ndim != 2 or box.shape[0] != 2 or not (box[1] > box[0]).all():
             raise ValueError("bounds must be a 2 x d tensor with upper > lower in every column")
+        if self.settings.initial_design not in ("lhs", "centre"):
+            raise ValueError(
+                f"initial_design must be 'lhs' or 'centre', got {self.settings.initial_design!r}"
+            )
         if self.n_init < 0 or self.n_iter < 0 or self.q < 1 or self.seed < 0:
             raise ValueError("n_init and n_iter must be >= 0, q >= 1 and seed >= 0")
         if self.failure_policy not in get_args(FailurePolicy):
@@ -434,13 +319,12 @@ class MinimizeInputs:
             raise ValueError(
                 f"batch_strategy must be 'mc' or 'believer', got {self.batch_strategy!r}"
             )
-        if self.composite is not None:
-            self._check_composite()
+        self._check_composite()
         misfit = acquisition_misfit(
             self.acquisition,
             q=self.q,
             believer=self.batch_strategy == "believer",
-            composite=self.composite is not None,
+            composite=self.composite,
         )
         if misfit == "joint_batch":
             raise ValueError(
@@ -449,7 +333,7 @@ class MinimizeInputs:
             )
         if misfit == "composite":
             raise ValueError(
-                f"acquisition {self.acquisition!r} has no Monte-Carlo form for composite='max'; "
+                f"acquisition {self.acquisition!r} has no Monte-Carlo form for composite=True; "
                 f"allowed: {', '.join(composite_acquisitions())} or a factory"
             )
         if not (callable(self.optimizer) or self.optimizer in get_args(OptimizerName)):
@@ -466,7 +350,7 @@ class MinimizeInputs:
             if self.hyperparameters_init is not None:
                 raise ValueError("hyperparameters_init needs y_init (evaluated points)")
             return
-        if self.composite is not None and (
+        if self.composite and (
             self.Y_given is None or self.Y_given.ndim != 2 or self.Y_given.shape[0] != X.shape[0]
         ):
             raise ValueError("with composite, y_init must be k x m: the outputs of X_init's rows")
@@ -474,15 +358,15 @@ class MinimizeInputs:
             raise ValueError("y_init must have one value per row of X_init")
         if len(self.hyper_given) != X.shape[0]:
             raise ValueError("hyperparameters_init must have one entry per row of X_init")
-        given = self.Y_given if self.composite is not None else self.y_given
+        given = self.Y_given if self.composite else self.y_given
         if self.gp.log_outcome and given is not None:
             _log_of(given)  # raises for a value <= 0 now, before anything is evaluated
 
     def _check_composite(self) -> None:
-        if self.composite not in get_args(Composite):
-            raise ValueError(f"composite must be 'max' or None, got {self.composite!r}")
-        if self.batch_strategy == "believer":
-            raise ValueError("composite='max' takes batch_strategy='mc' (the believer is one GP's)")
+        if not isinstance(self.settings.composite, bool):
+            raise ValueError(f"composite must be True or False, got {self.settings.composite!r}")
+        if self.settings.composite and self.batch_strategy == "believer":
+            raise ValueError("composite=True takes batch_strategy='mc' (the believer is one GP's)")
 
     @cached_property
     def dtype(self) -> torch.dtype:
@@ -498,12 +382,54 @@ class MinimizeInputs:
     @cached_property
     def ga(self) -> GAOptions:
         """The GA options as ``GAOptions``."""
-        return _options(GAOptions, self.ga_options)
+        return _options(GAOptions, self.settings.ga)
 
     @cached_property
     def gp(self) -> GPOptions:
         """The GP options as ``GPOptions``."""
-        return _options(GPOptions, self.gp_options)
+        return _options(GPOptions, self.settings.gp)
+
+    @property
+    def n_init(self) -> int:  # noqa: D102 - the settings' fields, as the loop reads them
+        return self.settings.n_init
+
+    @property
+    def n_iter(self) -> int:  # noqa: D102
+        return self.settings.n_iter
+
+    @property
+    def acquisition(self) -> str | AcquisitionFactory:  # noqa: D102
+        return self.settings.acquisition
+
+    @property
+    def acquisition_options(self) -> dict[str, Any]:  # noqa: D102
+        return dict(self.settings.acquisition_options)
+
+    @property
+    def q(self) -> int:  # noqa: D102
+        return self.settings.q
+
+    @property
+    def failure_policy(self) -> FailurePolicy:  # noqa: D102
+        return self.settings.failure_policy
+
+    @property
+    def optimizer(self) -> Optimizer:  # noqa: D102
+        return self.settings.optimizer
+
+    @property
+    def batch_strategy(self) -> BatchStrategy:  # noqa: D102
+        return self.settings.batch_strategy
+
+    @cached_property
+    def trust_region(self) -> TrustRegion | None:
+        """The search region's trust region, or None for the whole box."""
+        return self.settings.region
+
+    @property
+    def composite(self) -> bool:
+        """Whether ``f`` returns outputs whose max is the objective."""
+        return self.settings.composite
 
     @cached_property
     def acq_name(self) -> str:
@@ -515,14 +441,16 @@ class MinimizeInputs:
     def X_given(self) -> Tensor | None:
         """``k x d`` float64 ``X_init`` as ``dtype`` holds it, on the box's device."""
         if self.X_init is None:
-            return None
+            if self.settings.initial_design != "centre" or self.n_init == 0:
+                return None
+            return _held(self.box.mean(dim=0, keepdim=True), self.dtype)  # evaluated first
         X = torch.as_tensor(self.X_init, dtype=torch.float64, device=self.box.device)
         return _held(X.reshape(-1, self.box.shape[-1]), self.dtype)
 
     @cached_property
     def Y_given(self) -> Tensor | None:
         """With ``composite``, ``k x m`` float64 ``y_init`` as ``dtype`` holds it; else None."""
-        if self.X_init is None or self.y_init is None or self.composite is None:
+        if self.X_init is None or self.y_init is None or not self.composite:
             return None
         Y = torch.as_tensor(self.y_init, dtype=torch.float64, device=self.box.device)
         return _held(Y, self.dtype)
@@ -535,7 +463,7 @@ class MinimizeInputs:
         """
         if self.X_init is None or self.y_init is None:
             return None
-        if self.composite is not None:
+        if self.composite:
             Y = self.Y_given
             return None if Y is None or Y.ndim != 2 else composite_value(Y)
         y = torch.as_tensor(self.y_init, dtype=torch.float64, device=self.box.device)
@@ -717,7 +645,11 @@ def _propose(
     # A believer batch asks the q = 1 acquisition for every point, the last short batch too.
     believer = inputs.batch_strategy == "believer"
     # Built before the failure model is fitted, as always (the order of the random draws).
-    joint = None if believer else build_acquisition(inputs.acquisition, context, inputs.acq_options)
+    joint = (
+        None
+        if believer
+        else build_acquisition(inputs.acquisition, context, inputs.acquisition_options)
+    )
     failed = ~torch.isfinite(y)
     feasible: CachedMoments | None = None
     if inputs.failure_policy == "exclude" and failed.any():
@@ -734,7 +666,7 @@ def _propose(
         acq = (
             built
             if built is not None
-            else build_acquisition(inputs.acquisition, ctx, inputs.acq_options)
+            else build_acquisition(inputs.acquisition, ctx, inputs.acquisition_options)
         )
         return acq if feasible is None else _PredictedFeasible(acq, feasible)
 
@@ -863,14 +795,6 @@ def _believer(
     return torch.cat(points), torch.stack(values)
 
 
-def _trust_region(value: TrustRegion | Mapping[str, Any] | bool | None) -> TrustRegion | None:
-    if value is True:
-        return TrustRegion()
-    if isinstance(value, Mapping):
-        return TrustRegion(**value)
-    return value or None
-
-
 def _maximize(
     inputs: MinimizeInputs,
     acq: AcquisitionFunction,
@@ -928,7 +852,7 @@ def _infill(inputs: MinimizeInputs, recorder: _Recorder) -> None:
     n = min(inputs.q, total - start)
     iteration_seed = derive_seed(inputs.seed, 1, batch)
     # A composite's fits start cold (module docstring): the records hold one output's GP.
-    warm = inputs.gp.warm_starts and inputs.composite is None
+    warm = inputs.gp.warm_starts and not inputs.composite
     gp_start = _warm_start(recorder.run.history, start) if warm else None
     region = inputs.trust_region
     length = (
@@ -983,24 +907,14 @@ def _run(inputs: MinimizeInputs) -> BOResult:
 def minimize(
     f: Callable[[Tensor], Any],
     bounds: Tensor,
+    settings: BOSettings | None = None,
     *,
-    n_init: int,
-    n_iter: int,
-    acquisition: str | AcquisitionFactory = "ei",
-    q: int = 1,
     seed: int = 0,
-    acq_options: dict[str, Any] | None = None,
-    ga_options: GAOptions | Mapping[str, Any] | None = None,
-    gp_options: GPOptions | Mapping[str, Any] | None = None,
     callback: Callback | None = None,
     X_init: Tensor | None = None,
     y_init: Tensor | None = None,
     hyperparameters_init: Sequence[GPHyperparameters | None] | None = None,
-    failure_policy: FailurePolicy = "worst",
-    optimizer: Optimizer = "ga",
-    trust_region: TrustRegion | Mapping[str, Any] | bool | None = None,
-    batch_strategy: BatchStrategy = "mc",
-    composite: Composite | None = None,
+    **fields: Any,
 ) -> BOResult:
     r"""Minimise a black-box function on a box by Bayesian optimisation.
 
@@ -1018,16 +932,9 @@ def minimize(
             the result; the GP and the acquisition work in float64 on its device, on the
             points and values as that dtype holds them (so a float32 run resumes exactly
             from its float32 result).
-        n_init: Size of the initial design.
-        n_iter: Number of infill evaluations (points, not batches).
-        acquisition: A registered name (``"ei"``, ``"logei"``, ``"lb"``, ``"qei"``,
-            ``"qlogei"``, ``"qlb"`` or one added with ``register_acquisition``),
-            ``"module:attribute"``, or a factory.
-        q: Points per infill batch (the last batch may be smaller).
+        settings: What the loop does (:class:`~wm_bo.bo.settings.BOSettings`); the keyword
+            ``fields`` build one, or change the given one.
         seed: Non-negative run seed; the same seed and data give the same history.
-        acq_options: Keyword options for the acquisition factory (``{"A": 2.0}`` for LB).
-        ga_options: GA options (a ``GAOptions`` or a dict of its fields).
-        gp_options: GP options (a ``GPOptions`` or a dict of its fields).
         callback: Called with each new record as it is appended; returning False or raising
             ``StopIteration`` stops the run once the current batch has been recorded.
         X_init: ``k x d`` points to start from: with ``y_init``, evaluations already made
@@ -1040,20 +947,22 @@ def minimize(
             initial points). The first fit warm-starts from the last of them, as the
             uninterrupted run did, so that a resume is exact; without them the first fit
             after the given points starts cold.
-        failure_policy: ``"worst"`` or ``"exclude"``; see the module docstring.
-        optimizer: ``"ga"`` (ours, the paper's choice), ``"lbfgsb"`` (``optimize_acqf``
-            with 20 restarts from 1024 raw samples), or a callable
-            ``optimizer(acq_function, bounds, q, *, seed) -> (candidates, values)``
-            returning ``q x d`` points (clamped to ``bounds``); see ``docs/extending.md``.
-        trust_region: Maximise the acquisition in a TuRBO-1 trust region around the best
-            point instead of the whole box: a :class:`TrustRegion`, a dict of its fields, or
-            True for its defaults.
-        batch_strategy: For ``q > 1``: ``"mc"``, the acquisition's Monte-Carlo batch form,
-            or ``"believer"``, the Kriging believer (module docstring, "Batches").
-        composite: ``"max"``: ``f`` returns ``n x m`` outputs (non-finite for a failed
-            point) and the objective is their max per point; a GP per output, the
-            acquisition on the max of their samples (module docstring, "Composite
-            objectives"). ``y_init`` is then ``k x m``. None: ``f`` returns the objective.
+        **fields: :class:`~wm_bo.bo.settings.BOSettings` fields: ``n_init``, ``n_iter``
+            (required without ``settings``), ``acquisition`` (a registered name such as
+            ``"ei"``, ``"logei"``, ``"lb"``, ``"qlogei"``, ``"module:attribute"`` or a
+            factory), ``acquisition_options`` (``{"A": 2.0}`` for LB), ``q``,
+            ``initial_design`` (``"centre"``: the box centre first), ``failure_policy``
+            (``"worst"`` or ``"exclude"``; module docstring), ``optimizer`` (``"ga"``, ours,
+            the paper's choice; ``"lbfgsb"``, ``optimize_acqf`` with 20 restarts from 1024
+            raw samples; or a callable ``optimizer(acq_function, bounds, q, *, seed) ->
+            (candidates, values)``, see ``docs/extending.md``), ``trust_region`` (a TuRBO-1
+            trust region around the best point instead of the whole box: True, a
+            :class:`~wm_bo.bo.trust_region.TrustRegion` or a dict of its fields),
+            ``batch_strategy`` (``"mc"`` or ``"believer"``, module docstring "Batches"),
+            ``composite`` (True: ``f`` returns ``n x m`` outputs, non-finite for a failed
+            point, the objective is their max per point and ``y_init`` is ``k x m``; module
+            docstring, "Composite objectives"), ``ga`` and ``gp`` (``GAOptions`` and
+            ``GPOptions``, or dicts of their fields).
 
     Returns:
         The evaluations and their history, in the dtype and on the device of ``bounds``.
@@ -1063,25 +972,21 @@ def minimize(
             anything is evaluated.
 
     """
+    renamed = [f"{old} is now {RENAMED[old]}" for old in fields if old in RENAMED]
+    if renamed:
+        raise TypeError(f"minimize() got an old keyword argument: {'; '.join(renamed)}")
+    if settings is None:
+        settings = BOSettings(**fields)
+    elif fields:
+        settings = settings.replace(**fields)
     inputs = MinimizeInputs(
         f,
         bounds,
-        n_init=n_init,
-        n_iter=n_iter,
-        acquisition=acquisition,
-        q=q,
+        settings,
         seed=seed,
-        acq_options=acq_options,
-        ga_options=ga_options,
-        gp_options=gp_options,
         callback=callback,
         X_init=X_init,
         y_init=y_init,
         hyperparameters_init=hyperparameters_init,
-        failure_policy=failure_policy,
-        optimizer=optimizer,
-        trust_region=_trust_region(trust_region),
-        batch_strategy=batch_strategy,
-        composite=composite,
     )
     return _run(inputs)

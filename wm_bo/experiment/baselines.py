@@ -66,7 +66,7 @@ import itertools
 import logging
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import partial
 from importlib import metadata
 from typing import Any, Protocol
@@ -75,6 +75,7 @@ import numpy as np
 import torch
 
 from wm_bo.bo import GAOptions, derive_seed, ga_maximize, latin_hypercube, training_data
+from wm_bo.bo.settings import BOSettings
 
 
 class BudgetExhausted(Exception):
@@ -300,41 +301,28 @@ class Method:
         id: Stable id.
         description: One line for reports.
         run: The driver (None for wm-bo's methods, which run through ``minimize``).
-        acquisition: wm-bo's acquisition name (wm-bo methods only).
-        q: Points per wm-bo batch.
-        acq_options: Options of wm-bo's acquisition.
+        settings: wm-bo's methods: the :class:`~wm_bo.bo.settings.BOSettings` fields the
+            method sets (``acquisition``, its ``acquisition_options`` and ``q`` always; any
+            other field replaces the problem's own, GA and GP options merged into its);
+            None for any other method.
         package: The distribution a peer needs (``cma``, ``optuna``, ``ax-platform``).
         module: The module it is imported as.
         small_init: wm-bo only: start from :func:`small_init_size` LHS points instead of the
             problem's ``n_init``, at the same total budget.
         small_init_factor: With ``small_init``: this many times :func:`small_init_size`.
-        trust_region: wm-bo only: maximise the acquisition in a TuRBO-1 trust region; True
-            for ``wm_bo.bo.TrustRegion``'s defaults, or a mapping of its fields.
-        composite: wm-bo on the washer only: model the objective as the max of its window
-            peaks (``bo.composite``); a test function has no parts to model.
-        centre: wm-bo on test functions only: the box centre is the first point of the
-            initial design, the seeded LHS's points 2 .. n_init after it (Ax's default starts
-            at the centre; a washer run starts with its standard design instead).
-        gp_options: wm-bo only: ``GPOptions`` fields for every fit (e.g. ``winsorize``).
-        own_settings: wm-bo on a washer problem with the problem's own ``[bo]`` settings (a
-            run config's, as ``wm-bo optimize`` runs it) instead of the fields above.
+        own_settings: wm-bo with the problem's own settings (a run config's ``[bo]``, as
+            ``wm-bo optimize`` runs it; a test function's defaults) instead of ``settings``.
 
     """
 
     id: str
     description: str
     run: MethodFn | None = None
-    acquisition: str | None = None
-    q: int = 1
-    acq_options: Mapping[str, Any] = field(default_factory=dict)
+    settings: Mapping[str, Any] | None = None
     package: str | None = None
     module: str | None = None
     small_init: bool = False
     small_init_factor: int = 1
-    trust_region: bool | Mapping[str, Any] = False
-    composite: bool = False
-    centre: bool = False
-    gp_options: Mapping[str, Any] = field(default_factory=dict)
     own_settings: bool = False
 
     def initial_size(self, n_init: int, d: int, budget: int) -> int:
@@ -349,7 +337,24 @@ class Method:
     @property
     def is_wmbo(self) -> bool:
         """Whether this runs wm-bo's loop."""
-        return self.acquisition is not None or self.own_settings
+        return self.settings is not None or self.own_settings
+
+    @property
+    def acquisition(self) -> str | None:
+        """The acquisition a wm-bo method sets (None: a peer's, or the problem's own)."""
+        return None if self.settings is None else self.settings.get("acquisition", "ei")
+
+    @property
+    def q(self) -> int:
+        """Points per batch of a wm-bo method that sets its settings (1 otherwise)."""
+        return 1 if self.settings is None else int(self.settings.get("q", 1))
+
+    def bo_settings(self, own: BOSettings) -> BOSettings:
+        """The settings a wm-bo method runs on a problem whose own settings are ``own``."""
+        if self.settings is None:
+            return own
+        fields = {"acquisition": "ei", "acquisition_options": {}, "q": 1, **self.settings}
+        return own.replace(**fields)
 
     def missing(self) -> str | None:
         """A one-line note if the method's package is not installed, else None."""
@@ -360,26 +365,21 @@ class Method:
     def fingerprint(self) -> dict[str, Any]:
         """What a run depends on besides the problem and the seed (checked on resume)."""
         out: dict[str, Any] = {"id": self.id}
-        if self.is_wmbo:
-            out.update(acquisition=self.acquisition, q=self.q, acq_options=dict(self.acq_options))
-            if self.small_init:
-                out["small_init"] = True
-            if self.small_init_factor != 1:  # absent at 1, so that older runs still resume
+        if self.settings is not None:
+            fingerprint = BOSettings(1, 0, **self.settings).fingerprint()
+            out["settings"] = {k: v for k, v in fingerprint.items() if k not in _BUDGET}
+        if self.small_init:
+            out["small_init"] = True
+            if self.small_init_factor != 1:
                 out["small_init_factor"] = self.small_init_factor
-            if self.trust_region:
-                tr = self.trust_region
-                out["trust_region"] = dict(tr) if isinstance(tr, Mapping) else True
-            if self.composite:
-                out["composite"] = True
-            if self.centre:  # absent when off, as the fields above
-                out["centre"] = True
-            if self.gp_options:
-                out["gp_options"] = dict(self.gp_options)
-            if self.own_settings:
-                out["own_settings"] = True
+        if self.own_settings:
+            out["own_settings"] = True
         if self.package is not None:
             out["version"] = metadata.version(self.package)
         return out
+
+
+_BUDGET = ("n_init", "n_iter")
 
 
 def small_init_size(d: int) -> int:
@@ -391,8 +391,11 @@ def small_init_size(d: int) -> int:
     return max(5, d + 1)
 
 
-def _wmbo(acquisition: str, q: int = 1, **options: Any) -> dict[str, Any]:
-    return {"acquisition": acquisition, "q": q, "acq_options": options}
+def _wmbo(acquisition: str, q: int = 1, **fields: Any) -> dict[str, Any]:
+    options = {k: fields.pop(k) for k in list(fields) if k == "A"}
+    return {
+        "settings": {"acquisition": acquisition, "q": q, "acquisition_options": options, **fields}
+    }
 
 
 def _peer(package: str, module: str) -> dict[str, Any]:
@@ -416,52 +419,41 @@ METHODS: dict[str, Method] = {
         Method(
             "wmbo_logei_tr",
             "wm-bo, LogEI in a TuRBO-1 trust region after a small LHS",
-            **_wmbo("logei"),
+            **_wmbo("logei", trust_region=True),
             small_init=True,
-            trust_region=True,
         ),
         Method(
             "wmbo_logei_tr_2lhs",
             "wm-bo, LogEI in a TuRBO-1 trust region after twice the small LHS",
-            **_wmbo("logei"),
+            **_wmbo("logei", trust_region=True),
             small_init=True,
             small_init_factor=2,
-            trust_region=True,
         ),
         Method(
             "wmbo_logei_tr_2lhs_composite",
             "wm-bo, as wmbo_logei_tr_2lhs with a GP per 20 s window's X peak (bo.composite)",
-            **_wmbo("logei"),
+            **_wmbo("logei", trust_region=True, composite=True),
             small_init=True,
             small_init_factor=2,
-            trust_region=True,
-            composite=True,
         ),
         Method(
             "wmbo_lb_centre_wins",
             "wm-bo, LB (A = 2), the box centre first, the GP fitted to the objective "
             "winsorized at Tukey's fence (Ax's default's first point and outcome clipping)",
-            **_wmbo("lb", A=2.0),
-            centre=True,
-            gp_options={"winsorize": True},
+            **_wmbo("lb", A=2.0, initial_design="centre", gp={"winsorize": True}),
         ),
         Method(
             "wmbo_lb_centre_logy",
             "wm-bo, LB (A = 2), the box centre first, the GP fitted to log f "
             "(test functions with f > 0 only)",
-            **_wmbo("lb", A=2.0),
-            centre=True,
-            gp_options={"log_outcome": True},
+            **_wmbo("lb", A=2.0, initial_design="centre", gp={"log_outcome": True}),
         ),
         Method(
             "wmbo_logei_tr_centre_wins",
             "wm-bo, LogEI in a TuRBO-1 trust region after a small LHS, the box centre first, "
             "the GP fitted to the objective winsorized at Tukey's fence",
-            **_wmbo("logei"),
+            **_wmbo("logei", trust_region=True, initial_design="centre", gp={"winsorize": True}),
             small_init=True,
-            trust_region=True,
-            centre=True,
-            gp_options={"winsorize": True},
         ),
         Method(
             "wmbo_config",

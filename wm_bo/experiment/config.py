@@ -62,12 +62,10 @@ through the LHS", and the standard design appears only as iteration 0 of its tra
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
-import inspect
-import math
 import re
 import sys
-import types
 import typing
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -81,15 +79,14 @@ if sys.version_info >= (3, 11):
 else:  # Python 3.10: the same parser, from PyPI
     import tomli as tomllib
 
-from wm_bo.bo import (
-    GAOptions,
-    GPOptions,
-    TrustRegion,
-    available_acquisitions,
-    get_acquisition,
+from wm_bo.bo import validation
+from wm_bo.bo.settings import (
+    SETTINGS_SCHEMA,
+    BOSettings,
+    settings_from_table,
 )
-from wm_bo.bo.acquisition import acquisition_misfit, composite_acquisitions
-from wm_bo.bo.loop import BatchStrategy, FailurePolicy, OptimizerName
+from wm_bo.bo.settings import check_budget as _check_budget
+from wm_bo.bo.validation import SettingsError, matches
 from wm_bo.design_space import DV_BY_NAME, DV_NAMES, DesignError, DesignSpace
 from wm_bo.errors import UserInputError
 from wm_bo.evaluators import EVALUATOR_KINDS, check_workers
@@ -101,25 +98,6 @@ from wm_bo.washer.simulate import X_PEAK_WINDOWS, SimulationSettings
 
 class ConfigError(UserInputError):
     """An invalid config; the message names the file, the key and what is allowed."""
-
-
-@dataclass(frozen=True)
-class BOConfig:
-    """The optimiser's settings (arguments of :func:`wm_bo.bo.minimize`)."""
-
-    n_init: int
-    n_iter: int
-    acquisition: str = "ei"
-    q: int = 1
-    include_standard: bool = False
-    failure_policy: FailurePolicy = "worst"
-    optimizer: OptimizerName = "ga"
-    trust_region: bool | dict[str, Any] = False
-    batch_strategy: BatchStrategy = "mc"
-    composite: bool = False
-    acquisition_options: dict[str, Any] = field(default_factory=dict)
-    ga: dict[str, Any] = field(default_factory=dict)
-    gp: dict[str, Any] = field(default_factory=dict)
 
 
 def _settings_fields(cls: type) -> dict[str, Any]:
@@ -181,19 +159,6 @@ class EvaluatorConfig:
     timeout_s: float = 0.0
 
 
-MAX_EVALUATIONS = 10_000
-"""Largest ``bo.n_init`` and ``bo.n_iter`` (and a study problem's): an exact GP on 10 000 points
-holds a 10^4 x 10^4 kernel matrix (0.8 GB of float64) and takes minutes a fit, so a larger
-budget would not end; 10^10 LHS points would fail only after the run's config and header were
-written (numpy's out-of-memory error)."""
-MAX_BATCH = 1_000
-"""Largest ``bo.q``: every point of a batch is one more input of a joint acquisition."""
-MAX_MC_SAMPLES = 2**16
-"""Most Monte-Carlo samples an acquisition may take (``bo.acquisition_options.mc_samples``)."""
-PAPER_NU = 2.5
-"""The Matérn smoothness of the paper's kernel, which every run made before ``GPOptions.nu``
-used: a run config at it leaves ``nu`` out of its result fields."""
-
 _ADDRESS = re.compile(r"((tcp|tls|ucx|ws|wss)://)?(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+)(:\d{1,5})?")
 
 
@@ -224,7 +189,9 @@ class ExperimentConfig:
         seed: Run seed.
         dvs: The varied DVs, in column order.
         fixed: Values of DVs that are not varied (the rest are nominal).
-        bo: Optimiser settings.
+        bo: Optimiser settings (the ``[bo]`` table but ``include_standard``).
+        include_standard: Whether the standard design, evaluated first, trains the GP
+            (``bo.include_standard``).
         simulation: Simulation settings.
         model: Overrides of :class:`WasherParameters` fields.
         evaluator: Where the simulations run.
@@ -234,8 +201,9 @@ class ExperimentConfig:
     """
 
     name: str
-    bo: BOConfig
+    bo: BOSettings
     dvs: tuple[str, ...]
+    include_standard: bool = False
     description: str = ""
     seed: int = 0
     fixed: dict[str, float] = field(default_factory=dict)
@@ -271,20 +239,15 @@ class ExperimentConfig:
         return dataclasses.replace(self, seed=seed)
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready form (``summary.json``, ``config.json`` of a run)."""
-        d = dataclasses.asdict(self)
+        """JSON-ready form, every setting written out (``summary.json`` of a run)."""
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        d["bo"] = {**self.bo.to_table(), "include_standard": d.pop("include_standard")}
         d["dvs"] = list(self.dvs)
         d["simulation"] = dict(self.simulation.values)
+        d["evaluator"] = dataclasses.asdict(self.evaluator)
         d["imports"] = list(self.imports)
-        if not self.imports:  # written only when given: a run's config.json as it was before
+        if not self.imports:  # written only when given, as summaries before it were
             del d["imports"]
-        # Written only when not the default: runs made before the options existed still match.
-        if not self.bo.trust_region:
-            del d["bo"]["trust_region"]
-        if self.bo.batch_strategy == "mc":
-            del d["bo"]["batch_strategy"]
-        if not self.bo.composite:
-            del d["bo"]["composite"]
         return d
 
     @property
@@ -297,119 +260,67 @@ class ExperimentConfig:
         return X_PEAK_WINDOWS if self.bo.composite else 0
 
     def result_fields(self) -> dict[str, Any]:
-        """The settings a history depends on (everything but names, imports and the evaluator).
+        """The run's fingerprint: what its history depends on (``config.json``).
 
-        GA and GP options are written out in full, defaults included, so that a run made
-        under other library defaults is not resumed (or reused) as if it were this one; the
-        GP options added later (``input_warping``, ``log_outcome``, ``winsorize`` when off,
-        ``nu`` at the paper's 2.5) are left out, as the runs made before them have them.
+        The settings that differ from the defaults of :data:`SETTINGS_SCHEMA`, with the
+        schema's version: names, imports and the evaluator change no result and are left
+        out. A ``config.json`` written under an older schema is read through
+        :func:`wm_bo.experiment.fingerprints.migrate`.
         """
-        d = self.to_dict()
-        for key in ("name", "description", "evaluator"):
-            d.pop(key)
-        d.pop("imports", None)  # where the code comes from, not what it does
-        ga, gp = GAOptions(**self.bo.ga), GPOptions(**self.bo.gp)
-        # Defaults that depend on other options are written as what the run does.
-        d["bo"]["ga"] = {
-            **dataclasses.asdict(ga),
-            "max_stall_generations": ga.stall_window(polished=ga.polish),
+        bo = self.bo.fingerprint()
+        if self.include_standard:
+            bo["include_standard"] = True
+        defaults = SimulationConfig.defaults()
+        simulation = {k: v for k, v in self.simulation.values.items() if v != defaults[k]}
+        return {
+            "schema": SETTINGS_SCHEMA,
+            "bo": bo,
+            "dvs": list(self.dvs),
+            "seed": self.seed,
+            "fixed": dict(self.fixed),
+            "simulation": simulation,
+            "model": dict(self.model),
         }
-        d["bo"]["gp"] = {**dataclasses.asdict(gp), "warm_start": gp.warm_starts}
-        for opt_in in ("input_warping", "log_outcome", "winsorize"):
-            if not getattr(gp, opt_in):  # absent when off, so that older runs still match
-                del d["bo"]["gp"][opt_in]
-        # Likewise absent at the paper's Matérn-5/2, what every run before the option had,
-        # whatever the default may become.
-        if gp.nu == PAPER_NU:
-            del d["bo"]["gp"]["nu"]
-        return d
 
 
 # --- validation ------------------------------------------------------------------------------
 
 
-def _type_name(hint: Any) -> str:
-    if typing.get_origin(hint) is typing.Literal:
-        return "one of " + ", ".join(repr(a) for a in typing.get_args(hint))
-    if typing.get_origin(hint) in (typing.Union, types.UnionType):
-        return " or ".join(_type_name(a) for a in typing.get_args(hint) if a is not type(None))
-    return {int: "an integer", float: "a number", bool: "true or false", str: "a string"}.get(
-        hint, getattr(hint, "__name__", str(hint))
-    )
-
-
-def _matches(value: Any, hint: Any) -> bool:
-    """Whether a TOML value fits a type hint (an int is a float, a bool is not an int)."""
-    origin = typing.get_origin(hint)
-    if origin is typing.Literal:
-        return value in typing.get_args(hint)
-    if origin in (typing.Union, types.UnionType):
-        return any(_matches(value, a) for a in typing.get_args(hint) if a is not type(None))
-    if hint is float:
-        return isinstance(value, int | float) and not isinstance(value, bool)
-    if hint is int:
-        return isinstance(value, int) and not isinstance(value, bool)
-    if hint is Any:  # an option the factory did not annotate: any TOML value
-        return True
-    return isinstance(value, hint)
-
-
 def typed_table(table: Any, hints: Mapping[str, Any], where: str) -> dict[str, Any]:
-    """Check a table's keys against ``hints`` and its values against their types.
-
-    Raises:
-        ConfigError: naming the first unknown key (and the known ones) or mistyped value.
-
-    """
-    if not isinstance(table, Mapping):
-        raise ConfigError(f"{where} must be a table")
-    out: dict[str, Any] = {}
-    for key, value in table.items():
-        if key not in hints:
-            raise ConfigError(
-                f"{where}.{key} is not a known key; allowed: {', '.join(sorted(hints))}"
-            )
-        if not _matches(value, hints[key]):
-            # A string outside a Literal's values is the right type, just not a known value.
-            choices = typing.get_origin(hints[key]) is typing.Literal
-            problem = "is not known" if choices and isinstance(value, str) else "has the wrong type"
-            raise ConfigError(
-                f"{where}.{key} = {value!r} {problem}; allowed: {_type_name(hints[key])}"
-            )
-        out[key] = float(value) if hints[key] is float else value
-    return out
+    """:func:`wm_bo.bo.validation.typed_table`, its error as a :class:`ConfigError`."""
+    with config_errors():
+        return validation.typed_table(table, hints, where)
 
 
 def check_range(where: str, value: float, ok: bool, allowed: str) -> None:
-    """Refuse a value that is not ``ok`` (or a non-finite float), naming ``where`` and the range.
-
-    Raises:
-        ConfigError: ``<where> = <value> is out of range; allowed: <allowed>``.
-
-    """
-    if not ok or (isinstance(value, float) and not math.isfinite(value)):
-        raise ConfigError(f"{where} = {value!r} is out of range; allowed: {allowed}")
+    """:func:`wm_bo.bo.validation.check_range`, its error as a :class:`ConfigError`."""
+    with config_errors():
+        validation.check_range(where, value, ok, allowed)
 
 
 def check_one_of(where: str, value: str, allowed: typing.Iterable[str]) -> None:
-    """Refuse a value outside ``allowed``, naming ``where`` and the choices.
+    """:func:`wm_bo.bo.validation.check_one_of`, its error as a :class:`ConfigError`."""
+    with config_errors():
+        validation.check_one_of(where, value, allowed)
 
-    Raises:
-        ConfigError: ``<where> = <value> is not known; allowed: <the choices>``.
 
+def check_budget(where: str, n_init: int, n_iter: int) -> None:
+    """:func:`wm_bo.bo.settings.check_budget`, its error as a :class:`ConfigError`."""
+    with config_errors():
+        _check_budget(where, n_init, n_iter)
+
+
+@contextlib.contextmanager
+def config_errors() -> typing.Iterator[None]:
+    """Re-raise a settings check's error as a :class:`ConfigError`, its one line unchanged.
+
+    :class:`~wm_bo.bo.validation.SettingsError` is ``wm_bo.bo``'s, which knows nothing of
+    configs; a :class:`ConfigError` is bad input to the CLI (exit status 2).
     """
-    allowed = list(allowed)
-    if value not in allowed:
-        raise ConfigError(f"{where} = {value!r} is not known; allowed: {', '.join(allowed)}")
-
-
-def _acquisition_hints(name: str) -> dict[str, Any]:
-    """Keyword options of a registered acquisition factory, with their types."""
-    factory = get_acquisition(name)
-    fn = getattr(factory, "func", factory)
-    hints = typing.get_type_hints(fn)
-    params = inspect.signature(fn).parameters
-    return {k: hints.get(k, Any) for k, p in params.items() if p.kind is p.KEYWORD_ONLY}
+    try:
+        yield
+    except SettingsError as err:
+        raise ConfigError(str(err)) from None
 
 
 def _scalar_param_hints() -> dict[str, Any]:
@@ -450,7 +361,7 @@ def config_from_dict(raw: Mapping[str, Any]) -> ExperimentConfig:
     import_modules(imports, "imports")  # before [bo]: an acquisition they register is known
 
     space = _design_table(raw["design"])
-    bo = _bo_table(raw["bo"], space)
+    bo, include_standard = _bo_table(raw["bo"], space)
     sim_cfg = _simulation_table(raw.get("simulation", {}))
     model = _model_table(raw.get("model", {}), space, sim_cfg)
     ev_cfg = _evaluator_table(raw.get("evaluator", {}))
@@ -461,6 +372,7 @@ def config_from_dict(raw: Mapping[str, Any]) -> ExperimentConfig:
         dvs=space.names,
         fixed=dict(space.fixed),
         bo=bo,
+        include_standard=include_standard,
         simulation=sim_cfg,
         model=model,
         evaluator=ev_cfg,
@@ -474,7 +386,7 @@ def _design_table(table: Any) -> DesignSpace:
     if "dvs" not in design:
         raise ConfigError("design.dvs is missing; allowed: a subset name (5dv, 9dv) or DV names")
     for name, value in (design.get("fixed") or {}).items():
-        if not _matches(value, float):  # a bool would pass as 1.0 and break the summary
+        if not matches(value, float):  # a bool would pass as 1.0 and break the summary
             raise ConfigError(
                 f"design.fixed.{name} = {value!r} is not allowed; it must be a number"
             )
@@ -486,113 +398,14 @@ def _design_table(table: Any) -> DesignSpace:
     return space
 
 
-def check_budget(where: str, n_init: int, n_iter: int) -> None:
-    """``n_init`` in [1, :data:`MAX_EVALUATIONS`], ``n_iter`` in [0, it]; ``where`` names them.
-
-    Raises:
-        ConfigError: naming the field and the range.
-
-    """
-    top = MAX_EVALUATIONS
-    check_range(f"{where}.n_init", n_init, 1 <= n_init <= top, f"an integer >= 1, at most {top}")
-    check_range(f"{where}.n_iter", n_iter, 0 <= n_iter <= top, f"an integer >= 0, at most {top}")
+def _bo_table(table: Any, space: DesignSpace) -> tuple[BOSettings, bool]:
+    """``[bo]``: the BO settings, and whether the standard design trains the GP."""
+    with config_errors():
+        bo, own = settings_from_table(table, "bo", dim=space.dim, extra={"include_standard": bool})
+    return bo, own.get("include_standard", False)
 
 
-def _bo_table(table: Any, space: DesignSpace) -> BOConfig:
-    """``[bo]``: budget, acquisition and its options, GA and GP options."""
-    bo_hints = {
-        **_hints(BOConfig),
-        "trust_region": bool | dict,
-        "acquisition_options": dict,
-        "ga": dict,
-        "gp": dict,
-    }
-    bo = typed_table(table, bo_hints, "bo")
-    for key in ("n_init", "n_iter"):
-        if key not in bo:
-            raise ConfigError(f"bo.{key} is missing; it is required")
-    check_budget("bo", bo["n_init"], bo["n_iter"])
-    q = bo.get("q", 1)
-    check_range("bo.q", q, 1 <= q <= MAX_BATCH, f"an integer in [1, {MAX_BATCH}]")
-    acquisition = bo.get("acquisition", "ei")
-    if not isinstance(acquisition, str):
-        raise ConfigError(f"bo.acquisition = {acquisition!r} is not allowed; it must be a string")
-    if ":" in acquisition:
-        # "package.module:attribute": a researcher's own factory, imported here so that a
-        # typo fails at load time, not after the initial design has run.
-        try:
-            if not callable(get_acquisition(acquisition)):
-                raise TypeError("it is not callable")
-            _acquisition_hints(acquisition)
-        except (ImportError, AttributeError, ValueError, TypeError, NameError) as err:
-            raise ConfigError(
-                f"bo.acquisition = {acquisition!r} cannot be imported ({err}); allowed: "
-                f"{', '.join(available_acquisitions())} or 'package.module:attribute'"
-            ) from None
-    else:
-        check_one_of(
-            "bo.acquisition",
-            acquisition,
-            [*available_acquisitions(), "or 'package.module:attribute'"],
-        )
-    q, strategy = bo.get("q", 1), bo.get("batch_strategy", "mc")
-    if bo.get("composite", False) and strategy == "believer":
-        raise ConfigError(
-            "bo.composite = true takes bo.batch_strategy = 'mc'; allowed: 'mc' "
-            "(the Kriging believer conditions one GP, not one per output)"
-        )
-    misfit = acquisition_misfit(
-        acquisition, q=q, believer=strategy == "believer", composite=bo.get("composite", False)
-    )
-    if misfit == "joint_batch":
-        raise ConfigError(
-            f"bo.acquisition = {acquisition!r} takes one point at a time, but bo.q = {q} with "
-            "bo.batch_strategy = 'mc'; allowed: bo.batch_strategy = 'believer' (or q = 1)"
-        )
-    if misfit == "composite":
-        raise ConfigError(
-            f"bo.composite = true needs a Monte-Carlo acquisition, but bo.acquisition = "
-            f"{acquisition!r}; allowed: {', '.join(composite_acquisitions())}"
-        )
-    bo["acquisition_options"] = typed_table(
-        bo.get("acquisition_options", {}),
-        _acquisition_hints(acquisition),
-        "bo.acquisition_options",
-    )
-    a = bo["acquisition_options"].get("A")
-    if acquisition in ("lb", "qlb") and a is not None and not (math.isfinite(a) and a >= 0):
-        raise ConfigError(f"bo.acquisition_options.A must be a finite number >= 0, got {a}")
-    samples = bo["acquisition_options"].get("mc_samples")
-    if ":" not in acquisition and samples is not None:
-        # Each sample is a posterior draw at every point the GA scores: 2^16 of them already
-        # take GBs at a population of hundreds.
-        check_range(
-            "bo.acquisition_options.mc_samples",
-            samples,
-            1 <= samples <= MAX_MC_SAMPLES,
-            f"an integer in [1, {MAX_MC_SAMPLES}]",
-        )
-    for key, cls in (("ga", GAOptions), ("gp", GPOptions)):
-        bo[key] = typed_table(bo.get(key, {}), _hints(cls), f"bo.{key}")
-        try:
-            options = cls(**bo[key])
-            if isinstance(options, GAOptions):
-                options.sizes(space.dim)  # the elite must fit the population the GA will use
-        except (ValueError, TypeError) as err:
-            raise ConfigError(f"bo.{key}: {err}") from None
-    if isinstance(bo.get("trust_region"), dict):
-        region = typed_table(bo["trust_region"], _hints(TrustRegion), "bo.trust_region")
-        try:
-            TrustRegion(**region)
-        except ValueError as err:
-            raise ConfigError(f"bo.trust_region: {err}") from None
-        # An empty table is the defaults: written as true, as a run made with true was.
-        bo["trust_region"] = region or True
-
-    return BOConfig(**bo)
-
-
-def check_bo_fields(where: str, fields: Mapping[str, Any]) -> BOConfig:
+def check_bo_fields(where: str, fields: Mapping[str, Any]) -> BOSettings:
     """Check fields of a ``[bo]`` table given elsewhere (a study's method), named ``where``.
 
     The same checks as a run config's ``[bo]`` (the acquisition is imported, its options are
@@ -602,11 +415,8 @@ def check_bo_fields(where: str, fields: Mapping[str, Any]) -> BOConfig:
         ConfigError: naming ``<where>.<field>`` and what is allowed.
 
     """
-    space = DesignSpace.from_names(DV_NAMES, {})
-    try:
-        return _bo_table({**fields, "n_init": 1, "n_iter": 0}, space)
-    except ConfigError as err:
-        raise ConfigError(str(err).replace("bo.", f"{where}.")) from None
+    with config_errors():
+        return settings_from_table(fields, where, dim=len(DV_NAMES), budget=False)[0]
 
 
 def _simulation_table(table: Any) -> SimulationConfig:

@@ -9,10 +9,14 @@ A study file may declare methods of its own, each a table::
     q = 1                                      # points per batch
     trust_region = false                       # true, or a table of TrustRegion's fields
     gp = { winsorize = true }                  # GPOptions fields
+    initial_design = "lhs"                     # or "centre": the box centre first
     small_init = false                         # an LHS of max(5, d + 1) points ...
     small_init_factor = 1                      # ... times this, the rest of the budget infills
-    centre = false                             # the box centre first (test functions)
     description = "GP-UCB, beta = 4"
+
+Any other field of a run config's ``[bo]`` table (:class:`~wm_bo.bo.settings.BOSettings`) may
+be set too, but the budget: ``failure_policy``, ``optimizer``, ``batch_strategy``,
+``composite``, ``ga``. A field the method does not set is the problem's own.
 
     [methods.tpe_again]
     kind = "optuna_tpe"                        # a built-in method under another id
@@ -30,24 +34,20 @@ import dataclasses
 from collections.abc import Mapping
 from typing import Any
 
+from wm_bo.bo.settings import TABLE_HINTS
 from wm_bo.experiment.baselines import METHODS, Method
 from wm_bo.experiment.config import ConfigError, check_bo_fields, check_range, typed_table
 
 WMBO_KIND = "wmbo"
 """``kind`` of a method that runs wm-bo's loop from the defaults (EI)."""
-_WMBO_FIELDS: dict[str, Any] = {
+_METHOD_FIELDS: dict[str, Any] = {
     "kind": str,
     "description": str,
-    "acquisition": str,
-    "acquisition_options": dict,
-    "q": int,
-    "trust_region": bool | dict,
-    "gp": dict,
     "small_init": bool,
     "small_init_factor": int,
-    "centre": bool,
 }
-"""The keys of a wm-bo method's table."""
+"""The keys of a wm-bo method's table besides :data:`~wm_bo.bo.settings.TABLE_HINTS`' (a
+method has no budget: the problem's is split by ``small_init``)."""
 
 
 def declared_method(method_id: str, table: Any) -> Method:
@@ -69,37 +69,31 @@ def declared_method(method_id: str, table: Any) -> Method:
     kind = table["kind"]
     if kind not in kinds:
         raise ConfigError(f"{where}.kind = {kind!r} is not known; allowed: {', '.join(kinds)}")
-    base = Method(method_id, "", acquisition="ei") if kind == WMBO_KIND else METHODS[kind]
-    settable = base.is_wmbo and not base.own_settings  # a peer's, or a run config's own
-    hints = _WMBO_FIELDS if settable else {"kind": str, "description": str}
+    base = Method(method_id, "", settings={}) if kind == WMBO_KIND else METHODS[kind]
+    settable = base.settings is not None  # not a peer's, nor a run config's own
+    hints = (
+        {**_METHOD_FIELDS, **_SETTINGS_FIELDS} if settable else {"kind": str, "description": str}
+    )
     fields = typed_table(table, hints, where)
-    description = fields.get("description", base.description or f"wm-bo ({kind})")
+    description = fields.pop("description", base.description or f"wm-bo ({kind})")
     method = dataclasses.replace(base, id=method_id, description=description)
     if not settable:
         return method
-    factor = fields.get("small_init_factor", method.small_init_factor)
+    factor = fields.pop("small_init_factor", method.small_init_factor)
     check_range(f"{where}.small_init_factor", factor, 1 <= factor <= 100, "an integer in [1, 100]")
-    bo = check_bo_fields(
-        where,
-        {
-            "acquisition": fields.get("acquisition", method.acquisition),
-            "acquisition_options": fields.get("acquisition_options", dict(method.acq_options)),
-            "q": fields.get("q", method.q),
-            "trust_region": fields.get("trust_region", method.trust_region),
-            "gp": fields.get("gp", dict(method.gp_options)),
-        },
-    )
+    small_init = fields.pop("small_init", method.small_init)
+    del fields["kind"]
+    given = {**(base.settings or {}), **fields}
+    if "acquisition" in fields and "acquisition_options" not in fields:
+        given["acquisition_options"] = {}  # another acquisition's options do not carry over
+    bo = check_bo_fields(where, given)
+    settings = {k: getattr(bo, k) for k in ("acquisition", "acquisition_options", "q", *given)}
     return dataclasses.replace(
-        method,
-        acquisition=bo.acquisition,
-        acq_options=bo.acquisition_options,
-        q=bo.q,
-        trust_region=bo.trust_region,
-        gp_options=bo.gp,
-        small_init=fields.get("small_init", method.small_init),
-        small_init_factor=factor,
-        centre=fields.get("centre", method.centre),
+        method, settings=settings, small_init=small_init, small_init_factor=factor
     )
+
+
+_SETTINGS_FIELDS = {k: v for k, v in TABLE_HINTS.items() if k not in ("n_init", "n_iter")}
 
 
 def method_catalog(tables: Mapping[str, Any]) -> dict[str, Method]:

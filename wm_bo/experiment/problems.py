@@ -158,6 +158,7 @@ class Problem:
         if self.config is not None:
             fields = self.config.result_fields()
             fields.pop("seed")
+            fields.pop("schema")  # the run's own, at the top of its fingerprint
             out["washer"] = fields
         else:
             out["function"] = self.function

@@ -292,6 +292,8 @@ def _run_locked(
         unit_bounds(space.dim),
         seed=derive_seed(config.seed, 0),
     ).numpy()
+    if bo.initial_design == "centre":  # the box centre, then the LHS's points 2 .. n_init
+        U0[:1] = 0.5
     _check_initial(done, U0, space)
     own_evaluator = evaluator is None
     if evaluator is None:
@@ -349,10 +351,10 @@ def _infill(
 ) -> None:
     """Continue ``minimize`` from every finished evaluation until ``limit`` rows exist."""
     bo = config.bo
-    phases = ("standard", "initial", "infill") if bo.include_standard else ("initial", "infill")
+    phases = ("standard", "initial", "infill") if config.include_standard else ("initial", "infill")
     X_init, y_init = history.points(phases)
     hyperparameters_init = history.hyperparameters(phases)
-    n_init = bo.n_init + int(bo.include_standard)
+    n_init = bo.n_init + int(config.include_standard)
     n_infill_done = sum(r.phase == "infill" for r in history.rows)
     pending: deque[Evaluation] = deque()
 
@@ -375,23 +377,12 @@ def _infill(
     minimize(
         f,
         unit_bounds(objective.space.dim),
-        n_init=n_init,
-        n_iter=bo.n_iter,
-        acquisition=bo.acquisition,
-        q=bo.q,
+        bo.replace(n_init=n_init),
         seed=config.seed,
-        acq_options=bo.acquisition_options,
-        ga_options=bo.ga,
-        gp_options=bo.gp,
         callback=callback,
         X_init=X_init,
         y_init=y_init,
         hyperparameters_init=hyperparameters_init,
-        failure_policy=bo.failure_policy,
-        optimizer=bo.optimizer,
-        trust_region=bo.trust_region,
-        batch_strategy=bo.batch_strategy,
-        composite="max" if bo.composite else None,
     )
 
 

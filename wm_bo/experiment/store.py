@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING, Any
 import pandas as pd
 
 from wm_bo.errors import FaultWarning, MissingFileError, UserInputError
+from wm_bo.experiment.fingerprints import migrate
 from wm_bo.files import atomic_write
 
 if TYPE_CHECKING:  # records imports this module
@@ -551,7 +552,8 @@ class RunStore:
                 f"--resume: {self.history_path} does not exist; allowed: a folder wm-bo "
                 "optimize wrote, or no --resume to start a run there"
             )
-        stored = json_ready(read_own_json(self.root / RUN_CONFIG))
+        # A run written under an older settings schema is compared in the current one.
+        stored = json_ready(migrate(read_own_json(self.root / RUN_CONFIG)))
         if not isinstance(stored, dict):
             raise RunMismatchError(
                 f"--resume: {self.root / RUN_CONFIG} holds no run's settings; allowed: a "

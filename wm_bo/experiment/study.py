@@ -304,8 +304,9 @@ def replaced_settings(
         own = (bo.acquisition, bo.q, dict(bo.acquisition_options))
         for m in methods[p.id]:
             method = catalog[m]
-            theirs = (method.acquisition, method.q, dict(method.acq_options))
-            if method.is_wmbo and not method.own_settings and theirs != own:
+            ran = method.bo_settings(bo)
+            theirs = (ran.acquisition, ran.q, dict(ran.acquisition_options))
+            if method.is_wmbo and theirs != own:
                 notes.append(
                     f"problems.{p.id}: method {m} runs acquisition {method.acquisition!r} "
                     f"(q = {method.q}) in place of the run config's {bo.acquisition!r} "
@@ -436,17 +437,18 @@ def _same_settings(best: dict[str, BestKnown], problems: list[Problem]) -> dict[
 
 
 def _misplaced(method: Method, problem: Problem) -> str | None:
-    """Why ``method`` cannot run on ``problem`` (the rest of a one-line error), or None."""
-    if method.own_settings and not problem.is_washer:
-        return "which runs a run config's own [bo] settings; allowed: it on a washer problem"
-    if method.composite and not problem.is_washer:
-        return "which models the washer's window peaks; allowed: it on a washer problem only"
-    if method.centre and problem.is_washer:
+    """Why ``method`` cannot run on ``problem`` (the rest of a one-line error), or None.
+
+    Only what the problem's data rule out: a composite needs outputs to model, log f a
+    function that is > 0.
+    """
+    settings = method.settings or {}
+    if settings.get("composite") and not problem.is_washer:
         return (
-            "which starts at the box centre; allowed: it on a test function only (a washer "
-            "run starts with its standard design)"
+            "which models a composite's outputs; allowed: it on a problem with outputs (a washer)"
         )
-    if method.gp_options.get("log_outcome") and (problem.optimum is None or problem.optimum < 0):
+    log_outcome = (settings.get("gp") or {}).get("log_outcome")
+    if log_outcome and (problem.optimum is None or problem.optimum < 0):
         return (
             "which models log f; allowed: it on a test function whose optimum is >= 0 "
             "(f > 0 elsewhere)"

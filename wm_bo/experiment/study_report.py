@@ -94,7 +94,7 @@ def load_run(out: Path, task: Task) -> RunData | None:
         return None
     problem = task.problem
     history = read_history(folder / HISTORY)
-    include_standard = problem.config is not None and problem.config.bo.include_standard
+    include_standard = problem.config is not None and problem.config.include_standard
     if not include_standard:
         history = history[history["phase"] != "standard"]
     history = history.iloc[: problem.budget]

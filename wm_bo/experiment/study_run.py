@@ -22,7 +22,7 @@ import json
 import math
 import os
 import time
-from collections.abc import Callable, Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, TypeVar
@@ -32,6 +32,7 @@ import pandas as pd
 import torch
 
 from wm_bo.bo import EvaluationRecord, minimize
+from wm_bo.bo.settings import SETTINGS_SCHEMA, BOSettings
 from wm_bo.evaluators import Failed, SerialEvaluator
 from wm_bo.experiment.baselines import BudgetExhausted, Method, unit_bounds
 from wm_bo.experiment.imports import import_modules
@@ -97,7 +98,12 @@ def run_columns(problem: Problem) -> list[str]:
 
 def run_fingerprint(problem: Problem, method: Method, seed: int) -> dict[str, Any]:
     """``config.json`` of a non-``optimize`` run: everything its history depends on."""
-    return {"problem": problem.fingerprint(), "method": method.fingerprint(), "seed": seed}
+    return {
+        "schema": SETTINGS_SCHEMA,
+        "problem": problem.fingerprint(),
+        "method": method.fingerprint(),
+        "seed": seed,
+    }
 
 
 def function_of_run(run_dir: str | Path) -> str | None:
@@ -121,28 +127,14 @@ def wmbo_config(problem: Problem, method: Method, seed: int) -> Any:
     name = f"{problem.id}_{method.id}_seed{seed}"
     if method.own_settings:  # the problem's own [bo], as `wm-bo optimize` runs it
         return dataclasses.replace(problem.config, name=name, seed=seed)
-    assert method.acquisition is not None
-    if method.centre:  # the study file's check makes this unreachable from a study
-        raise ValueError(
-            f"{method.id} starts at the box centre; {problem.id} starts at its standard design"
-        )
     config = problem.config
     # A standard design that trains the GP is one of the budget's evaluations.
-    standard = int(config.bo.include_standard)
+    standard = int(config.include_standard)
     n_init = min(
         method.initial_size(problem.n_init, problem.dim, problem.budget), problem.budget - standard
     )
-    tr = method.trust_region
-    bo = dataclasses.replace(
-        config.bo,
-        n_init=n_init,
-        n_iter=problem.budget - n_init - standard,
-        trust_region=dict(tr) if isinstance(tr, Mapping) else tr,
-        composite=method.composite,
-        gp={**config.bo.gp, **method.gp_options},
-        acquisition=method.acquisition,
-        q=method.q,
-        acquisition_options=dict(method.acq_options),
+    bo = method.bo_settings(config.bo).replace(
+        n_init=n_init, n_iter=problem.budget - n_init - standard
     )
     return dataclasses.replace(config, name=name, bo=bo, seed=seed)
 
@@ -275,36 +267,23 @@ class Recorder:
 def _run_wmbo_function(recorder: Recorder, problem: Problem, method: Method, seed: int) -> None:
     """A wm-bo method on a test function: ``minimize`` with the recorder as ``f``.
 
-    ``minimize`` calls ``f`` first with its initial design (with ``method.centre``: the
-    centre, then the rest of the LHS), then once per infill batch.
+    ``minimize`` calls ``f`` first with its initial design (with ``initial_design =
+    "centre"``: the centre, then the rest of the LHS), then once per infill batch.
     """
-    if method.composite:  # the study file's check makes this unreachable from a study
-        raise ValueError(f"{method.id} models the washer's window peaks; {problem.id} has none")
     n_init = method.initial_size(problem.n_init, problem.dim, problem.budget)
+    settings = method.bo_settings(BOSettings(n_init, problem.budget - n_init))
+    if settings.composite:  # the study file's check makes this unreachable from a study
+        raise ValueError(f"{method.id} models a composite's outputs; {problem.id} has none")
     evaluated = [0]
 
     def f(U: torch.Tensor) -> torch.Tensor:
         # The first n_init points are the initial design: one call, or two with the centre
-        # (X_init, then the rest of the LHS).
+        # first (then the rest of the LHS).
         phase = "initial" if evaluated[0] < n_init else "infill"
         evaluated[0] += U.shape[0]
         return torch.as_tensor(recorder(U.numpy(), phase, commit=False))
 
-    centre = torch.full((1, problem.dim), 0.5, dtype=torch.float64) if method.centre else None
-    minimize(
-        f,
-        unit_bounds(problem.dim),
-        n_init=n_init,
-        n_iter=problem.budget - n_init,
-        trust_region=method.trust_region,
-        acquisition=method.acquisition or "",
-        q=method.q,
-        seed=seed,
-        acq_options=dict(method.acq_options),
-        gp_options=dict(method.gp_options) or None,
-        callback=recorder.annotate,
-        X_init=centre,  # evaluated first, then the LHS's points 2 .. n_init
-    )
+    minimize(f, unit_bounds(problem.dim), settings, seed=seed, callback=recorder.annotate)
 
 
 def _summary(

@@ -1,0 +1,46 @@
+"""Stored run fingerprints migrate to the current settings schema, and match the code's."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from wm_bo.bo.settings import SETTINGS_SCHEMA
+from wm_bo.experiment.config import load_config
+from wm_bo.experiment.fingerprints import migrate
+
+ROOT = Path(__file__).resolve().parents[2]
+RESULTS = ROOT / "results"
+STORED = sorted(RESULTS.glob("**/config.json"))
+PAPER_CASES = ("case1_5dv_ei", "case1_5dv_lb", "case2_9dv_ei", "case2_9dv_lb")
+
+
+def test_every_committed_fingerprint_migrates_to_the_current_schema_and_stays_there():
+    assert len(STORED) > 100
+    kinds = set()
+    for path in STORED:
+        stored = json.loads(path.read_text())
+        migrated = migrate(stored)
+        assert migrated["schema"] == SETTINGS_SCHEMA, path
+        assert migrate(migrated) == migrated, path  # idempotent
+        kinds.add("run config" if "bo" in migrated else "study run")
+        if "bo" in migrated:
+            assert set(migrated["bo"]) >= {"n_init", "n_iter"}, path
+    assert kinds == {"run config", "study run"}
+
+
+@pytest.mark.parametrize("case", PAPER_CASES)
+def test_a_paper_runs_stored_settings_are_its_configs_result_fields(case):
+    # Written under schema 1 (every GA and GP option spelled out): the migration must give
+    # exactly what the config that made the run computes now, or the run would not resume.
+    stored = json.loads((RESULTS / "paper" / case / "config.json").read_text())
+    assert "schema" not in stored
+    config = load_config(ROOT / "configs" / f"{case}.toml").with_seed(stored["seed"])
+    assert migrate(stored) == config.result_fields()
+
+
+def test_a_record_of_another_shape_is_left_as_it_is():
+    newer = {"schema": SETTINGS_SCHEMA + 1, "bo": {"n_init": 1}}
+    assert migrate(newer) == newer and migrate([1, 2]) == [1, 2]
+    odd = {"bo": {"n_init": 3, "n_iter": 1, "no_such_field": 1}}
+    assert migrate(odd)["bo"] == odd["bo"]  # compared as it is, and so refused on resume
