@@ -26,6 +26,8 @@ from wm_bo.washer.simulate import SimulationSettings
 MAX_DURATION_S = 3600.0
 MIN_DURATION_S = 0.05
 MAX_SEEDS = 10_000
+FILE_OUTPUTS = ("export", "best-known", "study-time")
+"""Commands whose ``--out`` is a file (its folder must be writable), not a folder."""
 
 DESCRIPTION = """\
 Design a front-loading washing machine's suspension by simulation. wm-bo simulates the
@@ -324,6 +326,72 @@ def _cmd_study(args: argparse.Namespace) -> int:
     return 1 if result["errors"] else 0
 
 
+def _output_file(out: str) -> Path:
+    """``--out`` of a command that writes one file: not a folder."""
+    if Path(out).is_dir():
+        raise UserInputError(f"--out {out} is a folder; allowed: a file's path")
+    return Path(out)
+
+
+def _cmd_best_known(args: argparse.Namespace) -> int:
+    from wm_bo.experiment.best_known import write_best_known
+
+    _output_file(args.out)
+
+    result, skipped = write_best_known(args.folders, args.out)
+    if skipped:
+        print(f"note: {skipped} runs of other model or simulation settings skipped")
+    for problem, entry in result.items():
+        bounds = ", ".join(f"{k} {v}" for k, v in entry["at_bound"].items())
+        print(f"{problem}: {entry['value']:.4f} mm ({entry['source']}); {bounds}")
+    return 0
+
+
+def _cmd_study_time(args: argparse.Namespace) -> int:
+    from wm_bo.experiment.study_time import study_time_text
+
+    out = _output_file(args.out) if args.out else None
+    text = study_time_text(Path(args.study_dir))
+    print(text, end="")
+    if out is not None:
+        out.write_text(text)
+    return 0
+
+
+def _cmd_study_compare(args: argparse.Namespace) -> int:
+    from wm_bo.experiment.study_compare import comparison_text
+
+    text, same = comparison_text(Path(args.rerun), Path(args.committed))
+    print(text, end="")
+    return 0 if same else 1
+
+
+def _add_result_commands(command: Callable[[str, str], argparse.ArgumentParser]) -> None:
+    """Register ``best-known``, ``study-time`` and ``study-compare``: what study folders hold."""
+    p = command(
+        "best-known",
+        "the best design of each washer problem over study folders: the best_known JSON a "
+        "study reads",
+    )
+    p.add_argument("folders", nargs="+", type=Path, metavar="FOLDER", help="study folders")
+    p.add_argument("--out", required=True, metavar="FILE.json")
+    p.set_defaults(func=_cmd_best_known)
+
+    p = command("study-time", "where a study folder's run time goes, per method and per seed")
+    p.add_argument("study_dir", metavar="STUDY_DIR", help="a study folder (runs.csv)")
+    p.add_argument("--out", default=None, metavar="FILE.txt", help="also write the text here")
+    p.set_defaults(func=_cmd_study_time)
+
+    p = command(
+        "study-compare",
+        "a rerun's histories against a committed study's, with the runs' wall times (exit "
+        "status 1 if any differs)",
+    )
+    p.add_argument("rerun", metavar="RERUN", help="the rerun's study folder")
+    p.add_argument("committed", metavar="COMMITTED", help="the committed study folder")
+    p.set_defaults(func=_cmd_study_compare)
+
+
 def _add_study_command(command: Callable[[str, str], argparse.ArgumentParser]) -> None:
     """Register ``wm-bo study``."""
     p = command("study", "many runs over problems, methods and seeds: runs.csv, figures, REPORT.md")
@@ -482,6 +550,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run_commands(command)
     _add_paper_commands(command)
     _add_study_command(command)
+    _add_result_commands(command)
     return parser
 
 
@@ -551,7 +620,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     raise OutputFolderError(f"--out {out!r} is empty; allowed: a folder's path")
                 # Before any simulation runs: a folder that cannot be written is bad input, and
                 # so is one that holds another command's files (they would mix).
-                writable_folder(Path(out).parent if args.command == "export" else out)
+                writable_folder(Path(out).parent if args.command in FILE_OUTPUTS else out)
                 if args.command in FOLDER_MARKERS:
                     check_folder_command(out, args.command)
                 # One writer per folder, the whole command long (the library functions that

@@ -387,43 +387,6 @@ def test_the_committed_study_files_load(path):
     assert study.tasks() and all(study.methods[p.id] for p in study.problems)
 
 
-def test_best_known_takes_the_lowest_run_of_the_default_settings_only(
-    killed_and_resumed, tmp_path, capsys
-):
-    import importlib.util
-
-    from wm_bo.experiment.study import run_study
-
-    spec = importlib.util.spec_from_file_location("best_known", REPO / "experiments/best_known.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    # Two 120 s runs of the built-in 5-DV problem (default settings) ...
-    text = 'name = "bk"\nseeds = [0]\n[problems.washer_5dv]\nn_init = 1\nn_iter = 1\n'
-    text += 'methods = ["random"]\n'
-    full = tmp_path / "full"
-    run_study(study_from_dict(__import__("tomllib").loads(text)), full, jobs=1, progress=False)
-    h = read_history(full / "runs" / "washer_5dv" / "random" / "seed_0" / "history.csv")
-    quick, *_ = killed_and_resumed  # ... and the quick study's 5 s runs, which must not count
-    out = tmp_path / "best_known.json"
-    assert module.main([str(quick), str(full), "--out", str(out)]) == 0
-    assert "runs of other model or simulation settings skipped" in capsys.readouterr().out
-    best = json.loads(out.read_text())
-    assert set(best) == {"washer_5dv"}
-    entry = best["washer_5dv"]
-    assert entry["value"] == h.loc[h["status"] == "ok", "objective_mm"].min()
-    assert entry["source"].startswith("full/runs/washer_5dv/random/seed_0")
-    assert set(entry["at_bound"]) == {"W", "K", "A", "MD", "C"} and len(entry["design"]) == 9
-    assert load_study_best(out, tmp_path)["washer_5dv"].value == entry["value"]
-    assert module.main([str(quick), "--out", str(out)]) == 2  # nothing of the default settings
-    assert capsys.readouterr().err.startswith("error: folders:")
-
-
-def load_study_best(path, tmp_path):
-    """The best-known values a study file that names ``path`` reads."""
-    text = f'name = "x"\nbest_known = "{path}"\n[problems.washer_5dv]\nmethods = ["random"]\n'
-    return load_study(write(tmp_path, text, "x.toml")).best_known
-
-
 def test_the_committed_best_known_values_apply_only_at_their_settings():
     import tomllib
 
