@@ -35,12 +35,9 @@ from pathlib import Path
 
 import pandas as pd
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from compare_study_rerun import compare  # noqa: E402 - the sibling script's check
-
-from wm_bo.experiment.paper import code_version  # noqa: E402
-from wm_bo.experiment.study import CACHE, available_methods, load_study, run_study  # noqa: E402
+from wm_bo.experiment.paper import code_version
+from wm_bo.experiment.study import CACHE, available_methods, load_study, run_study
+from wm_bo.experiment.study_compare import compare
 
 STUDY = Path(__file__).resolve().parents[1] / "configs" / "studies" / "study.toml"
 
