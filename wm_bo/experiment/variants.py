@@ -51,7 +51,7 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "kgf_damping": ("damping read literally as kgf.s/mm", {"damping_unit": "kgf.s/mm"}),
 }
 # Variants whose model needs a finer step than the default RK4 4 ms (docs/model.md, "Integrator
-# and timestep"; experiments/convergence_study.py --variant NAME): the fixed-rate profile's
+# and timestep"; results/convergence/convergence_study.py --variant NAME): the fixed-rate profile's
 # corners in the speed history (an earlier check: 1.05 % at 4 ms, 0.39 % at 2 ms, against half
 # the step); the friction dampers' stick-slip (MuJoCo's frictionloss is a soft constraint: 22 %
 # at 4 ms, 9 % at 2 ms, 1.8 % at 1 ms, 0.48 % at 0.5 ms against half); and the literal kgf.s/mm

@@ -57,7 +57,7 @@ class SolverSettings:
     """Integrator settings of a simulation.
 
     The defaults are the cheapest setting that passed the convergence study
-    (``experiments/convergence_study.py``, ``docs/model.md``).
+    (``results/convergence/convergence_study.py``, ``docs/model.md``).
 
     Attributes:
         timestep: Integration step (s).

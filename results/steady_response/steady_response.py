@@ -5,7 +5,8 @@ amplitude of the front-top sensor, the linear model's with both forcings and wit
 (centrifugal m e Omega^2; the weight m g lifted once per revolution), the error and the
 tolerance the test applies (3 % of the two forcings' responses added, over their sum).
 
-    .venv/bin/python experiments/steady_response.py > results/steady_response.txt
+    .venv/bin/python results/steady_response/steady_response.py \
+        > results/steady_response/steady_response.txt
 """
 
 from __future__ import annotations

@@ -28,7 +28,7 @@ the line the simulated values against the two models' means; then medians over t
 Needs BoTorch's fully Bayesian extra, ``pip install "botorch[fully_bayesian]"`` (JAX and
 NumPyro; not a wm-bo dependency).
 
-    .venv/bin/python experiments/saas_check.py --out results/saas_check.txt
+    .venv/bin/python results/last_percent/saas_check.py --out results/last_percent/saas_check.txt
 """
 
 from __future__ import annotations
@@ -43,12 +43,11 @@ import numpy as np
 import torch
 from scipy.stats import spearmanr
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+# tr_runs.py lies beside this script (Python puts the script's folder on sys.path).
+from tr_runs import REPO, RUNS, best_known_9dv, gp_mean, run_points
 
-from tr_runs import REPO, RUNS, best_known_9dv, gp_mean, run_points  # noqa: E402 - the sibling module
-
-from wm_bo.experiment.paper import code_version  # noqa: E402
-from wm_bo.experiment.problems import builtin_problem  # noqa: E402
+from wm_bo.experiment.paper import code_version
+from wm_bo.experiment.problems import builtin_problem
 
 STEPS = (0.25, 0.5, 0.75, 1.0)
 """Fractions of the way from a run's best design to the best known design."""
@@ -79,7 +78,7 @@ def _saas_mean(
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=Path("results/saas_check.txt"))
+    parser.add_argument("--out", type=Path, default=Path("results/last_percent/saas_check.txt"))
     parser.add_argument("--n-fit", type=int, default=90, help="evaluations the ranking fits use")
     parser.add_argument("--runs", type=int, default=len(RUNS), help="the first N of the 20 runs")
     args = parser.parse_args()
@@ -90,7 +89,7 @@ def main() -> None:
     best_value, u_best = best_known_9dv(space)
     evaluate = problem.objective()
     lines = [
-        "python experiments/saas_check.py " + " ".join(sys.argv[1:]),
+        "python results/last_percent/saas_check.py " + " ".join(sys.argv[1:]),
         f"code: {code_version()}; best known {best_value:.4f} mm",
         "",
     ]

@@ -1,8 +1,8 @@
 """Would a GP on rotated inputs see the 9-DV washer's oblique valley? A check of the model.
 
-``results/descent_valley.txt`` finds that from each committed trust-region run's best design
+``descent_valley.txt`` finds that from each committed trust-region run's best design
 the way to the best known design is a narrow valley, oblique to the design variables, and
-``results/saas_check.txt`` that neither wm-bo's GP (ARD Matérn-5/2) nor a SAAS GP predicts the
+``saas_check.txt`` that neither wm-bo's GP (ARD Matérn-5/2) nor a SAAS GP predicts the
 descent along it. An ARD kernel has one lengthscale per variable; a valley that mixes several
 needs a metric with other axes. This script tries the cheapest such metric, one a run could
 compute from its own data at every infill with one setting, the elite's share: rotate the unit-cube
@@ -10,17 +10,18 @@ inputs onto the principal axes of the run's best points (the ``--elite`` fractio
 the way CMA-ES estimates its search covariance from its best samples; Hansen, "The CMA
 Evolution Strategy: A Tutorial", 2016) and fit wm-bo's GP, unchanged, to the rotated inputs.
 The rotation is about the cube's centre, so distances are kept and the lengthscale prior means
-what it did. On the 20 runs of ``results/saas_check.txt``:
+what it did. On the 20 runs of ``saas_check.txt``:
 
 1. **The premise.** ``|cos|`` between the elite's first principal axis and the direction ``v``
    from the run's best design to the best known one (1: the elite lies along the valley).
 2. **Ranking.** Fitted (rotation included) to the first ``--n-fit`` evaluations (default 90),
    Spearman's rho between each GP's mean and the next evaluations' values.
 3. **The descent.** Fitted to all 120, each GP's mean along the line to the best known design
-   at quarter steps (the simulated values are ``results/saas_check.txt``'s), and whether it
+   at quarter steps (the simulated values are ``saas_check.txt``'s), and whether it
    predicts any descent there: its mean at the first quarter step below the run's best.
 
-    .venv/bin/python experiments/rotation_check.py --out results/rotation_check.txt
+    .venv/bin/python results/last_percent/rotation_check.py \
+        --out results/last_percent/rotation_check.txt
 """
 
 from __future__ import annotations
@@ -35,12 +36,11 @@ import numpy as np
 import torch
 from scipy.stats import spearmanr
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+# tr_runs.py lies beside this script (Python puts the script's folder on sys.path).
+from tr_runs import REPO, RUNS, best_known_9dv, gp_mean, run_points
 
-from tr_runs import REPO, RUNS, best_known_9dv, gp_mean, run_points  # noqa: E402 - the sibling module
-
-from wm_bo.experiment.paper import code_version  # noqa: E402
-from wm_bo.experiment.problems import builtin_problem  # noqa: E402
+from wm_bo.experiment.paper import code_version
+from wm_bo.experiment.problems import builtin_problem
 
 STEPS = (0.25, 0.5, 0.75, 1.0)
 """Fractions of the way from a run's best design to the best known design."""
@@ -83,7 +83,7 @@ def _random_cos(d: int) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=Path("results/rotation_check.txt"))
+    parser.add_argument("--out", type=Path, default=Path("results/last_percent/rotation_check.txt"))
     parser.add_argument("--n-fit", type=int, default=90, help="evaluations the ranking fits use")
     parser.add_argument("--elite", type=float, default=0.25, help="share of the best points")
     args = parser.parse_args()
@@ -92,7 +92,7 @@ def main() -> None:
     names = list(space.names)
     best_value, u_best = best_known_9dv(space)
     lines = [
-        "python experiments/rotation_check.py " + " ".join(sys.argv[1:]),
+        "python results/last_percent/rotation_check.py " + " ".join(sys.argv[1:]),
         f"code: {code_version()}; best known {best_value:.4f} mm; elite: the best "
         f"{100 * args.elite:g} % of the points",
         "",

@@ -10,7 +10,7 @@ Designs: the two all-lower/all-upper corners, 6 other distinct random corners of
 the nominal design and 15 random designs, 24 in all (seeded). A design that fails (a collision
 with the cabinet, see docs/model.md) agrees with its half-step run when that fails too.
 
-    .venv/bin/python experiments/convergence_study.py --out results/convergence
+    .venv/bin/python results/convergence/convergence_study.py --out results/convergence
 
 ``--variant NAME`` checks one model variant of ``wm-bo variants`` instead (RK4 only, 4 ms down
 to 0.25 ms, 8 designs: the all-lower and all-upper corners, the nominal and 5 random designs,
@@ -18,7 +18,7 @@ seed 7), for the step the variant runs at (``VARIANT_TIMESTEP_S``, ``docs/model.
 record peaks beyond the cabinet's clearance, as the variants' sweeps do (the V lean collides on
 every design):
 
-    .venv/bin/python experiments/convergence_study.py --variant friction \
+    .venv/bin/python results/convergence/convergence_study.py --variant friction \
         --out results/convergence/friction
 """
 

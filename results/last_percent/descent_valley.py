@@ -2,7 +2,7 @@
 
 The committed trust-region runs on the 9-DV washer end 0.4-4.3 % above the best known design;
 from each run's best design the straight line to the best known descends, and both wm-bo's GP
-and a SAAS GP predict a rise along it (``results/saas_check.txt``). One explanation is a valley
+and a SAAS GP predict a rise along it (``saas_check.txt``). One explanation is a valley
 whose floor runs obliquely to the design variables: an ARD kernel's axis-aligned lengthscales
 cannot represent it from the points a trust region puts around the incumbent, most of which
 lie on the valley's walls. This script measures the valley's width at each run's best design:
@@ -20,7 +20,8 @@ variable's axis (the share of its squared length on its largest component is wel
 Writes ``--out`` (text) with the values per run and the counts over the runs (20 runs x
 (1 + 2 x directions) simulations of 120 s; about 2 min on one core).
 
-    .venv/bin/python experiments/descent_valley.py --out results/descent_valley.txt
+    .venv/bin/python results/last_percent/descent_valley.py \
+        --out results/last_percent/descent_valley.txt
 """
 
 from __future__ import annotations
@@ -32,12 +33,11 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+# tr_runs.py lies beside this script (Python puts the script's folder on sys.path).
+from tr_runs import REPO, RUNS, best_known_9dv, run_points
 
-from tr_runs import REPO, RUNS, best_known_9dv, run_points  # noqa: E402 - the sibling module
-
-from wm_bo.experiment.paper import code_version  # noqa: E402
-from wm_bo.experiment.problems import builtin_problem  # noqa: E402
+from wm_bo.experiment.paper import code_version
+from wm_bo.experiment.problems import builtin_problem
 
 ON_BOUND = 1e-3
 """A variable within this of a bound (unit cube) at the run's best design is left out of the
@@ -81,7 +81,7 @@ def _across(
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=Path("results/descent_valley.txt"))
+    parser.add_argument("--out", type=Path, default=Path("results/last_percent/descent_valley.txt"))
     parser.add_argument("--step", type=float, default=0.25, help="fraction of the way, s")
     parser.add_argument("--directions", type=int, default=4, help="directions across, each way")
     parser.add_argument("--seed", type=int, default=0)
@@ -93,7 +93,7 @@ def main() -> None:
     evaluate = problem.objective()
     rng = np.random.default_rng(args.seed)
     lines = [
-        "python experiments/descent_valley.py " + " ".join(sys.argv[1:]),
+        "python results/last_percent/descent_valley.py " + " ".join(sys.argv[1:]),
         f"code: {code_version()}; best known {best_value:.4f} mm; step s = {args.step}, "
         f"{args.directions} directions across, both ways; changes in % of the run's best",
         "",

@@ -17,7 +17,7 @@ import torch
 from wm_bo.bo.surrogate import GPOptions, fit_gp
 from wm_bo.design_space import DesignSpace
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 RUNS = [
     *(f"results/study/runs/washer_9dv/wmbo_logei_tr_2lhs/seed_{s}" for s in range(10)),
     *(f"results/candidates/runs/washer_9dv/wmbo_logei_tr/seed_{s}" for s in range(10)),

@@ -1,13 +1,13 @@
 """Would CMA-ES finish the 9-DV washer's trust-region runs better than BO does? A probe.
 
-``results/descent_valley.txt`` finds the way from the committed 9-DV trust-region runs' bests
+``descent_valley.txt`` finds the way from the committed 9-DV trust-region runs' bests
 to the best known design a narrow valley, oblique to the design variables, which none of the
-models in ``results/saas_check.txt`` and ``results/rotation_check.txt`` predicts. CMA-ES adapts
+models in ``saas_check.txt`` and ``rotation_check.txt`` predicts. CMA-ES adapts
 its search covariance to such valleys from the values alone (Hansen, "The CMA Evolution
 Strategy: A Tutorial", 2016), and the best known design is a CMA-ES run's. This script asks
 whether a hybrid, BO for the first ``START`` evaluations and CMA-ES for the rest of the 120,
 would end lower than the committed runs' own last infills: for each of the 20 runs of
-``results/saas_check.txt`` and each ``--starts`` value, ``cma``'s CMA-ES (default population,
+``saas_check.txt`` and each ``--starts`` value, ``cma``'s CMA-ES (default population,
 10 in 9-D) starts at the run's best design among its first ``START`` evaluations with
 ``sigma0`` a quarter of the run's trust-region side at that point (``wm_bo.bo.TrustRegion``
 replayed on its values; the box's ±2 sigma), in the unit cube, and runs ``120 - START``
@@ -19,7 +19,8 @@ hybrid's, and per start the medians, the runs within 1 % of the best known desig
 wins. Needs the ``peers`` extra (``cma``). 20 runs x (120 - START) simulations per start,
 ``--jobs`` runs at a time.
 
-    .venv/bin/python experiments/cma_finish.py --out results/cma_finish.txt --jobs 2
+    .venv/bin/python results/last_percent/cma_finish.py \
+        --out results/last_percent/cma_finish.txt --jobs 2
 """
 
 from __future__ import annotations
@@ -36,13 +37,12 @@ import numpy as np
 import pandas as pd
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+# tr_runs.py lies beside this script (Python puts the script's folder on sys.path).
+from tr_runs import REPO, RUNS, best_known_9dv
 
-from tr_runs import REPO, RUNS, best_known_9dv  # noqa: E402 - the sibling module
-
-from wm_bo.bo.loop import TrustRegion  # noqa: E402
-from wm_bo.experiment.paper import code_version  # noqa: E402
-from wm_bo.experiment.problems import builtin_problem  # noqa: E402
+from wm_bo.bo.loop import TrustRegion
+from wm_bo.experiment.paper import code_version
+from wm_bo.experiment.problems import builtin_problem
 
 BUDGET = 120
 """Evaluations of a run, the paper's 9-DV budget."""
@@ -91,7 +91,7 @@ def _finish(task: tuple[str, int, int]) -> dict[str, Any]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=Path("results/cma_finish.txt"))
+    parser.add_argument("--out", type=Path, default=Path("results/last_percent/cma_finish.txt"))
     parser.add_argument("--starts", type=int, nargs="+", default=[60, 90])
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--seed", type=int, default=1, help="CMA-ES's seed (cma: not 0)")
@@ -103,7 +103,7 @@ def main() -> None:
     with ctx.Pool(args.jobs, initializer=torch.set_num_threads, initargs=(1,)) as pool:
         done = pool.map(_finish, tasks, chunksize=1)
     lines = [
-        "python experiments/cma_finish.py " + " ".join(sys.argv[1:]),
+        "python results/last_percent/cma_finish.py " + " ".join(sys.argv[1:]),
         f"code: {code_version()}; best known {best:.4f} mm, 1 % target {target:.4f} mm",
         "",
     ]

@@ -17,7 +17,7 @@ run: variant, seed, final best, evaluations to within 1 % of the best known) and
 1 %). Only ``history.csv``, ``config.json`` and ``summary.json`` of each run are committed
 (``results/tuning``); the time series are left out (60 MB) and are not needed for a reuse.
 
-    .venv/bin/python experiments/tune_trust_region.py --out results/tuning --jobs 2
+    .venv/bin/python results/tuning/tune_trust_region.py --out results/tuning --jobs 2
 
 At the defaults (24 variants x 8 seeds, 120 evaluations of 120 s each) on an otherwise idle
 2-core machine: the last six variants took 9 and 20 min for 16 and 32 runs (at e39c7f0 and
@@ -45,7 +45,7 @@ from wm_bo.experiment.paper import code_version
 from wm_bo.experiment.runner import run_optimization
 from wm_bo.experiment.store import read_history
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 CONFIG = REPO / "configs" / "recommended_9dv.toml"
 BEST_KNOWN = REPO / "results" / "best_known.json"
 VARIANTS: dict[str, dict[str, Any]] = {
@@ -224,7 +224,7 @@ def main() -> None:
     table["evals_to_1pct"] = table["evals_to_1pct"].astype("Int64")  # empty: never within 1 %
     table.to_csv(args.out / "tuning.csv", index=False)
     lines = [
-        "python experiments/tune_trust_region.py " + " ".join(sys.argv[1:]),
+        "python results/tuning/tune_trust_region.py " + " ".join(sys.argv[1:]),
         f"code: {code_version()}",
         f"{CONFIG.relative_to(REPO)} with {json.dumps(BASE)}, seeds {args.seeds[0]}-"
         f"{args.seeds[1] - 1}; best known {best_known:.4f} mm, 1 % target {target:.4f} mm",

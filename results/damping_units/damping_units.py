@@ -4,7 +4,7 @@ For both readings (N*s/mm, the plausibility reading; kgf*s/mm, Table 1 read lite
 C at its nominal 0.5 and upper bound 1.5: modal damping ratios of the suspension (from the
 independent linear model), the standard run's max |dX| and the dampers' peak force.
 
-    .venv/bin/python experiments/damping_units.py
+    .venv/bin/python results/damping_units/damping_units.py
 """
 
 from __future__ import annotations

@@ -17,15 +17,19 @@ can lead on every test function: LogEI after the small LHS (which finds Hartmann
 where LB after the study's LHS stops in its second-best one), with the centre first and the clipping
 or log f that take Levy-9. A one-off experiment, not a study method.
 
-    .venv/bin/python experiments/centre_and_log.py --out results/centre_and_log.txt --jobs 2 \
+    .venv/bin/python results/centre_and_log/centre_and_log.py \
+        --out results/centre_and_log/centre_and_log.txt --jobs 2 \
         --variants lb lb_centre lb_logy lb_logy_centre
-    .venv/bin/python experiments/centre_and_log.py --out results/centre_and_wins.txt --jobs 2 \
+    .venv/bin/python results/centre_and_log/centre_and_log.py \
+        --out results/centre_and_log/centre_and_wins.txt --jobs 2 \
         --variants lb_wins lb_wins_centre
 
-    .venv/bin/python experiments/centre_and_log.py --out results/one_method.txt --jobs 2 \
+    .venv/bin/python results/centre_and_log/centre_and_log.py \
+        --out results/centre_and_log/one_method.txt --jobs 2 \
         --variants logei_small_centre logei_small_wins_centre logei_small_logy_centre \
         lb_small_wins_centre
-    .venv/bin/python experiments/centre_and_log.py --out results/one_method_tr.txt --jobs 2 \
+    .venv/bin/python results/centre_and_log/centre_and_log.py \
+        --out results/centre_and_log/one_method_tr.txt --jobs 2 \
         --variants logei_tr_centre logei_tr_wins_centre
 
 About 10, 7, 18 and 10 min on 2 cores (140, 80, 150 and 80 runs; Levy's 80 evaluations
@@ -165,7 +169,7 @@ def main() -> None:
     with ctx.Pool(args.jobs, initializer=torch.set_num_threads, initargs=(1,)) as pool:
         done = pool.map(run_one, tasks, chunksize=1)
     lines = [
-        "python experiments/centre_and_log.py " + " ".join(sys.argv[1:]),
+        "python results/centre_and_log/centre_and_log.py " + " ".join(sys.argv[1:]),
         f"code: {code_version()}; {len(tasks)} runs in {(time.perf_counter() - start) / 60:.1f} "
         f"min; seeds {args.seeds[0]}-{args.seeds[1] - 1}; LB (A = 2) unless named, at the "
         "study's budgets",

@@ -10,7 +10,8 @@ at each time constant, each at two timesteps (the finer half the coarser) to sep
 model's change from the integrator's, and the peak's change for a 0.1 % change of the spring
 stiffness K, at 20 ms and at 1 ms.
 
-    .venv/bin/python experiments/friction_timeconst.py --out results/friction_timeconst.txt
+    .venv/bin/python results/friction_timeconst/friction_timeconst.py \
+        --out results/friction_timeconst/friction_timeconst.txt
 """
 
 from __future__ import annotations
@@ -56,7 +57,9 @@ def run_one(job: tuple[float, float, float]) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=Path("results/friction_timeconst.txt"))
+    parser.add_argument(
+        "--out", type=Path, default=Path("results/friction_timeconst/friction_timeconst.txt")
+    )
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
     step = VARIANT_TIMESTEP_S["friction"]
@@ -76,7 +79,8 @@ def main() -> None:
         "The friction variant's standard design (100 N per damper, 120 s, RK4) at each friction",
         "time constant, at two timesteps; then K changed by 0.1 % at 20 ms and at 1 ms",
         f"(at {step * 1e3:g} ms).",
-        f"Command: .venv/bin/python experiments/friction_timeconst.py --out {args.out}",
+        "Command: .venv/bin/python results/friction_timeconst/friction_timeconst.py "
+        f"--out {args.out}",
         f"{len(jobs)} runs, {wall:.0f} s wall on {args.workers} workers.",
         "",
         conv.drop(columns="K_factor").to_string(index=False),
