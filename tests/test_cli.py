@@ -404,8 +404,10 @@ def test_workers_beyond_the_configs_bound_are_exit_2_before_any_work(args, tmp_p
 def test_help_lists_every_command():
     run = wm_bo("--help")
     assert run.returncode == 0, run.stderr
-    listed = re.findall(r"^    (\w+)", run.stdout, flags=re.M)  # one command a line
-    for command in ("simulate", "export", "sweep", "optimize", "figures", "reproduce"):
+    listed = re.findall(r"^    ([\w-]+)", run.stdout, flags=re.M)  # one command a line
+    commands = ["simulate", "export", "sweep", "optimize", "figures", "reproduce", "variants"]
+    commands += ["study", "best-known", "study-time", "study-compare"]
+    for command in commands:
         assert command in listed, run.stdout
         sub = wm_bo(command, "--help")
         assert sub.returncode == 0 and sub.stdout.startswith("usage: wm-bo " + command), sub

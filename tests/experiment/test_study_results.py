@@ -71,6 +71,9 @@ def test_best_known_refuses_folders_without_a_usable_run(studies, tmp_path, caps
     one_error_line(capsys.readouterr().err, "FOLDER", "study.json")
     assert main(["best-known", str(quick), "--out", str(tmp_path)]) == 2
     one_error_line(capsys.readouterr().err, "--out", "folder")
+    (tmp_path / "a-file").write_text("not a folder")
+    assert main(["best-known", str(quick), "--out", str(tmp_path / "a-file" / "b.json")]) == 2
+    one_error_line(capsys.readouterr().err, "--out", "cannot be written")
 
 
 def test_study_time_splits_each_run_into_simulations_and_the_rest(studies, tmp_path, capsys):
