@@ -113,7 +113,7 @@ def best_known(folders: list[Path]) -> tuple[dict[str, dict[str, Any]], int]:
     return out, skipped
 
 
-def write_best_known(folders: list[Path], out: Path) -> tuple[dict[str, dict[str, Any]], int]:
+def write_best_known(folders: list[Path], out: str | Path) -> tuple[dict[str, dict[str, Any]], int]:
     """Find the best known designs (:func:`best_known`) and write them to ``out`` as JSON.
 
     Each entry also records the command that wrote it and the code's commit.
