@@ -1,12 +1,12 @@
 """Where a study's time goes: simulations, wm-bo's BO, each peer's own overhead, per seed.
 
 Reads a study folder's ``runs.csv`` (each run's wall time) and, for the washer problems, the
-runs' ``history.csv`` (each evaluation's ``sim_time_s``); prints per problem and method the
+runs' ``history.csv`` (each evaluation's ``sim_time_s``); tells per problem and method the
 median run time and its split, then per seed the run time of the whole study and of the set
 of runs that issue 11 asks the committed study to hold, with the least wall time on 2 cores
-(the run time over 2: both cores busy all along, no gap between runs).
+(the run time over 2: both cores busy all along, no gap between runs)::
 
-    .venv/bin/python experiments/study_time.py results/study [--out results/study_time.txt]
+    wm-bo study-time results/study [--out results/study_time.txt]
 
 The committed runs' wall times are those of the pieces the study was run in, some beside
 other work on the same machine (``README.md`` says which). So a washer run whose simulations
@@ -24,11 +24,11 @@ subtracted (a row the cache answered already has ``sim_time_s`` 0).
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 import pandas as pd
 
+from wm_bo.errors import MissingFileError
 from wm_bo.experiment.paper import code_version
 from wm_bo.experiment.problems import WASHER_PROBLEMS
 
@@ -44,7 +44,7 @@ REQUIRED = {
         for f in ("branin", "hartmann6", "levy9")
     },
 }
-"""The runs issue 11 asks the committed study to hold."""
+"""The runs issue 11 asks the committed study (``configs/studies/study.toml``) to hold."""
 GOALS = {
     # The methods the goals are judged by: wm-bo's best on the 9-DV washer, and the one that
     # is at or below every peer on every test function.
@@ -91,60 +91,63 @@ def shared_rows(study: Path, runs: pd.DataFrame) -> pd.DataFrame:
         frames.append(
             pd.DataFrame({"run": index, "key": key, "sim_s": rows.sim_time_s.astype(float)})
         )
+    if not frames:  # no washer run with a starting design
+        return pd.DataFrame({"run": pd.Series(dtype=int), "key": [], "sim_s": []})
     return pd.concat(frames, ignore_index=True)
 
 
-def main() -> None:
-    """Print (and with ``--out`` write) the tables."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("study", type=Path)
-    parser.add_argument("--out", type=Path)
-    args = parser.parse_args()
-    runs = pd.read_csv(args.study / "runs.csv")
-    runs["sim_s"], simulated = zip(*(sim_seconds(args.study, d) for d in runs.run_dir), strict=True)
+def _read_runs(study: Path) -> tuple[pd.DataFrame, pd.Series]:
+    """``runs.csv`` with ``sim_s``, ``as_run_s`` and ``other_s``; and each washer run's scale.
+
+    A washer run that simulated more than ``CONTENDED`` times slower per simulation than its
+    problem's simulation-only runs (their median) shared the machine with other work: its
+    wall and simulation times are scaled to that pace (the scale is below 1 for those runs).
+    """
+    if not (study / "runs.csv").exists():
+        raise MissingFileError(f"STUDY_DIR: {study} holds no runs.csv; allowed: a study folder")
+    runs = pd.read_csv(study / "runs.csv")
+    runs["sim_s"], simulated = zip(*(sim_seconds(study, d) for d in runs.run_dir), strict=True)
     runs["as_run_s"] = runs.wall_time_s
     washer = runs.problem.isin(list(WASHER_PROBLEMS))
     per_sim = runs.sim_s / pd.Series(simulated, index=runs.index).clip(lower=1)
-    # The study's own pace: the median time per simulation of its runs that do
-    # nothing but simulate, per problem.
     plain = washer & runs.method.isin(SIMULATION_ONLY)
     reference = per_sim[plain].groupby(runs.problem[plain]).median()
     pace = per_sim[washer] / runs.problem[washer].map(reference)
-    # A run that simulated far slower than that shared the machine with other work: taken at
-    # the study's pace, all of its time alike. Others as they ran.
     scale = (1 / pace).where(pace > CONTENDED, 1.0)
     runs.loc[washer, "wall_time_s"] *= scale
     runs.loc[washer, "sim_s"] *= scale
     runs["other_s"] = runs.wall_time_s - runs.sim_s
-    shared = shared_rows(args.study, runs)
-    shared["sim_s"] *= shared.run.map(scale.reindex(runs.index, fill_value=1.0))
-    seeds = runs.seed.nunique()
+    return runs, scale
+
+
+def _per_method_lines(runs: pd.DataFrame) -> list[str]:
+    """Per problem and method: the median run's wall time, simulations and the rest."""
     lines = [
-        f"experiments/study_time.py {args.study}: {len(runs)} runs, {seeds} seeds; "
-        f"{int((scale < 1).sum())} washer runs at over {CONTENDED:g} times the study's "
-        f"simulation time per simulation taken at its pace: "
-        + ", ".join(f"{m} {n}" for m, n in runs.method[washer][scale < 1].value_counts().items()),
-        f"code: {code_version()}",
-        "",
         "per run, median s: wall = simulations + the rest (the method's own model, "
         "acquisition and bookkeeping)",
         f"  {'problem':<11} {'method':<28} {'wall':>7} {'sims':>7} {'rest':>7}",
     ]
     med = runs.groupby(["problem", "method"])[["wall_time_s", "sim_s", "other_s"]].median()
-    for (problem, method), row in med.iterrows():
-        lines.append(
-            f"  {problem:<11} {method:<28} {row.wall_time_s:>7.1f} {row.sim_s:>7.1f} "
-            f"{row.other_s:>7.1f}"
-        )
+    for (problem, method), (wall, sims, rest) in zip(
+        med.index.tolist(), med.to_numpy().tolist(), strict=True
+    ):
+        lines.append(f"  {problem:<11} {method:<28} {wall:>7.1f} {sims:>7.1f} {rest:>7.1f}")
+    return lines
 
-    def chosen(table: dict[str, list[str]]) -> pd.Series:
-        """Which runs are of a method ``table`` lists for their problem."""
-        return pd.Series(
-            [m in table.get(p, ()) for p, m in zip(runs.problem, runs.method, strict=True)],
-            index=runs.index,
-        )
 
-    required, goals = chosen(REQUIRED), chosen(GOALS)
+def _chosen(runs: pd.DataFrame, table: dict[str, list[str]]) -> pd.Series:
+    """Which runs are of a method ``table`` lists for their problem."""
+    return pd.Series(
+        [m in table.get(p, ()) for p, m in zip(runs.problem, runs.method, strict=True)],
+        index=runs.index,
+        dtype=bool,
+    )
+
+
+def _per_seed_lines(runs: pd.DataFrame, shared: pd.DataFrame) -> list[str]:
+    """Per seed: the run time of each set of runs, on 2 cores, as run and with the cache."""
+    seeds = runs.seed.nunique()
+    required, goals = _chosen(runs, REQUIRED), _chosen(runs, GOALS)
     base = required | goals
     peers = runs.method.isin(PEERS_WITH_MODELS)
     # (runs, seconds) per part: whole runs' wall times, or one part of each run's time.
@@ -155,8 +158,7 @@ def main() -> None:
         "  of which: simulations": (base, "sim_s"),
         "  of which: Ax's and plain BoTorch's own time": (base & peers, "other_s"),
     }
-    lines += [
-        "",
+    lines = [
         "per seed, s of run time (all runs' wall times summed, over the seeds; 'as run': "
         "without the scaling); on 2 cores at best half of it, so the study's least wall time "
         "is that times the seeds",
@@ -165,8 +167,7 @@ def main() -> None:
     ]
     for name, (mask, column) in parts.items():
         total = runs[column][mask].sum()
-        whole = column == "wall_time_s"
-        as_run = runs.as_run_s[mask].sum() if whole else None
+        as_run = runs.as_run_s[mask].sum() if column == "wall_time_s" else None
         mine = shared[shared.run.isin(runs.index[mask])]
         # One row per key is simulated (the longest counted), the cache answers the rest (in a
         # study made with the cache their sim_time_s is already 0, and nothing is saved twice).
@@ -178,11 +179,36 @@ def main() -> None:
             + (f"{as_run / 2 / 3600:>10.2f}" if as_run is not None else f"{'':>10}")
             + f" {cached / 2 / 3600:>10.2f}"
         )
-    text = "\n".join(lines) + "\n"
-    print(text, end="")
-    if args.out:
-        args.out.write_text(text)
+    return lines
 
 
-if __name__ == "__main__":
-    main()
+def study_time_text(study: Path, command: str = "") -> str:
+    """The tables of where ``study``'s time goes, as text.
+
+    Args:
+        study: A study folder (``runs.csv`` and its runs' ``history.csv``).
+        command: What the first line names as having made the text (default: the
+            ``wm-bo study-time`` command for ``study``).
+
+    Raises:
+        MissingFileError: ``study`` holds no ``runs.csv``.
+
+    """
+    study = Path(study)
+    runs, scale = _read_runs(study)
+    washer = runs.problem.isin(list(WASHER_PROBLEMS))
+    shared = shared_rows(study, runs)
+    shared["sim_s"] *= shared.run.map(scale.reindex(runs.index, fill_value=1.0))
+    slow = runs.method[washer][scale < 1].value_counts()
+    lines = [
+        f"{command or f'wm-bo study-time {study}'}: {len(runs)} runs, {runs.seed.nunique()} "
+        f"seeds; {int((scale < 1).sum())} washer runs at over {CONTENDED:g} times the study's "
+        f"simulation time per simulation taken at its pace: "
+        + ", ".join(f"{m} {n}" for m, n in slow.items()),
+        f"code: {code_version()}",
+        "",
+        *_per_method_lines(runs),
+        "",
+        *_per_seed_lines(runs, shared),
+    ]
+    return "\n".join(lines) + "\n"

@@ -1,32 +1,34 @@
 """The best known design of each washer problem, from the runs of one or more study folders.
 
 Every run of the given study folders (``DIR/runs/<problem>/<method>/seed_<n>/history.csv``,
-finished or not) is read; per problem, the lowest objective seen wins. The result is written
-as the ``best_known`` file a study reads (problem id to ``{"value", "source"}``), with the
-design, the DVs at a bound and the run that found it.
+finished or not) is read; per problem, the lowest objective seen wins. The result is the
+``best_known`` file a study reads (problem id to ``{"value", "source"}``,
+:mod:`wm_bo.experiment.study`), with the design, the DVs at a bound, the command and the
+commit that wrote it::
 
-    .venv/bin/wm-bo study configs/studies/best_known.toml --out results/best_known
-    .venv/bin/python experiments/best_known.py results/best_known results/study \\
-        --out results/best_known.json
+    wm-bo study configs/studies/best_known.toml --out results/best_known
+    wm-bo best-known results/best_known results/study --out results/best_known.json
 
-Only washer problems are written: the test functions' optima are known.
+Only washer problems are written: the test functions' optima are known. Only runs of the
+built-in problem's own model and simulation settings count (a ``--quick`` study's 5 s runs,
+or runs of an earlier default model, are skipped).
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
-import sys
 from pathlib import Path
 from typing import Any
 
 from wm_bo.design_space import DV_BY_NAME, make_design
+from wm_bo.errors import MissingFileError, UserInputError
 from wm_bo.experiment.paper import code_version
 from wm_bo.experiment.problems import WASHER_PROBLEMS, builtin_problem
 from wm_bo.experiment.store import read_history, read_json
 
-BOUND_TOLERANCE = 0.01  # within 1 % of a DV's range from a bound counts as at the bound
+BOUND_TOLERANCE = 0.01
+"""Within this share of a DV's range from a bound counts as at the bound."""
 
 
 def _best_of_run(run: Path) -> tuple[float, dict[str, float], int] | None:
@@ -49,11 +51,34 @@ def _settings(config: dict[str, Any]) -> tuple[Any, Any]:
     return node.get("simulation"), node.get("model")
 
 
+def _dvs(config: dict[str, Any], design: dict[str, float]) -> list[str]:
+    """The run's design variables (the rest of ``design`` is fixed)."""
+    for path in (("dvs",), ("problem", "names")):
+        node: Any = config
+        for key in path:
+            node = node.get(key) if isinstance(node, dict) else None
+        if isinstance(node, list):
+            return [str(n) for n in node if n in design]
+    return list(design)
+
+
+def _bound(name: str, value: float) -> str:
+    """``"lower"``, ``"upper"`` or ``"inside"``: where ``value`` of DV ``name`` lies."""
+    u = DV_BY_NAME[name].to_unit(value)
+    return "lower" if u <= BOUND_TOLERANCE else "upper" if u >= 1 - BOUND_TOLERANCE else "inside"
+
+
 def best_known(folders: list[Path]) -> tuple[dict[str, dict[str, Any]], int]:
     """Problem id to its best run's value, design, bounds and source; and the runs skipped.
 
-    Only runs of the built-in problem's own model and simulation settings count (a ``--quick``
-    study's 5 s runs, or runs of an earlier default model, are skipped).
+    Args:
+        folders: Study output folders (each holds ``study.json`` and ``runs/``).
+
+    Returns:
+        Per washer problem ``{"value", "source", "design", "at_bound"}`` (``source``: the run
+        folder relative to the study folder's parent and the evaluation), and how many runs of
+        other model or simulation settings were skipped.
+
     """
     out: dict[str, dict[str, Any]] = {}
     skipped = 0
@@ -88,51 +113,36 @@ def best_known(folders: list[Path]) -> tuple[dict[str, dict[str, Any]], int]:
     return out, skipped
 
 
-def _dvs(config: dict[str, Any], design: dict[str, float]) -> list[str]:
-    """The run's design variables (the rest of ``design`` is fixed)."""
-    for path in (("dvs",), ("problem", "names")):
-        node: Any = config
-        for key in path:
-            node = node.get(key) if isinstance(node, dict) else None
-        if isinstance(node, list):
-            return [str(n) for n in node if n in design]
-    return list(design)
+def write_best_known(folders: list[Path], out: str | Path) -> tuple[dict[str, dict[str, Any]], int]:
+    """Find the best known designs (:func:`best_known`) and write them to ``out`` as JSON.
 
+    Each entry also records the command that wrote it and the code's commit.
 
-def _bound(name: str, value: float) -> str:
-    u = DV_BY_NAME[name].to_unit(value)
-    return "lower" if u <= BOUND_TOLERANCE else "upper" if u >= 1 - BOUND_TOLERANCE else "inside"
+    Args:
+        folders: Study output folders.
+        out: The JSON file to write.
 
+    Returns:
+        What :func:`best_known` returns.
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("folders", nargs="+", type=Path, help="study output folders")
-    parser.add_argument("--out", type=Path, required=True, help="the best_known JSON to write")
-    args = parser.parse_args(argv)
-    missing = [f for f in args.folders if not (f / "study.json").exists()]
+    Raises:
+        MissingFileError: a folder holds no ``study.json``.
+        UserInputError: no washer run of the default settings has a successful evaluation.
+
+    """
+    missing = [f for f in folders if not (Path(f) / "study.json").exists()]
     if missing:
-        print(f"error: folders: {missing[0]} holds no study.json", file=sys.stderr)
-        return 2
-    result, skipped = best_known(args.folders)
-    if skipped:
-        print(f"note: {skipped} runs of other model or simulation settings skipped")
+        raise MissingFileError(f"FOLDER: {missing[0]} holds no study.json; allowed: study folders")
+    result, skipped = best_known([Path(f) for f in folders])
     if not result:
-        print(
-            "error: folders: no washer run of the default settings with a successful evaluation",
-            file=sys.stderr,
+        raise UserInputError(
+            "FOLDER: no washer run of the default settings with a successful evaluation; "
+            "allowed: study folders with such runs"
         )
-        return 2
-    command = "python experiments/best_known.py " + " ".join(str(f) for f in args.folders)
+    command = "wm-bo best-known " + " ".join(str(f) for f in folders) + f" --out {out}"
     for entry in result.values():
-        entry["command"] = f"{command} --out {args.out}"
+        entry["command"] = command
         entry["commit"] = code_version()
         assert math.isfinite(entry["value"])
-    args.out.write_text(json.dumps(result, indent=2) + "\n")
-    for problem, entry in result.items():
-        bounds = ", ".join(f"{k} {v}" for k, v in entry["at_bound"].items())
-        print(f"{problem}: {entry['value']:.4f} mm ({entry['source']}); {bounds}")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+    Path(out).write_text(json.dumps(result, indent=2) + "\n")
+    return result, skipped
