@@ -138,11 +138,11 @@ def run_one(task: tuple[str, str, int]) -> tuple[str, str, int, float]:
         n_init=n_init,
         n_iter=n_iter,
         acquisition=spec.acquisition,
-        acq_options={"A": 2.0} if spec.acquisition == "lb" else None,
+        acquisition_options={"A": 2.0} if spec.acquisition == "lb" else {},
         seed=seed,
-        X_init=torch.full((1, d), 0.5, dtype=torch.float64) if spec.centre else None,
-        gp_options=spec.gp or None,
-        trust_region=spec.trust_region or None,
+        initial_design="centre" if spec.centre else "lhs",
+        gp=spec.gp or {},
+        trust_region=spec.trust_region,
     )
     best = float(torch.nan_to_num(result.y, nan=float("inf")).min())
     return function, variant, seed, best - float(fn.optimal_value)

@@ -40,7 +40,7 @@ import torch
 # tr_runs.py lies beside this script (Python puts the script's folder on sys.path).
 from tr_runs import REPO, RUNS, best_known_9dv
 
-from wm_bo.bo.loop import TrustRegion
+from wm_bo.bo import TrustRegion
 from wm_bo.experiment.paper import code_version
 from wm_bo.experiment.problems import builtin_problem
 
