@@ -326,3 +326,22 @@ def test_an_absurd_model_constant_is_one_error_without_numpy_warnings():
         warnings.simplefilter("error")
         with pytest.raises(ConfigError, match="z_mc give no model that can be built"):
             config_from_dict(with_("model.z_mc", 1e300))
+
+
+def test_stopping_after_the_ramp_is_a_simulation_setting_recorded_only_when_on():
+    plain = config_from_dict(BASE)
+    assert not plain.simulation.settings().stop_after_ramp
+    assert "stop_after_ramp" not in plain.result_fields()["simulation"]  # older runs match
+    on = config_from_dict(with_("simulation.stop_after_ramp", True))
+    assert on.simulation.settings().stop_after_ramp
+    assert on.result_fields()["simulation"] == {"stop_after_ramp": True}
+    hold = config_from_dict(
+        {**BASE, "simulation": {"stop_after_ramp": True, "hold_after_ramp_s": 2.0}}
+    )
+    assert hold.simulation.settings().hold_after_ramp_s == 2.0
+    for bad, words in (
+        (-1.0, "simulation.hold_after_ramp_s"),
+        ("1", "simulation.hold_after_ramp_s"),
+    ):
+        with pytest.raises(ConfigError, match=words):
+            config_from_dict(with_("simulation.hold_after_ramp_s", bad))

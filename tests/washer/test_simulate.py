@@ -219,3 +219,28 @@ def test_a_run_in_pieces_is_one_rollout_bit_for_bit():
     disp = (sensordata[:, wm.sensor_slices["sensor_pos"]] - wm.sensor_start) * 1e3
     ts = simulate(design, settings=settings).timeseries
     np.testing.assert_array_equal(ts[["x_mm", "y_mm", "z_mm"]].to_numpy(), disp)
+
+
+def test_a_run_stopped_after_the_ramp_is_the_full_runs_prefix_bit_for_bit():
+    # A 3 s ramp (no distribution phase) in a 6 s run: stopped 0.5 s after the ramp's end, the
+    # run is the first 3.5 s of the full one, step for step, so every peak it keeps is the
+    # full run's peak over that span; the steady amplitude, which needs the hold, is left out.
+    params = dataclasses.replace(P, distribution_phase=False, ramp_end_s=3.0)
+    design = make_design({"W": 1700.0, "C": 1.5})
+    full_settings = SimulationSettings(duration=6.0, output_interval=0.004)
+    stop_settings = dataclasses.replace(full_settings, stop_after_ramp=True)
+    assert stop_settings.steps(1700.0, params) == 875  # 3.5 s of 4 ms steps
+    full = simulate(design, params, full_settings)
+    stopped = simulate(design, params, stop_settings)
+    assert full.status == stopped.status == "ok"
+    n = len(stopped.timeseries)
+    assert n == 875 and math.isclose(stopped.timeseries["time_s"].iloc[-1], 3.496)
+    pd.testing.assert_frame_equal(stopped.timeseries, full.timeseries.iloc[:n], check_exact=True)
+    assert stopped.objective_mm == full.timeseries["x_mm"].iloc[:n].abs().max()
+    assert "steady_x_amplitude_mm" not in stopped.metrics
+    assert "steady_x_amplitude_mm" in full.metrics
+    # A run whose ramp ends after its duration is not shortened.
+    late = dataclasses.replace(params, ramp_end_s=5.9)
+    assert stop_settings.steps(1700.0, late) == full_settings.nstep
+    with pytest.raises(ValueError, match="hold_after_ramp_s"):
+        SimulationSettings(hold_after_ramp_s=0.0)

@@ -40,6 +40,8 @@ allowed. Layout (every table and key optional unless marked)::
     timestep = 0.004                 # s (default: the simulator's converged setting)
     integrator = "rk4"               # (default: idem)
     max_displacement_mm = 50.0       # ... and the simulator's other scalar settings
+    stop_after_ramp = false          # true: end each run hold_after_ramp_s = 0.5 s after the
+                                     # profile reaches W (results/steady_stop/REPORT.md)
 
     [model]                          # scalar fields of WasherParameters (damping_unit = ...)
 

@@ -8,6 +8,7 @@ stops there instead of running to the end.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -21,7 +22,7 @@ from wm_bo.design_space import make_design
 from wm_bo.washer.geometry import DAMPER_NAMES, SPRING_NAMES
 from wm_bo.washer.model import STATE_SPEC, SolverSettings, WasherModel, build_model
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
-from wm_bo.washer.spin import RPM_TO_RAD_S, speed_rpm
+from wm_bo.washer.spin import RPM_TO_RAD_S, ramp_end_time, speed_rpm
 
 COLLISION_CHECK_S = 2.0
 """The run is rolled out in pieces of this much simulated time (s); with ``simulate``'s
@@ -63,6 +64,14 @@ class SimulationSettings:
             beyond it the servo lost the drum and the run fails.
         output_interval: Sampling interval (s) of the returned time series; metrics always use
             every step.
+        stop_after_ramp: End each run ``hold_after_ramp_s`` after its spin profile reaches W
+            (when that is before ``duration``), instead of holding W to the end. Off by
+            default: on the default model no peak |X| of 511 designs, under either spin
+            profile, came later than 0.27 s after the ramp's end, but four model variants peak
+            up to 20 s after it, and the steady phase is what ``steady_x_amplitude_mm`` reads,
+            which a stopped run leaves out (``results/steady_stop/REPORT.md``).
+        hold_after_ramp_s: With ``stop_after_ramp``, the simulated time kept after the ramp's
+            end (s).
 
     """
 
@@ -72,12 +81,19 @@ class SimulationSettings:
     max_lateral_mm: float = 23.0
     speed_tolerance: float = 0.02
     output_interval: float = 0.01
+    stop_after_ramp: bool = False
+    hold_after_ramp_s: float = 0.5
 
     def __post_init__(self) -> None:
         if not (0.0 < self.duration <= 3600.0):
             raise ValueError(f"duration={self.duration!r} s is out of range; allowed (0, 3600]")
         if self.output_interval < self.solver.timestep:
             raise ValueError("output_interval must be at least the solver timestep")
+        if not (math.isfinite(self.hold_after_ramp_s) and self.hold_after_ramp_s > 0.0):
+            raise ValueError(
+                f"hold_after_ramp_s={self.hold_after_ramp_s!r} s is out of range; allowed: a "
+                "number > 0"
+            )
         if self.nstep < 1:
             raise ValueError(
                 f"duration={self.duration!r} s is shorter than half a timestep "
@@ -86,8 +102,19 @@ class SimulationSettings:
 
     @property
     def nstep(self) -> int:
-        """Number of integration steps."""
+        """Number of integration steps of a run that holds W to ``duration``."""
         return int(round(self.duration / self.solver.timestep))
+
+    def steps(self, w_rpm: float, params: WasherParameters) -> int:
+        """Number of integration steps of a run at target speed ``w_rpm`` (rpm).
+
+        :attr:`nstep`, or with ``stop_after_ramp`` those up to ``hold_after_ramp_s`` after
+        the profile reaches W, if fewer.
+        """
+        if not self.stop_after_ramp:
+            return self.nstep
+        end_s = ramp_end_time(w_rpm, params) + self.hold_after_ramp_s
+        return min(self.nstep, int(math.ceil(end_s / self.solver.timestep - 1e-9)))
 
 
 @dataclass
@@ -131,7 +158,7 @@ def control_sequence(
     design: Mapping[str, float], params: WasherParameters, settings: SimulationSettings
 ) -> np.ndarray:
     """Servo targets (rad/s) for every step, shape ``nstep x 1``: step k runs from t = k dt."""
-    t = np.arange(settings.nstep) * settings.solver.timestep
+    t = np.arange(settings.steps(design["W"], params)) * settings.solver.timestep
     return (speed_rpm(t, design["W"], params) * RPM_TO_RAD_S)[:, None]
 
 
@@ -336,7 +363,9 @@ def element_forces(wm: WasherModel, sensordata: np.ndarray) -> dict[str, np.ndar
     return out
 
 
-def _metrics(wm: WasherModel, sensordata: np.ndarray, disp_mm: np.ndarray) -> dict[str, float]:
+def _metrics(
+    wm: WasherModel, sensordata: np.ndarray, disp_mm: np.ndarray, stopped_after_ramp: bool = False
+) -> dict[str, float]:
     springs, dampers = _force_arrays(wm, sensordata)
     peak = np.abs(disp_mm).max(axis=0)
     metrics = {"max_abs_x_mm": peak[0], "max_abs_y_mm": peak[1], "max_abs_z_mm": peak[2]}
@@ -366,9 +395,11 @@ def _metrics(wm: WasherModel, sensordata: np.ndarray, disp_mm: np.ndarray) -> di
         window = abs_x[edges[k] : edges[k + 1]]
         metrics[f"max_abs_x_mm_window_{k}"] = float(window.max()) if window.size else 0.0
     metrics["time_of_max_x_s"] = float(np.argmax(abs_x) * wm.model.opt.timestep)
-    # Quasi-steady amplitude: half the peak-to-peak X over the last 10 % of the run.
-    tail = x[int(0.9 * len(x)) :]
-    metrics["steady_x_amplitude_mm"] = float((tail.max() - tail.min()) / 2.0)
+    if not stopped_after_ramp:
+        # Quasi-steady amplitude: half the peak-to-peak X over the last 10 % of the run (a
+        # run stopped soon after the ramp has no steady phase to read it from).
+        tail = x[int(0.9 * len(x)) :]
+        metrics["steady_x_amplitude_mm"] = float((tail.max() - tail.min()) / 2.0)
     metrics["total_mass_kg"] = float(sum(p.mass for p in wm.parts))
     metrics["front_damper_z_mm"] = wm.geometry.front_damper_z
     metrics["rear_damper_z_mm"] = wm.geometry.rear_damper_z
@@ -424,7 +455,8 @@ def simulate(
         ``peak_cabinet_dynamic_force_N``, ``peak_floor_force_N``,
         ``max_abs_x_mm_window_<k>`` (the largest |X| in each of :data:`X_PEAK_WINDOWS` equal
         time windows; the largest of them is ``max_abs_x_mm``), ``time_of_max_x_s``,
-        ``steady_x_amplitude_mm``, ``total_mass_kg`` and the dampers' floor-end Z (Table 3).
+        ``steady_x_amplitude_mm`` (not in a run that ``stop_after_ramp`` ended early),
+        ``total_mass_kg`` and the dampers' floor-end Z (Table 3).
         A run that fails (it diverges, the tub strikes the cabinet, the servo loses the drum)
         is ``status="failed"`` with its reason, NaN objective and no metrics; with
         ``stop_at_collision`` its time series ends where the run stopped.
@@ -445,7 +477,8 @@ def simulate(
         metrics: dict[str, float] = {}
         objective = float("nan")
     else:
-        metrics = _metrics(wm, sensordata, disp_mm)
+        stopped = len(control) < settings.nstep
+        metrics = _metrics(wm, sensordata, disp_mm, stopped_after_ramp=stopped)
         objective = metrics["max_abs_x_mm"]
     series = None
     if timeseries:
