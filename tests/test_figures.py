@@ -36,13 +36,13 @@ def history(phases, values, names=("W", "K")):
 def drawn(monkeypatch):
     """The figures each plot function saved, kept instead of written only as PNG."""
     saved = []
-    real = figures._save
+    real = figures.save_figure
 
     def keep(fig: Figure, path, title=""):
         saved.append(fig)
         return real(fig, path, title)
 
-    monkeypatch.setattr(figures, "_save", keep)
+    monkeypatch.setattr(figures, "save_figure", keep)
     return saved
 
 

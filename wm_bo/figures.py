@@ -45,7 +45,8 @@ STANDARD_COLOR = "tab:red"
 OPTIMUM_COLOR = "tab:blue"
 
 
-def _save(fig: Figure, path: str | Path, title: str = "") -> Path:
+def save_figure(fig: Figure, path: str | Path, title: str = "") -> Path:
+    """Title ``fig`` and write it to ``path`` atomically (folders made); returns the path."""
     if title:
         fig.suptitle(title)
     path = Path(path)
@@ -86,7 +87,7 @@ def plot_spin_profile(
     ax.set(xlabel="time (s)", ylabel="drum speed (rpm)", title="Spin profile (paper Fig 3)")
     ax.grid(alpha=0.3)
     ax.legend()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_response(timeseries: pd.DataFrame, path: str | Path, title: str = "") -> Path:
@@ -102,7 +103,7 @@ def plot_response(timeseries: pd.DataFrame, path: str | Path, title: str = "") -
         )
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("time (s)")
-    return _save(fig, path, title)
+    return save_figure(fig, path, title)
 
 
 def plot_sweep(sweep: pd.DataFrame, path: str | Path) -> Path:
@@ -118,7 +119,7 @@ def plot_sweep(sweep: pd.DataFrame, path: str | Path) -> Path:
     )
     ax.grid(alpha=0.3)
     ax.legend(ncol=3, fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def paper_iterations(history: pd.DataFrame) -> pd.DataFrame:
@@ -207,7 +208,7 @@ def plot_convergence(runs: Mapping[str, pd.DataFrame], path: str | Path, title: 
         ax.set(xlabel=_iteration_axis(history), ylabel="max |X| (mm)")
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         _style_panel(ax, i, label)
-    return _save(fig, path, title)
+    return save_figure(fig, path, title)
 
 
 def plot_standard_vs_optimum(
@@ -231,7 +232,7 @@ def plot_standard_vs_optimum(
             )
         ax.set(xlabel="time (s)", ylabel="front sensor X (mm)")
         _style_panel(ax, i, label)
-    return _save(fig, path, title)
+    return save_figure(fig, path, title)
 
 
 def plot_dv_traces(
@@ -287,7 +288,7 @@ def plot_dv_traces(
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _best_so_far_index(y: np.ndarray) -> np.ndarray:

@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-from wm_bo.figures import _save
+from wm_bo.figures import save_figure
 
 
 def _colors(methods: Sequence[str]) -> dict[str, tuple[float, ...]]:
@@ -48,7 +48,7 @@ def plot_study_convergence(
     ax.set(xlabel="evaluations", ylabel=ylabel or "best so far")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, ncol=2)
-    return _save(fig, path, title)
+    return save_figure(fig, path, title)
 
 
 def plot_final_best(
@@ -74,7 +74,7 @@ def plot_final_best(
     ax.set(ylabel=ylabel or "final best")
     ax.tick_params(axis="x", labelrotation=45)
     ax.grid(alpha=0.3, axis="y")
-    return _save(fig, path, title)
+    return save_figure(fig, path, title)
 
 
 def plot_ecdf(runs: pd.DataFrame, budget: int, path: str | Path, title: str = "") -> Path:
@@ -94,7 +94,7 @@ def plot_ecdf(runs: pd.DataFrame, budget: int, path: str | Path, title: str = ""
     ax.set(xlabel="evaluations", ylabel="share of runs at target", ylim=(-0.02, 1.02))
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, ncol=2, title="solid: 1 %, dashed: 5 %", title_fontsize=7)
-    return _save(fig, path, title)
+    return save_figure(fig, path, title)
 
 
 def plot_final_designs(
@@ -118,4 +118,4 @@ def plot_final_designs(
         ax.grid(alpha=0.3, axis="y")
     for ax in axes[len(names) :]:
         ax.set_visible(False)
-    return _save(fig, path, title or "final best design (unit cube of the variables)")
+    return save_figure(fig, path, title or "final best design (unit cube of the variables)")

@@ -95,10 +95,10 @@ def default_configs_dir() -> Path:
 
 def _case_study(config_path: Path, run_dir: Path, progress: bool) -> RunSummary:
     """Run, resume or reuse one case study of the paper (with its time series)."""
-    return _run_case(load_config(config_path), run_dir, progress, series=True)
+    return run_case(load_config(config_path), run_dir, progress, series=True)
 
 
-def _run_case(
+def run_case(
     config: ExperimentConfig, run_dir: Path, progress: bool, *, series: bool = False
 ) -> RunSummary:
     """Run, resume or reuse one optimisation; returns its summary.
@@ -606,7 +606,7 @@ def reproduce(
         key=lambda b: b.objective_mm,
     )
     followup = followup_config(config_paths[STUDIES["case1"]["LB"]], case1_best.design)
-    summaries[FOLLOWUP] = _run_case(followup, out / FOLLOWUP, progress, series=True)
+    summaries[FOLLOWUP] = run_case(followup, out / FOLLOWUP, progress, series=True)
     figures_for_dir(out / FOLLOWUP)
     times[FOLLOWUP] = time.perf_counter() - t
 

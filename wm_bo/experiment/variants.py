@@ -24,7 +24,7 @@ from wm_bo.errors import UserInputError
 from wm_bo.evaluators import make_evaluator
 from wm_bo.experiment.config import ExperimentConfig, load_config
 from wm_bo.experiment.mechanism import mechanism, mechanism_table, mechanism_text, peak_speed
-from wm_bo.experiment.paper import _run_case, code_version, default_configs_dir
+from wm_bo.experiment.paper import code_version, default_configs_dir, run_case
 from wm_bo.experiment.run_figures import figures_for_dir
 from wm_bo.experiment.sensitivity import constant_sensitivity, unbounded
 from wm_bo.experiment.store import made_with, made_with_path, reusable, write_json
@@ -166,7 +166,7 @@ def _run_one(
         row.update({f"standard_{k}": v for k, v in at_peak.items()})
     else:
         row["standard_reason"] = standard.reason
-    summary = _run_case(variant_config(base, name, *budget), folder / "optimum", progress)
+    summary = run_case(variant_config(base, name, *budget), folder / "optimum", progress)
     best = summary.best
     design = {} if best is None else best.design
     row["optimum_mm"] = np.nan if best is None else best.objective_mm
