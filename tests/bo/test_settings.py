@@ -154,3 +154,15 @@ def test_an_old_keyword_names_its_new_name():
         minimize(BRANIN, BRANIN.bounds, n_init=3, n_iter=0, acq_options={"A": 2.0})
     with pytest.raises(TypeError, match="gp_options is now gp"):
         minimize(BRANIN, BRANIN.bounds, n_init=3, n_iter=0, gp_options={})
+
+
+def test_a_batch_size_and_a_callable_are_fingerprinted_as_what_they_are():
+    assert BOSettings(3, 4, q=2).fingerprint()["q"] == 2
+
+    def my_optimizer(acq_function, bounds, q, *, seed):  # pragma: no cover - never called
+        raise AssertionError
+
+    named = BOSettings(3, 4, optimizer=my_optimizer).fingerprint()["optimizer"]
+    assert named.endswith(
+        ":test_a_batch_size_and_a_callable_are_fingerprinted_as_what_they_are.<locals>.my_optimizer"
+    )

@@ -379,7 +379,7 @@ def test_a_missing_or_unreadable_summary(tmp_path):
 def test_every_committed_study_run_is_complete_under_the_current_code(study_file, folder):
     # A run counts as done only if its stored settings equal what this code would write for
     # it: a setting added without care would make a resumed study redo every run.
-    from wm_bo.experiment.baselines import METHODS
+    from wm_bo.experiment.methods import METHODS
     from wm_bo.experiment.study import load_study, run_dir
     from wm_bo.experiment.study_run import is_complete
 

@@ -207,3 +207,30 @@ def test_a_run_configs_own_acquisition_is_used_or_its_replacement_said(lab, tmp_
     ei = read_history(out / "runs" / "own" / "wmbo_ei" / "seed_0" / "history.csv")
     assert set(ei.loc[ei["phase"] == "infill", "acquisition"]) == {"ei"}
     assert "in place of the run config's" in (out / "REPORT.md").read_text()
+
+
+def test_the_built_in_methods_are_the_presets_of_the_packaged_file():
+    # A built-in method is a table of methods.toml, read as a study file's [methods.<id>]:
+    # the same table declared in a study file gives the same method under its own id.
+    import tomllib
+    from importlib import resources
+
+    from wm_bo.experiment.methods import METHODS, PRESETS, declared_method
+
+    tables = tomllib.loads(resources.files("wm_bo.experiment").joinpath(PRESETS).read_text())
+    assert list(tables) == list(METHODS)
+    for method_id, table in tables.items():
+        if table["kind"] != "wmbo":
+            continue
+        again = declared_method(f"{method_id}_again", table)
+        built_in = METHODS[method_id]
+        assert again.bo_settings(_own()) == built_in.bo_settings(_own())
+        assert again.fingerprint() == {**built_in.fingerprint(), "id": f"{method_id}_again"}
+    with pytest.raises(ConfigError, match="built-in method's id"):
+        declared_method("wmbo_ei", {"kind": "wmbo"})
+
+
+def _own():
+    from wm_bo.bo import BOSettings
+
+    return BOSettings(10, 20, gp={"nu": 1.5})

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 import torch
 
-from wm_bo.experiment.baselines import METHODS, initial_design
+from wm_bo.experiment.baselines import initial_design
+from wm_bo.experiment.methods import METHODS
 from wm_bo.experiment.problems import builtin_problem
 from wm_bo.experiment.runner import history_columns, standard_point
 from wm_bo.experiment.store import RunMismatchError, read_history, read_json

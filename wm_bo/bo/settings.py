@@ -159,7 +159,7 @@ class BOSettings:
         for name in ("acquisition", "q", "initial_design", "failure_policy", "optimizer"):
             value = getattr(self, name)
             if value != getattr(defaults, name):
-                out[name] = value if isinstance(value, str) else _qualified_name(value)
+                out[name] = _qualified_name(value) if callable(value) else value
         for name in ("batch_strategy", "composite"):
             if getattr(self, name) != getattr(defaults, name):
                 out[name] = getattr(self, name)

@@ -1,4 +1,7 @@
-"""The methods a study compares: wm-bo's acquisitions and the optimisers a user would pick instead.
+"""The kinds of method a study compares: wm-bo's loop and the optimisers a user would pick instead.
+
+The built-in methods are presets of these kinds, written as data in ``methods.toml`` beside
+this module (read by :mod:`wm_bo.experiment.methods`); the table below says what each is.
 
 Every method minimises a problem over the unit cube ``[0, 1]^d`` through one function,
 ``evaluate(U, phase)``: an ``n x d`` array of points in, ``n`` values out (NaN where an
@@ -22,16 +25,17 @@ wmbo_logei_tr             as wmbo_logei_small, the acquisition maximised in a Tu
                           region around the best point (``wm_bo.bo.TrustRegion``)
 wmbo_logei_tr_2lhs        as wmbo_logei_tr after an LHS twice as large, 2 max(5, d + 1) points
 wmbo_logei_tr_2lhs_       as wmbo_logei_tr_2lhs, the objective modelled as the max of its window
-composite                 peaks (a GP per sixth of the run's |X|, ``bo.composite``); washer only
+composite                 peaks (a GP per sixth of the run's |X|, ``bo.composite``); problems with
+                          outputs (the washer)
 wmbo_lb_centre_wins       wm-bo, LB, the box centre as the first LHS point and the GP fitted to f
                           clipped at Tukey's fence (``GPOptions.winsorize``): Ax's default's first
-                          point and outcome clipping; test functions only
+                          point and outcome clipping
 wmbo_lb_centre_logy       as wmbo_lb_centre_wins with the GP fitted to log f instead
-                          (``GPOptions.log_outcome``); test functions whose optimum is >= 0 only
+                          (``GPOptions.log_outcome``); problems whose optimum is >= 0 only
 wmbo_logei_tr_centre_      as wmbo_logei_tr, the box centre as the first LHS point and the GP
-wins                      fitted to f clipped at Tukey's fence; test functions only
-wmbo_config               wm-bo with a washer problem's own ``[bo]`` settings (a run config's:
-                          its acquisition, budget, GA and GP options); washer only
+wins                      fitted to f clipped at Tukey's fence
+wmbo_config               wm-bo with the problem's own ``[bo]`` settings (a run config's: its
+                          acquisition, budget, GA and GP options; a test function's: the defaults)
 random                    uniform random search (no initial design)
 lhs                       one Latin hypercube of the whole budget
 ga_direct                 our GA (``wm_bo.bo.ga_maximize``) on the objective itself, no surrogate
@@ -391,86 +395,25 @@ def small_init_size(d: int) -> int:
     return max(5, d + 1)
 
 
-def _wmbo(acquisition: str, q: int = 1, **fields: Any) -> dict[str, Any]:
-    options = {k: fields.pop(k) for k in list(fields) if k == "A"}
-    return {
-        "settings": {"acquisition": acquisition, "q": q, "acquisition_options": options, **fields}
-    }
-
-
 def _peer(package: str, module: str) -> dict[str, Any]:
     return {"package": package, "module": module}
 
 
-METHODS: dict[str, Method] = {
+WMBO_KIND = "wmbo"
+"""``kind`` of a method that runs wm-bo's loop with settings of its own (from the defaults)."""
+
+KINDS: dict[str, Method] = {
     m.id: m
     for m in (
-        Method("wmbo_lb", "wm-bo, LB (A = 2)", **_wmbo("lb", A=2.0)),
-        Method("wmbo_ei", "wm-bo, EI", **_wmbo("ei")),
-        Method("wmbo_logei", "wm-bo, LogEI", **_wmbo("logei")),
-        Method("wmbo_qlogei_q2", "wm-bo, qLogEI, q = 2", **_wmbo("qlogei", 2)),
-        Method("wmbo_qlogei_q4", "wm-bo, qLogEI, q = 4", **_wmbo("qlogei", 4)),
-        Method(
-            "wmbo_logei_small",
-            "wm-bo, LogEI after a small LHS (max(5, d + 1) points)",
-            **_wmbo("logei"),
-            small_init=True,
-        ),
-        Method(
-            "wmbo_logei_tr",
-            "wm-bo, LogEI in a TuRBO-1 trust region after a small LHS",
-            **_wmbo("logei", trust_region=True),
-            small_init=True,
-        ),
-        Method(
-            "wmbo_logei_tr_2lhs",
-            "wm-bo, LogEI in a TuRBO-1 trust region after twice the small LHS",
-            **_wmbo("logei", trust_region=True),
-            small_init=True,
-            small_init_factor=2,
-        ),
-        Method(
-            "wmbo_logei_tr_2lhs_composite",
-            "wm-bo, as wmbo_logei_tr_2lhs with a GP per 20 s window's X peak (bo.composite)",
-            **_wmbo("logei", trust_region=True, composite=True),
-            small_init=True,
-            small_init_factor=2,
-        ),
-        Method(
-            "wmbo_lb_centre_wins",
-            "wm-bo, LB (A = 2), the box centre first, the GP fitted to the objective "
-            "winsorized at Tukey's fence (Ax's default's first point and outcome clipping)",
-            **_wmbo("lb", A=2.0, initial_design="centre", gp={"winsorize": True}),
-        ),
-        Method(
-            "wmbo_lb_centre_logy",
-            "wm-bo, LB (A = 2), the box centre first, the GP fitted to log f "
-            "(test functions with f > 0 only)",
-            **_wmbo("lb", A=2.0, initial_design="centre", gp={"log_outcome": True}),
-        ),
-        Method(
-            "wmbo_logei_tr_centre_wins",
-            "wm-bo, LogEI in a TuRBO-1 trust region after a small LHS, the box centre first, "
-            "the GP fitted to the objective winsorized at Tukey's fence",
-            **_wmbo("logei", trust_region=True, initial_design="centre", gp={"winsorize": True}),
-            small_init=True,
-        ),
-        Method(
-            "wmbo_config",
-            "wm-bo with the problem's own [bo] settings (a run config's, as optimize runs it)",
-            own_settings=True,
-        ),
+        Method(WMBO_KIND, "", settings={}),
+        Method("wmbo_config", "wm-bo with the problem's own [bo] settings", own_settings=True),
         Method("random", "random search", run_random),
         Method("lhs", "one LHS of the whole budget", run_lhs),
         Method("ga_direct", "our GA on the objective, no surrogate", run_ga_direct),
         Method("cma_es", "CMA-ES (cma)", run_cma_es, **_peer("cma", "cma")),
         Method("optuna_tpe", "Optuna TPE", partial(run_optuna, "tpe"), **_peer("optuna", "optuna")),
         Method("optuna_gp", "Optuna GP", partial(run_optuna, "gp"), **_peer("optuna", "optuna")),
-        Method(
-            "botorch_qlognei",
-            "plain BoTorch (SingleTaskGP, qLogNEI, optimize_acqf)",
-            run_botorch_qlognei,
-        ),
+        Method("botorch_qlognei", "plain BoTorch", run_botorch_qlognei),
         Method(
             "ax_default",
             "Ax Client, default strategy",
@@ -479,4 +422,6 @@ METHODS: dict[str, Method] = {
         ),
     )
 }
-"""Method id to method, in report order."""
+"""The kinds of method, by ``kind``: wm-bo's loop (with its own settings or the problem's) and
+each driver above. The built-in methods are presets of these, written in ``methods.toml``
+(:data:`wm_bo.experiment.methods.METHODS`)."""

@@ -21,25 +21,34 @@ be set too, but the budget: ``failure_policy``, ``optimizer``, ``batch_strategy`
     [methods.tpe_again]
     kind = "optuna_tpe"                        # a built-in method under another id
 
-``kind`` is ``"wmbo"`` or the id of a built-in method (:data:`~wm_bo.experiment.baselines.METHODS`),
-whose settings a wm-bo method's table then changes; a peer's table takes a ``description``
-only. The fields are checked as a run config's ``[bo]`` table is: an acquisition is imported
-and its options are its factory's keyword arguments, so a typo is one ``error:`` line before
-any run starts.
+``kind`` is ``"wmbo"`` or the id of a built-in method (:data:`METHODS`), whose settings a
+wm-bo method's table then changes; a peer's table takes a ``description`` only. The fields
+are checked as a run config's ``[bo]`` table is: an acquisition is imported and its options
+are its factory's keyword arguments, so a typo is one ``error:`` line before any run starts.
+
+The built-in methods are tables of the same kind, in the packaged ``methods.toml``, read
+through the same function: a preset is data, not a flag in the code.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import sys
 from collections.abc import Mapping
+from importlib import resources
 from typing import Any
 
 from wm_bo.bo.settings import TABLE_HINTS
-from wm_bo.experiment.baselines import METHODS, Method
+from wm_bo.experiment.baselines import KINDS, WMBO_KIND, Method
 from wm_bo.experiment.config import ConfigError, check_bo_fields, check_range, typed_table
 
-WMBO_KIND = "wmbo"
-"""``kind`` of a method that runs wm-bo's loop from the defaults (EI)."""
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+PRESETS = "methods.toml"
+"""The packaged file of the built-in methods, beside this module."""
 _METHOD_FIELDS: dict[str, Any] = {
     "kind": str,
     "description": str,
@@ -57,19 +66,23 @@ def declared_method(method_id: str, table: Any) -> Method:
         ConfigError: naming the offending key and what is allowed.
 
     """
-    where = f"methods.{method_id}"
     if method_id in METHODS:
         raise ConfigError(
-            f"{where}: {method_id!r} is a built-in method's id; allowed: another id (use the "
-            "built-in as it is by naming it in a problem's methods)"
+            f"methods.{method_id}: {method_id!r} is a built-in method's id; allowed: another id "
+            "(use the built-in as it is by naming it in a problem's methods)"
         )
-    kinds = [WMBO_KIND, *METHODS]
+    return _method(method_id, table, {**KINDS, **METHODS}, f"methods.{method_id}")
+
+
+def _method(method_id: str, table: Any, kinds: Mapping[str, Method], where: str) -> Method:
+    """The method ``table`` declares, its ``kind`` one of ``kinds``; ``where`` names it."""
+    allowed = ", ".join(dict.fromkeys([WMBO_KIND, *kinds]))
     if not isinstance(table, Mapping) or "kind" not in table:
-        raise ConfigError(f"{where}.kind is missing; allowed: {', '.join(kinds)}")
+        raise ConfigError(f"{where}.kind is missing; allowed: {allowed}")
     kind = table["kind"]
     if kind not in kinds:
-        raise ConfigError(f"{where}.kind = {kind!r} is not known; allowed: {', '.join(kinds)}")
-    base = Method(method_id, "", settings={}) if kind == WMBO_KIND else METHODS[kind]
+        raise ConfigError(f"{where}.kind = {kind!r} is not known; allowed: {allowed}")
+    base = kinds[kind]
     settable = base.settings is not None  # not a peer's, nor a run config's own
     hints = (
         {**_METHOD_FIELDS, **_SETTINGS_FIELDS} if settable else {"kind": str, "description": str}
@@ -93,7 +106,16 @@ def declared_method(method_id: str, table: Any) -> Method:
     )
 
 
+def _presets() -> dict[str, Method]:
+    """The built-in methods of :data:`PRESETS`, in its order."""
+    text = resources.files("wm_bo.experiment").joinpath(PRESETS).read_text()
+    return {k: _method(k, v, KINDS, f"{PRESETS}: {k}") for k, v in tomllib.loads(text).items()}
+
+
 _SETTINGS_FIELDS = {k: v for k, v in TABLE_HINTS.items() if k not in ("n_init", "n_iter")}
+
+METHODS: dict[str, Method] = _presets()
+"""Method id to built-in method, in report order (the presets of :data:`PRESETS`)."""
 
 
 def method_catalog(tables: Mapping[str, Any]) -> dict[str, Method]:

@@ -70,7 +70,7 @@ from tqdm.auto import tqdm
 
 from wm_bo.errors import MissingFileError
 from wm_bo.evaluators import available_cores, check_workers
-from wm_bo.experiment.baselines import METHODS, Method
+from wm_bo.experiment.baselines import Method
 from wm_bo.experiment.claims import Claim, claims_from_list
 from wm_bo.experiment.config import (
     ConfigError,
@@ -81,7 +81,7 @@ from wm_bo.experiment.config import (
     typed_table,
 )
 from wm_bo.experiment.imports import add_to_path, import_modules
-from wm_bo.experiment.methods import method_catalog
+from wm_bo.experiment.methods import METHODS, method_catalog
 from wm_bo.experiment.problems import (
     BUILTIN_PROBLEMS,
     FunctionSpecError,

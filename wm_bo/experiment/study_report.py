@@ -35,8 +35,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from wm_bo.experiment.baselines import METHODS
 from wm_bo.experiment.claims import Claim, censored, claim_tests, definitions, equal_budget_tests
+from wm_bo.experiment.methods import METHODS
 from wm_bo.experiment.paper import code_version
 from wm_bo.experiment.problems import Problem
 from wm_bo.experiment.records import RunSummary
