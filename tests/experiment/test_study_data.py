@@ -212,8 +212,9 @@ def test_a_run_configs_own_acquisition_is_used_or_its_replacement_said(lab, tmp_
 def test_the_built_in_methods_are_the_presets_of_the_packaged_file():
     # A built-in method is a table of methods.toml, read as a study file's [methods.<id>]:
     # the same table declared in a study file gives the same method under its own id.
-    import tomllib
     from importlib import resources
+
+    import tomllib
 
     from wm_bo.experiment.methods import METHODS, PRESETS, declared_method
 
