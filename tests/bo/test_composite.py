@@ -6,9 +6,9 @@ import pytest
 import torch
 
 from wm_bo.bo import AcquisitionContext, build_acquisition, composite_value, minimize
+from wm_bo.bo.composite import fit_outputs
 from wm_bo.bo.fast_posterior import fast_posterior as _fast_moments
-from wm_bo.bo.loop import MinimizeInputs, _fit_outputs
-from wm_bo.bo.settings import BOSettings
+from wm_bo.bo.surrogate import GPOptions
 
 BOX = torch.tensor([[0.0, 0.0], [1.0, 1.0]], dtype=torch.float64)
 
@@ -90,8 +90,7 @@ def test_the_fast_moments_of_a_model_list_give_botorchs_values(name):
     Y = torch.stack([((X - 0.2) ** 2).sum(-1), ((X - 0.7) ** 2).sum(-1), 0.3 * X[:, 0]], -1)
     y = Y.amax(-1)
     box = torch.stack([torch.zeros(3), torch.ones(3)]).double()
-    inputs = MinimizeInputs(two_bowls, box, BOSettings(5, 5, composite=True))
-    _, model = _fit_outputs(inputs, X, y, Y, 1)
+    _, model = fit_outputs(X, y, Y, box, GPOptions(), "worst", 1)
     context = AcquisitionContext(model, X, y, float(y.min()), box, 1, 7, composite=True)
     acq = build_acquisition(name, context)
     candidates = torch.rand(50, 1, 3, generator=g, dtype=torch.float64)

@@ -384,7 +384,7 @@ def test_log_outcome_with_a_trust_region_and_failures_resumes_exactly():
 
 
 def test_winsorize_clips_at_tukeys_fence_per_output_and_keeps_failures():
-    from wm_bo.bo.loop import _winsorized
+    from wm_bo.bo.outcomes import winsorized as _winsorized
 
     nan = float("nan")
     y = torch.tensor([1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 100.0, nan], dtype=torch.float64)

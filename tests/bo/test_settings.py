@@ -8,7 +8,7 @@ from botorch.test_functions import Branin
 
 from wm_bo.bo import BOSettings, GAOptions, GPOptions, TrustRegion, minimize, settings_from_table
 from wm_bo.bo.initial import latin_hypercube
-from wm_bo.bo.loop import derive_seed
+from wm_bo.bo.seeds import derive_seed
 from wm_bo.bo.settings import SETTINGS_SCHEMA
 from wm_bo.bo.validation import SettingsError
 

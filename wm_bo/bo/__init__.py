@@ -14,17 +14,12 @@ from wm_bo.bo.acquisition import (
     get_acquisition,
     register_acquisition,
 )
+from wm_bo.bo.composite import composite_value
+from wm_bo.bo.failures import training_data
 from wm_bo.bo.ga import GAOptions, GAResult, ga_maximize, gen_candidates_ga, optimize_acqf_ga
 from wm_bo.bo.initial import latin_hypercube
-from wm_bo.bo.loop import (
-    BOResult,
-    EvaluationRecord,
-    composite_value,
-    derive_seed,
-    minimize,
-    recorded_hyperparameters,
-    training_data,
-)
+from wm_bo.bo.loop import BOResult, EvaluationRecord, minimize, recorded_hyperparameters
+from wm_bo.bo.seeds import derive_seed
 from wm_bo.bo.settings import BOSettings, settings_from_table
 from wm_bo.bo.surrogate import (
     FittedGP,

@@ -40,8 +40,13 @@ shaped by its lengthscales.
 
 Structure: :func:`minimize` checks its arguments once (:class:`MinimizeInputs`), then runs the
 loop (``_run``): the given points and the initial design (``_start``), then one infill batch
-at a time (``_infill``: fit, propose, evaluate), each evaluation appended by a ``_Recorder``
-that also calls the callback.
+at a time (``_infill``: propose, evaluate, record), each evaluation appended by a
+``_Recorder`` that also calls the callback. A proposal (``_propose``) composes the parts, each
+a module with one job: the outcomes the GP sees (:mod:`wm_bo.bo.outcomes`), the failure policy
+and failure model (:mod:`wm_bo.bo.failures`), the surrogate (:mod:`wm_bo.bo.surrogate`, one GP
+per output with :mod:`wm_bo.bo.composite`), the acquisition (:mod:`wm_bo.bo.acquisition`), the
+search region (:mod:`wm_bo.bo.trust_region`) and the batch and its optimiser
+(:mod:`wm_bo.bo.batch`).
 """
 
 from __future__ import annotations
@@ -50,16 +55,13 @@ import math
 import time
 import warnings
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any, Literal, get_args
 
-import numpy as np
 import torch
 from botorch.acquisition import AcquisitionFunction
-from botorch.models import ModelListGP
 from botorch.models.model import Model
-from botorch.optim import optimize_acqf
 from torch import Tensor
 
 from wm_bo.bo.acquisition import (
@@ -69,9 +71,13 @@ from wm_bo.bo.acquisition import (
     build_acquisition,
     composite_acquisitions,
 )
-from wm_bo.bo.fast_posterior import CachedMoments
-from wm_bo.bo.ga import GAOptions, optimize_acqf_ga
+from wm_bo.bo.batch import believer_batch, maximize_acquisition
+from wm_bo.bo.composite import composite_value, fit_outputs
+from wm_bo.bo.failures import PredictedFeasible, failure_model, training_data
+from wm_bo.bo.ga import GAOptions
 from wm_bo.bo.initial import latin_hypercube
+from wm_bo.bo.outcomes import log_of, model_outcomes
+from wm_bo.bo.seeds import derive_seed
 from wm_bo.bo.settings import (
     RENAMED,
     BatchStrategy,
@@ -198,32 +204,6 @@ def _warm_start(history: list[EvaluationRecord], end: int) -> GPHyperparameters 
     return None
 
 
-def derive_seed(seed: int, *keys: int) -> int:
-    """A 32-bit seed for a sub-stream, a pure function of ``(seed, *keys)``."""
-    return int(np.random.SeedSequence([seed, *keys]).generate_state(1)[0])
-
-
-def training_data(X: Tensor, y: Tensor, policy: FailurePolicy = "worst") -> tuple[Tensor, Tensor]:
-    """Apply the failed-evaluation policy to the data the GP is fitted to.
-
-    Args:
-        X: ``n x d`` evaluated points.
-        y: ``n`` values, non-finite where an evaluation failed.
-        policy: ``"worst"``: replace non-finite values by the largest finite one;
-            ``"exclude"``: drop those points.
-
-    Returns:
-        ``m x d`` points and ``m`` finite values (``m = 0`` if no value is finite).
-
-    """
-    finite = torch.isfinite(y)
-    if policy == "exclude" or not finite.any():
-        return X[finite], y[finite]
-    if policy == "worst":
-        return X, torch.where(finite, y, y[finite].max())
-    raise ValueError(f"failure_policy must be 'worst' or 'exclude', got {policy!r}")
-
-
 def _evaluate(
     f: Callable[[Tensor], Any], X: Tensor, dtype: torch.dtype, composite: bool = False
 ) -> tuple[Tensor, Tensor | None, float]:
@@ -248,12 +228,6 @@ def _evaluate(
         )
     Y = out.to(dtype).to(X.dtype)
     return composite_value(Y), Y, seconds
-
-
-def composite_value(Y: Tensor) -> Tensor:
-    """The objective of ``n x m`` outputs: their max per row, non-finite if any output is."""
-    y = Y.amax(dim=-1)
-    return torch.where(torch.isfinite(Y).all(dim=-1), y, torch.full_like(y, math.nan))
 
 
 def _options(cls: type, options: Any) -> Any:
@@ -360,7 +334,7 @@ class MinimizeInputs:
             raise ValueError("hyperparameters_init must have one entry per row of X_init")
         given = self.Y_given if self.composite else self.y_given
         if self.gp.log_outcome and given is not None:
-            _log_of(given)  # raises for a value <= 0 now, before anything is evaluated
+            log_of(given)  # raises for a value <= 0 now, before anything is evaluated
 
     def _check_composite(self) -> None:
         if not isinstance(self.settings.composite, bool):
@@ -551,27 +525,6 @@ class _Recorder:
         return BOResult(X=run.X.to(self.dtype), y=run.y.to(self.dtype), history=run.history, Y=Y)
 
 
-class _PredictedFeasible(AcquisitionFunction):
-    """An acquisition set to ``INFEASIBLE_VALUE`` where a failure GP predicts failure."""
-
-    def __init__(self, base: AcquisitionFunction, failure_model: CachedMoments):
-        super().__init__(base.model)
-        self.base = base
-        self.failure_model = failure_model
-
-    # BoTorch declares X_pending a plain attribute; here it is the wrapped acquisition's.
-    @property
-    def X_pending(self) -> Tensor | None:  # type: ignore[override]  # noqa: D102
-        return getattr(self.base, "X_pending", None)
-
-    def set_X_pending(self, X_pending: Tensor | None = None) -> None:  # noqa: D102
-        self.base.set_X_pending(X_pending)
-
-    def forward(self, X: Tensor) -> Tensor:  # noqa: D102 - ``b x q x d`` -> ``b``
-        label, _ = self.failure_model.moments(X)  # b x q x 1, > 0: failure more likely
-        return self.base(X).masked_fill((label > 0).flatten(-2).any(-1), INFEASIBLE_VALUE)
-
-
 @dataclass(frozen=True)
 class _Proposal:
     X: Tensor
@@ -596,69 +549,47 @@ def _propose(
 ) -> _Proposal:
     """Fit the GP to the data ``X``, ``y`` and pick ``n`` new points (one infill batch).
 
-    With ``region_length`` (a trust region's side), the acquisition is maximised in the
-    trust region's box around the best point instead of the whole box. With a composite
-    objective, ``Y`` holds the outputs (``n x m``) and a GP is fitted to each.
+    The parts, in the order their random draws are made: the outcomes the GP is fitted to
+    (:mod:`~wm_bo.bo.outcomes`), the failure policy's training data
+    (:mod:`~wm_bo.bo.failures`), the surrogate (one GP, or one per output of a composite:
+    :mod:`~wm_bo.bo.composite`), the acquisition (:mod:`~wm_bo.bo.acquisition`), the failure
+    model, the search region (the box, or with ``region_length`` a trust region's box around
+    the best point: :mod:`~wm_bo.bo.trust_region`) and the batch (:mod:`~wm_bo.bo.batch`).
     """
-    bounds = inputs.box
-    if inputs.gp.log_outcome:
-        # Monotone, so the best point (and the trust region around it) is the same on either
-        # scale; NaN (failed) values stay NaN for the failure policy.
-        y, Y = _log_of(y), None if Y is None else _log_of(Y)
-    if inputs.gp.winsorize:
-        if Y is not None:
-            # Each output clipped no lower than the incumbent (the best row's max, y's min),
-            # so that clipping never makes a row look better than the best one.
-            finite = torch.isfinite(y)
-            Y = _winsorized(Y, floor=float(y[finite].min()) if finite.any() else None)
-        y = _winsorized(y)
+    y, Y = model_outcomes(y, Y, inputs.gp)
     train_X, train_y = training_data(X, y, inputs.failure_policy)
     if train_y.numel() < 2 or train_y.unique().numel() < 2:
         warnings.warn(
             "fewer than two distinct finite values: proposing random points",
             stacklevel=_CALLER_OF_MINIMIZE,
         )
-        generator = torch.Generator().manual_seed(iteration_seed)
-        unit = torch.rand(n, bounds.shape[-1], generator=generator, dtype=bounds.dtype)
-        return _Proposal(
-            bounds[0] + (bounds[1] - bounds[0]) * unit.to(bounds.device),
-            torch.full((n,), math.nan, dtype=bounds.dtype, device=bounds.device),
-            None,
-            0.0,
-        )
-    gp_options = inputs.gp
+        return _random_proposal(inputs.box, n, iteration_seed)
     if Y is None:
-        fit = fit_gp(train_X, train_y, bounds, gp_options, seed=iteration_seed, start=gp_start)
+        fit = fit_gp(train_X, train_y, inputs.box, inputs.gp, seed=iteration_seed, start=gp_start)
         model: Model = fit.model
     else:
-        fit, model = _fit_outputs(inputs, X, y, Y, iteration_seed)
+        fit, model = fit_outputs(
+            X, y, Y, inputs.box, inputs.gp, inputs.failure_policy, iteration_seed
+        )
     context = AcquisitionContext(
         model=model,
         train_X=train_X,
         train_y=train_y,
         best_f=float(y[torch.isfinite(y)].min()),
-        bounds=bounds,
+        bounds=inputs.box,
         q=inputs.q,
         seed=iteration_seed,
         composite=Y is not None,
     )
     # A believer batch asks the q = 1 acquisition for every point, the last short batch too.
+    # A joint one is built before the failure model is fitted (the order of the random draws).
     believer = inputs.batch_strategy == "believer"
-    # Built before the failure model is fitted, as always (the order of the random draws).
     joint = (
         None
         if believer
         else build_acquisition(inputs.acquisition, context, inputs.acquisition_options)
     )
-    failed = ~torch.isfinite(y)
-    feasible: CachedMoments | None = None
-    if inputs.failure_policy == "exclude" and failed.any():
-        labels = failed.to(X.dtype) * 2 - 1
-        # A plain GP of the +-1 labels whatever the objective's GP is: no input warp (whose
-        # transform CachedMoments cannot replay), no log (the labels are not positive), no clip.
-        label_options = replace(gp_options, input_warping=False, log_outcome=False, winsorize=False)
-        failure_fit = fit_gp(X, labels, bounds, label_options, seed=iteration_seed)
-        feasible = CachedMoments(failure_fit.model)
+    feasible = failure_model(X, y, inputs.box, inputs.gp, inputs.failure_policy, iteration_seed)
 
     def acquisition(
         ctx: AcquisitionContext, built: AcquisitionFunction | None = None
@@ -668,151 +599,42 @@ def _propose(
             if built is not None
             else build_acquisition(inputs.acquisition, ctx, inputs.acquisition_options)
         )
-        return acq if feasible is None else _PredictedFeasible(acq, feasible)
+        return acq if feasible is None else PredictedFeasible(acq, feasible)
 
-    search = bounds
+    search = inputs.box
     if inputs.trust_region is not None and region_length is not None:
-        lengthscales = torch.as_tensor(fit.lengthscales, dtype=bounds.dtype, device=bounds.device)
-        search = inputs.trust_region.box(X, y, bounds, lengthscales, region_length)
+        lengthscales = torch.as_tensor(fit.lengthscales, dtype=search.dtype, device=search.device)
+        search = inputs.trust_region.box(X, y, inputs.box, lengthscales, region_length)
+
+    def maximize(acq: AcquisitionFunction, k: int, seed: int) -> Tensor:
+        return maximize_acquisition(
+            acq, search, k, optimizer=inputs.optimizer, ga=inputs.ga, seed=seed
+        )
+
     start = time.perf_counter()
-    if believer:
-        candidates, values = _believer(inputs, acquisition, context, n, iteration_seed, search)
-        acq_time = time.perf_counter() - start
-    else:
-        acq = acquisition(context, joint)
-        candidates = _maximize(inputs, acq, n, iteration_seed, search)
-        acq_time = time.perf_counter() - start
-        with torch.no_grad():
-            values = acq(candidates.unsqueeze(-2)).reshape(-1)
+    if joint is None:
+        candidates, values = believer_batch(
+            acquisition, lambda acq, seed: maximize(acq, 1, seed), context, n
+        )
+        return _Proposal(candidates.detach(), values, fit, time.perf_counter() - start)
+    acq = acquisition(context, joint)
+    candidates = maximize(acq, n, iteration_seed)
+    acq_time = time.perf_counter() - start
+    with torch.no_grad():
+        values = acq(candidates.unsqueeze(-2)).reshape(-1)
     return _Proposal(candidates.detach(), values, fit, acq_time)
 
 
-def _winsorized(values: Tensor, floor: float | None = None) -> Tensor:
-    """Values clipped at Tukey's upper fence of their finite ones, for ``GPOptions.winsorize``.
-
-    Args:
-        values: ``n`` values, or ``n x m`` (each column clipped at its own fence);
-            non-finite ones (failures) are kept as they are and take no part in the fence.
-        floor: No fence lower than this (a composite's incumbent: the best row's outputs are
-            all at or below it and stay as they are).
-
-    Returns:
-        The same shape: each finite value ``min(v, q3 + 1.5 (q3 - q1))``, with ``q1`` the
-        nearest value at or below the 25th percentile and ``q3`` the nearest at or above the
-        75th (Ax's ``_get_tukey_cutoffs``); unclipped where ``q1 == q3`` (and no ``floor``
-        lies above them). Only exact equality counts: a tiny spread is a tight fence.
-
-    """
-    if values.dim() == 2:
-        return torch.stack([_winsorized(column, floor) for column in values.T], dim=-1)
-    finite = torch.isfinite(values)
-    if finite.sum() < 2:
-        return values
-    kept = values[finite]
-    q1 = torch.quantile(kept, 0.25, interpolation="lower")
-    q3 = torch.quantile(kept, 0.75, interpolation="higher")
-    if q3 == q1 and (floor is None or floor <= q3):
-        # No spread to set a fence by (most values equal, a plateau): Tukey's fence would be
-        # that value, and clipping at it would flatten every value above it (a plateau at the
-        # minimum would leave the GP nothing but one value). Ax clips there; we do not. A
-        # composite's floor above the plateau still sets the fence, as with any spread.
-        return values
-    fence = q3 + 1.5 * (q3 - q1)
-    if floor is not None:
-        fence = fence.clamp(min=floor)
-    return torch.where(finite, values.clamp(max=fence), values)
-
-
-def _log_of(values: Tensor) -> Tensor:
-    """``log`` of the finite values (non-finite ones kept), for ``GPOptions.log_outcome``."""
-    finite = torch.isfinite(values)
-    if (values[finite] <= 0).any():
-        raise ValueError(
-            "gp.log_outcome models log f: every finite value of f (of every output, with a "
-            "composite) must be > 0, got "
-            f"{float(values[finite].min()):g}"
-        )
-    return torch.where(finite, values.log(), values)
-
-
-def _fit_outputs(
-    inputs: MinimizeInputs, X: Tensor, y: Tensor, Y: Tensor, iteration_seed: int
-) -> tuple[FittedGP, ModelListGP]:
-    """A GP per output of a composite, each on the points the failure policy keeps.
-
-    Returns the GP of the output that is the max at the best point (what the records carry
-    and the trust region's shape follows), ok only if every output's fit is, its fit time
-    the sum of all fits, and the list of all.
-    """
-    fits = []
-    for k in range(Y.shape[-1]):
-        train_X, train_yk = training_data(X, Y[:, k], inputs.failure_policy)
-        fits.append(fit_gp(train_X, train_yk, inputs.box, inputs.gp, seed=iteration_seed))
-    finite = torch.where(torch.isfinite(y), y, torch.full_like(y, math.inf))
-    active = int(torch.argmax(Y[int(torch.argmin(finite))]))
-    fit = replace(
-        fits[active], ok=all(f.ok for f in fits), fit_time_s=sum(f.fit_time_s for f in fits)
+def _random_proposal(bounds: Tensor, n: int, seed: int) -> _Proposal:
+    """``n`` seeded uniform points in ``bounds``: the batch when no GP can be fitted."""
+    generator = torch.Generator().manual_seed(seed)
+    unit = torch.rand(n, bounds.shape[-1], generator=generator, dtype=bounds.dtype)
+    return _Proposal(
+        bounds[0] + (bounds[1] - bounds[0]) * unit.to(bounds.device),
+        torch.full((n,), math.nan, dtype=bounds.dtype, device=bounds.device),
+        None,
+        0.0,
     )
-    return fit, ModelListGP(*(f.model for f in fits))
-
-
-def _believer(
-    inputs: MinimizeInputs,
-    acquisition: Callable[[AcquisitionContext], AcquisitionFunction],
-    context: AcquisitionContext,
-    n: int,
-    iteration_seed: int,
-    bounds: Tensor,
-) -> tuple[Tensor, Tensor]:
-    """A Kriging-believer batch: ``n x d`` points and each one's acquisition value.
-
-    Point ``j`` maximises the ``q = 1`` acquisition of the GP conditioned on points
-    ``0 .. j-1`` at their posterior means (``condition_on_observations``: the hyperparameters
-    stay, the variance there falls to the noise), with ``best_f`` lowered to a believed mean
-    below it. Point 0 is the one a ``q = 1`` batch would pick (same data, same seed).
-    """
-    model, train_X, train_y, best_f = (
-        context.model,
-        context.train_X,
-        context.train_y,
-        context.best_f,
-    )
-    points, values = [], []
-    for j in range(n):
-        seed = iteration_seed if j == 0 else derive_seed(iteration_seed, j)
-        ctx = AcquisitionContext(model, train_X, train_y, best_f, context.bounds, 1, seed)
-        acq = acquisition(ctx)
-        x = _maximize(inputs, acq, 1, seed, bounds)
-        with torch.no_grad():
-            values.append(acq(x.unsqueeze(-2)).reshape(()))
-            mean = model.posterior(x).mean.reshape(1, 1)  # type: ignore[attr-defined]
-        points.append(x)
-        if j + 1 < n:
-            model = model.condition_on_observations(x, mean)
-            train_X = torch.cat([train_X, x])
-            train_y = torch.cat([train_y, mean.reshape(1)])
-            best_f = min(best_f, float(mean))
-    return torch.cat(points), torch.stack(values)
-
-
-def _maximize(
-    inputs: MinimizeInputs,
-    acq: AcquisitionFunction,
-    n: int,
-    iteration_seed: int,
-    bounds: Tensor,
-) -> Tensor:
-    """``n x d`` points in ``bounds`` that maximise ``acq`` jointly, by ``inputs.optimizer``."""
-    optimizer = inputs.optimizer
-    if optimizer == "ga":
-        X, _ = optimize_acqf_ga(acq, bounds, n, options=inputs.ga, seed=iteration_seed)
-        return X
-    if optimizer == "lbfgsb":
-        X, _ = optimize_acqf(acq, bounds, n, num_restarts=20, raw_samples=1024, sequential=n > 1)
-        return X
-    X, _ = optimizer(acq, bounds, n, seed=iteration_seed)  # a callable (checked on input)
-    X = torch.as_tensor(X, dtype=bounds.dtype, device=bounds.device)
-    return X.reshape(n, -1).clamp(bounds[0], bounds[1])
 
 
 def _start(inputs: MinimizeInputs, recorder: _Recorder) -> None:

@@ -30,6 +30,7 @@ from wm_bo.bo.acquisition import (
     composite_acquisitions,
     get_acquisition,
 )
+from wm_bo.bo.failures import FailurePolicy
 from wm_bo.bo.ga import GAOptions
 from wm_bo.bo.surrogate import GPOptions
 from wm_bo.bo.trust_region import TrustRegion, as_trust_region
@@ -39,8 +40,6 @@ SETTINGS_SCHEMA = 2
 """Version of the settings' defaults; 1 was the record written before :class:`BOSettings`
 (every GA and GP option written out, optional ones left out by hand)."""
 
-FailurePolicy = Literal["worst", "exclude"]
-"""What the GP sees of a failed evaluation (``wm_bo.bo.loop``'s docstring)."""
 BatchStrategy = Literal["mc", "believer"]
 """How an infill batch of ``q > 1`` points is chosen (``wm_bo.bo.loop``, "Batches")."""
 OptimizerName = Literal["ga", "lbfgsb"]
