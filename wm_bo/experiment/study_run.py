@@ -31,7 +31,7 @@ import numpy as np
 import pandas as pd
 import torch
 
-from wm_bo.bo import EvaluationRecord, minimize
+from wm_bo.bo import EvaluationRecord, GPHyperparameters, minimize
 from wm_bo.bo.settings import SETTINGS_SCHEMA, BOSettings
 from wm_bo.evaluators import Failed, SerialEvaluator
 from wm_bo.experiment.baselines import BudgetExhausted, Method, unit_bounds
@@ -254,6 +254,11 @@ class Recorder:
             raise BudgetExhausted
         return np.array(values, dtype=float)
 
+    def take_stored(self) -> list[HistoryRow]:
+        """The rows on disk, handed to a method that takes them as given (no replay)."""
+        self.count = self.n_stored
+        return self.rows[: self.n_stored]
+
     def annotate(self, record: EvaluationRecord) -> None:
         """``minimize``'s callback: write a new row with the GP and acquisition it came from."""
         if record.index < self.n_stored:
@@ -268,13 +273,18 @@ def _run_wmbo_function(recorder: Recorder, problem: Problem, method: Method, see
     """A wm-bo method on a test function: ``minimize`` with the recorder as ``f``.
 
     ``minimize`` calls ``f`` first with its initial design (with ``initial_design =
-    "centre"``: the centre, then the rest of the LHS), then once per infill batch.
+    "centre"``: the centre, then the rest of the LHS), then once per infill batch. A resumed
+    run gives ``minimize`` the rows on disk as its evaluations already made, with the GP
+    hyperparameters recorded with them, as ``optimize`` resumes: the rest of the run is the
+    uninterrupted one's, and nothing before the cut is proposed again (a replay would ask the
+    GP for every point anew, and on another CPU its last digits differ).
     """
     n_init = method.initial_size(problem.n_init, problem.dim, problem.budget)
     settings = method.bo_settings(BOSettings(n_init, problem.budget - n_init))
     if settings.composite:  # the study file's check makes this unreachable from a study
         raise ValueError(f"{method.id} models a composite's outputs; {problem.id} has none")
-    evaluated = [0]
+    given = recorder.take_stored()
+    evaluated = [len(given)]
 
     def f(U: torch.Tensor) -> torch.Tensor:
         # The first n_init points are the initial design: one call, or two with the centre
@@ -283,7 +293,22 @@ def _run_wmbo_function(recorder: Recorder, problem: Problem, method: Method, see
         evaluated[0] += U.shape[0]
         return torch.as_tensor(recorder(U.numpy(), phase, commit=False))
 
-    minimize(f, unit_bounds(problem.dim), settings, seed=seed, callback=recorder.annotate)
+    names = problem.names
+    resume: dict[str, Any] = {}
+    if given:
+        resume = {
+            "X_init": torch.tensor(
+                [[r.unit[n] for n in names] for r in given], dtype=torch.float64
+            ),
+            "y_init": torch.tensor([r.objective_mm for r in given], dtype=torch.float64),
+            "hyperparameters_init": [
+                None
+                if r.lengthscales is None
+                else GPHyperparameters(r.lengthscales, r.gp_outputscale, r.gp_noise)
+                for r in given
+            ],
+        }
+    minimize(f, unit_bounds(problem.dim), settings, seed=seed, callback=recorder.annotate, **resume)
 
 
 def _summary(
