@@ -78,6 +78,10 @@ def test_optimize_smoke_end_to_end(smoke_cli):
     h = read_history(out / "history.csv")
     summary = json.loads((out / "summary.json").read_text())
     assert "best max |X|" in run.stdout
+    best_row = h.loc[h["objective_mm"].idxmin()]
+    # One numbering everywhere: the evaluation's, as history.csv and summary.json count it.
+    assert f"at evaluation {best_row['iteration']} (" in run.stdout
+    assert "best design: W = " in run.stdout and " rpm, " in run.stdout
     assert "it=" in run.stderr and "best=" in run.stderr  # the tqdm bar's fields
     assert summary["complete"] and len(h) == summary["n_evaluations"] == 8
     assert (np.diff(h["best_so_far_mm"]) <= 0).all()

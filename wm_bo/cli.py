@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import NoReturn, TextIO
 
 from wm_bo import __version__
-from wm_bo.design_space import DV_BY_NAME, DesignError
+from wm_bo.design_space import DV_BY_NAME, DesignError, design_text
 from wm_bo.errors import FaultWarning, MissingFileError, RunStoppedError, UserInputError
 from wm_bo.washer.simulate import SimulationSettings
 
@@ -196,7 +196,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 def _cmd_optimize(args: argparse.Namespace) -> int:
     from wm_bo.experiment.config import load_config
-    from wm_bo.experiment.run_figures import figures_for_dir, iteration_text
+    from wm_bo.experiment.run_figures import figures_for_dir
     from wm_bo.experiment.runner import run_optimization
 
     config = load_config(args.config).with_seed(args.seed).with_scheduler(args.scheduler)
@@ -205,7 +205,13 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
     if best is None:
         print(f"every evaluation failed; wrote {args.out}", file=sys.stderr)
         return 1
-    print(f"best max |X| = {best.objective_mm:.4f} mm at {iteration_text(best)}; wrote {args.out}")
+    # The evaluation's number, as the progress bar, history.csv and summary.json count it.
+    where = f"infill {best.infill_iteration}" if best.phase == "infill" else f"{best.phase} point"
+    print(
+        f"best max |X| = {best.objective_mm:.4f} mm at evaluation {best.iteration} ({where}); "
+        f"wrote {args.out}"
+    )
+    print(f"best design: {design_text(best.design)}")
     if summary.complete:
         figures = figures_for_dir(args.out)
         print(f"figures: {', '.join(str(p) for p in figures)}")

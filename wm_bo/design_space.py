@@ -213,3 +213,12 @@ class DesignSpace:
     def vector(self, design: Mapping[str, float]) -> np.ndarray:
         """The varied DVs' values of a design, shape ``d``."""
         return np.array([float(design[n]) for n in self.names])
+
+
+def design_text(design: Mapping[str, float]) -> str:
+    """A design on one line, each variable with its Table 1 unit: ``W = 1300 rpm, K = ...``."""
+    parts = []
+    for name, value in design.items():
+        dv = DV_BY_NAME.get(name)
+        parts.append(f"{name} = {value:.6g}" + (f" {dv.unit}" if dv is not None else ""))
+    return ", ".join(parts)
