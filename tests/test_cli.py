@@ -156,6 +156,27 @@ def test_a_folder_of_another_command_or_a_damaged_config_is_exit_2(smoke_cli, tm
         assert_one_line_error(err, "config.json")
 
 
+def test_simulate_reruns_its_own_design_and_refuses_another_without_force(tmp_path, capsys):
+    def wm_bo_main(*args):
+        status = main([str(a) for a in args])
+        return status, capsys.readouterr().err
+
+    sim = tmp_path / "sim"
+    assert wm_bo_main("simulate", "--duration", "0.5", "--out", sim)[0] == 0
+    assert wm_bo_main("simulate", "--duration", "0.5", "--out", sim)[0] == 0  # a rerun
+    first = json.loads((sim / "summary.json").read_text())
+    for other in (["--set", "K=1.5"], ["--duration", "0.6"]):
+        args = ["simulate", "--duration", "0.5", *other, "--out", sim]
+        status, err = wm_bo_main(*args)
+        assert status == 2
+        assert_one_line_error(err, "holds another simulation", "--force")
+        assert json.loads((sim / "summary.json").read_text()) == first  # untouched
+    assert (
+        wm_bo_main("simulate", "--duration", "0.5", "--set", "K=1.5", "--out", sim, "--force")[0] == 0
+    )
+    assert json.loads((sim / "summary.json").read_text())["design"]["K"] == 1.5
+
+
 TINY_STUDY = 'name = "tiny"\nseeds = 1\nmethods = ["random"]\n[problems.branin]\n'
 
 

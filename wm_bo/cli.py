@@ -160,7 +160,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from wm_bo.experiment.run_figures import figures_for_dir
     from wm_bo.experiment.single import simulate_to_dir
 
-    result = simulate_to_dir(parse_sets(args.set), args.out, settings=_settings(args.duration))
+    result = simulate_to_dir(
+        parse_sets(args.set), args.out, settings=_settings(args.duration), force=args.force
+    )
     figures_for_dir(args.out)
     if result.status != "ok":
         print(f"simulation failed: {result.reason} (written to {args.out})", file=sys.stderr)
@@ -447,6 +449,12 @@ def _add_design_commands(command: Callable[[str, str], argparse.ArgumentParser])
     p.add_argument("--set", action="append", metavar="NAME=VALUE", help=dv_help)
     p.add_argument("--duration", type=_duration, metavar="S", help="simulated time (default 120)")
     p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace a folder that holds another design's simulation (the same design is "
+        "simply rerun)",
+    )
     p.set_defaults(func=_cmd_simulate)
 
     p = command("export", "write the exact MJCF model that simulate runs")

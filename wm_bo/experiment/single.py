@@ -8,8 +8,10 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 from wm_bo.design_space import make_design
+from wm_bo.errors import UserInputError
 from wm_bo.experiment.records import SimulationSummary
 from wm_bo.experiment.store import (
     HISTORY,
@@ -34,21 +36,27 @@ def simulate_to_dir(
     *,
     settings: SimulationSettings | None = None,
     params: WasherParameters = DEFAULT_PARAMETERS,
+    force: bool = False,
 ) -> SimulationResult:
     """Simulate a design and write ``summary.json`` and ``timeseries.csv``.
+
+    A folder that holds this design simulated with these settings is written again (a
+    rerun); one that holds another design or other settings is refused unless ``force``.
 
     Args:
         values: DV name to value (Table 1 units); missing DVs are nominal.
         out_dir: Output folder (created if missing).
         settings: Simulation settings (default: the paper's 120 s run).
         params: Model constants.
+        force: Replace a folder that holds another design's simulation.
 
     Returns:
         The simulation result (``status`` may be ``"failed"``; the files are written anyway).
 
     Raises:
         DesignError: for an unknown DV, an out-of-range value or an infeasible geometry.
-        RunMismatchError: if ``out_dir`` holds an ``optimize`` run.
+        RunMismatchError: if ``out_dir`` holds an ``optimize`` run, or (without ``force``)
+            another design's or other settings' simulation.
 
     """
     settings = settings or SimulationSettings()
@@ -56,8 +64,6 @@ def simulate_to_dir(
     if (out / HISTORY).exists() or (out / RUN_CONFIG).exists():
         # An optimize run's folder: its summary.json would be overwritten.
         raise RunMismatchError(f"--out {out} holds an optimize run; allowed: a new --out")
-    result = simulate(values, params, settings)
-    out.mkdir(parents=True, exist_ok=True)
     run_settings = {
         "duration_s": settings.duration,
         "timestep_s": settings.solver.timestep,
@@ -65,11 +71,40 @@ def simulate_to_dir(
         "damping_unit": params.damping_unit,
         "spin_profile": params.spin_profile,
     }
+    if not force and (out / SUMMARY).exists():
+        _check_same(out, make_design(values), run_settings)
+    result = simulate(values, params, settings)
+    out.mkdir(parents=True, exist_ok=True)
     SimulationSummary.from_dict({**result.to_dict(), "settings": run_settings}).write(out / SUMMARY)
     series = result.timeseries
     assert series is not None  # simulate() was asked for it
     atomic_write(out / TIMESERIES, lambda p: series.to_csv(p, index=False))
     return result
+
+
+def _check_same(out: Path, design: Mapping[str, float], settings: Mapping[str, Any]) -> None:
+    """Refuse ``out`` if its ``summary.json`` is of another design or other settings."""
+    allowed = "allowed: the same design and settings (a rerun), a new --out, or --force"
+    try:
+        stored = SimulationSummary.from_json(out / SUMMARY)
+    except UserInputError:
+        raise RunMismatchError(
+            f"--out {out} holds a {SUMMARY} that is not a simulation's; {allowed}"
+        ) from None
+    changed = [
+        f"{name} = {stored.design.get(name)!r} there, {value!r} here"
+        for name, value in design.items()
+        if stored.design.get(name) != value
+    ]
+    changed += [
+        f"{key} = {stored.settings.get(key)!r} there, {value!r} here"
+        for key, value in settings.items()
+        if stored.settings.get(key) != value
+    ]
+    if changed:
+        raise RunMismatchError(
+            f"--out {out} holds another simulation ({'; '.join(changed[:3])}); {allowed}"
+        )
 
 
 def export_mjcf(
