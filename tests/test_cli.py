@@ -172,7 +172,8 @@ def test_simulate_reruns_its_own_design_and_refuses_another_without_force(tmp_pa
         assert_one_line_error(err, "holds another simulation", "--force")
         assert json.loads((sim / "summary.json").read_text()) == first  # untouched
     assert (
-        wm_bo_main("simulate", "--duration", "0.5", "--set", "K=1.5", "--out", sim, "--force")[0] == 0
+        wm_bo_main("simulate", "--duration", "0.5", "--set", "K=1.5", "--out", sim, "--force")[0]
+        == 0
     )
     assert json.loads((sim / "summary.json").read_text())["design"]["K"] == 1.5
 

@@ -345,3 +345,19 @@ def test_stopping_after_the_ramp_is_a_simulation_setting_recorded_only_when_on()
     ):
         with pytest.raises(ConfigError, match=words):
             config_from_dict(with_("simulation.hold_after_ramp_s", bad))
+
+
+@pytest.mark.parametrize(
+    ("path", "value", "hint"),
+    [
+        ("bo.acqusition", "ei", "did you mean 'acquisition'?"),
+        ("bo.acquisition", "logie", "did you mean 'logei'?"),
+        ("bo.failure_policy", "Worst", "did you mean 'worst'?"),
+        ("simulation.duraton", 10.0, "did you mean 'duration'?"),
+    ],
+)
+def test_a_mistyped_key_or_value_suggests_the_closest_one(path, value, hint):
+    with pytest.raises(ConfigError) as err:
+        config_from_dict(with_(path, value))
+    message = str(err.value)
+    assert hint in message and "allowed:" in message and "\n" not in message

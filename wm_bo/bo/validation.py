@@ -9,6 +9,7 @@ failure is one line that names the field and what is allowed, raised as
 
 from __future__ import annotations
 
+import difflib
 import math
 import types
 import typing
@@ -18,6 +19,18 @@ from typing import Any
 
 class SettingsError(ValueError):
     """A settings table that is not valid; the message names the field and what is allowed."""
+
+
+def suggestion(word: str, choices: Iterable[str]) -> str:
+    """`` (did you mean 'x'?)`` for the choice closest to a mistyped ``word``, or ``""``.
+
+    A choice that differs only in case comes first (``k`` for ``K``); then ``difflib``'s
+    closest match, if it is close enough (ratio >= 0.6).
+    """
+    choices = [str(c) for c in choices]
+    close = [c for c in choices if c.lower() == str(word).lower()]
+    close = close or difflib.get_close_matches(str(word), choices, n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""
 
 
 def type_name(hint: Any) -> str:
@@ -60,12 +73,15 @@ def typed_table(table: Any, hints: Mapping[str, Any], where: str) -> dict[str, A
     for key, value in table.items():
         if key not in hints:
             raise SettingsError(
-                f"{where}.{key} is not a known key; allowed: {', '.join(sorted(hints))}"
+                f"{where}.{key} is not a known key{suggestion(key, hints)}; allowed: "
+                f"{', '.join(sorted(hints))}"
             )
         if not matches(value, hints[key]):
             # A string outside a Literal's values is the right type, just not a known value.
             choices = typing.get_origin(hints[key]) is typing.Literal
             problem = "is not known" if choices and isinstance(value, str) else "has the wrong type"
+            if problem == "is not known":
+                problem += suggestion(value, typing.get_args(hints[key]))
             raise SettingsError(
                 f"{where}.{key} = {value!r} {problem}; allowed: {type_name(hints[key])}"
             )
@@ -93,4 +109,7 @@ def check_one_of(where: str, value: str, allowed: Iterable[str]) -> None:
     """
     allowed = list(allowed)
     if value not in allowed:
-        raise SettingsError(f"{where} = {value!r} is not known; allowed: {', '.join(allowed)}")
+        raise SettingsError(
+            f"{where} = {value!r} is not known{suggestion(value, allowed)}; allowed: "
+            f"{', '.join(allowed)}"
+        )

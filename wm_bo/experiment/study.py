@@ -68,6 +68,7 @@ from typing import Any
 
 from tqdm.auto import tqdm
 
+from wm_bo.bo.validation import suggestion
 from wm_bo.errors import MissingFileError
 from wm_bo.evaluators import available_cores, check_workers
 from wm_bo.experiment.baselines import Method
@@ -246,7 +247,10 @@ def _ids(where: str, value: Any, allowed: Mapping[str, Any]) -> tuple[str, ...]:
         raise ConfigError(f"{where} must be a non-empty list of ids; allowed: {', '.join(allowed)}")
     for v in value:
         if v not in allowed:
-            raise ConfigError(f"{where}: {v!r} is not known; allowed: {', '.join(allowed)}")
+            raise ConfigError(
+                f"{where}: {v!r} is not known{suggestion(v, allowed)}; allowed: "
+                f"{', '.join(allowed)}"
+            )
     if len(set(value)) != len(value):
         raise ConfigError(f"{where} names a method twice; allowed: each id once")
     return tuple(value)
