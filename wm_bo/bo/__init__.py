@@ -17,7 +17,7 @@ from wm_bo.bo.acquisition import (
 from wm_bo.bo.composite import composite_value
 from wm_bo.bo.failures import training_data
 from wm_bo.bo.ga import GAOptions, GAResult, ga_maximize, gen_candidates_ga, optimize_acqf_ga
-from wm_bo.bo.initial import latin_hypercube
+from wm_bo.bo.initial import latin_hypercube, unit_bounds
 from wm_bo.bo.loop import BOResult, EvaluationRecord, minimize, recorded_hyperparameters
 from wm_bo.bo.seeds import derive_seed
 from wm_bo.bo.settings import BOSettings, settings_from_table
@@ -62,4 +62,5 @@ __all__ = [
     "settings_from_table",
     "training_data",
     "TrustRegion",
+    "unit_bounds",
 ]

@@ -1,4 +1,4 @@
-"""Initial design: a seeded Latin hypercube in the box (MATLAB ``lhsdesign``)."""
+"""Initial design: a seeded Latin hypercube in the box (MATLAB ``lhsdesign``), and the unit cube."""
 
 from __future__ import annotations
 
@@ -6,6 +6,22 @@ import numpy as np
 import torch
 from scipy.stats import qmc
 from torch import Tensor
+
+
+def unit_bounds(d: int) -> Tensor:
+    """``2 x d`` float64 bounds of the unit cube ``[0, 1]^d``.
+
+    The box a case study's BO and a study's methods work in; each maps it to its variables'
+    own box.
+
+    Args:
+        d: Number of dimensions.
+
+    Returns:
+        A ``2 x d`` float64 tensor: zeros, then ones.
+
+    """
+    return torch.stack([torch.zeros(d), torch.ones(d)]).double()
 
 
 def latin_hypercube(n: int, bounds: Tensor, *, seed: int) -> Tensor:

@@ -78,7 +78,14 @@ from typing import Any, Protocol
 import numpy as np
 import torch
 
-from wm_bo.bo import GAOptions, derive_seed, ga_maximize, latin_hypercube, training_data
+from wm_bo.bo import (
+    GAOptions,
+    derive_seed,
+    ga_maximize,
+    latin_hypercube,
+    training_data,
+    unit_bounds,
+)
 from wm_bo.bo.settings import BOSettings
 
 
@@ -94,11 +101,6 @@ class Evaluate(Protocol):
     def __call__(self, U: np.ndarray, phase: str) -> np.ndarray:
         """Values of ``n x d`` unit-cube points (NaN: failed); ``phase`` labels the rows."""
         ...
-
-
-def unit_bounds(d: int) -> torch.Tensor:
-    """``2 x d`` float64 bounds of the unit cube."""
-    return torch.stack([torch.zeros(d), torch.ones(d)]).double()
 
 
 def initial_design(n_init: int, d: int, seed: int) -> np.ndarray:

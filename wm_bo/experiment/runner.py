@@ -39,6 +39,7 @@ from wm_bo.bo import (
     derive_seed,
     latin_hypercube,
     minimize,
+    unit_bounds,
 )
 from wm_bo.design_space import DV_BY_NAME, DesignSpace
 from wm_bo.evaluation_cache import EvaluationCache
@@ -97,11 +98,6 @@ def standard_design(space: DesignSpace) -> dict[str, float]:
 def standard_point(space: DesignSpace) -> np.ndarray:
     """The standard configuration's varied DVs in the unit cube, shape ``d``."""
     return space.to_unit(space.vector(standard_design(space)))
-
-
-def unit_bounds(d: int) -> torch.Tensor:
-    """``2 x d`` bounds of the unit cube the BO works in."""
-    return torch.stack([torch.zeros(d), torch.ones(d)]).double()
 
 
 def package_versions() -> dict[str, str]:

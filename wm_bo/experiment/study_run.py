@@ -31,10 +31,10 @@ import numpy as np
 import pandas as pd
 import torch
 
-from wm_bo.bo import EvaluationRecord, minimize
+from wm_bo.bo import EvaluationRecord, minimize, unit_bounds
 from wm_bo.bo.settings import SETTINGS_SCHEMA, BOSettings
 from wm_bo.evaluators import Failed, SerialEvaluator
-from wm_bo.experiment.baselines import BudgetExhausted, Method, unit_bounds
+from wm_bo.experiment.baselines import BudgetExhausted, Method
 from wm_bo.experiment.imports import import_modules
 from wm_bo.experiment.problems import Problem
 from wm_bo.experiment.records import (
