@@ -49,6 +49,7 @@ from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Protocol, TypeVar
 
 from wm_bo.errors import FaultWarning, MissingExtraError, RunStoppedError, UserInputError
+from wm_bo.parent_watch import watch_parent
 from wm_bo.run_clock import running_time
 
 T = TypeVar("T")
@@ -333,23 +334,6 @@ def _loaded(fn: Callable[[Any], Any], item: Any) -> None:
     """Nothing: its arguments' unpickling is the point (:meth:`_PoolWorker.load`)."""
 
 
-PARENT_POLL_S = 1.0
-"""How often (s) a pool worker looks whether the process that started it is still there."""
-
-
-def _watch_parent(parent: int) -> None:
-    """End this worker once ``parent`` is gone (the worker is re-parented: its ppid changes).
-
-    A pool worker waits for work on a pipe whose writing end it holds itself (multiprocessing
-    hands a worker both ends of its queue), so the parent's death never reaches it as an end
-    of file: after a SIGKILL or the kernel's out-of-memory kill of the run, its workers would
-    otherwise sleep forever, each holding torch and MuJoCo.
-    """
-    while os.getppid() == parent:
-        time.sleep(PARENT_POLL_S)
-    os._exit(1)
-
-
 def _ignore_sigint() -> None:
     # Ctrl-C reaches the whole process group: the parent stops the run (and these workers);
     # a worker's own KeyboardInterrupt would only print a traceback per worker.
@@ -358,7 +342,7 @@ def _ignore_sigint() -> None:
 
 def _init_pool_worker(parent: int) -> None:
     _ignore_sigint()
-    threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
+    watch_parent(parent)  # a worker must not outlive a run killed by SIGKILL
 
 
 class _PoolWorker:

@@ -12,7 +12,8 @@ from wm_bo.experiment.methods import METHODS
 from wm_bo.experiment.problems import builtin_problem
 from wm_bo.experiment.runner import history_columns, standard_point
 from wm_bo.experiment.store import RunMismatchError, read_history, read_json
-from wm_bo.experiment.study_run import ParentGuard, run_one, wmbo_config
+from wm_bo.experiment.study_run import run_one, wmbo_config
+from wm_bo.parent_watch import ParentGuard
 
 BRANIN = builtin_problem("branin").with_budget(4, 5)
 NO_GUARD = ParentGuard(None)

@@ -91,7 +91,8 @@ from wm_bo.experiment.problems import (
     function_problem,
 )
 from wm_bo.experiment.store import RunMismatchError, read_own_json, run_lock, write_json
-from wm_bo.experiment.study_run import OrphanedRun, ParentGuard, is_complete, run_task
+from wm_bo.experiment.study_run import is_complete, run_task
+from wm_bo.parent_watch import ParentGoneError, current_guard, watch_parent
 
 STUDY_JSON = "study.json"
 CACHE = "cache"
@@ -545,15 +546,12 @@ def load_study(path: str | Path) -> Study:
 
 # --- running ---------------------------------------------------------------------------------
 
-_GUARD = ParentGuard(None)
-
 
 def _init_worker(parent: int) -> None:
     """A study worker: one thread (runs go in parallel), stop once the study is gone."""
     import torch
 
-    global _GUARD
-    _GUARD = ParentGuard(parent)
+    watch_parent(parent)
     # One BO run's linear algebra is small; several runs share the cores instead. A fixed
     # thread count also keeps a replayed run's floating point equal to the first one's.
     torch.set_num_threads(1)
@@ -566,9 +564,9 @@ def _work(args: tuple[Task, str, str | None]) -> tuple[str, str, str]:
     import_modules(task.imports, "imports")
     try:
         return task.key, *run_task(
-            task.problem, task.method_spec, task.seed, run_dir, _GUARD, cache
+            task.problem, task.method_spec, task.seed, run_dir, current_guard(), cache
         )
-    except OrphanedRun:
+    except ParentGoneError:
         os._exit(1)
 
 

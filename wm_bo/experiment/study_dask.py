@@ -24,7 +24,8 @@ from typing import Any
 from wm_bo.errors import FaultWarning, MissingExtraError, RunStoppedError
 from wm_bo.evaluators import CONNECT_TIMEOUT_S, DEFAULT_RETRIES, POLL_S, connect
 from wm_bo.experiment.imports import import_modules
-from wm_bo.experiment.study_run import ParentGuard, run_task
+from wm_bo.experiment.study_run import run_task
+from wm_bo.parent_watch import current_guard
 
 Work = tuple[Any, str, "str | None"]
 """A task, its run folder and the study's cache folder (``(Task, str, str | None)``), as the
@@ -41,7 +42,7 @@ def dask_work(args: Work) -> tuple[str, str, str]:
     torch.set_num_threads(1)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        guard = ParentGuard(None)
+        guard = current_guard()  # a Dask worker's parent is its nanny: no guard
         import_modules(task.imports, "imports")
         return task.key, *run_task(task.problem, task.method_spec, task.seed, run_dir, guard, cache)
 

@@ -20,7 +20,6 @@ import dataclasses
 import fcntl
 import json
 import math
-import os
 import time
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
@@ -49,31 +48,11 @@ from wm_bo.experiment.runner import package_versions, run_optimization
 from wm_bo.experiment.runner import run_columns as runner_columns
 from wm_bo.experiment.store import RUN_CONFIG, SUMMARY, RunMismatchError, RunStore
 from wm_bo.objective import Evaluation
+from wm_bo.parent_watch import ParentGoneError, ParentGuard
 
 LOCK = ".study.lock"
 T = TypeVar("T")
 R = TypeVar("R")
-
-
-class OrphanedRun(Exception):
-    """The study process that started this run is gone: the run stops where it is."""
-
-
-class ParentGuard:
-    """Stops a run once its parent (the study process) has died.
-
-    Args:
-        parent: The parent's pid; None disables the check (a run in the study's own process).
-
-    """
-
-    def __init__(self, parent: int | None) -> None:
-        self.parent = parent
-
-    def check(self) -> None:
-        """Raise :class:`OrphanedRun` if the parent is gone."""
-        if self.parent is not None and os.getppid() != self.parent:
-            raise OrphanedRun("the study process is gone")
 
 
 class _GuardedEvaluator(SerialEvaluator):
@@ -342,7 +321,7 @@ def run_one(
 
     Raises:
         RunMismatchError: if ``run_dir`` holds another run.
-        OrphanedRun: if the study process died meanwhile.
+        ParentGoneError: if the study process died meanwhile.
 
     """
     run_dir = Path(run_dir)
@@ -397,12 +376,12 @@ def run_task(
     An error of the run comes back as ``("error", "Type: message")``, so the other runs go on.
 
     Raises:
-        OrphanedRun: if the study process died meanwhile (the worker should exit).
+        ParentGoneError: if the study process died meanwhile (the worker should exit).
 
     """
     try:
         return run_one(problem, method, seed, run_dir, guard, cache), ""
-    except OrphanedRun:
+    except ParentGoneError:
         raise
     except Exception as err:  # noqa: BLE001 - reported per run, the others go on
         return "error", " ".join(f"{type(err).__name__}: {err}".split())
