@@ -208,3 +208,38 @@ def test_a_worker_that_hangs_as_it_starts_is_killed_without_waiting_for_it():
         time.sleep(0.05)
     else:
         pytest.fail(f"worker {pid} is still there")
+
+
+ONE_RUN_STUDY = """name = "one_run"
+seeds = [0]
+methods = ["wmbo_ei"]
+
+[problems.washer_5dv]
+"""
+
+
+def test_a_study_run_whose_pool_worker_dies_resumes_on_a_fresh_one(tmp_path):
+    """A study's runs go through the evaluators' pool: its retry, then the run's own resume."""
+    study = tmp_path / "study.toml"
+    study.write_text(ONE_RUN_STUDY)
+
+    def args(out):
+        return ["study", study, "--out", out, "--quick", "--jobs", "1", "--quiet"]
+
+    def run(out):
+        return out / "runs" / "washer_5dv" / "wmbo_ei" / "seed_0"
+
+    clean = tmp_path / "clean"
+    status, _, err = procs.finish(procs.start(*args(clean)))
+    assert status == 0, err
+    out = tmp_path / "killed"
+    # Once the run has rows on disk and is in its infills, kill its worker.
+    victim, status, err, _ = procs.hit_a_worker(run(out), args(out), signal.SIGKILL, after_rows=5)
+    assert status == 0, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err, err
+    assert lines[0].startswith(
+        f"warning: run washer_5dv/wmbo_ei/seed_0: worker process {victim} died; retrying it on "
+        "a fresh worker (retry 1 of 1); it resumes from its last row"
+    ), err
+    pd.testing.assert_frame_equal(procs.history(run(out)), procs.history(run(clean)))

@@ -2,8 +2,10 @@
 
 An evaluator maps a picklable function over items and yields the results *in input order* as
 they become available, so a caller can record each one as soon as it and all before it are
-done (``history.csv`` is written in that order). Every evaluator is a context manager that
-releases its workers on exit.
+done (``history.csv`` is written in that order); the pool and Dask also yield them as they
+finish (``imap(..., ordered=False)``). Every evaluator is a context manager that releases its
+workers on exit. This is the one execution layer: a study's runs go through it too, one run
+an item (:mod:`wm_bo.experiment.study`), with the same retries, time limits and parent watch.
 
 Faults, for the process pool and Dask (the serial evaluator runs in the caller's process: its
 death is the run's, which ``--resume`` continues, and it cannot stop a simulation that hangs):
@@ -46,6 +48,7 @@ from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor
 from concurrent.futures import wait as wait_futures
 from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
 from typing import Any, Protocol, TypeVar
 
 from wm_bo.errors import FaultWarning, MissingExtraError, RunStoppedError, UserInputError
@@ -105,6 +108,13 @@ CPU per evaluation on a 2-worker local cluster (the worker processes' CPU beyond
 evaluations', plus the scheduler's and client's), 25-31 ms at these (4 interleaved pairs of
 24 evaluations on 2 cores, one-off), CPU that a machine whose cores all evaluate takes from
 the evaluations. A memory limit is then enforced within a second instead of 0.1 s."""
+TASKS_PER_THREAD = 2
+"""Dask tasks in flight per worker thread for evaluations (:meth:`DaskEvaluator.capacity`).
+
+A second one waits on the worker, so that it starts without a round trip to the client once
+the first ends: 0.3 s evaluations would otherwise leave the worker idle for part of each.
+Tasks of minutes (a study's runs) take one: a run waiting behind another on a busy worker
+would not start on one that becomes idle meanwhile."""
 CONNECT_TIMEOUT_S = 10.0
 """How long (s) a Dask client tries to reach a scheduler before the address counts as wrong."""
 END_WORKER_S = 5.0
@@ -253,81 +263,186 @@ class _Backend(Protocol):
         ...
 
 
-def _drive(
-    backend: _Backend,
-    fn: Callable[[T], R],
-    items: Iterable[T],
-    retries: int,
-    timeout_s: float | None,
-    failed: Failed | None,
-) -> Iterator[R]:
-    """Run ``fn`` over ``items`` on ``backend``, surviving faults; yield results in order."""
-    todo = list(items)
-    queue = deque(range(len(todo)))
-    attempts = [0] * len(todo)
-    unstarted = [0] * len(todo)  # losses before the item started on a worker
-    finished: dict[int, Any] = {}
-    running: dict[Any, tuple[int, float]] = {}  # handle: (item, time submitted)
-    limit = math.inf if timeout_s is None else timeout_s
+@dataclass(frozen=True)
+class FaultText:
+    """What the fault warnings call an item of a batch, and what they add to a retry's.
 
-    def lose(i: int, reason: str, elapsed_s: float) -> None:
-        if failed is None:
-            raise EvaluationLostError(f"item {i} of the batch was lost: {reason}")
-        finished[i] = failed(todo[i], reason, elapsed_s)
+    Attributes:
+        name: ``name(item)``, e.g. ``"run washer_5dv/wmbo_ei/seed_0"``; ``None``:
+            ``"evaluation i of a batch of n"``.
+        on_retry: Appended to a retry's warning: what a retried item does (a study's run
+            resumes from its last row).
 
-    try:
-        for nxt in range(len(todo)):
-            while nxt not in finished:
-                while queue and len(running) < backend.capacity():
-                    i = queue.popleft()
-                    attempts[i] += 1
-                    running[backend.submit(fn, todo[i])] = (i, running_time())
-                since = backend.running_since(list(running)) if timeout_s is not None else {}
-                wait_s = POLL_S
-                if since:
-                    first = min(since.values())
-                    wait_s = min(wait_s, max(0.0, first + limit - running_time()))
-                for handle in backend.wait(list(running), wait_s):
-                    i, t0 = running.pop(handle)
-                    started = handle in backend.running_since([handle])
-                    ok, value = backend.collect(handle)
-                    if ok:
-                        finished[i] = value
-                    elif not started and unstarted[i] < UNSTARTED_LOSSES:
-                        # It waited behind the evaluation whose worker died: not an attempt.
-                        unstarted[i] += 1
-                        attempts[i] -= 1
-                        queue.appendleft(i)
-                    elif attempts[i] <= retries:
-                        warnings.warn(
-                            f"evaluation {i + 1} of a batch of {len(todo)}: {value}; retrying it "
-                            f"on a fresh worker (retry {attempts[i]} of {retries})",
-                            FaultWarning,
-                            stacklevel=2,
-                        )
-                        queue.appendleft(i)
+    """
+
+    name: Callable[[Any], str] | None = None
+    on_retry: str = ""
+
+
+EVALUATIONS = FaultText()
+"""The evaluations of a batch, by their place in it."""
+
+
+class _Driver:
+    """Run ``fn`` over ``items`` on ``backend``, surviving faults (the module's docstring).
+
+    Args:
+        backend: Where the items run.
+        fn: A picklable function of one item.
+        items: The items.
+        retries: Retries of an item whose worker died.
+        timeout_s: Time limit of one item from its start (s); ``None``: none.
+        failed: ``failed(item, reason, elapsed_s)``, the result of an item lost to a fault;
+            ``None``: :class:`EvaluationLostError` instead.
+        text: How the fault warnings name an item.
+
+    """
+
+    def __init__(
+        self,
+        backend: _Backend,
+        fn: Callable[[Any], Any],
+        items: Iterable[Any],
+        retries: int,
+        timeout_s: float | None,
+        failed: Failed | None,
+        text: FaultText,
+    ) -> None:
+        self.backend = backend
+        self.fn = fn
+        self.todo = list(items)
+        self.retries = retries
+        self.timed = timeout_s is not None
+        self.limit = math.inf if timeout_s is None else timeout_s
+        self.failed = failed
+        self.text = text
+        self.queue = deque(range(len(self.todo)))
+        self.attempts = [0] * len(self.todo)
+        self.unstarted = [0] * len(self.todo)  # losses before the item started on a worker
+        self.running: dict[Any, tuple[int, float]] = {}  # handle: (item, time submitted)
+
+    def results(self, ordered: bool) -> Iterator[Any]:
+        """The items' results, in input order or as they finish."""
+        waiting: dict[int, Any] = {}
+        nxt = 0
+        try:
+            while self.queue or self.running:
+                for i, value in self._step():
+                    if ordered:
+                        waiting[i] = value
                     else:
-                        tries = f"{attempts[i]} attempt{'s' * (attempts[i] > 1)}"
-                        lose(i, f"worker lost: {value} ({tries})", running_time() - t0)
-                backend.check()
-                now = running_time()
-                for handle, t0 in since.items():
-                    # One that ended since the wait is collected on the next pass, not stopped.
-                    if handle in running and now - t0 > limit and not handle.done():
-                        i, _ = running.pop(handle)
-                        backend.stop(handle)
-                        warnings.warn(
-                            f"evaluation {i + 1} of a batch of {len(todo)} ran past "
-                            f"evaluator.timeout_s = {limit:g} s; its worker was stopped",
-                            FaultWarning,
-                            stacklevel=2,
-                        )
-                        lose(i, f"timeout: still running after {limit:g} s", now - t0)
-            yield finished.pop(nxt)
-    finally:
-        # An interrupted batch (Ctrl-C, an error, a caller that stopped early) leaves no
-        # simulation behind.
-        backend.abandon(list(running))
+                        yield value
+                while nxt in waiting:
+                    yield waiting.pop(nxt)
+                    nxt += 1
+        finally:
+            # An interrupted batch (Ctrl-C, an error, a caller that stopped early) leaves no
+            # simulation behind.
+            self.backend.abandon(list(self.running))
+
+    def _name(self, i: int) -> str:
+        if self.text.name is not None:
+            return self.text.name(self.todo[i])
+        return f"evaluation {i + 1} of a batch of {len(self.todo)}"
+
+    def _lose(self, i: int, reason: str, elapsed_s: float) -> tuple[int, Any]:
+        if self.failed is None:
+            raise EvaluationLostError(f"item {i} of the batch was lost: {reason}")
+        return i, self.failed(self.todo[i], reason, elapsed_s)
+
+    def _step(self) -> list[tuple[int, Any]]:
+        """Fill the workers, wait (to the first time limit at most), collect, time out."""
+        backend = self.backend
+        while self.queue and len(self.running) < backend.capacity():
+            i = self.queue.popleft()
+            self.attempts[i] += 1
+            self.running[backend.submit(self.fn, self.todo[i])] = (i, running_time())
+        since = backend.running_since(list(self.running)) if self.timed else {}
+        wait_s = POLL_S
+        if since:
+            wait_s = min(wait_s, max(0.0, min(since.values()) + self.limit - running_time()))
+        done = [self._collect(handle) for handle in backend.wait(list(self.running), wait_s)]
+        backend.check()
+        now = running_time()
+        for handle, t0 in since.items():
+            # One that ended since the wait is collected on the next pass, not stopped.
+            if handle in self.running and now - t0 > self.limit and not handle.done():
+                done.append(self._time_out(handle, now - t0))
+        return [d for d in done if d is not None]
+
+    def _collect(self, handle: Any) -> tuple[int, Any] | None:
+        """A finished handle's ``(item, result)``; None if the item goes back to the queue."""
+        i, t0 = self.running.pop(handle)
+        started = handle in self.backend.running_since([handle])
+        ok, value = self.backend.collect(handle)
+        if ok:
+            return i, value
+        if not started and self.unstarted[i] < UNSTARTED_LOSSES:
+            # It waited behind the evaluation whose worker died: not an attempt.
+            self.unstarted[i] += 1
+            self.attempts[i] -= 1
+            self.queue.appendleft(i)
+            return None
+        if self.attempts[i] <= self.retries:
+            then = f"; {self.text.on_retry}" if self.text.on_retry else ""
+            warnings.warn(
+                f"{self._name(i)}: {value}; retrying it on a fresh worker (retry "
+                f"{self.attempts[i]} of {self.retries}){then}",
+                FaultWarning,
+                stacklevel=4,
+            )
+            self.queue.appendleft(i)
+            return None
+        tries = f"{self.attempts[i]} attempt{'s' * (self.attempts[i] > 1)}"
+        return self._lose(i, f"worker lost: {value} ({tries})", running_time() - t0)
+
+    def _time_out(self, handle: Any, elapsed_s: float) -> tuple[int, Any]:
+        """Stop an item past the time limit: its worker is stopped, the item lost."""
+        i, _ = self.running.pop(handle)
+        self.backend.stop(handle)
+        warnings.warn(
+            f"{self._name(i)} ran past evaluator.timeout_s = {self.limit:g} s; its worker was "
+            "stopped",
+            FaultWarning,
+            stacklevel=4,
+        )
+        return self._lose(i, f"timeout: still running after {self.limit:g} s", elapsed_s)
+
+
+class _Faulty(_Backend, Protocol):
+    """A backend with its fault settings: what :meth:`_Driven.imap` needs of ``self``."""
+
+    retries: int
+    timeout_s: float | None
+
+
+class _Driven(_Closing):
+    """``imap`` of an evaluator that is its own :class:`_Backend`."""
+
+    def imap(
+        self: _Faulty,
+        fn: Callable[[T], R],
+        items: Iterable[T],
+        failed: Failed | None = None,
+        *,
+        text: FaultText = EVALUATIONS,
+        ordered: bool = True,
+    ) -> Iterator[R]:
+        """Apply ``fn`` to every item, surviving faults; yield the results in input order.
+
+        Args:
+            fn: A picklable function of one item.
+            items: The items.
+            failed: ``failed(item, reason, elapsed_s)``, the result of an item lost to a
+                worker's death (after the retries) or to the timeout; ``None`` raises
+                :class:`EvaluationLostError` instead.
+            text: How the fault warnings name an item (default: by its place in the batch).
+            ordered: False: each result as soon as it is there instead (long items whose
+                order does not matter: a study's runs).
+
+        """
+        driver = _Driver(self, fn, items, self.retries, self.timeout_s, failed, text)
+        return driver.results(ordered)
 
 
 def _loaded(fn: Callable[[Any], Any], item: Any) -> None:
@@ -392,7 +507,7 @@ class _PoolWorker:
         self.pool.shutdown(wait=True, cancel_futures=True)
 
 
-class ProcessEvaluator(_Closing):
+class ProcessEvaluator(_Driven):
     """A pool of worker processes on this machine that survives the death of a worker.
 
     Each worker is a one-process ``ProcessPoolExecutor`` (started with ``spawn``), so that a
@@ -496,22 +611,7 @@ class ProcessEvaluator(_Closing):
     def check(self) -> None:
         """Local processes: nothing to lose contact with."""
 
-    # --- the evaluator ---
-
-    def imap(
-        self, fn: Callable[[T], R], items: Iterable[T], failed: Failed | None = None
-    ) -> Iterator[R]:
-        """Apply ``fn`` to every item, surviving faults; yield the results in input order.
-
-        Args:
-            fn: A picklable function of one item.
-            items: The items.
-            failed: ``failed(item, reason, elapsed_s)``, the result of an item lost to a
-                worker's death (after the retries) or to the timeout; ``None`` raises
-                :class:`EvaluationLostError` instead.
-
-        """
-        return _drive(self, fn, items, self.retries, self.timeout_s, failed)
+    # --- the evaluator (imap: _Driven's) ---
 
     def pids(self) -> list[int]:
         """Process ids of the workers started so far (busy and idle)."""
@@ -525,15 +625,16 @@ class ProcessEvaluator(_Closing):
         self._idle.clear()
 
 
-class DaskEvaluator(_Closing):
+class DaskEvaluator(_Driven):
     """Evaluations on a Dask cluster (the optional ``dask`` extra).
 
     Every worker needs this package and its dependencies installed (the same environment as
-    the client): tasks are ``wm_bo.objective.evaluate_design`` calls, pickled by reference.
-    A worker that dies is replaced by its nanny; the evaluation it held is retried by this
-    evaluator, up to ``retries`` times. A local cluster's scheduler is set up so that it does
-    not retry on its own (``distributed.scheduler.allowed-failures = 0``); start an external
-    scheduler the same way (the README's "Running on a cluster") for the same count.
+    the client): tasks are ``wm_bo.objective.evaluate_design`` calls (or a study's runs),
+    pickled by reference. A worker that dies is replaced by its nanny; the evaluation it held
+    is retried by this evaluator, up to ``retries`` times. A local cluster's scheduler is set
+    up so that it does not retry on its own (``distributed.scheduler.allowed-failures = 0``);
+    start an external scheduler the same way (the README's "Running on a cluster") for the
+    same count.
 
     Args:
         address: Scheduler address (``tcp://host:port``); empty for a ``LocalCluster`` on
@@ -543,6 +644,11 @@ class DaskEvaluator(_Closing):
         retries: How many times an item whose worker died is retried.
         timeout_s: Stop an evaluation running longer than this (s; its worker is restarted);
             ``None``: no limit.
+        tasks_per_thread: Tasks in flight per worker thread (see :meth:`capacity`).
+        address_option: Where ``address`` came from, as the error of a wrong one names it.
+        needed_by: What needs Dask, as the error of a missing extra names it.
+        kept: What is safe when the run stops (a lost scheduler, no worker left), as the
+            error says it.
 
     Raises:
         MissingExtraError: if ``dask.distributed`` is not installed, with the command that
@@ -559,17 +665,23 @@ class DaskEvaluator(_Closing):
         *,
         retries: int = DEFAULT_RETRIES,
         timeout_s: float | None = None,
+        tasks_per_thread: int = TASKS_PER_THREAD,
+        address_option: str = "evaluator.address, --scheduler",
+        needed_by: str = "evaluator 'dask'",
+        kept: str = "every finished evaluation is recorded",
     ) -> None:
         try:
             import dask
             from dask.distributed import Client, LocalCluster
         except ImportError as err:
             raise MissingExtraError(
-                "evaluator 'dask' needs the optional extra: pip install 'wm-bo[dask]'"
+                f"{needed_by} needs the optional extra: pip install 'wm-bo[dask]'"
             ) from err
         self.address = address
         self.retries = retries
         self.timeout_s = timeout_s
+        self.tasks_per_thread = tasks_per_thread
+        self.kept = kept
         self._cluster = None
         # The faults the client logs (a lost scheduler, with tracebacks) reach the user once,
         # as imap's FaultWarnings and RunStoppedError.
@@ -577,7 +689,7 @@ class DaskEvaluator(_Closing):
         self._client_log_level = self._client_log.level
         self._client_log.setLevel(logging.CRITICAL)
         if address:
-            self._client = connect(address, "evaluator.address, --scheduler")
+            self._client = connect(address, address_option)
         else:
             settings = {
                 "distributed.scheduler.allowed-failures": 0,
@@ -648,15 +760,16 @@ class DaskEvaluator(_Closing):
     # --- the driver's backend ---
 
     def capacity(self) -> int:
-        """Two tasks per worker thread the scheduler knows now (looked up every ``POLL_S``).
+        """``tasks_per_thread`` tasks per worker thread the scheduler knows now.
 
-        The second waits on the worker (these are not root-ish tasks, so the scheduler sends
-        them on at once), so that the worker starts it as soon as the first is done instead
-        of after a round trip through the client. More would gain nothing and would be
-        queued at the scheduler instead.
+        The thread count is looked up every ``POLL_S``. With the default of two, the second
+        task waits on the worker (these are not root-ish tasks, so the scheduler sends them on
+        at once), so that the worker starts it as soon as the first is done instead of after
+        a round trip through the client; more would gain nothing and would be queued at the
+        scheduler instead.
         """
         self.check()
-        return 2 * max(1, self._capacity[0])
+        return self.tasks_per_thread * max(1, self._capacity[0])
 
     def _poll_workers(self) -> None:
         """Refresh the scheduler's worker-thread count (at most every ``POLL_S``)."""
@@ -808,8 +921,7 @@ class DaskEvaluator(_Closing):
         if self._client.status != "running":
             raise RunStoppedError(
                 f"lost the Dask scheduler at {self.address} (client {self._client.status}); "
-                "every finished evaluation is recorded: start the scheduler and workers "
-                "again and rerun with --resume"
+                f"{self.kept}: start the scheduler and workers again and rerun with --resume"
             )
         try:
             self._poll_workers()
@@ -819,20 +931,11 @@ class DaskEvaluator(_Closing):
         if self._mine and since is not None and running_time() - since > NO_WORKERS_S:
             raise RunStoppedError(
                 f"the Dask scheduler at {self.address} has had no worker for "
-                f"{NO_WORKERS_S:g} s; every finished evaluation is recorded: start workers "
+                f"{NO_WORKERS_S:g} s; {self.kept}: start workers "
                 "(with their nanny, the default) and rerun with --resume"
             )
 
-    # --- the evaluator ---
-
-    def imap(
-        self, fn: Callable[[T], R], items: Iterable[T], failed: Failed | None = None
-    ) -> Iterator[R]:
-        """Submit the items to the cluster, surviving faults; yield the results in input order.
-
-        Args: as :meth:`ProcessEvaluator.imap`.
-        """
-        return _drive(self, fn, items, self.retries, self.timeout_s, failed)
+    # --- the evaluator (imap: _Driven's) ---
 
     def close(self) -> None:
         """Close the client and the local cluster, if any."""

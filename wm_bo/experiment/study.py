@@ -40,10 +40,26 @@ known value is its known optimum and a washer problem's the best value the study
 
 ``wm-bo study FILE --out DIR`` writes ``DIR/runs/<problem>/<method>/seed_<k>/`` (one run
 folder each), then ``runs.csv``, ``curves.csv``, ``figures/`` and ``REPORT.md``
-(:mod:`wm_bo.experiment.study_report`); ``--jobs`` runs at a time in local processes, or,
-with ``--scheduler``, on a Dask cluster (:mod:`wm_bo.experiment.study_dask`). ``--quick``
-keeps 2 seeds, cuts every budget to ``QUICK_N_INIT`` + ``QUICK_N_ITER`` and simulates
-``QUICK_DURATION`` seconds: an end-to-end check, not a result.
+(:mod:`wm_bo.experiment.study_report`). ``--quick`` keeps 2 seeds, cuts every budget to
+``QUICK_N_INIT`` + ``QUICK_N_ITER`` and simulates ``QUICK_DURATION`` seconds: an end-to-end
+check, not a result.
+
+The runs go through the evaluations' own execution layer (:mod:`wm_bo.evaluators`), one run
+an item: ``--jobs`` at a time in local worker processes, or, with ``--scheduler``, one Dask
+task each, as many at a time as the cluster has worker threads. On a cluster the study folder
+must be on a file system that every worker sees at the same path (each run writes its own
+folder there), and every worker needs the project's environment, as for ``evaluator.kind =
+"dask"`` (README, "Running on a cluster").
+
+Faults: a worker that dies takes only its run with it. The run's rows are on disk, so it is
+submitted again (once: :data:`~wm_bo.evaluators.DEFAULT_RETRIES`) and the fresh worker
+resumes it from its last row: the final history is that of an uninterrupted run. A run lost
+more often is reported as an error of that run; the study goes on, and ``--resume`` continues
+it later. A scheduler that goes away stops the study with
+:class:`~wm_bo.errors.RunStoppedError`; finished rows are on disk. If the study process
+itself stops, its local workers end with it (:mod:`wm_bo.parent_watch`) and its queued Dask
+runs are released; a run already on a Dask worker goes on to its end (its folder lock keeps a
+``--resume`` that starts meanwhile from writing it twice).
 
 ``DIR/cache/`` keeps the washer evaluations that runs share (each seed's starting design,
 which several methods start from, and the standard design that every wm-bo washer run
@@ -55,10 +71,10 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import multiprocessing
 import os
 import re
 import sys
+import threading
 import time
 import warnings
 from collections.abc import Callable, Mapping
@@ -67,9 +83,16 @@ from pathlib import Path
 from typing import Any
 
 from tqdm.auto import tqdm
+from tqdm.std import tqdm as tqdm_base
 
 from wm_bo.errors import MissingFileError
-from wm_bo.evaluators import available_cores, check_workers
+from wm_bo.evaluators import (
+    DaskEvaluator,
+    FaultText,
+    ProcessEvaluator,
+    available_cores,
+    check_workers,
+)
 from wm_bo.experiment.baselines import Method
 from wm_bo.experiment.claims import Claim, claims_from_list
 from wm_bo.experiment.config import (
@@ -92,7 +115,7 @@ from wm_bo.experiment.problems import (
 )
 from wm_bo.experiment.store import RunMismatchError, read_own_json, run_lock, write_json
 from wm_bo.experiment.study_run import is_complete, run_task
-from wm_bo.parent_watch import ParentGoneError, current_guard, watch_parent
+from wm_bo.parent_watch import ParentGoneError, current_guard
 
 STUDY_JSON = "study.json"
 CACHE = "cache"
@@ -547,27 +570,51 @@ def load_study(path: str | Path) -> Study:
 # --- running ---------------------------------------------------------------------------------
 
 
-def _init_worker(parent: int) -> None:
-    """A study worker: one thread (runs go in parallel), stop once the study is gone."""
+Work = tuple[Task, str, "str | None"]
+"""One run as a worker gets it: the task, its run folder, the study's cache folder (or None)."""
+RUN_FAULTS = FaultText(
+    name=lambda item: f"run {item[0].key}", on_retry="it resumes from its last row"
+)
+"""How the fault warnings name a run, and what a retried one does."""
+
+
+def run_work(item: Work) -> tuple[str, str, str]:
+    """Run one task in a worker (a pool's or a Dask cluster's); returns ``(key, status, error)``.
+
+    A run's own error comes back as its status ``"error"``, so that the other runs go on.
+    """
     import torch
 
-    watch_parent(parent)
+    task, run_dir, cache = item
     # One BO run's linear algebra is small; several runs share the cores instead. A fixed
-    # thread count also keeps a replayed run's floating point equal to the first one's.
+    # thread count also keeps a resumed run's floating point equal to an uninterrupted one's.
     torch.set_num_threads(1)
-    warnings.simplefilter("ignore")
+    # The run's progress bar is off, but tqdm still makes its lock, by default a named
+    # semaphore held by the resource tracker it shares with the study: a pool worker ended by
+    # SIGKILL (a fault, or the pool's close) cannot release it, and the tracker's warning of a
+    # "leaked semaphore" would end the study's output. A thread lock is all one worker needs.
+    tqdm_base.set_lock(threading.RLock())  # every tqdm class's (a subclass has none of its own)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        import_modules(task.imports, "imports")
+        try:
+            # A pool worker's guard stops the run once the study is gone; a Dask worker's
+            # parent is its nanny: no guard there.
+            status = run_task(
+                task.problem, task.method_spec, task.seed, run_dir, current_guard(), cache
+            )
+        except ParentGoneError:
+            os._exit(1)  # the study is gone: so is this worker (its lock goes with it)
+    return task.key, *status
 
 
-def _work(args: tuple[Task, str, str | None]) -> tuple[str, str, str]:
-    """Run one task in a worker; returns ``(key, status, error)``."""
-    task, run_dir, cache = args
-    import_modules(task.imports, "imports")
-    try:
-        return task.key, *run_task(
-            task.problem, task.method_spec, task.seed, run_dir, current_guard(), cache
-        )
-    except ParentGoneError:
-        os._exit(1)
+def _lost(item: Work, reason: str, elapsed_s: float) -> tuple[str, str, str]:
+    """A run lost past its retries (its worker died each time): an error of that run.
+
+    Its line (``run KEY failed: …``) says what died, without the ``worker lost:`` that heads
+    a failed evaluation's reason in a history: a run's line has always read that way.
+    """
+    return item[0].key, "error", f"{reason.removeprefix('worker lost: ')}; --resume continues it"
 
 
 def _start(study: Study, out: Path, resume: bool) -> None:
@@ -615,8 +662,27 @@ def run_dir(out: Path, task: Task) -> Path:
     return out / "runs" / task.key
 
 
+def _runs_evaluator(jobs: int, scheduler: str) -> ProcessEvaluator | DaskEvaluator:
+    """Where the runs go: ``jobs`` local worker processes, or the Dask cluster at ``scheduler``.
+
+    The evaluations' own layer (:mod:`wm_bo.evaluators`), with its retry of a run whose
+    worker died and its parent watch; no time limit (a run takes what its budget takes).
+    One Dask task per worker thread: a run waiting on a busy worker would not move to an
+    idle one.
+    """
+    if scheduler:
+        return DaskEvaluator(
+            scheduler,
+            tasks_per_thread=1,
+            address_option="--scheduler",
+            needed_by="wm-bo study --scheduler",
+            kept="every finished row is on disk",
+        )
+    return ProcessEvaluator(jobs)
+
+
 def _execute(
-    work: list[tuple[Task, str, str | None]],
+    work: list[Work],
     jobs: int,
     scheduler: str,
     record: Callable[[str, str, str], None],
@@ -625,28 +691,9 @@ def _execute(
 
     On a local pool of ``jobs`` spawned processes, or on the Dask cluster at ``scheduler``.
     """
-    if scheduler:
-        from wm_bo.experiment.study_dask import DaskRuns
-
-        runs = DaskRuns(scheduler, work)
-        try:
-            for result in runs.results():
-                record(*result)
-        finally:
-            runs.close()
-        return
-    context = multiprocessing.get_context("spawn")
-    pool = context.Pool(jobs, initializer=_init_worker, initargs=(os.getpid(),))
-    try:
-        for result in pool.imap_unordered(_work, work):
+    with _runs_evaluator(jobs, scheduler) as runs:
+        for result in runs.imap(run_work, work, _lost, text=RUN_FAULTS, ordered=False):
             record(*result)
-        pool.close()
-    except BaseException:
-        # SIGTERM (SystemExit) or Ctrl-C: the workers stop now; finished rows are on disk.
-        pool.terminate()
-        raise
-    finally:
-        pool.join()
 
 
 def run_study(
@@ -664,7 +711,7 @@ def run_study(
     Finished runs are reused; the others start or resume. Workers are spawned processes,
     each with one torch thread; ``jobs = 0`` means one per available core. With a
     ``scheduler``, the runs go to that Dask cluster instead, as many at a time as it has
-    worker threads (:mod:`wm_bo.experiment.study_dask`: the folder must be shared).
+    worker threads (the module's docstring: the folder must be shared).
 
     Args:
         study: The validated study (``Study.quick()`` for ``--quick``).
