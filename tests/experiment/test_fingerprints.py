@@ -44,3 +44,23 @@ def test_a_record_of_another_shape_is_left_as_it_is():
     assert migrate(newer) == newer and migrate([1, 2]) == [1, 2]
     odd = {"bo": {"n_init": 3, "n_iter": 1, "no_such_field": 1}}
     assert migrate(odd)["bo"] == odd["bo"]  # compared as it is, and so refused on resume
+
+
+def test_the_simulation_defaults_are_schema_2s():
+    # A run's fingerprint holds the [simulation] settings that differ from these: a default
+    # that changes would let an older run pass for a new one, so it is a new schema version
+    # (with a migration that writes the old default into the older runs' fingerprints).
+    from wm_bo.experiment.config import SimulationConfig
+
+    assert SETTINGS_SCHEMA == 2
+    assert SimulationConfig.defaults() == {
+        "duration": 120.0,
+        "max_displacement_mm": 50.0,
+        "max_lateral_mm": 23.0,
+        "speed_tolerance": 0.02,
+        "output_interval": 0.01,
+        "stop_after_ramp": False,
+        "hold_after_ramp_s": 0.5,
+        "timestep": 0.004,
+        "integrator": "rk4",
+    }
