@@ -90,3 +90,8 @@ def test_the_wheel_runs_outside_the_checkout(installed):
     summary = json.loads((kw["cwd"] / "run" / "summary.json").read_text())
     assert summary["complete"] and summary["n_evaluations"] == 8  # the standard, 4 LHS, 3 EI
     assert summary["best"]["objective_mm"] > 0
+    # The built-in methods' presets are package data too: a study's catalogue loads from it.
+    presets = "from wm_bo.experiment.methods import METHODS; print(list(METHODS))"
+    from wm_bo.experiment.methods import METHODS
+
+    assert run(bin_dir / "python", "-c", presets, **kw).stdout.strip() == str(list(METHODS))

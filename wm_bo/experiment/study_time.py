@@ -3,7 +3,7 @@
 Reads a study folder's ``runs.csv`` (each run's wall time) and, for the washer problems, the
 runs' ``history.csv`` (each evaluation's ``sim_time_s``); tells per problem and method the
 median run time and its split, then per seed the run time of the whole study and of the set
-of runs that issue 11 asks the committed study to hold, with the least wall time on 2 cores
+of runs that the committed study is designed to hold, with the least wall time on 2 cores
 (the run time over 2: both cores busy all along, no gap between runs)::
 
     wm-bo study-time results/study [--out results/study_time.txt]
@@ -33,7 +33,7 @@ from wm_bo.experiment.paper import code_version
 from wm_bo.experiment.problems import WASHER_PROBLEMS
 
 REQUIRED = {
-    # Issue 11, item 6 (and item 2's method list for the 9-DV washer).
+    # The study design: its problems and methods (the 9-DV washer has the longest list).
     "washer_9dv": (
         "wmbo_lb wmbo_ei wmbo_logei wmbo_qlogei_q2 wmbo_qlogei_q4 random lhs ga_direct cma_es "
         "optuna_tpe optuna_gp botorch_qlognei ax_default"
@@ -44,7 +44,7 @@ REQUIRED = {
         for f in ("branin", "hartmann6", "levy9")
     },
 }
-"""The runs issue 11 asks the committed study (``configs/studies/study.toml``) to hold."""
+"""The runs the committed study (``configs/studies/study.toml``) is designed to hold."""
 GOALS = {
     # The methods the goals are judged by: wm-bo's best on the 9-DV washer, and the one that
     # is at or below every peer on every test function.
