@@ -302,6 +302,7 @@ def test_mismatched_resume_exits_2(smoke_cli, tmp_path):
     ("args", "words"),
     [
         (["simulate", "--set", "Q=1", "--out", "{tmp}/s"], ["Q", "allowed", "W, K"]),
+        (["simulate", "--set", "k=0.8", "--out", "{tmp}/s"], ["did you mean 'K'?", "allowed"]),
         (["simulate", "--set", "W=fast", "--out", "{tmp}/s"], ["W", "not a number", "800"]),
         (["simulate", "--set", "W=2000", "--out", "{tmp}/s"], ["W", "out of range", "1700"]),
         (["simulate", "--set", "K", "--out", "{tmp}/s"], ["NAME=VALUE"]),

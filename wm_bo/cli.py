@@ -139,8 +139,11 @@ def parse_sets(items: Sequence[str] | None) -> dict[str, float]:
             )
         dv = DV_BY_NAME.get(name)
         if dv is None:
+            from wm_bo.bo.validation import suggestion  # only on this error: it loads torch
+
             raise DesignError(
-                f"--set {name}: unknown design variable; allowed: {', '.join(DV_BY_NAME)}"
+                f"--set {name}: unknown design variable{suggestion(name, DV_BY_NAME)}; "
+                f"allowed: {', '.join(DV_BY_NAME)}"
             )
         try:
             values[name] = float(text)
