@@ -190,9 +190,19 @@ def test_a_run_configs_own_acquisition_is_used_or_its_replacement_said(lab, tmp_
     }
     study = study_from_dict(raw, tmp_path)
     assert study.notes == (
-        f"problems.own: method wmbo_ei runs acquisition 'ei' (q = 1) in place of the run "
-        f"config's '{name}' (q = 1)",
+        f"problems.own: method wmbo_ei runs acquisition = 'ei' in place of the run config's "
+        f"'{name}'",
     )
+    # Every setting a method replaces is named, not only the acquisition.
+    raw["problems"]["own"]["methods"] = ["wmbo_logei_tr_centre_wins"]
+    (note,) = study_from_dict(raw, tmp_path).notes
+    for words in (
+        "acquisition = 'logei'",
+        "initial_design = 'centre' in place of the run config's 'lhs'",
+        "trust_region = True in place of the run config's False",
+        "gp = {'winsorize': True}",
+    ):
+        assert words in note, note
     out = tmp_path / "study"
     path = tmp_path / "s.toml"
     path.write_text(

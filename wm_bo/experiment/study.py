@@ -323,24 +323,42 @@ def _imports(value: Any, base: Path) -> tuple[str, ...]:
 def replaced_settings(
     problems: list[Problem], methods: Mapping[str, tuple[str, ...]], catalog: Mapping[str, Method]
 ) -> list[str]:
-    """A note for each wm-bo method that replaces a run config's own acquisition settings."""
+    """A note for each wm-bo method that replaces any of a run config's own ``[bo]`` settings.
+
+    Each names every setting the method changes (its fingerprint's fields, the budget aside:
+    a method's small LHS is its own), with the run config's value beside the method's.
+    """
     notes = []
     for p in problems:
         if p.config is None or p.id in BUILTIN_PROBLEMS:
             continue
         bo = p.config.bo
-        own = (bo.acquisition, bo.q, dict(bo.acquisition_options))
+        mine = bo.fingerprint()
         for m in methods[p.id]:
             method = catalog[m]
+            if not method.is_wmbo:
+                continue
             ran = method.bo_settings(bo)
-            theirs = (ran.acquisition, ran.q, dict(ran.acquisition_options))
-            if method.is_wmbo and theirs != own:
-                notes.append(
-                    f"problems.{p.id}: method {m} runs acquisition {method.acquisition!r} "
-                    f"(q = {method.q}) in place of the run config's {bo.acquisition!r} "
-                    f"(q = {bo.q})"
+            theirs = ran.fingerprint()
+            changed = [
+                k
+                for k in dict.fromkeys([*mine, *theirs])
+                if k not in ("n_init", "n_iter") and mine.get(k) != theirs.get(k)
+            ]
+            if changed:
+                what = "; ".join(
+                    f"{k} = {_setting_text(ran, k)} in place of the run config's "
+                    f"{_setting_text(bo, k)}"
+                    for k in changed
                 )
+                notes.append(f"problems.{p.id}: method {m} runs {what}")
     return notes
+
+
+def _setting_text(settings: Any, field_name: str) -> str:
+    """A settings field as a note shows it (an option table as its own fields)."""
+    value = getattr(settings, field_name)
+    return repr(dict(value) if isinstance(value, Mapping) else value)
 
 
 def _problem(problem_id: str, table: Any, base: Path) -> tuple[Problem, Any]:
