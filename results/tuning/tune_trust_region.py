@@ -77,18 +77,10 @@ VARIANTS: dict[str, dict[str, Any]] = {
     # A larger LHS still (30 + 90): init20 beat 10 points mostly by finding the best known's
     # basin (spring angle at its lower bound, low spin speed) more often.
     "init30": {"n_init": 30, "n_iter": 90},
-    # init20 with the objective modelled as the max of its six 20 s window peaks (a GP per
-    # window, LogEI of the max of their samples: bo.composite). The runs 1-2 % above the best
-    # known sit at a kink, where the peak that sets the max moves from one time to another
-    # (about 37 s and 100 s): along the spin speed from seed 3's best, the objective falls
-    # 0.5 % to the bound while one GP of the max predicts a 7 % rise, and the window GPs
-    # predict each window's peak there within 0.02 mm (one-off check).
-    "init20_composite": {"n_init": 20, "n_iter": 100, "composite": True},
-    # init20 with a learned Kumaraswamy warp of each input (bo.gp.input_warping): along the
-    # line from a run's best to the best known design the objective falls while the GPs
-    # predict a rise, most of it in the spin speed towards its lower bound, where a warp can
-    # give the GP a shorter scale than elsewhere in the box.
-    "init20_warp": {"n_init": 20, "n_iter": 100, "gp": {"input_warping": True}},
+    # Two more variants of init20 were run here and lost (the objective as the max of its six
+    # 20 s window peaks, a GP each: 2.9048 mm median; a learned Kumaraswamy warp of each input:
+    # 2.9071 mm; init20 2.9002 mm). Both options were then removed from wm_bo; their runs are
+    # in the repository's history at commit 4c0f95a (results/tuning/init20_composite, _warp).
     # The two changes that each beat the tutorial's schedule at 10 + 110, together: the
     # 20-point LHS (init20) and the paper's LB in the box (lb).
     "init20_lb": {"n_init": 20, "n_iter": 100, "acquisition": "lb"},
@@ -204,7 +196,7 @@ def main() -> None:
     tasks = [(v, s, args.out) for v in args.variants for s in range(*args.seeds)]
     ctx = multiprocessing.get_context("spawn")
     # One torch thread per run, as the study's workers: two runs of two threads each on two
-    # cores spend most of a composite run's small tensor operations waiting for each other.
+    # cores spend most of a run's small tensor operations waiting for each other.
     with ctx.Pool(args.jobs, initializer=torch.set_num_threads, initargs=(1,)) as pool:
         done = pool.map(run_one, tasks, chunksize=1)
     rows = []

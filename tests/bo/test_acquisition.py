@@ -219,7 +219,7 @@ def test_an_acquisition_declares_what_it_can_do_and_minimize_and_a_config_check_
     try:
         register_acquisition("one_at_a_time", expected_improvement, joint_batch=False)
         assert not capabilities("one_at_a_time").joint_batch
-        assert capabilities("ei").composite and capabilities("ts").joint_batch is False
+        assert capabilities("ei").joint_batch and capabilities("ts").joint_batch is False
         bounds = torch.tensor([[0.0, 0.0], [1.0, 1.0]], dtype=torch.float64)
 
         def f(X):
@@ -235,9 +235,6 @@ def test_an_acquisition_declares_what_it_can_do_and_minimize_and_a_config_check_
             batch_strategy="believer", ga={"population_size": 20, "polish": False},
         )  # fmt: skip
         assert result.X.shape == (5, 2) and math.isfinite(float(result.best_y))
-        # Registered without composite=True: refused for the composite max, by both.
-        with pytest.raises(ValueError, match="no Monte-Carlo form for composite"):
-            minimize(f, bounds, n_init=3, n_iter=1, acquisition="one_at_a_time", composite=True)
     finally:
         acquisition._REGISTRY.clear()
         acquisition._REGISTRY.update(before)

@@ -383,7 +383,7 @@ def test_log_outcome_with_a_trust_region_and_failures_resumes_exactly():
     assert torch.equal(part.y[finite], full.y[finite])
 
 
-def test_winsorize_clips_at_tukeys_fence_per_output_and_keeps_failures():
+def test_winsorize_clips_at_tukeys_fence_and_keeps_failures():
     from wm_bo.bo.outcomes import winsorized as _winsorized
 
     nan = float("nan")
@@ -392,23 +392,11 @@ def test_winsorize_clips_at_tukeys_fence_per_output_and_keeps_failures():
     # (at or above the 75th), fence 7 + 1.5 * 5 = 14.5; NaN stays NaN.
     out = _winsorized(y)
     assert out[:7].tolist() == y[:7].tolist() and out[7] == 14.5 and out[8].isnan()
-    Y = torch.stack([y, -y], dim=-1)
-    torch.testing.assert_close(_winsorized(Y)[:, 0], out, equal_nan=True)
-    assert torch.equal(_winsorized(Y)[:8, 1], -y[:8])  # -y's large values are its good ones
     assert _winsorized(torch.tensor([3.0, nan])).tolist()[0] == 3.0  # one value: no fence
     # A plateau at the minimum (q1 = q3 = 0): no spread, no fence; Tukey's would be 0 and
     # leave the GP one value.
     plateau = torch.tensor([0.0] * 10 + [1.0, 2.0], dtype=torch.float64)
     assert torch.equal(_winsorized(plateau), plateau)
-    # A composite's incumbent above the plateau still fences it, as with any spread.
-    assert _winsorized(plateau, floor=1.5).tolist() == [0.0] * 10 + [1.0, 1.5]
-    # A composite's best row (max 1.0) keeps its outputs: no fence below the incumbent.
-    Y = torch.tensor(
-        [[1.0, 0.9], [0.1, 5.0], [0.1, 5.1], [0.2, 5.2], [0.1, 5.3]], dtype=torch.float64
-    )
-    assert _winsorized(Y[:, 0])[0] == pytest.approx(0.35)  # alone, column 0's fence is 0.35
-    clipped = _winsorized(Y, floor=1.0)
-    assert clipped[0].tolist() == [1.0, 0.9] and (clipped[1:].amax(-1) >= 1.0).all()
 
 
 def test_winsorize_fits_the_gp_to_the_clipped_values_and_records_f():
@@ -451,19 +439,3 @@ def test_winsorize_with_failures_resumes_exactly():
         walled, bounds, X_init=full.X[:8], y_init=full.y[:8], hyperparameters_init=hyper, **kwargs
     )
     assert torch.equal(part.X, full.X)
-
-
-def test_input_warping_with_the_exclude_policy_runs_past_a_failure():
-    fn, bounds = branin()
-    result = minimize(
-        failing_branin,
-        bounds,
-        n_init=6,
-        n_iter=3,
-        seed=0,
-        failure_policy="exclude",
-        gp={"input_warping": True},
-    )
-    assert (~torch.isfinite(result.y[:6])).any()  # the LHS hits the failing region
-    infill = [r for r in result.history if r.phase == "infill"]
-    assert len(infill) == 3 and all(math.isfinite(r.acq_value) for r in infill)

@@ -15,7 +15,9 @@ from wm_bo.bo.validation import SettingsError
 BRANIN = Branin().to(torch.float64)
 
 # The defaults of schema 2, written out. A default that changes fails here: it is a new
-# schema version, with a migration of the runs written under this one.
+# schema version, with a migration of the runs written under this one. (Two options that lost
+# their experiments, composite and input_warping, off by default, were removed from it; a
+# record that sets one is refused.)
 SCHEMA_2_DEFAULTS = {
     "acquisition": "ei",
     "acquisition_options": {},
@@ -25,7 +27,6 @@ SCHEMA_2_DEFAULTS = {
     "optimizer": "ga",
     "trust_region": False,
     "batch_strategy": "mc",
-    "composite": False,
     "ga": {},
     "gp": {},
 }
@@ -46,7 +47,6 @@ SCHEMA_2_GP = {
     "max_iter": 100,
     "ftol": 1e-6,
     "warm_start": None,
-    "input_warping": False,
     "log_outcome": False,
     "winsorize": False,
     "nu": 2.5,

@@ -259,26 +259,3 @@ def test_warm_start_default_needs_a_prior():
     assert not GPOptions(prior="none").warm_starts
     assert GPOptions(prior="none", warm_start=True).warm_starts
     assert not GPOptions(warm_start=False).warm_starts
-
-
-def test_input_warping_fits_a_function_whose_wiggle_moves_along_the_input():
-    # sin(6 sqrt(x)) varies fast near 0 and slowly near 1: one stationary lengthscale fits
-    # neither end, a learned Kumaraswamy warp of x fits both (Snoek et al. 2014).
-    box = torch.tensor([[0.0], [1.0]], dtype=torch.float64)
-    X = torch.linspace(0, 1, 15, dtype=torch.float64).unsqueeze(-1)
-    grid = torch.linspace(0, 1, 401, dtype=torch.float64).unsqueeze(-1)
-
-    def f(x):
-        return torch.sin(6 * x.sqrt()).squeeze(-1)
-
-    error = {}
-    for warp in (False, True):
-        fit = fit_gp(X, f(X), box, GPOptions(input_warping=warp), seed=0)
-        assert fit.ok
-        assert type(fit.model.input_transform).__name__ == ("Warp" if warp else "Normalize")
-        # The GA's cached-moment path assumes normalised inputs; a warped GP goes to BoTorch.
-        assert supports_cached_moments(fit.model) is not warp
-        with torch.no_grad():
-            mean = fit.model.posterior(grid).mean.squeeze(-1)
-        error[warp] = float((mean - f(grid)).pow(2).mean().sqrt())
-    assert error[True] < 0.3 * error[False]  # measured: 0.0067 against 0.078

@@ -230,34 +230,15 @@ def test_thompson_batches_must_take_the_believer():
     assert config_from_dict(batch).bo.acquisition == "ts"
 
 
-def test_a_composite_takes_a_monte_carlo_acquisition_and_is_fingerprinted_only_when_on():
-    plain = config_from_dict(with_("bo.q", 1))
-    assert not plain.bo.composite and plain.n_outputs == 0
-    assert "composite" not in plain.result_fields()["bo"]  # runs made before it still match
-    on = copy.deepcopy(with_("bo.q", 1))
-    on["bo"]["composite"] = True
-    config = config_from_dict(on)
-    assert config.bo.composite and config.n_outputs == 6
-    assert config.to_dict()["bo"]["composite"] is True
-    for field, value, named in (
-        ("acquisition", "ts", "bo.acquisition = 'ts'"),
-        ("batch_strategy", "believer", "bo.batch_strategy = 'mc'"),
-    ):
-        bad = copy.deepcopy(on)
-        bad["bo"][field] = value
-        bad["bo"].pop("acquisition_options", None)
-        if field == "batch_strategy":
-            bad["bo"]["q"] = 2
-        with pytest.raises(ConfigError) as err:
-            config_from_dict(bad)
-        assert "bo.composite" in str(err.value) and named in str(err.value)
-    bad = copy.deepcopy(on)
-    bad["bo"]["composite"] = "yes"
-    with pytest.raises(ConfigError, match="bo.composite"):
-        config_from_dict(bad)
+@pytest.mark.parametrize(("table", "key"), [("bo", "composite"), ("bo.gp", "input_warping")])
+def test_a_removed_option_is_refused_by_name(table, key):
+    # Options whose experiments lost were removed; a config that still sets one is told so.
+    raw = with_(f"{table}.{key}", True) if table == "bo" else with_("bo.gp", {key: True})
+    with pytest.raises(ConfigError, match=f"{table}.{key}"):
+        config_from_dict(raw)
 
 
-@pytest.mark.parametrize(("option", "bad"), [("input_warping", 1), ("log_outcome", "yes")])
+@pytest.mark.parametrize(("option", "bad"), [("winsorize", 1), ("log_outcome", "yes")])
 def test_an_opt_in_gp_option_is_fingerprinted_only_when_on(option, bad):
     plain = config_from_dict(with_("bo.q", 1))
     assert "gp" not in plain.result_fields()["bo"]  # older runs still match

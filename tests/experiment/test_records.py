@@ -23,7 +23,6 @@ from wm_bo.experiment.records import (
 )
 from wm_bo.experiment.runner import history_columns
 from wm_bo.experiment.store import CRC_COLUMN, RunStore, json_ready, read_history
-from wm_bo.washer.simulate import X_PEAK_WINDOWS
 
 REPO = Path(__file__).resolve().parents[2]
 RESULTS = REPO / "results"
@@ -113,14 +112,13 @@ def test_the_committed_simulation_summary_reads_and_writes_back(tmp_path):
 @pytest.mark.parametrize("path", HISTORIES, ids=_ids(HISTORIES))
 def test_committed_history_rows_write_back_to_the_same_bytes(path, tmp_path):
     summary = RunSummary.from_json(path.parent / "summary.json")
-    n_outputs = X_PEAK_WINDOWS if summary.composite else 0  # bo.composite: the window peaks
-    rows = HistoryRow.from_frame(read_history(path), summary.dvs, n_outputs)
+    rows = HistoryRow.from_frame(read_history(path), summary.dvs)
     assert len(rows) == summary.n_evaluations
     # A washer run's columns follow its design space; a study's test-function run has its own
     # (x1, x2, ...), which its header gives.
     header = path.read_text().split("\n", 1)[0].split(",")
     washer = all(n in DV_BY_NAME for n in summary.dvs)
-    columns = history_columns(summary.space, n_outputs) if washer else header
+    columns = history_columns(summary.space) if washer else header
     # Committed before the CRC column existed, or after: written back in its own format.
     crc = header[-1].strip() == CRC_COLUMN
     store = RunStore(tmp_path, columns[:-1] if crc and not washer else columns, crc=crc)

@@ -174,10 +174,9 @@ def test_user_acquisition_named_in_a_config_runs_end_to_end(tmp_path, monkeypatc
         config_from_dict({**raw, "bo": {**raw["bo"], "acquisition": "nosuch_mod:f"}})
 
 
-def test_a_composite_run_records_its_window_peaks_and_resumes_exactly(smoke_config, tmp_path):
-    # bo.composite: a GP per 1/6 of the run's |X| peak; history.csv holds the six peaks
-    # (output_0 .. output_5), whose max is the objective, and a resume reads them back.
-    bo = dataclasses.replace(smoke_config.bo, n_iter=2, composite=True, trust_region=True)
+def test_a_trust_region_washer_run_resumes_exactly(smoke_config, tmp_path):
+    # A TuRBO-1 trust region on the washer: a run cut one row short resumes to the same history.
+    bo = dataclasses.replace(smoke_config.bo, n_iter=2, trust_region=True)
     simulation = SimulationConfig.from_mapping({**smoke_config.simulation.values, "duration": 6.0})
     config = dataclasses.replace(smoke_config, bo=bo, simulation=simulation)
     whole, part = tmp_path / "whole", tmp_path / "part"
@@ -186,16 +185,13 @@ def test_a_composite_run_records_its_window_peaks_and_resumes_exactly(smoke_conf
     run_optimization(config, part, progress=False, stop_after=n - 1)
     run_optimization(config, part, progress=False, resume=True)
     history = read_history(whole / "history.csv")
-    outputs = [f"output_{k}" for k in range(6)]
-    assert list(history.columns) == history_columns(config.space, 6)
-    ok = history["status"] == "ok"
-    assert ok.all()
-    np.testing.assert_array_equal(history[outputs].max(axis=1), history["objective_mm"])
+    assert list(history.columns) == history_columns(config.space)
+    assert (history["status"] == "ok").all()
     assert (history.loc[history["phase"] == "infill", "acquisition"] == config.bo.acquisition).all()
     pd.testing.assert_frame_equal(
         read_history(part / "history.csv").drop(columns=TIMING), history.drop(columns=TIMING)
     )
-    assert json.loads((whole / "config.json").read_text())["bo"]["composite"] is True
+    assert json.loads((whole / "config.json").read_text())["bo"]["trust_region"] is True
 
 
 def test_a_centre_first_washer_run_starts_at_the_box_centre_and_resumes(smoke_config, tmp_path):

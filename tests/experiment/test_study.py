@@ -406,7 +406,6 @@ def test_the_committed_best_known_values_apply_only_at_their_settings():
 @pytest.mark.parametrize(
     ("method", "refused", "why", "allowed"),
     [
-        ("wmbo_logei_tr_2lhs_composite", "branin", "problem with outputs", "washer_5dv"),
         # Hartmann-6's optimum is -3.32: f < 0 has no log.
         ("wmbo_lb_centre_logy", "hartmann6", "optimum is >= 0", "levy9"),
     ],

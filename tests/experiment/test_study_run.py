@@ -43,12 +43,8 @@ def _truncate(run, rows):
     (run / "history.csv").write_text("".join(lines[: rows + 1]) + lines[rows + 1][:15])
 
 
-# Every method that runs on a test function: not the washer-only ones.
-ON_FUNCTIONS = [
-    m
-    for m in METHODS
-    if not ((METHODS[m].settings or {}).get("composite") or METHODS[m].own_settings)
-]
+# Every method that runs on a test function: not those that take a run config's own settings.
+ON_FUNCTIONS = [m for m in METHODS if not METHODS[m].own_settings]
 
 
 @pytest.mark.parametrize("method", available(ON_FUNCTIONS))
@@ -154,28 +150,6 @@ def test_a_small_init_method_keeps_the_budget_and_draws_its_own_lhs(tmp_path):
     # The factor is part of the run's fingerprint, and absent where it is 1 (older runs).
     assert double.fingerprint()["small_init_factor"] == 2
     assert "small_init_factor" not in METHODS["wmbo_logei_tr"].fingerprint()
-
-
-def test_the_composite_method_runs_on_the_washer_only_and_resumes(tmp_path):
-    method = METHODS["wmbo_logei_tr_2lhs_composite"]
-    problem = builtin_problem("washer_5dv").with_budget(2, 12).with_duration(3.0)
-    config = wmbo_config(problem, method, 0)
-    assert config.bo.composite and config.bo.trust_region and config.bo.n_init == 12
-    full, resumed = tmp_path / "full", tmp_path / "resumed"
-    assert run_one(problem, method, 0, full, NO_GUARD) == "done"
-    h = read_history(full / "history.csv")
-    assert list(h.columns) == history_columns(problem.config.space, 6)
-    assert (h["phase"] == "infill").sum() == 2
-    shutil.copytree(full, resumed)
-    _truncate(resumed, 13)  # killed in the infill phase
-    assert run_one(problem, method, 0, resumed, NO_GUARD) == "done"
-    cols = [c for c in h.columns if c not in TIMING]
-    assert read_history(resumed / "history.csv")[cols].equals(h[cols])
-    assert run_one(problem, method, 0, resumed, NO_GUARD) == "reused"
-    assert method.fingerprint()["settings"]["composite"] is True
-    assert "composite" not in METHODS["wmbo_logei_tr_2lhs"].fingerprint()["settings"]
-    with pytest.raises(ValueError, match="branin has none"):
-        run_one(BRANIN, method, 0, tmp_path / "branin", NO_GUARD)
 
 
 def test_a_baseline_on_the_washer_writes_the_same_columns(tmp_path):

@@ -14,7 +14,6 @@ from wm_bo.bo.acquisition import (
     get_acquisition,
     register_acquisition,
 )
-from wm_bo.bo.composite import composite_value
 from wm_bo.bo.failures import training_data
 from wm_bo.bo.ga import GAOptions, GAResult, ga_maximize, gen_candidates_ga, optimize_acqf_ga
 from wm_bo.bo.initial import latin_hypercube, unit_bounds
@@ -48,7 +47,6 @@ __all__ = [
     "build_acquisition",
     "build_gp",
     "capabilities",
-    "composite_value",
     "derive_seed",
     "fit_gp",
     "ga_maximize",

@@ -14,10 +14,6 @@ Built-in names (``q`` is the batch size the loop asks for):
 - ``"logei"``: log of EI, same maximiser, numerically stable where EI underflows
   (``LogExpectedImprovement``); ``qLogExpectedImprovement`` for q > 1.
 - ``"qlb"``, ``"qei"``, ``"qlogei"``: the Monte-Carlo versions for any q.
-- With ``composite=True`` (the objective is the largest of several modelled outputs,
-  Astudillo & Frazier, "Bayesian Optimization of Composite Functions", ICML 2019), ``lb``,
-  ``ei`` and ``logei`` take their Monte-Carlo forms on the max of the outputs' samples
-  (registered with ``composite=True``); a factory of one's own uses ``context.mc_objective``.
 - ``"ts"``: Thompson sampling, one draw of the GP posterior as a function (BoTorch's
   ``PathwiseThompsonSampling``, a Matheron-rule path), negated; maximising it gives the draw's
   minimiser. TuRBO's own acquisition (Eriksson et al. 2019). q = 1; a batch takes the Kriging
@@ -69,10 +65,6 @@ class AcquisitionContext:
         q: Number of points the loop will ask for jointly.
         seed: Seed for this iteration's Monte-Carlo samplers (derived from the run seed
             and the iteration, so a resumed run draws the same samples).
-        composite: The objective is the largest of the model's outputs (``minimize(...,
-            composite=True)``): ``model`` has one output per part, ``train_y`` and
-            ``best_f`` are of the objective itself. Only Monte-Carlo acquisitions can take
-            the max of several outputs; :attr:`mc_objective` is the one to use.
 
     """
 
@@ -83,17 +75,16 @@ class AcquisitionContext:
     bounds: Tensor
     q: int
     seed: int
-    composite: bool = False
 
     @property
     def mc_objective(self) -> GenericMCObjective:
-        """The MC objective to maximise: the objective negated (of the max of the outputs)."""
-        return GenericMCObjective(_negate_max if self.composite else _negate)
+        """The MC objective to maximise: the objective negated (BoTorch maximises)."""
+        return GenericMCObjective(_negate)
 
     @property
     def analytic(self) -> bool:
-        """Whether a closed form applies: one point, one output."""
-        return self.q == 1 and not self.composite
+        """Whether a closed form applies: one point."""
+        return self.q == 1
 
 
 AcquisitionFactory = Callable[..., AcquisitionFunction]
@@ -107,18 +98,15 @@ class Capabilities:
     Attributes:
         joint_batch: It scores a batch of q > 1 points jointly (``context.q``); without it a
             batch of q > 1 needs the Kriging believer (``batch_strategy="believer"``).
-        composite: It takes ``composite=True`` (a Monte-Carlo form on
-            ``context.mc_objective``, the max of the modelled outputs).
 
     """
 
     joint_batch: bool = True
-    composite: bool = False
 
 
-OWN_FACTORY = Capabilities(joint_batch=True, composite=True)
+OWN_FACTORY = Capabilities(joint_batch=True)
 """What a factory passed by itself or as ``"module:attribute"`` is taken to do: it declares
-nothing, so it is trusted to read ``context.q`` and ``context.composite``."""
+nothing, so it is trusted to read ``context.q``."""
 
 _REGISTRY: dict[str, tuple[AcquisitionFactory, Capabilities]] = {}
 """Name to its factory and what it declared it can do (one entry, replaced together)."""
@@ -126,7 +114,7 @@ _REGISTRY: dict[str, tuple[AcquisitionFactory, Capabilities]] = {}
 
 @overload
 def register_acquisition(
-    name: str, *, replace: bool = False, joint_batch: bool = True, composite: bool = False
+    name: str, *, replace: bool = False, joint_batch: bool = True
 ) -> Callable[[AcquisitionFactory], AcquisitionFactory]: ...
 
 
@@ -137,7 +125,6 @@ def register_acquisition(
     *,
     replace: bool = False,
     joint_batch: bool = True,
-    composite: bool = False,
 ) -> AcquisitionFactory: ...
 
 
@@ -147,7 +134,6 @@ def register_acquisition(
     *,
     replace: bool = False,
     joint_batch: bool = True,
-    composite: bool = False,
 ) -> AcquisitionFactory | Callable[[AcquisitionFactory], AcquisitionFactory]:
     """Register an acquisition factory under a name, as a decorator or a plain call.
 
@@ -159,7 +145,6 @@ def register_acquisition(
             one included). Without it, a name that is taken is an error, so that two
             modules choosing the same name cannot silently change each other's runs.
         joint_batch: It scores q > 1 points jointly (:class:`Capabilities`).
-        composite: It takes ``composite=True`` (:class:`Capabilities`).
 
     Returns:
         The factory (so the decorator leaves the function usable), or the decorator.
@@ -175,7 +160,7 @@ def register_acquisition(
             raise ValueError(
                 f"acquisition {name!r} is already registered; pass replace=True to replace it"
             )
-        _REGISTRY[name] = (fn, Capabilities(joint_batch=joint_batch, composite=composite))
+        _REGISTRY[name] = (fn, Capabilities(joint_batch=joint_batch))
         return fn
 
     return add if factory is None else add(factory)
@@ -188,33 +173,22 @@ def capabilities(acquisition: str | AcquisitionFactory) -> Capabilities:
     return OWN_FACTORY
 
 
-def acquisition_misfit(
-    acquisition: str | AcquisitionFactory, *, q: int, believer: bool, composite: bool
-) -> str:
+def acquisition_misfit(acquisition: str | AcquisitionFactory, *, q: int, believer: bool) -> str:
     """The capability an acquisition lacks to run so, or ``""``: the one check of them.
 
     Args:
         acquisition: A registered name, ``"module:attribute"`` or a factory.
         q: Points per batch.
         believer: The batch is built by the Kriging believer (one point per model).
-        composite: The objective is the max of several modelled outputs.
 
     Returns:
-        ``"joint_batch"`` (q > 1 jointly, which it cannot score), ``"composite"`` (no form
-        for the max of several outputs) or ``""``.
+        ``"joint_batch"`` (q > 1 jointly, which it cannot score) or ``""``.
 
     """
     can = capabilities(acquisition)
     if q > 1 and not believer and not can.joint_batch:
         return "joint_batch"
-    if composite and not can.composite:
-        return "composite"
     return ""
-
-
-def composite_acquisitions() -> list[str]:
-    """Registered names that take ``composite=True``, sorted."""
-    return sorted(n for n, (_, can) in _REGISTRY.items() if can.composite)
 
 
 def available_acquisitions() -> list[str]:
@@ -270,11 +244,6 @@ def _negate(samples: Tensor, X: Tensor | None = None) -> Tensor:
     return -samples[..., 0]
 
 
-def _negate_max(samples: Tensor, X: Tensor | None = None) -> Tensor:
-    """MC objective of a composite: the largest output is the objective, negated."""
-    return -samples.amax(dim=-1)
-
-
 def _mc_kwargs(context: AcquisitionContext, mc_samples: int) -> dict[str, Any]:
     return {
         "sampler": SobolQMCNormalSampler(sample_shape=torch.Size([mc_samples]), seed=context.seed),
@@ -294,7 +263,7 @@ def lower_bound(
         mc_samples: Number of quasi-MC samples of the batch version.
 
     Returns:
-        ``UpperConfidenceBound(beta=A**2, maximize=False)`` for q = 1 and one output, else
+        ``UpperConfidenceBound(beta=A**2, maximize=False)`` for q = 1, else
         ``qUpperConfidenceBound(beta=A**2)`` on the negated objective.
 
     """
@@ -317,8 +286,7 @@ def expected_improvement(
         mc_samples: Number of quasi-MC samples of the batch version.
 
     Returns:
-        ``(Log)ExpectedImprovement(best_f=y_min, maximize=False)`` for q = 1 and one
-        output, else
+        ``(Log)ExpectedImprovement(best_f=y_min, maximize=False)`` for q = 1, else
         ``q(Log)ExpectedImprovement(best_f=-y_min)`` on the negated objective.
 
     """
@@ -364,17 +332,15 @@ def thompson_sampling(context: AcquisitionContext) -> AcquisitionFunction:
         raise ValueError(
             "acquisition 'ts' takes one point at a time; for q > 1 set batch_strategy = 'believer'"
         )
-    if context.composite:
-        raise ValueError("acquisition 'ts' draws one output; it does not take composite=True")
     return PathwiseThompsonSampling(context.model, objective=GenericMCObjective(_negate))
 
 
-register_acquisition("lb", lower_bound, composite=True)
-register_acquisition("qlb", partial(lower_bound, mc=True), composite=True)
-register_acquisition("ei", expected_improvement, composite=True)
-register_acquisition("qei", partial(expected_improvement, mc=True), composite=True)
-register_acquisition("logei", partial(expected_improvement, log=True), composite=True)
-register_acquisition("qlogei", partial(expected_improvement, log=True, mc=True), composite=True)
+register_acquisition("lb", lower_bound)
+register_acquisition("qlb", partial(lower_bound, mc=True))
+register_acquisition("ei", expected_improvement)
+register_acquisition("qei", partial(expected_improvement, mc=True))
+register_acquisition("logei", partial(expected_improvement, log=True))
+register_acquisition("qlogei", partial(expected_improvement, log=True, mc=True))
 # One posterior draw scores one point: a batch of draws needs the believer.
 register_acquisition("ts", thompson_sampling, joint_batch=False)
 
@@ -384,7 +350,6 @@ __all__ = [
     "Capabilities",
     "acquisition_misfit",
     "capabilities",
-    "composite_acquisitions",
     "AcquisitionFactory",
     "available_acquisitions",
     "build_acquisition",

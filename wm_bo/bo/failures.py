@@ -60,9 +60,9 @@ def failure_model(
     if policy != "exclude" or not failed.any():
         return None
     labels = failed.to(X.dtype) * 2 - 1
-    # A plain GP of the +-1 labels whatever the objective's GP is: no input warp (whose
-    # transform CachedMoments cannot replay), no log (the labels are not positive), no clip.
-    plain = replace(options, input_warping=False, log_outcome=False, winsorize=False)
+    # A plain GP of the +-1 labels whatever the objective's GP is: no log (the labels are
+    # not positive), no clip.
+    plain = replace(options, log_outcome=False, winsorize=False)
     return CachedMoments(fit_gp(X, labels, bounds, plain, seed=seed).model)
 
 

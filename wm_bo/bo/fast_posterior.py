@@ -35,7 +35,7 @@ from botorch.acquisition.monte_carlo import (
     qUpperConfidenceBound,
 )
 from botorch.acquisition.objective import PosteriorTransform
-from botorch.models import ModelListGP, SingleTaskGP
+from botorch.models import SingleTaskGP
 from botorch.models.transforms.input import Normalize
 from botorch.models.transforms.outcome import Standardize
 from botorch.posteriors import GPyTorchPosterior, Posterior
@@ -291,90 +291,6 @@ class CachedMoments(_StandIn):
         return MultivariateNormal(mean.squeeze(-1), DiagLinearOperator(variance.squeeze(-1)))
 
 
-class _IndependentMoments(Posterior):
-    """Independent normal outputs at one point per batch: ``... x 1 x m`` means, variances.
-
-    What a list of independent GPs gives at a single point: the outputs' joint is the product
-    of their marginals, so a sample is ``mean + sqrt(variance) * z`` for standard normal
-    ``z`` of the same shape (base samples of the ``... x 1 x m`` event, t-batches collapsed as
-    for a ``GPyTorchPosterior``).
-    """
-
-    def __init__(self, mean: Tensor, variance: Tensor):
-        self._mean = mean
-        self._variance = variance
-
-    @property
-    def mean(self) -> Tensor:
-        """``... x 1 x m`` posterior means."""
-        return self._mean
-
-    @property
-    def variance(self) -> Tensor:
-        """``... x 1 x m`` posterior variances."""
-        return self._variance
-
-    @property
-    def device(self) -> torch.device:  # noqa: D102
-        return self._mean.device
-
-    @property
-    def dtype(self) -> torch.dtype:  # noqa: D102
-        return self._mean.dtype
-
-    @property
-    def base_sample_shape(self) -> torch.Size:  # noqa: D102
-        return self._mean.shape
-
-    @property
-    def batch_range(self) -> tuple[int, int]:  # noqa: D102
-        return (0, -2)
-
-    def _extended_shape(self, sample_shape: torch.Size = torch.Size()) -> torch.Size:  # noqa: B008
-        return torch.Size(sample_shape) + self._mean.shape
-
-    def rsample_from_base_samples(self, sample_shape: torch.Size, base_samples: Tensor) -> Tensor:
-        """``sample_shape x ... x 1 x m`` samples from standard normal ``base_samples``."""
-        return self._mean + self._variance.sqrt() * base_samples
-
-    def rsample(self, sample_shape: torch.Size | None = None) -> Tensor:
-        """Samples drawn from torch's global generator."""
-        shape = self._extended_shape(sample_shape or torch.Size([1]))
-        z = torch.randn(shape, dtype=self.dtype, device=self.device)
-        return self.rsample_from_base_samples(shape[: -self._mean.ndim], z)
-
-
-class CachedMomentsList(_StandIn):
-    """:class:`CachedMoments` of each GP of a ``ModelListGP``: the outputs at one point.
-
-    A composite objective's acquisition (``minimize(..., composite=True)``) samples every
-    output at each candidate; BoTorch's ``ModelListGP`` forms each output's posterior through
-    GPyTorch, which in a GA costs about 40 times the objective's own acquisition. At one point
-    per batch the outputs are independent normals of their marginal moments
-    (:class:`_IndependentMoments`), which each output's cached factor gives directly. Several
-    points per batch, and any other argument, go to the model list.
-    """
-
-    def __init__(self, model: Any):
-        super().__init__()
-        object.__setattr__(self, "_model", model)
-        object.__setattr__(self, "_parts", [CachedMoments(m) for m in model.models])
-
-    def _own(self, X: Tensor) -> Posterior | None:
-        """The outputs' posterior at one point per batch; None (the model list's) for more."""
-        if X.shape[-2] != 1:
-            return None
-        moments = [part.moments(X) for part in self._parts]
-        mean = torch.cat([m for m, _ in moments], dim=-1)
-        variance = torch.cat([v for _, v in moments], dim=-1)
-        return _IndependentMoments(mean, variance)
-
-
-def supports_cached_moments_list(model: object) -> bool:
-    """True for a ``ModelListGP`` of GPs that :func:`supports_cached_moments` accepts."""
-    return type(model) is ModelListGP and all(supports_cached_moments(m) for m in model.models)
-
-
 def _matern52(
     X: Tensor, scale: Tensor, shift: Tensor, outputscale: Tensor, train: Tensor
 ) -> tuple[Tensor, Tensor]:
@@ -432,9 +348,7 @@ def fast_posterior(acq_function: AcquisitionFunction, q: int) -> Iterator[None]:
     exit. ``CachedMoments`` stands in for the whole model (what it does not compute itself
     it takes from the model), so this holds for any analytic acquisition at ``q = 1``
     (``tests/bo/test_analytic_acquisitions.py`` runs every one in BoTorch) and for the
-    Monte-Carlo ones of :data:`FAST_MC_ACQUISITIONS` at any ``q``. A composite's
-    ``ModelListGP`` of such GPs goes through ``CachedMomentsList`` for those Monte-Carlo
-    acquisitions at ``q = 1`` (``tests/bo/test_composite.py``). Anything else (other
+    Monte-Carlo ones of :data:`FAST_MC_ACQUISITIONS` at any ``q``. Anything else (other
     acquisitions, other models) is left as it is.
     """
     model = getattr(acq_function, "model", None)
@@ -443,19 +357,13 @@ def fast_posterior(acq_function: AcquisitionFunction, q: int) -> Iterator[None]:
         return
     analytic = q == 1 and isinstance(acq_function, AnalyticAcquisitionFunction)
     fast_mc = type(acq_function) in FAST_MC_ACQUISITIONS
-    stand_in: torch.nn.Module
-    if (analytic or fast_mc) and supports_cached_moments(model):
-        stand_in = CachedMoments(model)
-    elif q == 1 and fast_mc and supports_cached_moments_list(model):
-        # A composite's outputs at one point: independent normals (CachedMomentsList).
-        stand_in = CachedMomentsList(model)
-    else:
+    if not ((analytic or fast_mc) and supports_cached_moments(model)):
         yield
         return
     # A stand-in, not a ``Model`` subclass: Model's own properties would shadow what
     # CachedMoments takes from the model it wraps.
-    acq_function.model = stand_in  # type: ignore[assignment]
+    acq_function.model = CachedMoments(model)  # type: ignore[assignment]
     try:
         yield
     finally:
-        acq_function.model = model  # type: ignore[assignment]
+        acq_function.model = model

@@ -216,53 +216,94 @@ def ga_maximize(
     options = options or GAOptions()
     D = bounds.shape[-1]
     P, E, G = options.sizes(D)
-    n_xover = round(options.crossover_fraction * (P - E))
-    n_mut = P - E - n_xover
-    n_parents = 2 * n_xover + n_mut
-    lower, span = bounds[0], bounds[1] - bounds[0]
     kw: dict[str, Any] = {"dtype": bounds.dtype, "device": bounds.device, "generator": generator}
 
     def evaluate(X: Tensor) -> Tensor:
         values = fitness(X.reshape(-1, D)).reshape(X.shape[:-1])
         return torch.nan_to_num(values, nan=-math.inf)
 
-    def ranked(pop: Tensor, fit: Tensor) -> tuple[Tensor, Tensor]:
-        fit, order = fit.sort(dim=-1, descending=True)
-        return pop.gather(1, order.unsqueeze(-1).expand_as(pop)), fit
-
-    pop = lower + span * torch.rand(n_runs, P, D, **kw)
+    pop = bounds[0] + (bounds[1] - bounds[0]) * torch.rand(n_runs, P, D, **kw)
     if initial is not None:
         pop[:, : initial.shape[1]] = initial
-    pop, fit = ranked(pop, evaluate(pop))
-    # Rank scaling: after sorting, every run has the same expectation profile.
-    cumulative = torch.arange(1, P + 1, dtype=bounds.dtype, device=bounds.device).rsqrt().cumsum(0)
-    steps = torch.arange(n_parents, dtype=bounds.dtype, device=bounds.device)
+    pop, fit = _ranked(pop, evaluate(pop))
+    breed = _Breeding.of(options, P, E, bounds)
     best = [fit[:, 0]]
     generation = 0
     for generation in range(1, G + 1):
+        children = breed.children(pop, generation, G, kw)
+        pop, fit = _ranked(
+            torch.cat([pop[:, :E], children], dim=1),
+            torch.cat([fit[:, :E], evaluate(children)], dim=1),
+        )
+        best.append(fit[:, 0])
+        if _stalled(best, options):
+            break
+        if timeout_sec is not None and time.perf_counter() - start > timeout_sec:
+            break
+    return GAResult(population=pop, fitness=fit, generations=generation)
+
+
+def _ranked(pop: Tensor, fit: Tensor) -> tuple[Tensor, Tensor]:
+    """``R x P x D`` individuals and their ``R x P`` fitness, each run's best first."""
+    fit, order = fit.sort(dim=-1, descending=True)
+    return pop.gather(1, order.unsqueeze(-1).expand_as(pop)), fit
+
+
+def _stalled(best: list[Tensor], options: GAOptions) -> bool:
+    """Whether every run's best gained at most the tolerance over the stall window."""
+    S = options.stall_window(polished=False)
+    if len(best) - 1 < S:
+        return False
+    gain = best[-1] - best[-1 - S]
+    scale = best[-1].abs().clamp_min(1.0)
+    return bool((gain <= options.function_tolerance * S * scale).all())
+
+
+@dataclass(frozen=True)
+class _Breeding:
+    """How a generation's children are made: selection, crossover, mutation (MATLAB's ``ga``).
+
+    Attributes:
+        options: The GA's options.
+        n_xover: Children by crossover per run.
+        n_mut: Children by mutation per run.
+        cumulative: ``P`` cumulative rank-scaled expectations (1 / sqrt(rank)): after
+            sorting, every run has the same profile.
+        bounds: ``2 x D`` box.
+
+    """
+
+    options: GAOptions
+    n_xover: int
+    n_mut: int
+    cumulative: Tensor
+    bounds: Tensor
+
+    @classmethod
+    def of(cls, options: GAOptions, P: int, E: int, bounds: Tensor) -> _Breeding:
+        """The breeding of a population of ``P`` with an elite of ``E``."""
+        n_xover = round(options.crossover_fraction * (P - E))
+        ranks = torch.arange(1, P + 1, dtype=bounds.dtype, device=bounds.device)
+        return cls(options, n_xover, P - E - n_xover, ranks.rsqrt().cumsum(0), bounds)
+
+    def children(self, pop: Tensor, generation: int, G: int, kw: dict[str, Any]) -> Tensor:
+        """``R x (P - E) x D`` children of sorted ``pop`` in generation ``generation`` of ``G``."""
+        n_runs, P, D = pop.shape
+        n_xover, n_mut = self.n_xover, self.n_mut
+        n_parents = 2 * n_xover + n_mut
+        steps = torch.arange(n_parents, dtype=pop.dtype, device=pop.device)
         # Stochastic uniform selection: n_parents equally spaced pointers, one random offset.
-        pointers = (torch.rand(n_runs, 1, **kw) + steps) / n_parents * cumulative[-1]
-        idx = torch.searchsorted(cumulative, pointers).clamp_max(P - 1)
+        pointers = (torch.rand(n_runs, 1, **kw) + steps) / n_parents * self.cumulative[-1]
+        idx = torch.searchsorted(self.cumulative, pointers).clamp_max(P - 1)
         idx = idx.gather(1, torch.rand(n_runs, n_parents, **kw).argsort(dim=-1))
         parents = pop.gather(1, idx.unsqueeze(-1).expand(-1, -1, D))
         mother, father = parents[:, :n_xover], parents[:, n_xover : 2 * n_xover]
         xover = torch.where(torch.rand(n_runs, n_xover, D, **kw) < 0.5, mother, father)
+        span = self.bounds[1] - self.bounds[0]
+        options = self.options
         sigma = options.mutation_scale * (1 - options.mutation_shrink * generation / G) * span
         mutants = parents[:, 2 * n_xover :] + sigma * torch.randn(n_runs, n_mut, D, **kw)
-        children = torch.cat([xover, mutants.clamp(bounds[0], bounds[1])], dim=1)
-        pop = torch.cat([pop[:, :E], children], dim=1)
-        fit = torch.cat([fit[:, :E], evaluate(children)], dim=1)
-        pop, fit = ranked(pop, fit)
-        best.append(fit[:, 0])
-        S = options.stall_window(polished=False)
-        if generation >= S:
-            gain = best[-1] - best[-1 - S]
-            scale = best[-1].abs().clamp_min(1.0)
-            if (gain <= options.function_tolerance * S * scale).all():
-                break
-        if timeout_sec is not None and time.perf_counter() - start > timeout_sec:
-            break
-    return GAResult(population=pop, fitness=fit, generations=generation)
+        return torch.cat([xover, mutants.clamp(self.bounds[0], self.bounds[1])], dim=1)
 
 
 def _acquisition_ga(
@@ -391,30 +432,31 @@ def gen_candidates_ga(
     """
     if fixed_features or any(c is not None for c in constraints.values()):
         raise NotImplementedError("gen_candidates_ga supports box bounds only")
-    if lower_bounds is None or upper_bounds is None:
-        raise ValueError("gen_candidates_ga needs finite lower_bounds and upper_bounds")
-    b, q, d = initial_conditions.shape
     X = initial_conditions
-    bounds = torch.stack(
-        [
-            torch.as_tensor(v, dtype=X.dtype, device=X.device).expand(d)
-            for v in (lower_bounds, upper_bounds)
-        ]
-    )
+    bounds = _box_of(lower_bounds, upper_bounds, X)
     options = dict(options or {})
     # optimize_acqf keeps "seed" for its own start points and passes it on to no generator.
     seed = int(options.pop("ga_seed", options.pop("seed", 0)))
-    generator = torch.Generator(device=X.device).manual_seed(seed)
     return _acquisition_ga(
         acquisition_function,
         bounds,
-        q,
-        n_runs=b,
+        X.shape[1],
+        n_runs=X.shape[0],
         # Start points outside the box are clamped into it, as BoTorch's own generators do.
         initial=X.detach().clamp(bounds[0], bounds[1]).unsqueeze(1),
         options=GAOptions.from_mapping(options),
-        generator=generator,
+        generator=torch.Generator(device=X.device).manual_seed(seed),
         timeout_sec=timeout_sec,
+    )
+
+
+def _box_of(lower: float | Tensor | None, upper: float | Tensor | None, X: Tensor) -> Tensor:
+    """``2 x d`` box of ``gen_candidates``' bounds (floats or ``d`` tensors), as ``X``."""
+    if lower is None or upper is None:
+        raise ValueError("gen_candidates_ga needs finite lower_bounds and upper_bounds")
+    d = X.shape[-1]
+    return torch.stack(
+        [torch.as_tensor(v, dtype=X.dtype, device=X.device).expand(d) for v in (lower, upper)]
     )
 
 
@@ -458,25 +500,30 @@ def optimize_acqf_ga(
     def run(q: int) -> tuple[Tensor, Tensor]:
         """One GA over ``q`` points jointly: ``q x d`` candidates and their value."""
         X, value = _acquisition_ga(
-            acq_function,
-            bounds,
-            q,
-            n_runs=1,
-            initial=None,
-            options=options,
-            generator=generator,
-            timeout_sec=timeout_sec,
-        )
+            acq_function, bounds, q, n_runs=1, initial=None, options=options,
+            generator=generator, timeout_sec=timeout_sec,
+        )  # fmt: skip
         return X[0], value[0]
 
     if q == 1 or not sequential:
         return run(q)
+    return _sequential(acq_function, q, lambda: run(1))
+
+
+def _sequential(
+    acq_function: AcquisitionFunction, q: int, run: Callable[[], tuple[Tensor, Tensor]]
+) -> tuple[Tensor, Tensor]:
+    """``q`` points found one at a time by ``run``, each added to the acquisition's pending.
+
+    Returns the ``q x d`` points and their ``q`` conditional values; the acquisition's own
+    ``X_pending`` is restored.
+    """
     base_pending = acq_function.X_pending
     chosen: list[Tensor] = []
     values: list[Tensor] = []
     try:
         for _ in range(q):
-            X, value = run(1)
+            X, value = run()
             chosen.append(X)
             values.append(value)
             pending = torch.cat(chosen, dim=0)

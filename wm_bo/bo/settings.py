@@ -27,7 +27,6 @@ from wm_bo.bo.acquisition import (
     AcquisitionFactory,
     acquisition_misfit,
     available_acquisitions,
-    composite_acquisitions,
     get_acquisition,
 )
 from wm_bo.bo.failures import FailurePolicy
@@ -89,8 +88,6 @@ class BOSettings:
             with :class:`~wm_bo.bo.trust_region.TrustRegion`'s defaults, or one (or a
             mapping of its fields).
         batch_strategy: For ``q > 1``: ``"mc"`` or ``"believer"``.
-        composite: ``f`` returns ``n x m`` outputs and the objective is their max per point
-            (a GP per output; ``wm_bo.bo.loop``, "Composite objectives").
         ga: GA options: a :class:`~wm_bo.bo.ga.GAOptions` or a mapping of its fields.
         gp: GP options: a :class:`~wm_bo.bo.surrogate.GPOptions` or a mapping of its fields.
 
@@ -106,7 +103,6 @@ class BOSettings:
     optimizer: Optimizer = "ga"
     trust_region: TrustRegion | Mapping[str, Any] | bool = False
     batch_strategy: BatchStrategy = "mc"
-    composite: bool = False
     ga: GAOptions | Mapping[str, Any] = field(default_factory=dict)
     gp: GPOptions | Mapping[str, Any] = field(default_factory=dict)
 
@@ -155,13 +151,11 @@ class BOSettings:
         """
         out: dict[str, Any] = {"n_init": self.n_init, "n_iter": self.n_iter}
         defaults = BOSettings(self.n_init, self.n_iter)
-        for name in ("acquisition", "q", "initial_design", "failure_policy", "optimizer"):
+        names = ("acquisition", "q", "initial_design", "failure_policy", "optimizer")
+        for name in (*names, "batch_strategy"):
             value = getattr(self, name)
             if value != getattr(defaults, name):
                 out[name] = _qualified_name(value) if callable(value) else value
-        for name in ("batch_strategy", "composite"):
-            if getattr(self, name) != getattr(defaults, name):
-                out[name] = getattr(self, name)
         if self.acquisition_options:
             out["acquisition_options"] = dict(self.acquisition_options)
         region = self.region
@@ -205,7 +199,6 @@ TABLE_HINTS: dict[str, Any] = {
     "optimizer": OptimizerName,
     "trust_region": bool | dict,
     "batch_strategy": BatchStrategy,
-    "composite": bool,
     "ga": dict,
     "gp": dict,
 }
@@ -314,25 +307,12 @@ def _check_acquisition(where: str, acquisition: str) -> None:
 
 
 def _check_batch(where: str, acquisition: str, q: int, values: Mapping[str, Any]) -> None:
-    strategy, composite = values.get("batch_strategy", "mc"), values.get("composite", False)
-    if composite and strategy == "believer":
-        raise SettingsError(
-            f"{where}.composite = true takes {where}.batch_strategy = 'mc'; allowed: 'mc' "
-            "(the Kriging believer conditions one GP, not one per output)"
-        )
-    misfit = acquisition_misfit(
-        acquisition, q=q, believer=strategy == "believer", composite=composite
-    )
-    if misfit == "joint_batch":
+    strategy = values.get("batch_strategy", "mc")
+    if acquisition_misfit(acquisition, q=q, believer=strategy == "believer") == "joint_batch":
         raise SettingsError(
             f"{where}.acquisition = {acquisition!r} takes one point at a time, but {where}.q = "
             f"{q} with {where}.batch_strategy = 'mc'; allowed: {where}.batch_strategy = "
             "'believer' (or q = 1)"
-        )
-    if misfit == "composite":
-        raise SettingsError(
-            f"{where}.composite = true needs a Monte-Carlo acquisition, but {where}.acquisition "
-            f"= {acquisition!r}; allowed: {', '.join(composite_acquisitions())}"
         )
 
 

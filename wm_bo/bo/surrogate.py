@@ -23,7 +23,7 @@ from typing import Literal
 import torch
 from botorch.fit import fit_gpytorch_mll
 from botorch.models import SingleTaskGP
-from botorch.models.transforms.input import InputTransform, Normalize, Warp
+from botorch.models.transforms.input import Normalize
 from botorch.models.transforms.outcome import Standardize
 from botorch.models.utils.gpytorch_modules import (
     get_covar_module_with_dim_scaled_prior,
@@ -35,7 +35,6 @@ from gpytorch.constraints import GreaterThan
 from gpytorch.kernels import MaternKernel, ScaleKernel
 from gpytorch.likelihoods import GaussianLikelihood
 from gpytorch.mlls import ExactMarginalLogLikelihood
-from gpytorch.priors import LogNormalPrior
 from torch import Tensor
 
 Prior = Literal["none", "gamma", "dim_scaled"]
@@ -83,38 +82,28 @@ class GPOptions:
             change in the regret BO reaches, at a fraction of the fit time; figures and
             command: ``docs/bo.md``, section 7.4), cold without one (``"none"``). True or
             False forces it.
-        input_warping: Learn a monotone warp of each input before the kernel: BoTorch's
-            ``Warp``, a Kumaraswamy CDF per dimension (Snoek, Swersky, Zemel and Adams,
-            "Input Warping for Bayesian Optimization of Non-Stationary Functions", ICML
-            2014), with BoTorch's tutorial priors LogNormal(0, 0.75^0.5) on both
-            concentrations. A stationary kernel on warped inputs can vary faster near one
-            end of a variable than the other. The concentrations start at their initial
-            values in every fit (a warm start sets the kernel's hyperparameters only), and
-            the GA evaluates such a GP through BoTorch, not ``CachedMoments``. Default
-            False: the plain normalised inputs.
-        log_outcome: In :func:`~wm_bo.bo.minimize`, fit the GP (each output's, with a
-            composite) to ``log f`` instead of ``f``, and take the acquisition's incumbent on
-            that scale, so that EI and LB are of ``log f``. The log is monotone, so the best
-            point and the trust region stay; what changes is the model: a positive objective
-            whose values span a factor of several over the box (the washer's 2.9 to 14 mm)
-            has its few large values weigh less on the fitted lengthscales, and the GP spends
-            more of its variance on the small differences near the minimum, as the classic
-            log transform of positive responses in response-surface work does (Box and Cox,
-            "An Analysis of Transformations", J. R. Stat. Soc. B 26, 1964). Every finite value
-            (every output's, with a composite) must be > 0: a ValueError, for ``y_init`` before
-            anything is evaluated. The failure GP of ``failure_policy="exclude"`` stays a GP
-            of its labels. Default False: the GP models ``f``.
-        winsorize: In :func:`~wm_bo.bo.minimize`, clip the values the GP is fitted to
-            (each output's, with a composite; after the log, with ``log_outcome``) at Tukey's
-            upper fence of the values so far, ``q3 + 1.5 (q3 - q1)`` (quartiles as the
-            nearest values below and above), as Ax's default ``Winsorize`` outcome transform
-            does when minimising: a few huge values (a test function's walls, a design far
-            off) then no longer set the fitted outputscale and lengthscales. Any sign of f;
-            the best point and the incumbent are untouched (they lie below the fence; a
-            composite's outputs are clipped no lower than the incumbent); nothing is
-            clipped where the quartiles are equal (a plateau); a
-            function of the values alone, so a resumed run clips the same. The failure GP of
-            ``failure_policy="exclude"`` stays a GP of its labels. Default False.
+        log_outcome: In :func:`~wm_bo.bo.minimize`, fit the GP to ``log f`` instead of ``f``,
+            and take the acquisition's incumbent on that scale, so that EI and LB are of ``log
+            f``. The log is monotone, so the best point and the trust region stay; what
+            changes is the model: a positive objective whose values span a factor of several
+            over the box (the washer's 2.9 to 14 mm) has its few large values weigh less on
+            the fitted lengthscales, and the GP spends more of its variance on the small
+            differences near the minimum, as the classic log transform of positive responses
+            in response-surface work does (Box and Cox, "An Analysis of Transformations", J.
+            R. Stat. Soc. B 26, 1964). Every finite value must be > 0: a ValueError, for
+            ``y_init`` before anything is evaluated. The failure GP of
+            ``failure_policy="exclude"`` stays a GP of its labels. Default False: the GP
+            models ``f``.
+        winsorize: In :func:`~wm_bo.bo.minimize`, clip the values the GP is fitted to (after
+            the log, with ``log_outcome``) at Tukey's upper fence of the values so far,
+            ``q3 + 1.5 (q3 - q1)`` (quartiles as the nearest values below and above), as Ax's
+            default ``Winsorize`` outcome transform does when minimising: a few huge values (a
+            test function's walls, a design far off) then no longer set the fitted outputscale
+            and lengthscales. Any sign of f; the best point and the incumbent are untouched
+            (they lie below the fence); nothing is clipped where the quartiles are equal (a
+            plateau); a function of the values alone, so a resumed run clips the same. The
+            failure GP of ``failure_policy="exclude"`` stays a GP of its labels. Default
+            False.
         nu: Smoothness of the Matérn kernel: 2.5 (the paper's Matérn-5/2, twice
             differentiable sample paths), 1.5 (Matérn-3/2, once) or 0.5 (the exponential
             kernel, continuous only). An objective that is a max of competing parts (the
@@ -131,10 +120,15 @@ class GPOptions:
     max_iter: int | None = 100
     ftol: float | None = 1e-6
     warm_start: bool | None = None
-    input_warping: bool = False
     log_outcome: bool = False
     winsorize: bool = False
     nu: float = 2.5
+
+    @property
+    def scipy_limits(self) -> dict[str, float]:
+        """The fit's limits as scipy's L-BFGS-B options (``maxiter``, ``ftol``), where set."""
+        limits = {"maxiter": self.max_iter, "ftol": self.ftol}
+        return {k: v for k, v in limits.items() if v is not None}
 
     def __post_init__(self) -> None:
         if self.prior not in ("none", "gamma", "dim_scaled"):
@@ -245,29 +239,18 @@ def build_gp(
 
     Returns:
         A ``SingleTaskGP`` with ``ScaleKernel(MaternKernel(nu=options.nu, ard_num_dims=d))``,
-        ``Normalize(d, bounds)`` inputs (``Warp`` with ``options.input_warping``) and
-        ``Standardize(1)`` outputs.
+        ``Normalize(d, bounds)`` inputs and ``Standardize(1)`` outputs.
 
     """
     options = options or GPOptions()
     d = X.shape[-1]
     covar, likelihood = _modules(d, options)
-    transform: InputTransform = Normalize(d=d, bounds=bounds)
-    if options.input_warping:
-        # Warp normalises to the unit cube itself, then applies the learned CDFs.
-        transform = Warp(
-            d=d,
-            indices=list(range(d)),
-            bounds=bounds,
-            concentration1_prior=LogNormalPrior(0.0, 0.75**0.5),
-            concentration0_prior=LogNormalPrior(0.0, 0.75**0.5),
-        )
     return SingleTaskGP(
         X,
         y.reshape(-1, 1),
         likelihood=likelihood,
         covar_module=covar,
-        input_transform=transform,
+        input_transform=Normalize(d=d, bounds=bounds),
         outcome_transform=Standardize(m=1),
     ).to(X)
 
@@ -341,12 +324,7 @@ def fit_gp(
             # fit_gpytorch_mll retries and then raises; its per-attempt warnings are noise.
             warnings.simplefilter("ignore")
             mll = ExactMarginalLogLikelihood(model.likelihood, model)
-            limit: dict[str, float] = {}
-            if options.max_iter is not None:
-                limit["maxiter"] = options.max_iter
-            if options.ftol is not None:
-                limit["ftol"] = options.ftol
-            fit_gpytorch_mll(mll, optimizer_kwargs={"options": limit})
+            fit_gpytorch_mll(mll, optimizer_kwargs={"options": options.scipy_limits})
         ok = _finite_hyperparameters(model)
     except Exception as err:  # noqa: BLE001 - any failure of the fit must not stop the run
         ok = False

@@ -24,9 +24,6 @@ wmbo_logei_small          wm-bo, LogEI after a small LHS: max(5, d + 1) points, 
 wmbo_logei_tr             as wmbo_logei_small, the acquisition maximised in a TuRBO-1 trust
                           region around the best point (``wm_bo.bo.TrustRegion``)
 wmbo_logei_tr_2lhs        as wmbo_logei_tr after an LHS twice as large, 2 max(5, d + 1) points
-wmbo_logei_tr_2lhs_       as wmbo_logei_tr_2lhs, the objective modelled as the max of its window
-composite                 peaks (a GP per sixth of the run's |X|, ``bo.composite``); problems with
-                          outputs (the washer)
 wmbo_lb_centre_wins       wm-bo, LB, the box centre as the first LHS point and the GP fitted to f
                           clipped at Tukey's fence (``GPOptions.winsorize``): Ax's default's first
                           point and outcome clipping

@@ -29,8 +29,6 @@ allowed. Layout (every table and key optional unless marked)::
                                      # around the best point (wm_bo.bo.TrustRegion): true
                                      # for its defaults, or a table of its fields,
                                      # { failure_tolerance = 4, length_init = 0.4, ... }
-    composite = false                # model each time window's peak, not their max
-                                     # (wm_bo.bo.composite, docs/bo.md)
     [bo.acquisition_options]         # keyword options of the acquisition (A = 2.0 for lb)
     [bo.ga]                          # wm_bo.bo.GAOptions fields (population_size = 50, ...)
     [bo.gp]                          # wm_bo.bo.GPOptions fields (prior = "gamma", ...)
@@ -95,7 +93,7 @@ from wm_bo.evaluators import EVALUATOR_KINDS, check_workers
 from wm_bo.experiment.imports import add_to_path, import_modules
 from wm_bo.washer.model import INTEGRATORS, SolverSettings, build_model
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
-from wm_bo.washer.simulate import X_PEAK_WINDOWS, SimulationSettings
+from wm_bo.washer.simulate import SimulationSettings
 
 
 class ConfigError(UserInputError):
@@ -251,15 +249,6 @@ class ExperimentConfig:
         if not self.imports:  # written only when given, as summaries before it were
             del d["imports"]
         return d
-
-    @property
-    def n_outputs(self) -> int:
-        """Outputs per evaluation the BO models: the window peaks with ``bo.composite``, else 0.
-
-        0 means the objective alone (one GP); ``history.csv`` has an ``output_<k>`` column
-        for each output.
-        """
-        return X_PEAK_WINDOWS if self.bo.composite else 0
 
     def result_fields(self) -> dict[str, Any]:
         """The run's fingerprint: what its history depends on (``config.json``).

@@ -70,7 +70,6 @@ _V1_SETTINGS = {
     "q": "q",
     "acq_options": "acquisition_options",
     "trust_region": "trust_region",
-    "composite": "composite",
     "gp_options": "gp",
 }
 """A version-1 method's wm-bo fields and the settings field each became."""

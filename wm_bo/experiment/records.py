@@ -417,15 +417,6 @@ class RunSummary:
         return self._bo("n_iter")
 
     @property
-    def composite(self) -> bool:
-        """Whether the run modelled its objective as a max of outputs (``config.bo.composite``).
-
-        Its ``history.csv`` then has ``output_<k>`` columns (:meth:`HistoryRow.columns`).
-        """
-        bo = self.config.get("bo") or {}
-        return bool(bo.get("composite", False)) if isinstance(bo, Mapping) else False
-
-    @property
     def damping_unit(self) -> str | None:
         """The damping unit the config's model overrides set (None: the model's default).
 
@@ -572,10 +563,6 @@ class HistoryRow:
         gp_noise: The GP's noise variance (standardised units; NaN: no GP).
         gp_lengthscales: The GP's ARD lengthscales in unit-cube units, by name; a name
             missing here is written as NaN.
-        outputs: With a composite objective (``bo.composite``), the outputs whose max is
-            the objective, columns ``output_0 ..``: on the washer the largest |X| (mm) in
-            each time window of the run (``wm_bo.washer.simulate.X_PEAK_WINDOWS``); NaN
-            where the evaluation failed. Empty (no columns) otherwise.
 
     """
 
@@ -596,13 +583,12 @@ class HistoryRow:
     gp_outputscale: float = math.nan
     gp_noise: float = math.nan
     gp_lengthscales: dict[str, float] = field(default_factory=dict)
-    outputs: tuple[float, ...] = ()
 
     TIMING_COLUMNS: typing.ClassVar[tuple[str, ...]] = ("sim_time_s", "fit_time_s", "acq_time_s")
 
     @staticmethod
-    def columns(names: Sequence[str], n_outputs: int = 0) -> list[str]:
-        """The columns of ``history.csv`` for variables ``names`` (and outputs), in order."""
+    def columns(names: Sequence[str]) -> list[str]:
+        """The columns of ``history.csv`` for variables ``names``, in order."""
         return [
             "iteration",
             "infill_iteration",
@@ -619,7 +605,6 @@ class HistoryRow:
             "gp_noise",
             *(f"gp_lengthscale_{n}" for n in names),
             *(f"u_{n}" for n in names),
-            *(f"output_{k}" for k in range(n_outputs)),
         ]
 
     @property
@@ -629,7 +614,7 @@ class HistoryRow:
 
     @classmethod
     def from_record(
-        cls, record: Mapping[str, Any], names: Sequence[str], n_outputs: int = 0
+        cls, record: Mapping[str, Any], names: Sequence[str]
     ) -> HistoryRow:
         """A row from a column-to-value mapping (a ``read_history`` record, cells parsed).
 
@@ -684,16 +669,15 @@ class HistoryRow:
             gp_outputscale=number("gp_outputscale", math.nan),
             gp_noise=number("gp_noise", math.nan),
             gp_lengthscales={n: number(f"gp_lengthscale_{n}", math.nan) for n in names},
-            outputs=tuple(number(f"output_{k}") for k in range(n_outputs)),
         )
 
     @classmethod
     def from_frame(
-        cls, frame: pd.DataFrame, names: Sequence[str], n_outputs: int = 0
+        cls, frame: pd.DataFrame, names: Sequence[str]
     ) -> list[HistoryRow]:
         """The rows of a history read by :func:`~wm_bo.experiment.store.read_history`."""
         return [
-            cls.from_record({str(k): v for k, v in r.items()}, names, n_outputs)
+            cls.from_record({str(k): v for k, v in r.items()}, names)
             for r in frame.to_dict("records")
         ]
 
@@ -718,7 +702,6 @@ class HistoryRow:
             "gp_noise": self.gp_noise,
             **{f"gp_lengthscale_{n}": self.gp_lengthscales.get(n, math.nan) for n in names},
             **{f"u_{n}": self.unit[n] for n in names},
-            **{f"output_{k}": v for k, v in enumerate(self.outputs)},
         }
 
     def with_infill(self, record: EvaluationRecord) -> HistoryRow:

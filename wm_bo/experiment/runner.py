@@ -70,24 +70,14 @@ BEST_TIMESERIES = "best_timeseries.csv"
 PACKAGES = ("wm-bo", "torch", "botorch", "gpytorch", "mujoco", "numpy", "scipy", "pandas")
 
 
-def history_columns(space: DesignSpace, n_outputs: int = 0) -> list[str]:
+def history_columns(space: DesignSpace) -> list[str]:
     """Columns of ``history.csv`` for a design space (:meth:`HistoryRow.columns`)."""
-    return HistoryRow.columns(space.names, n_outputs)
+    return HistoryRow.columns(space.names)
 
 
 def run_columns(config: ExperimentConfig) -> list[str]:
-    """Columns of a run's ``history.csv`` (its outputs' too, with ``bo.composite``)."""
-    return history_columns(config.space, config.n_outputs)
-
-
-def window_peaks(ev: Evaluation, n: int) -> np.ndarray:
-    """The ``n`` window peaks of |X| (mm) of an evaluation, NaN for a failed one.
-
-    ``n`` is ``X_PEAK_WINDOWS`` for a composite run (0 otherwise: an empty array).
-    """
-    if ev.status != "ok" or n == 0:
-        return np.full(n, math.nan)
-    return np.array([ev.metrics[f"max_abs_x_mm_window_{k}"] for k in range(n)], dtype=float)
+    """Columns of a run's ``history.csv``."""
+    return history_columns(config.space)
 
 
 def standard_design(space: DesignSpace) -> dict[str, float]:
@@ -114,13 +104,10 @@ def package_versions() -> dict[str, str]:
 class _History:
     """Rows of a run: appended to the store as they complete, best-so-far kept up to date."""
 
-    def __init__(
-        self, store: RunStore, space: DesignSpace, rows: pd.DataFrame, n_outputs: int = 0
-    ) -> None:
+    def __init__(self, store: RunStore, space: DesignSpace, rows: pd.DataFrame) -> None:
         self.store = store
         self.space = space
-        self.n_outputs = n_outputs
-        self.rows = HistoryRow.from_frame(rows, space.names, n_outputs)
+        self.rows = HistoryRow.from_frame(rows, space.names)
         finite = [r.objective_mm for r in self.rows if math.isfinite(r.objective_mm)]
         self.best = min(finite, default=math.nan)
 
@@ -149,7 +136,6 @@ class _History:
             reason=ev.reason,
             sim_time_s=ev.sim_time_s,
             unit={n: float(v) for n, v in zip(names, u, strict=True)},
-            outputs=tuple(window_peaks(ev, self.n_outputs).tolist()),
         )
         if record is not None:
             row = row.with_infill(record)
@@ -170,17 +156,11 @@ class _History:
         return out
 
     def points(self, phases: tuple[str, ...]) -> tuple[torch.Tensor, torch.Tensor]:
-        """Unit-cube points (``n x d``) and objectives (``n``, NaN if failed) of some phases.
-
-        With outputs (a composite objective), the ``n x m`` outputs instead of the objectives.
-        """
+        """Unit-cube points (``n x d``) and objectives (``n``, NaN if failed) of some phases."""
         rows = [r for r in self.rows if r.phase in phases]
         U = [[r.unit[n] for n in self.space.names] for r in rows]
         dim = self.space.dim
         X = torch.tensor(U, dtype=torch.float64).reshape(-1, dim)
-        if self.n_outputs:
-            Y = [list(r.outputs) for r in rows]
-            return X, torch.tensor(Y, dtype=torch.float64).reshape(-1, self.n_outputs)
         return X, torch.tensor([r.objective_mm for r in rows], dtype=torch.float64)
 
 
@@ -280,7 +260,7 @@ def _run_locked(
     space = config.space
     bo = config.bo
     store, done = _open_store(config, out_dir, resume)
-    history = _History(store, space, done, config.n_outputs)
+    history = _History(store, space, done)
     total = 1 + bo.n_init + bo.n_iter
     limit = total if stop_after is None else min(total, stop_after)
     U0 = latin_hypercube(
@@ -357,8 +337,6 @@ def _infill(
     def f(U: torch.Tensor) -> torch.Tensor:
         evs = list(objective.evaluate(U.numpy()))
         pending.extend(evs)
-        if history.n_outputs:
-            return torch.tensor(np.stack([window_peaks(e, history.n_outputs) for e in evs]))
         return torch.tensor([e.objective_mm for e in evs], dtype=torch.float64)
 
     def callback(record: EvaluationRecord) -> bool | None:

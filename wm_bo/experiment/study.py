@@ -485,14 +485,9 @@ def _same_settings(best: dict[str, BestKnown], problems: list[Problem]) -> dict[
 def _misplaced(method: Method, problem: Problem) -> str | None:
     """Why ``method`` cannot run on ``problem`` (the rest of a one-line error), or None.
 
-    Only what the problem's data rule out: a composite needs outputs to model, log f a
-    function that is > 0.
+    Only what the problem's data rule out: log f needs a function that is > 0.
     """
     settings = method.settings or {}
-    if settings.get("composite") and not problem.is_washer:
-        return (
-            "which models a composite's outputs; allowed: it on a problem with outputs (a washer)"
-        )
     log_outcome = (settings.get("gp") or {}).get("log_outcome")
     if log_outcome and (problem.optimum is None or problem.optimum < 0):
         return (

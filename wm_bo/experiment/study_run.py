@@ -260,8 +260,6 @@ def _run_wmbo_function(recorder: Recorder, problem: Problem, method: Method, see
     """
     n_init = method.initial_size(problem.n_init, problem.dim, problem.budget)
     settings = method.bo_settings(BOSettings(n_init, problem.budget - n_init))
-    if settings.composite:  # the study file's check makes this unreachable from a study
-        raise ValueError(f"{method.id} models a composite's outputs; {problem.id} has none")
     given = recorder.take_stored()
     evaluated = [len(given)]
 
