@@ -613,9 +613,7 @@ class HistoryRow:
         return tuple(self.design)
 
     @classmethod
-    def from_record(
-        cls, record: Mapping[str, Any], names: Sequence[str]
-    ) -> HistoryRow:
+    def from_record(cls, record: Mapping[str, Any], names: Sequence[str]) -> HistoryRow:
         """A row from a column-to-value mapping (a ``read_history`` record, cells parsed).
 
         Missing GP and acquisition columns take their defaults (an initial row's values).
@@ -672,9 +670,7 @@ class HistoryRow:
         )
 
     @classmethod
-    def from_frame(
-        cls, frame: pd.DataFrame, names: Sequence[str]
-    ) -> list[HistoryRow]:
+    def from_frame(cls, frame: pd.DataFrame, names: Sequence[str]) -> list[HistoryRow]:
         """The rows of a history read by :func:`~wm_bo.experiment.store.read_history`."""
         return [
             cls.from_record({str(k): v for k, v in r.items()}, names)
