@@ -28,8 +28,8 @@ pytestmark = procs.linux_only
 
 DASK_CONFIG = procs.REPO / "configs" / "dask"
 
-# The scheduler settings the README's "Running on a cluster" gives: evaluator.retries is the
-# only retry count, and a worker holds no queued task that its death would take along.
+# The scheduler settings docs/cluster.md gives: evaluator.retries is the only retry count,
+# and a worker holds no queued task that its death would take along.
 SCHEDULER_ENV = {
     "DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES": "0",
     "DASK_DISTRIBUTED__SCHEDULER__WORKER_SATURATION": "1.0",
@@ -49,7 +49,7 @@ class Cluster:
             + ["--no-dashboard", "--no-show"],
             **quiet,
         )
-        # As the README starts workers: with the project's Dask config (their environment).
+        # As docs/cluster.md starts workers: with the project's Dask config (their environment).
         quiet_worker = {**quiet, "env": {**env, "DASK_CONFIG": str(DASK_CONFIG)}}
         self._quiet_worker = quiet_worker
         self.workers = [self.start_worker(nanny) for _ in range(n_workers)]
@@ -396,7 +396,7 @@ def _worker_settings(client):
 def test_workers_get_the_malloc_thresholds_of_a_pool_worker_and_no_profiler(cluster):
     """Dask's default MALLOC_TRIM_THRESHOLD_ costs each evaluation page faults (see
     WORKER_ENVIRON), its profiler the GIL every 10 ms (WORKER_PROFILE), its periodic checks
-    CPU (WORKER_INTERVALS); a local cluster and workers started as the README says both
+    CPU (WORKER_INTERVALS); a local cluster and workers started as docs/cluster.md says both
     replace them."""
     import yaml
 
@@ -416,7 +416,7 @@ def test_workers_get_the_malloc_thresholds_of_a_pool_worker_and_no_profiler(clus
 
 
 def test_dask_workers_simulate_with_the_stage_timers_off(cluster):
-    # Workers started by hand (as the README says) and a local cluster's alike.
+    # Workers started by hand (as docs/cluster.md says) and a local cluster's alike.
     for evaluator in (DaskEvaluator(cluster.address), DaskEvaluator(workers=1)):
         with evaluator:
             for seconds, calls in evaluator.imap(stage_timers, [0.04, 0.04]):

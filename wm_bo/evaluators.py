@@ -76,7 +76,7 @@ threshold at 128 KiB: every array of an evaluation's time series (MBs) is then a
 ``mmap`` whose pages fault in again, about 14 ms of a 0.30 s evaluation (measured on one core
 side by side with and without the variable). These values are the ones glibc's dynamic
 thresholds grow to in a process pool's worker (32 MiB, twice that to trim); the thread counts
-are Dask's own. The README gives them for workers started by hand."""
+are Dask's own. ``docs/cluster.md`` gives them for workers started by hand."""
 LOAD_TIMEOUT_S = 60.0
 """How long (s) a fresh pool worker may take to import what an evaluation needs (torch and
 MuJoCo take a few seconds) before the evaluation's own ``timeout_s`` starts anyway."""
@@ -633,7 +633,7 @@ class DaskEvaluator(_Driven):
     pickled by reference. A worker that dies is replaced by its nanny; the evaluation it held
     is retried by this evaluator, up to ``retries`` times. A local cluster's scheduler is set
     up so that it does not retry on its own (``distributed.scheduler.allowed-failures = 0``);
-    start an external scheduler the same way (the README's "Running on a cluster") for the
+    start an external scheduler the same way (``docs/cluster.md``) for the
     same count.
 
     Args:
@@ -694,7 +694,7 @@ class DaskEvaluator(_Driven):
             settings = {
                 "distributed.scheduler.allowed-failures": 0,
                 # A task beyond the driver's two per worker thread would wait at the
-                # scheduler, not on a busy worker (the README's scheduler settings).
+                # scheduler, not on a busy worker (docs/cluster.md's scheduler settings).
                 "distributed.scheduler.worker-saturation": 1.0,
                 "distributed.nanny.pre-spawn-environ": WORKER_ENVIRON,
                 "distributed.worker.profile.enabled": WORKER_PROFILE,

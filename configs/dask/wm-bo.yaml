@@ -1,4 +1,4 @@
-# Dask settings for workers started by hand (README, "Running on a cluster"):
+# Dask settings for workers started by hand (docs/cluster.md):
 #   DASK_CONFIG=configs/dask .venv/bin/dask worker tcp://SCHEDULER-HOST:8786 ...
 # The environment a nanny gives its worker process. Dask's default sets
 # MALLOC_TRIM_THRESHOLD_=65536, which also freezes glibc's mmap threshold at 128 KiB, so every

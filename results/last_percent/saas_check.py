@@ -18,10 +18,10 @@ Matérn-5/2, Gamma(3, 6) lengthscale priors, MAP):
    sent it to better ones.
 2. **The descent the runs miss.** The straight line from a run's best design (after all 120
    evaluations) to the best known design (``results/best_known.json``) descends in the
-   objective; wm-bo's GP predicts a rise along it (README, the tuning section: "Where the runs
-   that end above 1 % sit"). The script simulates the line at quarter steps and compares
-   both models' means (fitted to all 120 evaluations) with the simulated values: a model that
-   predicts the descent would let an acquisition follow it.
+   objective; wm-bo's GP predicts a rise along it (docs/study.md, "Tuning the recommended
+   config": "Where the runs that end above 1 % sit"). The script simulates the line at
+   quarter steps and compares both models' means (fitted to all 120 evaluations) with the
+   simulated values: a model that predicts the descent would let an acquisition follow it.
 
 Writes ``--out`` (text): per run the two Spearman rhos, the lengthscales' medians, and along
 the line the simulated values against the two models' means; then medians over the runs.

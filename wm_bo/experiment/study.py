@@ -49,7 +49,7 @@ an item: ``--jobs`` at a time in local worker processes, or, with ``--scheduler`
 task each, as many at a time as the cluster has worker threads. On a cluster the study folder
 must be on a file system that every worker sees at the same path (each run writes its own
 folder there), and every worker needs the project's environment, as for ``evaluator.kind =
-"dask"`` (README, "Running on a cluster").
+"dask"`` (``docs/cluster.md``).
 
 Faults: a worker that dies takes only its run with it. The run's rows are on disk, so it is
 submitted again (once: :data:`~wm_bo.evaluators.DEFAULT_RETRIES`) and the fresh worker

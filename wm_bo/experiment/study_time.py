@@ -9,7 +9,7 @@ of runs that the committed study is designed to hold, with the least wall time o
     wm-bo study-time results/study [--out results/study_time.txt]
 
 The committed runs' wall times are those of the pieces the study was run in, some beside
-other work on the same machine (``README.md`` says which). So a washer run whose simulations
+other work on the same machine (``docs/study.md`` says which). So a washer run whose simulations
 took over ``CONTENDED`` times longer per simulation than the study's pace (the median of its
 problem's simulation-only runs: random search, the LHS, the GA, CMA-ES) is taken at that pace,
 all of its time scaled alike; the per-seed table shows the totals as run too.
@@ -57,7 +57,7 @@ SIMULATION_ONLY = ("random", "lhs", "ga_direct", "cma_es")
 """Washer methods whose run time is their simulations (no model): the study's pace."""
 CONTENDED = 1.25
 """A washer run simulating this many times slower per simulation than the study's pace
-shared the machine with other work (the pieces' runs scatter by less, ``README.md``)."""
+shared the machine with other work (the pieces' runs scatter by less, ``docs/study.md``)."""
 
 
 def sim_seconds(study: Path, run_dir: str) -> tuple[float, int]:
