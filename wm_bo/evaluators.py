@@ -625,6 +625,36 @@ class ProcessEvaluator(_Driven):
         self._idle.clear()
 
 
+def _local_cluster(workers: int | None) -> Any:
+    """A ``LocalCluster`` of ``workers`` one-thread worker processes (0 or None: every core).
+
+    Its scheduler does not retry on its own (the evaluator does), and its workers start with
+    the project's environment and settings (``docs/cluster.md``'s scheduler settings).
+    """
+    import dask
+    from dask.distributed import LocalCluster
+
+    settings = {
+        "distributed.scheduler.allowed-failures": 0,
+        # A task beyond the driver's two per worker thread would wait at the scheduler, not
+        # on a busy worker.
+        "distributed.scheduler.worker-saturation": 1.0,
+        "distributed.nanny.pre-spawn-environ": WORKER_ENVIRON,
+        "distributed.worker.profile.enabled": WORKER_PROFILE,
+        **WORKER_INTERVALS,
+    }
+    with dask.config.set(settings):
+        return LocalCluster(
+            n_workers=check_workers(workers) or available_cores(),
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            # The faults it logs are reported once, as FaultWarnings, by imap.
+            silence_logs=logging.CRITICAL,
+            preload=[__name__],  # dask_setup below, in every worker
+        )
+
+
 class DaskEvaluator(_Driven):
     """Evaluations on a Dask cluster (the optional ``dask`` extra).
 
@@ -671,8 +701,7 @@ class DaskEvaluator(_Driven):
         kept: str = "every finished evaluation is recorded",
     ) -> None:
         try:
-            import dask
-            from dask.distributed import Client, LocalCluster
+            from dask.distributed import Client
         except ImportError as err:
             raise MissingExtraError(
                 f"{needed_by} needs the optional extra: pip install 'wm-bo[dask]'"
@@ -691,25 +720,7 @@ class DaskEvaluator(_Driven):
         if address:
             self._client = connect(address, address_option)
         else:
-            settings = {
-                "distributed.scheduler.allowed-failures": 0,
-                # A task beyond the driver's two per worker thread would wait at the
-                # scheduler, not on a busy worker (docs/cluster.md's scheduler settings).
-                "distributed.scheduler.worker-saturation": 1.0,
-                "distributed.nanny.pre-spawn-environ": WORKER_ENVIRON,
-                "distributed.worker.profile.enabled": WORKER_PROFILE,
-                **WORKER_INTERVALS,
-            }
-            with dask.config.set(settings):
-                self._cluster = LocalCluster(
-                    n_workers=check_workers(workers) or available_cores(),
-                    threads_per_worker=1,
-                    processes=True,
-                    dashboard_address=None,
-                    # The faults it logs are reported once, as FaultWarnings, by imap.
-                    silence_logs=logging.CRITICAL,
-                    preload=[__name__],  # dask_setup below, in every worker
-                )
+            self._cluster = _local_cluster(workers)
             self._client = Client(self._cluster)
             address = self._cluster.scheduler_address
         self.address = address

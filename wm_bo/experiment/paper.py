@@ -555,6 +555,20 @@ def _study_figures_and_table(
     write_table(ours, out / "tables" / TABLES[study])
 
 
+def _followup(
+    out: Path, case1_lb: Path, summaries: Mapping[str, RunSummary], progress: bool
+) -> RunSummary:
+    """The follow-up on the damper angles from case study 1's best design, with its figures."""
+    case1_best = min(
+        (best_point(summaries[c]) for c in STUDIES["case1"].values()),
+        key=lambda b: b.objective_mm,
+    )
+    followup = followup_config(case1_lb, case1_best.design)
+    summary = run_case(followup, out / FOLLOWUP, progress, series=True)
+    figures_for_dir(out / FOLLOWUP)
+    return summary
+
+
 def reproduce(
     out_dir: str | Path,
     *,
@@ -601,13 +615,7 @@ def reproduce(
         times[case] = time.perf_counter() - t
 
     t = time.perf_counter()
-    case1_best = min(
-        (best_point(summaries[c]) for c in STUDIES["case1"].values()),
-        key=lambda b: b.objective_mm,
-    )
-    followup = followup_config(config_paths[STUDIES["case1"]["LB"]], case1_best.design)
-    summaries[FOLLOWUP] = run_case(followup, out / FOLLOWUP, progress, series=True)
-    figures_for_dir(out / FOLLOWUP)
+    summaries[FOLLOWUP] = _followup(out, config_paths[STUDIES["case1"]["LB"]], summaries, progress)
     times[FOLLOWUP] = time.perf_counter() - t
 
     for study, runs in STUDIES.items():

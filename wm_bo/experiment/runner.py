@@ -247,6 +247,38 @@ def _make_evaluator(config: ExperimentConfig) -> Evaluator:
     )
 
 
+def _initial_design(config: ExperimentConfig) -> np.ndarray:
+    """The run's ``n_init x d`` initial design in the unit cube (the seeded LHS).
+
+    With ``bo.initial_design = "centre"``: the box centre, then the LHS's points 2 .. n_init.
+    """
+    bo = config.bo
+    U0 = latin_hypercube(
+        bo.n_init, unit_bounds(config.space.dim), seed=derive_seed(config.seed, 0)
+    ).numpy()
+    if bo.initial_design == "centre":
+        U0[:1] = 0.5
+    return U0
+
+
+def _ticker(bar: tqdm, history: _History) -> Callable[[HistoryRow], None]:
+    """Advance the progress bar by a row, with the row's number, the best and the pace."""
+    last = [time.perf_counter()]
+
+    def tick(row: HistoryRow) -> None:
+        now = time.perf_counter()
+        bar.set_postfix(
+            it=row.iteration,
+            best=f"{history.best:.4f} mm",
+            s_per_eval=f"{now - last[0]:.1f}",
+            refresh=False,
+        )
+        last[0] = now
+        bar.update(1)
+
+    return tick
+
+
 def _run_locked(
     config: ExperimentConfig,
     out_dir: Path,
@@ -263,13 +295,7 @@ def _run_locked(
     history = _History(store, space, done)
     total = 1 + bo.n_init + bo.n_iter
     limit = total if stop_after is None else min(total, stop_after)
-    U0 = latin_hypercube(
-        bo.n_init,
-        unit_bounds(space.dim),
-        seed=derive_seed(config.seed, 0),
-    ).numpy()
-    if bo.initial_design == "centre":  # the box centre, then the LHS's points 2 .. n_init
-        U0[:1] = 0.5
+    U0 = _initial_design(config)
     _check_initial(done, U0, space)
     own_evaluator = evaluator is None
     if evaluator is None:
@@ -279,26 +305,10 @@ def _run_locked(
     objective = WasherObjective(space, config.params, settings, evaluator, kept)
     start = time.perf_counter()
     bar = tqdm(
-        total=total,
-        initial=len(history),
-        disable=not progress,
-        desc=config.name,
-        unit="eval",
-        dynamic_ncols=True,
-    )
-    last = [time.perf_counter()]
-
-    def tick(row: HistoryRow) -> None:
-        now = time.perf_counter()
-        bar.set_postfix(
-            it=row.iteration,
-            best=f"{history.best:.4f} mm",
-            s_per_eval=f"{now - last[0]:.1f}",
-            refresh=False,
-        )
-        last[0] = now
-        bar.update(1)
-
+        total=total, initial=len(history), disable=not progress, desc=config.name,
+        unit="eval", dynamic_ncols=True,
+    )  # fmt: skip
+    tick = _ticker(bar, history)
     try:
         if len(history) == 0 and len(history) < limit:
             u = standard_point(space)

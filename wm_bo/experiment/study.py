@@ -497,6 +497,35 @@ def _misplaced(method: Method, problem: Problem) -> str | None:
     return None
 
 
+def _problems(
+    tables: Mapping[str, Any],
+    base: Path,
+    catalog: Mapping[str, Method],
+    default_methods: tuple[str, ...] | None,
+) -> tuple[list[Problem], dict[str, tuple[str, ...]]]:
+    """The study's problems and each one's methods (its own list, else the study's).
+
+    Raises:
+        ConfigError: for a problem without methods, or a method its data rule out.
+
+    """
+    problems, methods = [], {}
+    for problem_id, table in tables.items():
+        problem, own = _problem(problem_id, table, base)
+        if own is not None:
+            methods[problem_id] = _ids(f"problems.{problem_id}.methods", own, catalog)
+        elif default_methods is not None:
+            methods[problem_id] = default_methods
+        else:
+            raise ConfigError(f"problems.{problem_id}.methods is missing and so is study.methods")
+        for method_id in methods[problem_id]:
+            why = _misplaced(catalog[method_id], problem)
+            if why:
+                raise ConfigError(f"problems.{problem_id}.methods has {method_id!r}, {why}")
+        problems.append(problem)
+    return problems, methods
+
+
 def study_from_dict(raw: Mapping[str, Any], base: Path = Path(".")) -> Study:
     """Validate a study table (as read from TOML); paths are relative to ``base``.
 
@@ -533,20 +562,7 @@ def study_from_dict(raw: Mapping[str, Any], base: Path = Path(".")) -> Study:
         if isinstance(raw.get("methods"), list)
         else tuple(declared) or None
     )
-    problems, methods = [], {}
-    for problem_id, table in raw["problems"].items():
-        problem, own = _problem(problem_id, table, base)
-        if own is not None:
-            methods[problem_id] = _ids(f"problems.{problem_id}.methods", own, catalog)
-        elif default_methods is not None:
-            methods[problem_id] = default_methods
-        else:
-            raise ConfigError(f"problems.{problem_id}.methods is missing and so is study.methods")
-        for method_id in methods[problem_id]:
-            why = _misplaced(catalog[method_id], problem)
-            if why:
-                raise ConfigError(f"problems.{problem_id}.methods has {method_id!r}, {why}")
-        problems.append(problem)
+    problems, methods = _problems(raw["problems"], base, catalog, default_methods)
     if "best_known" in raw:
         best_known = _best_known_file(base / raw["best_known"])
     elif DEFAULT_BEST_KNOWN.exists():

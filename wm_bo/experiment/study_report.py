@@ -387,6 +387,59 @@ def _best_known_lines(
     return lines
 
 
+DEFINITIONS = (
+    "- Evaluations: the budget's n_init + n_iter, in order (the standard design that "
+    "wm-bo's washer runs simulate first is not one of them). A failed simulation counts "
+    "as an evaluation with no value.",
+    "- Best so far: the lowest value among the first k evaluations; final best: at the "
+    "end of the budget. Regret: final best − best known.",
+    "- Within p of the best known f*: best so far ≤ f* + p · max(|f*|, 1). Evaluations to "
+    "1 % (5 %): the first k within 1 % (5 %); a run that never gets there counts as "
+    "budget + 1 in the tests and in the medians (shown as > budget when the median run "
+    "never gets there).",
+    "- Area: the mean over the budget of (best so far − f*) / max(|f*|, 1); lower means "
+    "faster convergence. Before a run's first success its worst value stands in, here "
+    "and in the best-so-far curves.",
+)
+"""The report's definitions of its measures, whatever the study's claims."""
+
+
+def _header_lines(study: Study, table: pd.DataFrame, context: Mapping[str, Any]) -> list[str]:
+    """The report's title, command, code, invocation and seeds, then its notes and errors."""
+    n_complete = int(table["complete"].sum()) if len(table) else 0
+    lines = [
+        f"# Study: {study.name}",
+        "",
+        study.description,
+        "",
+        f"Command: `{context.get('command', '')}`. Code: {code_version()}. This invocation took "
+        f"{_g(context.get('wall_time_s', math.nan))} s ({context.get('done', 0)} runs run or "
+        f"resumed now, {context.get('reused', 0)} reused"
+        + (", made by earlier invocations, maybe at other commits" if context.get("reused") else "")
+        + f"); {n_complete} of {len(table)} runs are complete. Seeds: "
+        f"{', '.join(map(str, study.seeds))}.",
+        "",
+    ]
+    lines += [f"- {note}" for note in context.get("notes", [])]
+    lines += [f"- run {key} failed: {err}" for key, err in context.get("errors", {}).items()]
+    return lines
+
+
+def _problem_lines(study: Study, table: pd.DataFrame) -> list[str]:
+    """Per problem, the methods' summary table and who wins."""
+    lines: list[str] = []
+    summary = method_summary(table) if len(table) else pd.DataFrame()
+    for p in study.problems:
+        unit = ", max |X| in mm" if p.is_washer else f", f in {p.unit}" if p.unit else ""
+        lines += [f"### {p.id} ({p.dim} variables{unit}, budget {p.n_init} + {p.n_iter})", ""]
+        if summary.empty or p.id not in set(summary["problem"]):
+            lines += ["No complete run yet.", ""]
+            continue
+        lines += [_markdown(summary[summary["problem"] == p.id].drop(columns="problem")), ""]
+        lines += [_who_wins(table, p.id), ""]
+    return lines
+
+
 def write_report(
     out: Path,
     study: Study,
@@ -402,57 +455,15 @@ def write_report(
     ``equal`` is :func:`~wm_bo.experiment.claims.equal_budget_tests`' table, reported under
     its claims.
     """
-    n_complete = int(table["complete"].sum()) if len(table) else 0
-    lines = [
-        f"# Study: {study.name}",
-        "",
-        study.description,
-        "",
-        f"Command: `{context.get('command', '')}`. Code: {code_version()}. This invocation took "
-        f"{_g(context.get('wall_time_s', math.nan))} s ({context.get('done', 0)} runs run or "
-        f"resumed now, {context.get('reused', 0)} reused"
-        + (", made by earlier invocations, maybe at other commits" if context.get("reused") else "")
-        + f"); {n_complete} of {len(table)} runs are complete. Seeds: "
-        f"{', '.join(map(str, study.seeds))}.",
-        "",
-    ]
-    for note in context.get("notes", []):
-        lines.append(f"- {note}")
-    for key, err in context.get("errors", {}).items():
-        lines.append(f"- run {key} failed: {err}")
+    lines = _header_lines(study, table, context)
     lines += ["", "## Definitions (fixed before the runs)", ""]
-    lines += [
-        "- Evaluations: the budget's n_init + n_iter, in order (the standard design that "
-        "wm-bo's washer runs simulate first is not one of them). A failed simulation counts "
-        "as an evaluation with no value.",
-        "- Best so far: the lowest value among the first k evaluations; final best: at the "
-        "end of the budget. Regret: final best − best known.",
-        "- Within p of the best known f*: best so far ≤ f* + p · max(|f*|, 1). Evaluations to "
-        "1 % (5 %): the first k within 1 % (5 %); a run that never gets there counts as "
-        "budget + 1 in the tests and in the medians (shown as > budget when the median run "
-        "never gets there).",
-        "- Area: the mean over the budget of (best so far − f*) / max(|f*|, 1); lower means "
-        "faster convergence. Before a run's first success its worst value stands in, here "
-        "and in the best-so-far curves.",
-        *definitions(study.claims),
-        "",
-        "## Best known values",
-        "",
-    ]
+    lines += [*DEFINITIONS, *definitions(study.claims), "", "## Best known values", ""]
     lines += _best_known_lines(study, table, best)
     lines += ["", "## Methods", ""]
     used = dict.fromkeys(m for p in study.problems for m in study.methods.get(p.id, ()))
     lines += [f"- {m}: {study.catalog[m].description}" for m in used if m in study.catalog]
     lines += ["", "## Results per problem", ""]
-    summary = method_summary(table) if len(table) else pd.DataFrame()
-    for p in study.problems:
-        unit = ", max |X| in mm" if p.is_washer else f", f in {p.unit}" if p.unit else ""
-        lines += [f"### {p.id} ({p.dim} variables{unit}, budget {p.n_init} + {p.n_iter})", ""]
-        if summary.empty or p.id not in set(summary["problem"]):
-            lines += ["No complete run yet.", ""]
-            continue
-        lines += [_markdown(summary[summary["problem"] == p.id].drop(columns="problem")), ""]
-        lines += [_who_wins(table, p.id), ""]
+    lines += _problem_lines(study, table)
     for k, claim in enumerate(study.claims, start=1):
         lines += [f"## Claim {k}: {claim.title}", ""]
         lines += _claim_text(tests, claim)

@@ -6,9 +6,10 @@ with every other DV nominal; the simulations run in parallel through an evaluato
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from functools import partial
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -18,7 +19,7 @@ from wm_bo.design_space import DV_BY_NAME, DV_NAMES, make_design
 from wm_bo.evaluators import Evaluator, SerialEvaluator
 from wm_bo.experiment.store import made_with, made_with_path, write_json
 from wm_bo.files import atomic_write
-from wm_bo.objective import evaluate_design, failed_evaluation
+from wm_bo.objective import Evaluation, evaluate_design, failed_evaluation
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
 from wm_bo.washer.simulate import SimulationSettings
 
@@ -78,35 +79,33 @@ def run_sweep(
     fn = partial(evaluate_design, params=params, settings=settings)
     # A design lost to a dead or hung worker is a failed row with its reason, not a lost sweep.
     results = evaluator.imap(fn, [design for _, _, design in points], failed=failed_evaluation)
-    rows = []
-    for (name, level, design), ev in tqdm(
+    bar = tqdm(
         zip(points, results, strict=True), total=len(points), disable=not progress, desc="sweep"
-    ):
-        rows.append(
-            {
-                "dv": name,
-                "level": level,
-                "value": design[name],
-                "objective_mm": ev.objective_mm,
-                "status": ev.status,
-                "reason": ev.reason,
-                **{
-                    k: ev.metrics.get(k, np.nan)
-                    for k in (
-                        "max_abs_y_mm",
-                        "max_abs_z_mm",
-                        "front_damper_z_mm",
-                        "rear_damper_z_mm",
-                    )
-                },
-                "sim_time_s": ev.sim_time_s,
-            }
-        )
+    )
+    rows = [_row(name, level, design, ev) for (name, level, design), ev in bar]
     sweep = pd.DataFrame(rows)
     out.mkdir(parents=True, exist_ok=True)
     atomic_write(out / SWEEP_CSV, lambda p: sweep.to_csv(p, index=False))
     write_json(record, made_with(settings, params))
     return sweep
+
+
+SWEEP_METRICS = ("max_abs_y_mm", "max_abs_z_mm", "front_damper_z_mm", "rear_damper_z_mm")
+"""The metrics a sweep row carries besides the objective (NaN where the simulation failed)."""
+
+
+def _row(name: str, level: float, design: Mapping[str, float], ev: Evaluation) -> dict[str, Any]:
+    """The ``sweep.csv`` row of DV ``name`` at ``level``, simulated as ``ev``."""
+    return {
+        "dv": name,
+        "level": level,
+        "value": design[name],
+        "objective_mm": ev.objective_mm,
+        "status": ev.status,
+        "reason": ev.reason,
+        **{k: ev.metrics.get(k, np.nan) for k in SWEEP_METRICS},
+        "sim_time_s": ev.sim_time_s,
+    }
 
 
 def trend_directions(sweep: pd.DataFrame) -> pd.DataFrame:

@@ -31,8 +31,8 @@ from wm_bo.experiment.store import made_with, made_with_path, reusable, write_js
 from wm_bo.experiment.sweep import SWEEP_CSV, run_sweep, trend_directions
 from wm_bo.figures import markdown_table
 from wm_bo.files import atomic_write
-from wm_bo.washer.parameters import DEFAULT_PARAMETERS
-from wm_bo.washer.simulate import SimulationSettings, simulate
+from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
+from wm_bo.washer.simulate import SimulationResult, SimulationSettings, simulate
 
 # name -> (what it changes, WasherParameters overrides). "default" is the model the results use.
 VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
@@ -106,6 +106,38 @@ DEFAULT_BUDGET = (20, 30)
 _ALLOWED = "the same --duration and variants, or a new --out"
 
 
+def _variant_sweep(
+    folder: Path,
+    settings: SimulationSettings,
+    params: WasherParameters,
+    workers: int,
+    progress: bool,
+) -> pd.DataFrame:
+    """A variant's Fig 9 sweep, reused when its record says it was made so, with its figure."""
+    sweep_csv = folder / SWEEP_CSV
+    if reusable(sweep_csv, made_with(settings, params), _ALLOWED):
+        sweep = pd.read_csv(sweep_csv)
+    else:  # run_sweep writes the record that reusable checks
+        with make_evaluator("process", workers) as evaluator:
+            sweep = run_sweep(
+                folder, settings=settings, params=params, evaluator=evaluator, progress=progress
+            )
+    figures_for_dir(folder)
+    return sweep
+
+
+def _standard_mechanism(
+    row: dict[str, Any], standard: SimulationResult, params: WasherParameters
+) -> pd.DataFrame:
+    """Add the standard peak's time, speed and mechanism to ``row``; the mechanism table."""
+    w = make_design()["W"]
+    row["peak_time_s"] = standard.metrics["time_of_max_x_s"]
+    row["peak_speed_rpm"] = peak_speed(standard.metrics, w, params)
+    at_peak = mechanism(make_design(), params, row["peak_speed_rpm"])
+    row.update({f"standard_{k}": v for k, v in at_peak.items()})
+    return mechanism_table(params, row["peak_speed_rpm"])
+
+
 def _run_one(
     name: str,
     out: Path,
@@ -120,20 +152,7 @@ def _run_one(
     settings = variant_settings(settings, name)
     folder = out / name
     unbounded_settings = unbounded(settings, UNBOUNDED_MM)
-    sweep_csv = folder / "sweep" / SWEEP_CSV
-    sweep_made_with = made_with(unbounded_settings, params)
-    if reusable(sweep_csv, sweep_made_with, _ALLOWED):
-        sweep = pd.read_csv(sweep_csv)
-    else:  # run_sweep writes the record that reusable checks
-        with make_evaluator("process", workers) as evaluator:
-            sweep = run_sweep(
-                folder / "sweep",
-                settings=unbounded_settings,
-                params=params,
-                evaluator=evaluator,
-                progress=progress,
-            )
-    figures_for_dir(folder / "sweep")
+    sweep = _variant_sweep(folder / "sweep", unbounded_settings, params, workers, progress)
     standard = simulate(None, params, unbounded_settings, timeseries=False)
     trends = trend_directions(sweep)
     beyond = (sweep["objective_mm"] > settings.max_lateral_mm) | (
@@ -158,12 +177,7 @@ def _run_one(
     }
     mech = pd.DataFrame()
     if standard.status == "ok":
-        w = make_design()["W"]
-        row["peak_time_s"] = standard.metrics["time_of_max_x_s"]
-        row["peak_speed_rpm"] = peak_speed(standard.metrics, w, params)
-        mech = mechanism_table(params, row["peak_speed_rpm"])
-        at_peak = mechanism(make_design(), params, row["peak_speed_rpm"])
-        row.update({f"standard_{k}": v for k, v in at_peak.items()})
+        mech = _standard_mechanism(row, standard, params)
     else:
         row["standard_reason"] = standard.reason
     summary = run_case(variant_config(base, name, *budget), folder / "optimum", progress)
@@ -177,6 +191,31 @@ def _run_one(
     )
     trends = trends.assign(variant=name)
     return {"row": row, "trends": trends, "mechanism": mech.assign(variant=name)}
+
+
+def _base_config(configs_dir: str | Path | None, duration: float | None) -> ExperimentConfig:
+    """Case study 1 under EI (the variants' short optimisation), at ``duration`` if given."""
+    configs = Path(configs_dir) if configs_dir else default_configs_dir()
+    base = load_config(configs / "case1_5dv_ei.toml")
+    sim = dict(base.simulation.values)
+    if duration is not None:
+        sim["duration"] = duration
+    return dataclasses.replace(base, simulation=dataclasses.replace(base.simulation, values=sim))
+
+
+def _sensitivity(csv: Path, settings: SimulationSettings, workers: int) -> pd.DataFrame:
+    """The standard peak's sensitivity to every open constant, reused when made so."""
+    record = made_with(settings, DEFAULT_PARAMETERS)
+    if reusable(csv, record, _ALLOWED):
+        return pd.read_csv(csv)
+    # As run_sweep does: the old record goes first and the new one just after the table, so a
+    # record never describes another table than the one beside it.
+    made_with_path(csv).unlink(missing_ok=True)
+    with make_evaluator("process", workers) as evaluator:
+        sens = constant_sensitivity(DEFAULT_PARAMETERS, settings, evaluator)
+    atomic_write(csv, lambda p: sens.to_csv(p, index=False))
+    write_json(made_with_path(csv), record)
+    return sens
 
 
 def run_variants(
@@ -218,12 +257,7 @@ def run_variants(
     start, version = time.perf_counter(), code_version()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    configs = Path(configs_dir) if configs_dir else default_configs_dir()
-    base = load_config(configs / "case1_5dv_ei.toml")
-    sim = dict(base.simulation.values)
-    if duration is not None:
-        sim["duration"] = duration
-    base = dataclasses.replace(base, simulation=dataclasses.replace(base.simulation, values=sim))
+    base = _base_config(configs_dir, duration)
     settings = base.simulation.settings()
     results = [_run_one(n, out, base, settings, workers, budget, progress) for n in names]
     table = pd.DataFrame([r["row"] for r in results]).set_index("variant")
@@ -232,18 +266,7 @@ def run_variants(
     atomic_write(out / "variants.csv", table.to_csv)
     atomic_write(out / "directions.csv", directions.rename_axis("dv").to_csv)
     atomic_write(out / "mechanism.csv", mech.rename_axis("dv").to_csv)
-    sens_csv = out / "sensitivity.csv"
-    sens_made_with = made_with(settings, DEFAULT_PARAMETERS)
-    if reusable(sens_csv, sens_made_with, _ALLOWED):
-        sens = pd.read_csv(sens_csv)
-    else:
-        # As run_sweep does: the old record goes first and the new one just after the table,
-        # so a record never describes another table than the one beside it.
-        made_with_path(sens_csv).unlink(missing_ok=True)
-        with make_evaluator("process", workers) as evaluator:
-            sens = constant_sensitivity(DEFAULT_PARAMETERS, settings, evaluator)
-        atomic_write(sens_csv, lambda p: sens.to_csv(p, index=False))
-        write_json(made_with_path(sens_csv), sens_made_with)
+    sens = _sensitivity(out / "sensitivity.csv", settings, workers)
     return write_variants_report(
         out, table, directions, mech, sens, base, budget, settings.duration,
         time.perf_counter() - start, version,
@@ -294,6 +317,29 @@ def _command(out: Path, names: list[str], budget: tuple[int, int], duration: flo
     return " ".join(parts)
 
 
+def _directions_by_variant(directions: pd.DataFrame, variants: pd.Index) -> pd.DataFrame:
+    """Each variant's direction of max |X| along each DV (a row each), and the paper's row."""
+    wide = directions.reset_index().pivot(index="variant", columns="index", values="direction")
+    wide = wide.reindex(index=variants, columns=list(DV_NAMES))
+    wide.loc["paper"] = directions.groupby(level=0)["paper"].first().reindex(DV_NAMES)
+    return wide
+
+
+def _flip_lines(wide: pd.DataFrame) -> list[str]:
+    """The report's section on the DVs whose direction changes between the variants."""
+    flips = []
+    for dv in DV_NAMES:
+        seen = set(wide[dv].dropna())
+        if len(seen) > 1:
+            flips.append(f"{dv} ({', '.join(sorted(seen))})")
+    return [
+        "## What depends on an open choice",
+        "",
+        f"Directions that change between variants: {', '.join(flips) or 'none'}.",
+        "",
+    ]
+
+
 def write_variants_report(
     out: Path,
     table: pd.DataFrame,
@@ -307,10 +353,7 @@ def write_variants_report(
     version: str,
 ) -> Path:
     """``REPORT.md``: the variants' directions, peaks, optimum bounds and mechanisms."""
-    wide = directions.reset_index().pivot(index="variant", columns="index", values="direction")
-    wide = wide.reindex(index=table.index, columns=list(DV_NAMES))
-    paper = directions.groupby(level=0)["paper"].first().reindex(DV_NAMES)
-    wide.loc["paper"] = paper
+    wide = _directions_by_variant(directions, table.index)
     paper_bounds = ", ".join(f"{k} {v}" for k, v in PAPER_BOUNDS.items())
     cols = ["changes", "standard_peak_mm", "standard_collides", "peak_speed_rpm", "agree"]
     cols += ["sweep_runs_beyond_clearance", "optimum_mm"]
@@ -349,17 +392,7 @@ def write_variants_report(
         "",
     ]
     lines += _mechanism_lines(table, directions, mech)
-    flips = []
-    for dv in DV_NAMES:
-        seen = set(wide.loc[table.index, dv].dropna())
-        if len(seen) > 1:
-            flips.append(f"{dv} ({', '.join(sorted(seen))})")
-    lines += [
-        "## What depends on an open choice",
-        "",
-        f"Directions that change between variants: {', '.join(flips) or 'none'}.",
-        "",
-    ]
+    lines += _flip_lines(wide.loc[table.index])
     lines += _sensitivity_lines(sens)
     path = out / "REPORT.md"
     atomic_write(path, "\n".join(lines))
