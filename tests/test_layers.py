@@ -85,3 +85,19 @@ def test_no_import_goes_up_a_layer_and_no_private_name_crosses_modules(path):
             assert target == ENGINE, f"{where}: the BO engine imports {imported}"
         private = name.startswith("_") and not name.startswith("__")
         assert not private, f"{where}: {module} imports the private {imported}.{name}"
+
+
+MAX_FUNCTION_LINES = 60
+"""The longest a function of the package may be, docstring included: past it, it does more
+than one job (``docs/architecture.md``)."""
+
+
+def test_no_function_is_longer_than_sixty_lines():
+    long = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                lines = node.end_lineno - node.lineno + 1
+                if lines > MAX_FUNCTION_LINES:
+                    long.append(f"{path.relative_to(PACKAGE.parent)}:{node.lineno} {node.name}")
+    assert not long, f"over {MAX_FUNCTION_LINES} lines: {long}"

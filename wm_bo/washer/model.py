@@ -424,6 +424,26 @@ def has_constraints(spec: mujoco.MjSpec) -> bool:
     )
 
 
+def _compiled(spec: mujoco.MjSpec) -> tuple[str, mujoco.MjModel, mujoco.MjData, np.ndarray]:
+    """The spec's MJCF text, its compiled model, data at the start pose and that state."""
+    if not has_constraints(spec):
+        # Nothing for the constraint stage to solve: skipping it leaves every step bit for bit
+        # the same, 3-6 % faster (experiments/bench_simulation.py; tests/washer/test_simulate.py).
+        spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
+    # Simulate the MJCF text itself, not the spec: ``to_xml`` prints numbers to about six
+    # significant digits, so compiling the text is what makes ``wm-bo export`` write exactly
+    # the model every evaluation runs. The rounding is ~1e-6 relative (a spring rest length
+    # moves < 1 um, a static force error of ~0.01 N against ~580 N of weight), far below what
+    # the convergence study resolves; the equilibrium test runs on this model.
+    mjcf = spec.to_xml()
+    model = mujoco.MjModel.from_xml_string(mjcf)
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    state = np.empty(mujoco.mj_stateSize(model, STATE_SPEC))
+    mujoco.mj_getState(model, data, state, STATE_SPEC)
+    return mjcf, model, data, state
+
+
 def build_model(
     design: Mapping[str, float],
     params: WasherParameters,
@@ -462,21 +482,7 @@ def build_model(
         add_drive(spec, params)
     add_sensors(spec, drum_speed=not lock_drum, spring_speed=params.spring_damping != 0.0)
 
-    if not has_constraints(spec):
-        # Nothing for the constraint stage to solve: skipping it leaves every step bit for bit
-        # the same, 3-6 % faster (experiments/bench_simulation.py; tests/washer/test_simulate.py).
-        spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
-    # Simulate the MJCF text itself, not the spec: ``to_xml`` prints numbers to about six
-    # significant digits, so compiling the text is what makes ``wm-bo export`` write exactly
-    # the model every evaluation runs. The rounding is ~1e-6 relative (a spring rest length
-    # moves < 1 um, a static force error of ~0.01 N against ~580 N of weight), far below what
-    # the convergence study resolves; the equilibrium test runs on this model.
-    mjcf = spec.to_xml()
-    model = mujoco.MjModel.from_xml_string(mjcf)
-    data = mujoco.MjData(model)
-    mujoco.mj_kinematics(model, data)
-    state = np.empty(mujoco.mj_stateSize(model, STATE_SPEC))
-    mujoco.mj_getState(model, data, state, STATE_SPEC)
+    mjcf, model, data, state = _compiled(spec)
     return WasherModel(
         model=model,
         mjcf=mjcf,
