@@ -347,6 +347,44 @@ def test_stopping_after_the_ramp_is_a_simulation_setting_recorded_only_when_on()
             config_from_dict(with_("simulation.hold_after_ramp_s", bad))
 
 
+def test_the_split_step_is_a_simulation_setting_recorded_only_when_on():
+    plain = config_from_dict(BASE)
+    assert not plain.simulation.settings().split_step
+    fields = plain.result_fields()["simulation"]
+    assert not {"split_step", "coarse_timestep_s", "coarse_until_s"} & set(fields)  # old runs
+    on = config_from_dict(with_("simulation.split_step", True))
+    assert on.simulation.settings().phases() == ((7500, 0.006), (18750, 0.004))
+    assert on.result_fields()["simulation"] == {"split_step": True}
+    table = {"split_step": True, "coarse_timestep_s": 0.005, "coarse_until_s": 30.0}
+    own = config_from_dict({**BASE, "simulation": table})
+    assert own.result_fields()["simulation"] == table
+    settings = own.simulation.settings()
+    assert (settings.coarse_timestep_s, settings.coarse_until_s) == (0.005, 30.0)
+    for bad, words in (
+        ({"coarse_timestep_s": 0.003}, "coarse_timestep_s=0.003 s is out of range; allowed"),
+        ({"coarse_timestep_s": -1.0}, "simulation.coarse_timestep_s = -1.0 is out of range"),
+        ({"coarse_until_s": 200.0}, "coarse_until_s=200.0 s is out of range; allowed"),
+        ({"coarse_until_s": "45"}, "simulation.coarse_until_s = '45' has the wrong type"),
+        ({"split_step": 1}, "simulation.split_step = 1 has the wrong type"),
+    ):
+        with pytest.raises(ConfigError, match=words):
+            config_from_dict({**BASE, "simulation": {"split_step": True, **bad}})
+
+
+def test_a_bad_split_step_in_a_run_config_is_exit_2_with_one_error_line(tmp_path, capsys):
+    from wm_bo.cli import main
+
+    smoke = (REPO / "configs" / "smoke.toml").read_text()
+    bad = tmp_path / "bad.toml"
+    bad.write_text(smoke.replace("duration = 20.0", "duration = 20.0\nsplit_step = true"))
+    # A 45 s coarse phase does not fit in a 20 s run.
+    assert main(["optimize", str(bad), "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), lines
+    assert "coarse_until_s=45.0 s is out of range; allowed" in lines[0]
+    assert not (tmp_path / "o").exists()
+
+
 @pytest.mark.parametrize(
     ("path", "value", "hint"),
     [

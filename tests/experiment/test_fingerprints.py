@@ -61,6 +61,10 @@ def test_the_simulation_defaults_are_schema_2s():
         "output_interval": 0.01,
         "stop_after_ramp": False,
         "hold_after_ramp_s": 0.5,
+        # Added in schema 2, off by default: a run made before it has the default's floats.
+        "split_step": False,
+        "coarse_timestep_s": 0.006,
+        "coarse_until_s": 45.0,
         "timestep": 0.004,
         "integrator": "rk4",
     }

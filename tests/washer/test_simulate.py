@@ -12,22 +12,25 @@ import mujoco
 import numpy as np
 import pandas as pd
 import pytest
+from mujoco import rollout
 
 from wm_bo.design_space import make_design
 from wm_bo.evaluators import ProcessEvaluator
 from wm_bo.washer.geometry import DAMPER_NAMES, SPRING_NAMES
-from wm_bo.washer.model import SolverSettings, build_model
+from wm_bo.washer.model import STATE_SPEC, SolverSettings, build_model
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS as P
 from wm_bo.washer.runtime import configure_mujoco
 from wm_bo.washer.simulate import (
     COLLISION_CHECK_S,
     SimulationSettings,
+    _run,
     control_sequence,
     element_forces,
     run_rollout,
     simulate,
     stage_timers,
 )
+from wm_bo.washer.spin import RPM_TO_RAD_S, speed_rpm
 
 # An undamped design spun to the top speed: it moves far enough in 3 s to trip a tightened
 # threshold, and with C = 0 a coarse explicit Euler step makes it blow up.
@@ -244,3 +247,132 @@ def test_a_run_stopped_after_the_ramp_is_the_full_runs_prefix_bit_for_bit():
     assert stop_settings.steps(1700.0, late) == full_settings.nstep
     with pytest.raises(ValueError, match="hold_after_ramp_s"):
         SimulationSettings(hold_after_ramp_s=0.0)
+
+
+def test_the_split_step_is_off_by_default_and_its_settings_change_nothing_while_off():
+    plain = SimulationSettings(duration=3.0)
+    assert not plain.split_step
+    assert plain.phases() == ((750, 0.004),) and plain.nstep == 750
+    # Coarse settings without split_step: the same run, float for float.
+    idle = dataclasses.replace(plain, coarse_timestep_s=0.008, coarse_until_s=1.0)
+    a, b = simulate(DESIGN, settings=plain), simulate(DESIGN, settings=idle)
+    assert a.objective_mm == b.objective_mm and a.metrics == b.metrics
+    pd.testing.assert_frame_equal(a.timeseries, b.timeseries, check_exact=True)
+    np.testing.assert_array_equal(plain.step_times(750), np.arange(750) * 0.004)
+
+
+def _rollout_sensors(design, solver, control, state=None):
+    """Sensor data of one rollout of ``control`` at ``solver``'s step, from ``state``."""
+    wm = build_model(design, P, solver)
+    data = mujoco.MjData(wm.model)
+    start = wm.initial_state if state is None else state
+    out = np.empty((1, len(control), wm.model.nsensordata))
+    rollout.rollout(
+        [wm.model], [data], start[None].copy(), control[None], nstep=len(control), sensordata=out
+    )
+    end = np.empty(mujoco.mj_stateSize(wm.model, STATE_SPEC))
+    mujoco.mj_getState(wm.model, data, end, STATE_SPEC)
+    return out[0], end
+
+
+def test_a_split_run_is_a_coarse_run_then_a_fine_one_from_its_state_bit_for_bit():
+    # 3 s of 6 ms steps (500: the switch is inside the second 2 s piece, which ends there),
+    # then 3 s of 4 ms steps from the state the coarse run ended in.
+    design = make_design({"W": 1700.0, "C": 1.5})
+    settings = SimulationSettings(
+        duration=6.0, split_step=True, coarse_until_s=3.0, output_interval=0.012
+    )
+    assert settings.phases() == ((500, 0.006), (750, 0.004)) and settings.nstep == 1250
+    times = settings.step_times(settings.nstep)
+    np.testing.assert_array_equal(times[:500], np.arange(500) * 0.006)
+    np.testing.assert_array_equal(times[500:], 500 * 0.006 + np.arange(750) * 0.004)
+    control = control_sequence(design, P, settings)
+    np.testing.assert_array_equal(control[:, 0], speed_rpm(times, 1700.0, P) * RPM_TO_RAD_S)
+    wm = build_model(design, P, settings.solver)
+    sensordata, disp, reason = _run(wm, control, settings)
+    assert reason == "" and wm.model.opt.timestep == 0.004  # the model's own step again
+    coarse, state = _rollout_sensors(design, SolverSettings(0.006), control[:500])
+    fine, _ = _rollout_sensors(design, SolverSettings(), control[500:], state)
+    np.testing.assert_array_equal(sensordata[:500], coarse)
+    np.testing.assert_array_equal(sensordata[500:], fine)
+    # The prefix is simulate()'s run at the coarse step over the same 3 s, too.
+    split = simulate(design, settings=settings)
+    alone = simulate(
+        design,
+        settings=SimulationSettings(
+            duration=3.0, solver=SolverSettings(0.006), output_interval=0.012
+        ),
+    )
+    n = len(alone.timeseries)
+    assert n == 250  # every second 6 ms step
+    pd.testing.assert_frame_equal(split.timeseries.iloc[:n], alone.timeseries, check_exact=True)
+    # Every time is its own step's: the samples 12 ms apart, then 12 ms (3 steps of 4 ms).
+    ts = split.timeseries["time_s"].to_numpy()
+    np.testing.assert_array_equal(ts, np.concatenate([times[:500:2], times[500::3]]))
+    np.testing.assert_allclose(np.diff(ts), 0.012, rtol=1e-9)
+
+
+def test_a_split_runs_metrics_read_each_step_at_its_own_time():
+    design = make_design({"W": 1700.0, "C": 1.5})
+    settings = SimulationSettings(duration=6.0, split_step=True, coarse_until_s=3.0)
+    result = simulate(design, settings=settings)
+    assert result.status == "ok"
+    wm = build_model(design, P, settings.solver)
+    _, disp, _ = _run(wm, control_sequence(design, P, settings), settings)
+    times = settings.step_times(settings.nstep)
+    x = np.abs(disp[:, 0])
+    assert result.objective_mm == x.max()
+    assert result.metrics["time_of_max_x_s"] == times[np.argmax(x)]
+    # Six windows of 1 s each (167 coarse steps in the first: not a sixth of the steps).
+    nearest = [0] + [int(np.argmin(np.abs(times - b))) for b in range(1, 6)] + [len(x)]
+    assert nearest[:3] == [0, 167, 333]
+    for k in range(6):
+        peak = x[nearest[k] : nearest[k + 1]].max()
+        assert result.metrics[f"max_abs_x_mm_window_{k}"] == peak
+    # The steady amplitude over the last 0.6 s, 150 steps of 4 ms.
+    tail = disp[times >= 5.4 - 1e-9, 0]
+    assert len(tail) == 150
+    assert result.metrics["steady_x_amplitude_mm"] == (tail.max() - tail.min()) / 2.0
+
+
+def test_a_split_run_stopped_after_the_ramp_or_at_a_collision_counts_its_own_steps():
+    params = dataclasses.replace(P, distribution_phase=False, ramp_end_s=3.0)
+    full = SimulationSettings(duration=6.0, split_step=True, coarse_until_s=2.0)
+    # 2.0 s is 333.3 steps of 6 ms: the switch at 333 (1.998 s); 3.5 s is 376 steps later.
+    assert full.phases() == ((333, 0.006), (1000, 0.004))
+    stop = dataclasses.replace(full, stop_after_ramp=True)
+    assert stop.steps(1700.0, params) == 333 + 376
+    early = dataclasses.replace(stop, hold_after_ramp_s=0.5, coarse_until_s=5.0)
+    assert early.steps(1700.0, params) == 584  # 3.5 s of 6 ms steps, all before the switch
+    design = make_design({"W": 1700.0, "C": 1.5})
+    a, b = simulate(design, params, full), simulate(design, params, stop)
+    assert len(control_sequence(design, params, stop)) == 709
+    assert math.isclose(stop.step_times(709)[-1], 1.998 + 375 * 0.004)  # the last before 3.5 s
+    n = len(b.timeseries)
+    pd.testing.assert_frame_equal(b.timeseries, a.timeseries.iloc[:n], check_exact=True)
+    # A collision's time is that of its step: a side gap the undamped design first passes
+    # after the switch, at a 4 ms step of the second phase.
+    wm = build_model(make_design(DESIGN), P, full.solver)
+    _, disp, _ = _run(wm, control_sequence(make_design(DESIGN), P, full), full)
+    x, times = np.abs(disp[:, 0]), full.step_times(full.nstep)
+    gap = float(x[times < 2.5].max())
+    first = int(np.argmax(x > gap))
+    assert times[first] > 2.5
+    hit = simulate(DESIGN, settings=dataclasses.replace(full, max_lateral_mm=gap))
+    assert hit.reason.endswith(f"at t = {times[first]:.2f} s"), hit.reason
+
+
+@pytest.mark.parametrize(
+    ("changes", "words"),
+    [
+        ({"coarse_timestep_s": 0.003}, "coarse_timestep_s=0.003 s is out of range"),
+        ({"coarse_timestep_s": 0.02}, "coarse_timestep_s=0.02 s is out of range"),
+        ({"coarse_until_s": 120.0}, "coarse_until_s=120.0 s is out of range"),
+        ({"coarse_until_s": 0.001}, "coarse_until_s=0.001 s is out of range"),
+        ({"output_interval": 0.005}, "output_interval must be at least coarse_timestep_s"),
+    ],
+)
+def test_a_split_that_is_not_coarse_then_fine_is_refused(changes, words):
+    with pytest.raises(ValueError, match=words):
+        SimulationSettings(split_step=True, **changes)
+    SimulationSettings(**changes)  # the same values with the split off: not read

@@ -42,6 +42,9 @@ allowed. Layout (every table and key optional unless marked)::
     max_displacement_mm = 50.0       # ... and the simulator's other scalar settings
     stop_after_ramp = false          # true: end each run hold_after_ramp_s = 0.5 s after the
                                      # profile reaches W (results/steady_stop/REPORT.md)
+    split_step = false               # true: integrate at coarse_timestep_s = 0.006 s until
+                                     # coarse_until_s = 45.0 s, then at timestep (moves the
+                                     # objective; results/split_step/REPORT.md)
 
     [model]                          # scalar fields of WasherParameters (damping_unit = ...)
 

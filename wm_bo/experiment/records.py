@@ -467,7 +467,8 @@ class SimulationSummary:
         objective_mm: Max |X| of the front-top sensor (mm); NaN when failed (``null``).
         wall_time_s: The simulation's wall time (s).
         settings: ``duration_s`` and ``timestep_s`` (s), ``integrator``, ``damping_unit``
-            and ``spin_profile`` (older files lack the last).
+            and ``spin_profile`` (older files lack the last); with a split step,
+            ``coarse_timestep_s`` and ``coarse_until_s`` (s) too.
         extra: Keys this version does not know, kept as read.
 
     """

@@ -71,6 +71,10 @@ def simulate_to_dir(
         "damping_unit": params.damping_unit,
         "spin_profile": params.spin_profile,
     }
+    if settings.split_step:
+        # Only when on, so that the summaries written before the setting still match a rerun.
+        run_settings["coarse_timestep_s"] = settings.coarse_timestep_s
+        run_settings["coarse_until_s"] = settings.coarse_until_s
     if not force and (out / SUMMARY).exists():
         _check_same(out, make_design(values), run_settings)
     result = simulate(values, params, settings)

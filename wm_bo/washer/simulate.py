@@ -62,8 +62,9 @@ class SimulationSettings:
         speed_tolerance: Largest allowed relative error of the drum speed against the profile
             at the end of the run (relative to at least :data:`SERVO_SPEED_FLOOR_RAD_S`);
             beyond it the servo lost the drum and the run fails.
-        output_interval: Sampling interval (s) of the returned time series; metrics always use
-            every step.
+        output_interval: Sampling interval (s) of the returned time series, rounded to a
+            whole number of steps (of each phase's own step with ``split_step``); metrics
+            always use every step.
         stop_after_ramp: End each run ``hold_after_ramp_s`` after its spin profile reaches W
             (when that is before ``duration``), instead of holding W to the end. Off by
             default: on the default model no peak |X| of 511 designs, under either spin
@@ -72,6 +73,21 @@ class SimulationSettings:
             which a stopped run leaves out (``results/steady_stop/REPORT.md``).
         hold_after_ramp_s: With ``stop_after_ramp``, the simulated time kept after the ramp's
             end (s).
+        split_step: Integrate at ``coarse_timestep_s`` until ``coarse_until_s``, then at the
+            solver's timestep to the end. Off by default: RK4 at 6 ms until 45 s and 4 ms after
+            costs 0.875x the steps and moves the objective (``results/split_step/REPORT.md``), and a
+            change that moves the objective comes with the regeneration of every committed
+            result it moves.
+        coarse_timestep_s: With ``split_step``, the step (s) of the run's first phase; more than
+            the solver's timestep.
+        coarse_until_s: With ``split_step``, when the step changes (s), rounded to the nearest
+            whole coarse step (45 s of 6 ms steps: 7 500, exactly 45 s); the run's piece of
+            :data:`COLLISION_CHECK_S` in which the switch falls ends there, and the next piece
+            starts at the fine step. Less than ``duration``.
+
+    With ``split_step`` a run's steps have two spacings: every time (the time series'
+    ``time_s``, the peak's time, a failure's time) is that of its own step, the X-peak windows
+    are equal spans of time, and the steady amplitude reads the last 10 % of the time.
 
     """
 
@@ -83,6 +99,9 @@ class SimulationSettings:
     output_interval: float = 0.01
     stop_after_ramp: bool = False
     hold_after_ramp_s: float = 0.5
+    split_step: bool = False
+    coarse_timestep_s: float = 0.006
+    coarse_until_s: float = 45.0
 
     def __post_init__(self) -> None:
         if not (0.0 < self.duration <= 3600.0):
@@ -94,16 +113,54 @@ class SimulationSettings:
                 f"hold_after_ramp_s={self.hold_after_ramp_s!r} s is out of range; allowed: a "
                 "number > 0"
             )
+        if self.split_step:
+            self._check_split()
         if self.nstep < 1:
             raise ValueError(
                 f"duration={self.duration!r} s is shorter than half a timestep "
                 f"({self.solver.timestep:g} s); allowed: at least one step"
             )
 
+    def _check_split(self) -> None:
+        """Refuse a split step that is not a coarse phase followed by a fine one."""
+        dt, coarse = self.solver.timestep, self.coarse_timestep_s
+        # The solver's own range: above 10 ms no step of this model was checked.
+        if not (math.isfinite(coarse) and dt < coarse <= 0.01):
+            raise ValueError(
+                f"coarse_timestep_s={coarse!r} s is out of range; allowed: more than the "
+                f"timestep ({dt:g} s), at most 0.01"
+            )
+        until = self.coarse_until_s
+        # At least one step in each phase, once the switch is rounded to a whole coarse step.
+        if not (math.isfinite(until) and min(n for n, _ in self.phases()) >= 1):
+            raise ValueError(
+                f"coarse_until_s={until!r} s is out of range; allowed: at least half a coarse "
+                f"step ({coarse / 2.0:g} s), less than the duration ({self.duration:g} s) by "
+                "at least a step"
+            )
+        if self.output_interval < coarse:
+            raise ValueError("output_interval must be at least coarse_timestep_s")
+
+    def phases(self) -> tuple[tuple[int, float], ...]:
+        """The constant-step phases of a run that holds W to ``duration``, in order.
+
+        Returns:
+            ``(steps, timestep in s)`` of each: the solver's step alone, or with
+            ``split_step`` the coarse phase (up to ``coarse_until_s``, rounded to a whole
+            coarse step) and the fine one (to ``duration``, rounded to a whole step).
+
+        """
+        dt = self.solver.timestep
+        if not self.split_step:
+            return ((int(round(self.duration / dt)), dt),)
+        coarse = int(round(self.coarse_until_s / self.coarse_timestep_s))
+        fine = int(round((self.duration - coarse * self.coarse_timestep_s) / dt))
+        return ((coarse, self.coarse_timestep_s), (fine, dt))
+
     @property
     def nstep(self) -> int:
         """Number of integration steps of a run that holds W to ``duration``."""
-        return int(round(self.duration / self.solver.timestep))
+        return sum(n for n, _ in self.phases())
 
     def steps(self, w_rpm: float, params: WasherParameters) -> int:
         """Number of integration steps of a run at target speed ``w_rpm`` (rpm).
@@ -114,7 +171,69 @@ class SimulationSettings:
         if not self.stop_after_ramp:
             return self.nstep
         end_s = ramp_end_time(w_rpm, params) + self.hold_after_ramp_s
-        return min(self.nstep, int(math.ceil(end_s / self.solver.timestep - 1e-9)))
+        start, t0 = 0, 0.0
+        for n, dt in self.phases():
+            # The steps of this phase that start before end_s (in the first phase end_s - 0.0
+            # is end_s: without a split, the expression it has always been).
+            k = int(math.ceil((end_s - t0) / dt - 1e-9))
+            if k <= n:
+                return start + max(k, 0)
+            start, t0 = start + n, t0 + n * dt
+        return self.nstep
+
+    def step_times(self, n: int) -> np.ndarray:
+        """Start time (s) of each of a run's first ``n`` steps, shape ``n``."""
+        return np.concatenate([p.times() for p in _layout(self, n)])
+
+
+@dataclass(frozen=True)
+class _Phase:
+    """Steps ``start`` to ``stop`` (exclusive) of a run, each ``dt`` (s) long, from ``t0`` (s)."""
+
+    start: int
+    stop: int
+    dt: float
+    t0: float
+
+    def time(self, k: int) -> float:
+        """Start time (s) of the run's step ``k`` (one of this phase's).
+
+        ``t0 + (k - start) dt``: in a run without a split (``t0 = 0.0``, ``start = 0``) the
+        floats ``k dt`` it has always had.
+        """
+        return self.t0 + (k - self.start) * self.dt
+
+    def times(self, k: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`time` of each of the run's steps ``k`` (default: every step of the phase)."""
+        k = np.arange(self.start, self.stop) if k is None else k
+        return self.t0 + (k - self.start) * self.dt
+
+    @property
+    def end(self) -> float:
+        """When its last step ends (s)."""
+        return self.t0 + (self.stop - self.start) * self.dt
+
+
+def _layout(settings: SimulationSettings, n: int) -> list[_Phase]:
+    """The phases of a run's first ``n`` steps: the last one cut at ``n``, none empty."""
+    phases, start, t0 = [], 0, 0.0
+    for steps, dt in settings.phases():
+        stop = min(n, start + steps)
+        if stop > start:
+            phases.append(_Phase(start, stop, dt, t0))
+        start, t0 = start + steps, t0 + steps * dt
+    return phases
+
+
+def _step_at(layout: list[_Phase], t: float) -> float:
+    """Where time ``t`` (s) falls in a run's steps, as a fractional step index."""
+    phase = next((p for p in layout if t < p.end), layout[-1])
+    return phase.start + (t - phase.t0) / phase.dt
+
+
+def _phase_of(layout: list[_Phase], k: int) -> _Phase:
+    """The phase that holds step ``k``."""
+    return next(p for p in layout if k < p.stop)
 
 
 @dataclass
@@ -157,8 +276,11 @@ class SimulationResult:
 def control_sequence(
     design: Mapping[str, float], params: WasherParameters, settings: SimulationSettings
 ) -> np.ndarray:
-    """Servo targets (rad/s) for every step, shape ``nstep x 1``: step k runs from t = k dt."""
-    t = np.arange(settings.steps(design["W"], params)) * settings.solver.timestep
+    """Servo targets (rad/s) for every step, shape ``nstep x 1``: step k runs from t = k dt.
+
+    (With ``split_step``, from its own start time, :meth:`SimulationSettings.step_times`.)
+    """
+    t = settings.step_times(settings.steps(design["W"], params))
     return (speed_rpm(t, design["W"], params) * RPM_TO_RAD_S)[:, None]
 
 
@@ -204,15 +326,16 @@ def run_rollout(
     return sensordata[0], data
 
 
-def _diverged(sensordata: np.ndarray, start: int, data: mujoco.MjData, dt: float) -> str:
+def _diverged(sensordata: np.ndarray, start: int, data: mujoco.MjData, phase: _Phase) -> str:
     """Why steps from ``start`` on diverged (a non-finite sensor, a MuJoCo warning), or ``""``.
 
-    ``mujoco.rollout`` ends a rollout at a step that warns and repeats its last values to the
-    end, so the warnings stand for the whole rest of the run.
+    The steps are of ``phase``. ``mujoco.rollout`` ends a rollout at a step that warns and
+    repeats its last values to the end, so the warnings stand for the whole rest of the run.
     """
     if not np.isfinite(sensordata).all():
         bad = ~np.isfinite(sensordata).all(axis=1)
-        return f"diverged: non-finite state at t = {(start + np.argmax(bad)) * dt:.3f} s"
+        t = phase.time(start + int(np.argmax(bad)))
+        return f"diverged: non-finite state at t = {t:.3f} s"
     counts = data.warning.number  # one array; iterating the warnings is 100x slower
     if counts.any():
         warned = [mujoco.mjtWarning(i).name for i in np.flatnonzero(counts)]
@@ -225,14 +348,20 @@ def _first(over: np.ndarray) -> int:
     return int(np.argmax(over)) if over.any() else len(over)
 
 
-def collision(disp_mm: np.ndarray, settings: SimulationSettings, start_s: float = 0.0) -> str:
+def collision(
+    disp_mm: np.ndarray,
+    settings: SimulationSettings,
+    start_s: float = 0.0,
+    dt: float | None = None,
+) -> str:
     """Why the tub struck the cabinet in part of a run, or ``""``.
 
     Args:
         disp_mm: The front-top sensor's displacement from its start, ``nstep x 3`` (mm), of
-            steps at ``start_s`` (s) and after, one solver step apart.
+            steps at ``start_s`` (s) and after, ``dt`` apart.
         settings: The clearances.
         start_s: Time (s) of the first step of ``disp_mm``.
+        dt: The steps' spacing (s); the solver's timestep if not given.
 
     Returns:
         The first clearance the sensor passes and when; at one step, the cabinet's top
@@ -241,7 +370,7 @@ def collision(disp_mm: np.ndarray, settings: SimulationSettings, start_s: float 
     """
     top = _first(np.abs(disp_mm).max(axis=1) > settings.max_displacement_mm)
     side = _first(np.abs(disp_mm[:, 0]) > settings.max_lateral_mm)
-    dt = settings.solver.timestep
+    dt = settings.solver.timestep if dt is None else dt
     if top < len(disp_mm) and top <= side:
         return (
             f"collision: sensor displacement exceeds the {settings.max_displacement_mm:g} mm "
@@ -276,25 +405,39 @@ def _run(
     the first that diverged, or with ``stop_at_collision`` the first that failed.
     ``reason`` is the first failure, the same whether or not the run stopped there (in a
     piece, a divergence before a collision).
+
+    Each phase of the run (:meth:`SimulationSettings.phases`) is rolled out at its own step,
+    set on ``wm.model`` for its pieces (the model's own step again when the run ends): a
+    piece ends where a phase does, and the next piece goes on from the full physics state at
+    the new step.
     """
-    n, dt = len(control), settings.solver.timestep
-    piece = max(1, int(round(COLLISION_CHECK_S / dt)))
+    n = len(control)
     reason = ""
     sensordata = np.empty((1, n, wm.model.nsensordata))
     disp_mm = np.empty((n, 3))
     pos = wm.sensor_slices["sensor_pos"]
     state = wm.initial_state[None].copy()
-    for k0 in range(0, n, piece):
-        k1 = min(n, k0 + piece)
-        if k0:
-            mujoco.mj_getState(wm.model, wm.data, state[0], STATE_SPEC)
-        _roll(wm, wm.data, state, control[k0:k1], sensordata[:, k0:k1])
-        chunk = sensordata[0, k0:k1]
-        disp_mm[k0:k1] = (chunk[:, pos] - wm.sensor_start) * 1000.0
-        diverged = _diverged(chunk, k0, wm.data, dt)
-        reason = reason or diverged or collision(disp_mm[k0:k1], settings, k0 * dt)
-        if diverged or (reason and stop_at_collision):
-            return sensordata[0, :k1], disp_mm[:k1], reason
+    built_dt = wm.model.opt.timestep
+    try:
+        for phase in _layout(settings, n):
+            wm.model.opt.timestep = phase.dt
+            piece = max(1, int(round(COLLISION_CHECK_S / phase.dt)))
+            for k0 in range(phase.start, phase.stop, piece):
+                k1 = min(phase.stop, k0 + piece)
+                if k0:
+                    mujoco.mj_getState(wm.model, wm.data, state[0], STATE_SPEC)
+                _roll(wm, wm.data, state, control[k0:k1], sensordata[:, k0:k1])
+                chunk = sensordata[0, k0:k1]
+                disp_mm[k0:k1] = (chunk[:, pos] - wm.sensor_start) * 1000.0
+                diverged = _diverged(chunk, k0, wm.data, phase)
+                start_s = phase.time(k0)
+                reason = (
+                    reason or diverged or collision(disp_mm[k0:k1], settings, start_s, phase.dt)
+                )
+                if diverged or (reason and stop_at_collision):
+                    return sensordata[0, :k1], disp_mm[:k1], reason
+    finally:
+        wm.model.opt.timestep = built_dt
     return sensordata[0], disp_mm, reason
 
 
@@ -364,8 +507,17 @@ def element_forces(wm: WasherModel, sensordata: np.ndarray) -> dict[str, np.ndar
 
 
 def _metrics(
-    wm: WasherModel, sensordata: np.ndarray, disp_mm: np.ndarray, stopped_after_ramp: bool = False
+    wm: WasherModel,
+    sensordata: np.ndarray,
+    disp_mm: np.ndarray,
+    stopped_after_ramp: bool = False,
+    layout: list[_Phase] | None = None,
 ) -> dict[str, float]:
+    """The metrics of a run that ended ok (:func:`simulate` lists them).
+
+    ``layout`` is the run's phases (:func:`_layout`); without it, every step is the model's.
+    """
+    layout = layout or [_Phase(0, len(disp_mm), wm.model.opt.timestep, 0.0)]
     springs, dampers = _force_arrays(wm, sensordata)
     peak = np.abs(disp_mm).max(axis=0)
     metrics = {"max_abs_x_mm": peak[0], "max_abs_y_mm": peak[1], "max_abs_z_mm": peak[2]}
@@ -391,14 +543,24 @@ def _metrics(
     # largest window peak is max_abs_x_mm exactly. A window with no step (a run of fewer than
     # K steps) has peak 0, the neutral value of a max of magnitudes.
     edges = np.linspace(0, len(x), X_PEAK_WINDOWS + 1).round().astype(int)
+    if len(layout) > 1:
+        # Steps of two lengths: the windows are equal spans of time, each edge at the step
+        # nearest to it (the rule above, where every step is as long).
+        span = np.linspace(0.0, layout[-1].end, X_PEAK_WINDOWS + 1)
+        edges = np.array([round(_step_at(layout, t)) for t in span[:-1]] + [len(x)])
     for k in range(X_PEAK_WINDOWS):
         window = abs_x[edges[k] : edges[k + 1]]
         metrics[f"max_abs_x_mm_window_{k}"] = float(window.max()) if window.size else 0.0
-    metrics["time_of_max_x_s"] = float(np.argmax(abs_x) * wm.model.opt.timestep)
+    peak = int(np.argmax(abs_x))
+    metrics["time_of_max_x_s"] = _phase_of(layout, peak).time(peak)
     if not stopped_after_ramp:
         # Quasi-steady amplitude: half the peak-to-peak X over the last 10 % of the run (a
-        # run stopped soon after the ramp has no steady phase to read it from).
-        tail = x[int(0.9 * len(x)) :]
+        # run stopped soon after the ramp has no steady phase to read it from); of its time,
+        # from the nearest step, where the steps are of two lengths.
+        tail_start = int(0.9 * len(x))
+        if len(layout) > 1:
+            tail_start = round(_step_at(layout, 0.9 * layout[-1].end))
+        tail = x[tail_start:]
         metrics["steady_x_amplitude_mm"] = float((tail.max() - tail.min()) / 2.0)
     metrics["total_mass_kg"] = float(sum(p.mass for p in wm.parts))
     metrics["front_damper_z_mm"] = wm.geometry.front_damper_z
@@ -478,15 +640,22 @@ def simulate(
         objective = float("nan")
     else:
         stopped = len(control) < settings.nstep
-        metrics = _metrics(wm, sensordata, disp_mm, stopped_after_ramp=stopped)
+        layout = _layout(settings, len(disp_mm))
+        metrics = _metrics(wm, sensordata, disp_mm, stopped_after_ramp=stopped, layout=layout)
         objective = metrics["max_abs_x_mm"]
     series = None
     if timeseries:
-        every = max(1, int(round(settings.output_interval / settings.solver.timestep)))
-        idx = np.arange(0, len(disp_mm), every)
+        # Each phase sampled at the whole number of its steps nearest to output_interval,
+        # from the phase's first step; each sample at its own step's time.
+        idx_parts, time_parts = [], []
+        for phase in _layout(settings, len(disp_mm)):
+            every = max(1, int(round(settings.output_interval / phase.dt)))
+            idx_parts.append(np.arange(phase.start, phase.stop, every))
+            time_parts.append(phase.times(idx_parts[-1]))
+        idx = np.concatenate(idx_parts)
         series = pd.DataFrame(
             {
-                "time_s": idx * settings.solver.timestep,
+                "time_s": np.concatenate(time_parts),
                 "speed_rpm": speed[idx] / RPM_TO_RAD_S,
                 "x_mm": disp_mm[idx, 0],
                 "y_mm": disp_mm[idx, 1],
