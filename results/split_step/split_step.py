@@ -12,8 +12,11 @@ CPU time, the two settings interleaved in one process on a subset of designs.
 
     .venv/bin/python results/split_step/split_step.py --out results/split_step [--n 300]
         [--n-variant 40] [--workers 2] [--timing-designs 20] [--timing-repeats 5]
+        [--refine-worst 5]
 
-Rows go to ``runs.csv`` as they finish; a rerun with the same ``--out`` resumes from them.
+Rows go to ``runs.csv`` as they finish; a rerun with the same ``--out`` resumes from them. The
+designs the split moves most are then run at half the fine step (``refine.csv``), to set the
+split's error beside the reference step's own.
 """
 
 from __future__ import annotations
@@ -194,6 +197,55 @@ def run_all(out: Path, todo: list[Job], workers: int) -> pd.DataFrame:
     return runs.reset_index(drop=True)
 
 
+def half_step(job: tuple[str, str, int, float, dict[str, float]]) -> dict[str, object]:
+    """The objective of one design at half the fine step (no split)."""
+    model, case, index, dt, design = job
+    result = simulate(design, params_of(model), settings_of(dt / 2.0, False), timeseries=False)
+    return {"model": model, "case": case, "index": index, "peak_half_mm": result.objective_mm}
+
+
+def refine(out: Path, runs: pd.DataFrame, worst: int, workers: int) -> pd.DataFrame:
+    """The designs the split moves most, against the reference's own step error.
+
+    For each model and case, the ``worst`` designs of the box with the largest relative error
+    are run once more at half the fine step; the split's error and the reference's own (both
+    against that) say whether the split's error is more than the step's. Resumes from
+    ``refine.csv``.
+    """
+    path = out / "refine.csv"
+    lhs = runs[runs["source"].str.startswith("lhs") & runs["rel_err_pct"].notna()]
+    top = lhs.sort_values("rel_err_pct", ascending=False).groupby(["model", "case"]).head(worst)
+    done = pd.read_csv(path) if path.exists() else pd.DataFrame(columns=["model", "case", "index"])
+    have = set(zip(done["model"], done["case"], done["index"], strict=True))
+    todo = [
+        (
+            r.model,
+            r.case,
+            int(r.index),
+            1e-3 * r.fine_step_ms,
+            {n: float(getattr(r, n)) for n in DV_NAMES},
+        )
+        for r in top.itertuples(index=False)
+        if (r.model, r.case, int(r.index)) not in have
+    ]
+    if todo:
+        with ProcessPoolExecutor(workers) as pool:
+            rows = list(pool.map(half_step, todo))
+        done = pd.concat([done, pd.DataFrame(rows)], ignore_index=True)
+        done.to_csv(path, index=False)
+    merged = top.merge(done, on=["model", "case", "index"])
+    merged["ref_err_vs_half_pct"] = (
+        100.0 * (merged["peak_ref_mm"] / merged["peak_half_mm"] - 1.0).abs()
+    )
+    merged["split_err_vs_half_pct"] = (
+        100.0 * (merged["peak_split_mm"] / merged["peak_half_mm"] - 1.0).abs()
+    )
+    rank = {name: k for k, name in enumerate(VARIANTS)}
+    merged["rank"] = merged["model"].map(rank)
+    merged = merged.sort_values(["rank", "case", "rel_err_pct"], ascending=[True, True, False])
+    return merged.drop(columns="rank")
+
+
 def timing(runs: pd.DataFrame, n_designs: int, repeats: int) -> pd.DataFrame:
     """CPU time of both settings on default-model designs that run ok, interleaved here."""
     ok = runs[
@@ -284,11 +336,13 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--timing-designs", type=int, default=20)
     parser.add_argument("--timing-repeats", type=int, default=5)
+    parser.add_argument("--refine-worst", type=int, default=5)
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     runs = run_all(args.out, list(jobs(args.n, args.n_variant)), args.workers)
     table = summarise(runs)
+    refined = refine(args.out, runs, args.refine_worst, args.workers)
     cost = timing(runs, args.timing_designs, args.timing_repeats)
     cost.to_csv(args.out / "timing.csv", index=False)
     ok = runs[(runs["status_ref"] == "ok") & (runs["status_split"] == "ok")]
@@ -305,7 +359,8 @@ def main() -> None:
         lines = [
             "$ .venv/bin/python results/split_step/split_step.py --out results/split_step "
             f"--n {args.n} --n-variant {args.n_variant} --workers {args.workers} "
-            f"--timing-designs {args.timing_designs} --timing-repeats {args.timing_repeats}",
+            f"--timing-designs {args.timing_designs} --timing-repeats {args.timing_repeats} "
+            f"--refine-worst {args.refine_worst}",
             f"(at {_commit()}; this invocation {time.perf_counter() - started:.0f} s)",
             "",
             f"split: RK4 at {COARSE_FACTOR:g}x the step until {SWITCH_S:g} s, then the step; "
@@ -323,6 +378,21 @@ def main() -> None:
             changed[KEY + ["reason_ref", "reason_split"]].to_string(index=False)
             if len(changed)
             else "  none",
+            "",
+            f"the {args.refine_worst} designs per model and case that the split moves most, "
+            "against half the fine step (no split): the reference's own error beside the "
+            "split's (%):",
+            refined[
+                [
+                    "model",
+                    "case",
+                    "index",
+                    "time_of_peak_ref_s",
+                    "rel_err_pct",
+                    "ref_err_vs_half_pct",
+                    "split_err_vs_half_pct",
+                ]
+            ].to_string(index=False, float_format=lambda v: f"{v:.4g}"),
             "",
             "best-known designs (default model, 6/4 ms against 4 ms):",
             best[
