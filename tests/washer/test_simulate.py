@@ -5,6 +5,7 @@ returned time series or from the rollout's own sensor data, never read back from
 """
 
 import dataclasses
+import json
 import math
 import time
 
@@ -376,3 +377,19 @@ def test_a_split_that_is_not_coarse_then_fine_is_refused(changes, words):
     with pytest.raises(ValueError, match=words):
         SimulationSettings(split_step=True, **changes)
     SimulationSettings(**changes)  # the same values with the split off: not read
+
+
+def test_a_split_simulation_summary_names_its_steps_and_a_plain_rerun_is_refused(tmp_path):
+    from wm_bo.experiment.single import simulate_to_dir
+    from wm_bo.experiment.store import RunMismatchError
+
+    split = SimulationSettings(duration=1.0, split_step=True, coarse_until_s=0.5)
+    simulate_to_dir(None, tmp_path, settings=split)
+    stored = json.loads((tmp_path / "summary.json").read_text())["settings"]
+    assert (stored["coarse_timestep_s"], stored["coarse_until_s"]) == (0.006, 0.5)
+    simulate_to_dir(None, tmp_path, settings=split)  # a rerun
+    with pytest.raises(RunMismatchError, match="coarse_timestep_s"):
+        simulate_to_dir(None, tmp_path, settings=SimulationSettings(duration=1.0))
+    plain = tmp_path / "plain"
+    simulate_to_dir(None, plain, settings=SimulationSettings(duration=1.0))
+    assert "coarse_timestep_s" not in json.loads((plain / "summary.json").read_text())["settings"]

@@ -105,6 +105,12 @@ def _check_same(out: Path, design: Mapping[str, float], settings: Mapping[str, A
         for key, value in settings.items()
         if stored.settings.get(key) != value
     ]
+    # A key that only some runs write (the split step's) is a difference when it is gone too.
+    changed += [
+        f"{key} = {value!r} there, not set here"
+        for key, value in stored.settings.items()
+        if key not in settings
+    ]
     if changed:
         raise RunMismatchError(
             f"--out {out} holds another simulation ({'; '.join(changed[:3])}); {allowed}"
