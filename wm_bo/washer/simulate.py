@@ -75,9 +75,10 @@ class SimulationSettings:
             end (s).
         split_step: Integrate at ``coarse_timestep_s`` until ``coarse_until_s``, then at the
             solver's timestep to the end. Off by default: RK4 at 6 ms until 45 s and 4 ms after
-            costs 0.875x the steps and moves the objective (``results/split_step/REPORT.md``), and a
-            change that moves the objective comes with the regeneration of every committed
-            result it moves.
+            costs 0.88x and moves the default model's objective by up to 0.091 % over the
+            design box (0.15-0.91 % on the variants that run at steps of their own, scaled to
+            them; ``results/split_step/REPORT.md``), and a change that moves the objective
+            comes with the regeneration of every committed result it moves.
         coarse_timestep_s: With ``split_step``, the step (s) of the run's first phase; more than
             the solver's timestep.
         coarse_until_s: With ``split_step``, when the step changes (s), rounded to the nearest
