@@ -589,6 +589,29 @@ def stage_timers(duration: float = 0.04) -> tuple[float, int]:
     return float(sum(t.duration for t in timers)), int(sum(t.number for t in timers))
 
 
+def _series(settings: SimulationSettings, speed: np.ndarray, disp_mm: np.ndarray) -> pd.DataFrame:
+    """The run's sampled time series: ``time_s, speed_rpm, x_mm, y_mm, z_mm``.
+
+    Each phase is sampled at the whole number of its steps nearest to ``output_interval``,
+    from the phase's first step; each sample at its own step's time.
+    """
+    idx_parts, time_parts = [], []
+    for phase in _layout(settings, len(disp_mm)):
+        every = max(1, int(round(settings.output_interval / phase.dt)))
+        idx_parts.append(np.arange(phase.start, phase.stop, every))
+        time_parts.append(phase.times(idx_parts[-1]))
+    idx = np.concatenate(idx_parts)
+    return pd.DataFrame(
+        {
+            "time_s": np.concatenate(time_parts),
+            "speed_rpm": speed[idx] / RPM_TO_RAD_S,
+            "x_mm": disp_mm[idx, 0],
+            "y_mm": disp_mm[idx, 1],
+            "z_mm": disp_mm[idx, 2],
+        }
+    )
+
+
 def simulate(
     design: Mapping[str, float] | None = None,
     params: WasherParameters = DEFAULT_PARAMETERS,
@@ -606,10 +629,8 @@ def simulate(
         settings: Duration, integrator, failure thresholds.
         timeseries: Return the sampled time series as well.
         stop_at_collision: End the run at the first :data:`COLLISION_CHECK_S` piece in which
-            the tub struck the cabinet, instead of simulating a failed run to its end (a run
-            that diverges ends where it diverged either way). The result is the same either
-            way (the reason names the first failure and when), but for the time series'
-            length; it changes no setting a result depends on.
+            the tub struck the cabinet (a diverged run ends there either way); the result is
+            the same without it (the reason names the first failure), but the series' length.
 
     Returns:
         The result; ``metrics`` holds ``max_abs_x_mm``, ``max_abs_y_mm``, ``max_abs_z_mm``
@@ -636,39 +657,18 @@ def simulate(
     sensordata, disp_mm, reason = _run(wm, control, settings, stop_at_collision)
     speed = sensordata[:, wm.sensor_slices["drum_speed"]][:, 0]
     reason = reason or _servo(speed, control[:, 0], settings)
-    if reason:
-        metrics: dict[str, float] = {}
-        objective = float("nan")
-    else:
+    metrics: dict[str, float] = {}
+    if not reason:
         stopped = len(control) < settings.nstep
         layout = _layout(settings, len(disp_mm))
         metrics = _metrics(wm, sensordata, disp_mm, stopped_after_ramp=stopped, layout=layout)
-        objective = metrics["max_abs_x_mm"]
-    series = None
-    if timeseries:
-        # Each phase sampled at the whole number of its steps nearest to output_interval,
-        # from the phase's first step; each sample at its own step's time.
-        idx_parts, time_parts = [], []
-        for phase in _layout(settings, len(disp_mm)):
-            every = max(1, int(round(settings.output_interval / phase.dt)))
-            idx_parts.append(np.arange(phase.start, phase.stop, every))
-            time_parts.append(phase.times(idx_parts[-1]))
-        idx = np.concatenate(idx_parts)
-        series = pd.DataFrame(
-            {
-                "time_s": np.concatenate(time_parts),
-                "speed_rpm": speed[idx] / RPM_TO_RAD_S,
-                "x_mm": disp_mm[idx, 0],
-                "y_mm": disp_mm[idx, 1],
-                "z_mm": disp_mm[idx, 2],
-            }
-        )
+    series = _series(settings, speed, disp_mm) if timeseries else None
     return SimulationResult(
         status="failed" if reason else "ok",
         reason=reason,
         design=full,
         metrics=metrics,
-        objective_mm=objective,
+        objective_mm=metrics.get("max_abs_x_mm", math.nan),
         timeseries=series,
         wall_time_s=time.perf_counter() - start,
     )
