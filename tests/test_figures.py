@@ -110,3 +110,40 @@ def test_dv_traces_show_no_best_design_before_a_success_and_the_damping_unit(dra
     assert c_axis.get_ylabel() == "C (kgf.s/mm; Table 1: kgf.s/mm)"
     figures.plot_dv_traces(h, space, tmp_path / "e.png")
     assert drawn[1].axes[1].get_ylabel() == "C (N.s/mm; Table 1: kgf.s/mm)"
+
+
+def texts(fig):
+    """Every text of a figure: its titles, its axes' titles and labels, its free texts."""
+    out = [t.get_text() for t in fig.texts]
+    if fig._suptitle is not None:
+        out.append(fig._suptitle.get_text())
+    for ax in fig.axes:
+        out += [ax.get_title(), ax.get_xlabel(), ax.get_ylabel()]
+    return out
+
+
+def test_response_prints_the_summarys_maxima_the_spin_speed_and_the_design(drawn, tmp_path):
+    from wm_bo.experiment.records import SimulationSummary
+    from wm_bo.experiment.run_figures import figures_for_dir
+    from wm_bo.experiment.single import simulate_to_dir
+    from wm_bo.washer.simulate import SimulationSettings
+
+    simulate_to_dir({"K": 0.8, "C": 1.0}, tmp_path, settings=SimulationSettings(duration=3.0))
+    summary = SimulationSummary.from_json(tmp_path / "summary.json")
+    series = pd.read_csv(tmp_path / "timeseries.csv")
+    # The series keeps every other step: its own peak is not the objective's.
+    assert np.abs(series["x_mm"]).max() != summary.objective_mm
+    figures_for_dir(tmp_path)
+    (fig,) = drawn
+    text = texts(fig)
+    objective = f"{summary.objective_mm:.4f} mm"
+    assert f"Response: max |X| = {objective}" in text
+    assert any(t.endswith(f"max |X| = {objective}") for t in (ax.get_title() for ax in fig.axes))
+    for c in "yz":
+        peak = f"max |{c.upper()}| = {summary.metrics[f'max_abs_{c}_mm']:.4f} mm"
+        assert any(peak in t for t in text), (peak, text)
+    assert not any(t.startswith("ok") for t in text)
+    speed = fig.axes[0]
+    assert speed.get_ylabel() == "drum speed (rpm)"
+    np.testing.assert_array_equal(speed.get_lines()[0].get_ydata(), series["speed_rpm"])
+    assert any("K = 0.8 kgf/mm" in t and "C = 1 " in t for t in text), text

@@ -7,7 +7,7 @@ display), so they work on headless machines and in worker processes.
 Paper          Function
 =============  ===========================================================================
 Fig 3          :func:`plot_spin_profile`: the drum speed over a run
-Fig 8          :func:`plot_response`: the standard design's X/Y/Z sensor displacement
+Fig 8          :func:`plot_response`: drum speed and the sensor's X/Y/Z displacement
 Fig 9          :func:`plot_sweep`: the one-at-a-time parametric analysis
 Figs 10, 14    :func:`plot_convergence`: best so far against the infill iteration
 Figs 11, 15    :func:`plot_standard_vs_optimum`: X response, standard against optimum
@@ -32,7 +32,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
-from wm_bo.design_space import DV_BY_NAME, DesignSpace
+from wm_bo.design_space import DV_BY_NAME, DesignSpace, design_text
 from wm_bo.files import atomic_write
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
 from wm_bo.washer.simulate import SimulationSettings
@@ -90,20 +90,68 @@ def plot_spin_profile(
     return save_figure(fig, path)
 
 
-def plot_response(timeseries: pd.DataFrame, path: str | Path, title: str = "") -> Path:
-    """Fig 8: the front-top sensor's X, Y and Z displacement (mm) against time (s)."""
-    fig = Figure(figsize=(7.0, 7.5))
-    axes = fig.subplots(3, 1, sharex=True)
-    for i, (ax, c) in enumerate(zip(axes, "xyz", strict=True)):
-        ax.plot(timeseries["time_s"], timeseries[f"{c}_mm"], lw=0.6)
-        peak = np.abs(timeseries[f"{c}_mm"]).max()
+def plot_response(
+    timeseries: pd.DataFrame,
+    path: str | Path,
+    title: str = "",
+    *,
+    peaks_mm: Mapping[str, float] | None = None,
+    design: Mapping[str, float] | None = None,
+    time_of_max_x_s: float | None = None,
+) -> Path:
+    """Fig 8: the drum speed (rpm) and the front-top sensor's X, Y, Z displacement (mm).
+
+    Args:
+        timeseries: ``time_s``, ``speed_rpm`` (drawn when present) and ``x_mm``, ``y_mm``,
+            ``z_mm``.
+        path: The PNG to write.
+        title: The figure's title.
+        peaks_mm: ``"x"``, ``"y"``, ``"z"`` to the simulation's max |d| (mm), which the
+            panels print. They come from the summary: the objective takes its peak over every
+            solver step, the time series keeps every other one, so a peak read off the
+            series is a little low and would contradict the summary. A panel without one
+            prints the series' own, marked "(sampled)".
+        design: The simulated design, printed under the title (two runs' figures differ in
+            it); None: not printed.
+        time_of_max_x_s: Where the X peak is (s), marked on the X panel; None: not marked.
+
+    """
+    has_speed = "speed_rpm" in timeseries
+    fig = Figure(figsize=(7.0, 9.5 if has_speed else 7.5))
+    axes = fig.subplots(3 + has_speed, 1, sharex=True)
+    t = timeseries["time_s"]
+    if has_speed:
+        axes[0].plot(t, timeseries["speed_rpm"], lw=0.8, color="0.3")
+        axes[0].set(ylabel="drum speed (rpm)")
+        axes[0].set_title(f"{_panel_label(0)} drum speed", fontsize=9)
+        axes[0].grid(alpha=0.3)
+    for i, (ax, c) in enumerate(zip(axes[has_speed:], "xyz", strict=True), start=has_speed):
+        ax.plot(t, timeseries[f"{c}_mm"], lw=0.6)
+        given = (peaks_mm or {}).get(c)
+        peak = given if given is not None else float(np.abs(timeseries[f"{c}_mm"]).max())
+        shown = f"{peak:.4f} mm" if np.isfinite(peak) else "n/a"
         ax.set(ylabel=f"{c.upper()} displacement (mm)")
         ax.set_title(
-            f"{_panel_label(i)} front sensor {c.upper()}: max |d| = {peak:.3f} mm", fontsize=9
+            f"{_panel_label(i)} front sensor {c.upper()}: max |{c.upper()}| = {shown}"
+            + (" (sampled)" if given is None else ""),
+            fontsize=9,
         )
+        if c == "x" and time_of_max_x_s is not None and np.isfinite(time_of_max_x_s):
+            ax.axvline(time_of_max_x_s, color=STANDARD_COLOR, ls=":", lw=0.8, label="peak")
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("time (s)")
+    if design:
+        # Under the title, above the first panel's title.
+        fig.subplots_adjust(top=0.9)
+        fig.text(0.5, 0.955, design_lines(design), ha="center", va="top", fontsize=7.5)
     return save_figure(fig, path, title)
+
+
+def design_lines(design: Mapping[str, float], per_line: int = 5) -> str:
+    """A design as a few short lines, each DV with its Table 1 unit (a figure's subtitle)."""
+    items = list(design.items())
+    chunks = [dict(items[i : i + per_line]) for i in range(0, len(items), per_line)]
+    return "\n".join(design_text(chunk) for chunk in chunks)
 
 
 def plot_sweep(sweep: pd.DataFrame, path: str | Path) -> Path:

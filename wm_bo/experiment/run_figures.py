@@ -6,7 +6,6 @@ a folder without loading it.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import pandas as pd
@@ -77,18 +76,37 @@ def figures_for_dir(run_dir: str | Path) -> list[Path]:
             *write_table(trend_directions(sweep), run_dir / "trends", "dv"),
         ]
     if (run_dir / TIMESERIES).exists():
-        title = ""
-        if (run_dir / SUMMARY).exists():
-            result = SimulationSummary.from_json(run_dir / SUMMARY)
-            peak = result.objective_mm
-            title = f"{result.status}: max |X| = " + (
-                f"{peak:.4f} mm" if math.isfinite(peak) else "n/a"
-            )
         series = pd.read_csv(run_dir / TIMESERIES)
-        return [plot_response(series, run_dir / RESPONSE_PLOT, title)]
+        if not (run_dir / SUMMARY).exists():
+            return [plot_response(series, run_dir / RESPONSE_PLOT, "Response")]
+        return [response_figure(SimulationSummary.from_json(run_dir / SUMMARY), series, run_dir)]
     raise FileNotFoundError(
         f"{run_dir}: no {HISTORY}, {SWEEP_CSV} or {TIMESERIES}; allowed: a folder written by "
         "wm-bo optimize, sweep or simulate"
+    )
+
+
+def response_figure(result: SimulationSummary, series: pd.DataFrame, run_dir: Path) -> Path:
+    """Draw ``response.png`` of a simulate folder, its numbers those of its ``summary.json``.
+
+    The title's max |X| is the objective, the panels' maxima the summary's metrics (the time
+    series keeps every other step, so its own maxima are a little lower); the design is
+    printed under the title.
+    """
+    metrics = result.metrics
+    peaks = {c: metrics[f"max_abs_{c}_mm"] for c in "yz" if f"max_abs_{c}_mm" in metrics}
+    peaks["x"] = result.objective_mm
+    if result.status == "ok":
+        title = f"Response: max |X| = {result.objective_mm:.4f} mm"
+    else:
+        title = f"Simulation failed: {result.reason}" if result.reason else "Simulation failed"
+    return plot_response(
+        series,
+        run_dir / RESPONSE_PLOT,
+        title,
+        peaks_mm=peaks,
+        design=result.design,
+        time_of_max_x_s=metrics.get("time_of_max_x_s"),
     )
 
 
