@@ -58,7 +58,7 @@ def test_a_baseline_without_a_standard_row_shows_every_sample(drawn, tmp_path):
     np.testing.assert_array_equal(got["sample"].get_xdata(), [1, 2, 3, 4, 5])
     (marker,) = [k for k in got if k.startswith("2.0000 mm")]
     assert marker == "2.0000 mm at iteration 4"
-    assert drawn[0].axes[0].get_xlabel() == "iteration"
+    assert drawn[0].axes[0].get_xlabel() == "evaluation"
 
 
 def test_the_marker_names_an_initial_point_and_an_exact_iteration(drawn, tmp_path):
@@ -69,8 +69,29 @@ def test_the_marker_names_an_initial_point_and_an_exact_iteration(drawn, tmp_pat
     figures.plot_convergence({"a": found_in_lhs, "b": near_tie}, tmp_path / "c.png")
     labels = [[ln.get_label() for ln in ax.get_lines()] for ax in drawn[0].axes]
     assert "2.0000 mm at initial point (evaluation 2)" in labels[0]
-    assert "2.8896 mm at iteration 2" in labels[1]
-    assert drawn[0].axes[0].get_xlabel() == "iteration (0 = standard)"
+    assert "2.8896 mm at iteration 2 (evaluation 4)" in labels[1]
+    assert drawn[0].axes[0].get_xlabel() == "evaluation (0 = standard)"
+
+
+def test_the_best_so_far_falls_at_the_lhs_point_that_was_lower_in_a_shaded_lhs_span(
+    drawn, tmp_path
+):
+    # The standard at 6, an LHS point at 2 (evaluation 2), infills above it.
+    h = history(
+        ["standard", "initial", "initial", "initial", "infill", "infill"], [6, 5, 2, 4, 3, 2.5]
+    )
+    figures.plot_convergence({"run": h}, tmp_path / "c.png")
+    got = lines(drawn[0])
+    step = got["best so far"]
+    np.testing.assert_array_equal(step.get_xdata(), [0, 1, 2, 3, 4, 5])
+    np.testing.assert_array_equal(step.get_ydata(), [6, 5, 2, 2, 2, 2])
+    np.testing.assert_array_equal(got["sample"].get_xdata(), [1, 2, 3, 4, 5])
+    marker = got["2.0000 mm at initial point (evaluation 2)"]
+    assert (marker.get_xdata()[0], marker.get_ydata()[0]) == (2, 2.0)
+    (span,) = [p for p in drawn[0].axes[0].patches if p.get_label() == "initial design"]
+    assert (span.get_x(), span.get_x() + span.get_width()) == (0.5, 3.5)  # evaluations 1-3
+    legend = [t.get_text() for t in drawn[0].axes[0].get_legend().get_texts()]
+    assert "initial design" in legend
 
 
 def test_a_run_with_no_success_and_an_initial_design_alone_are_drawn(drawn, tmp_path):

@@ -9,7 +9,7 @@ Paper          Function
 Fig 3          :func:`plot_spin_profile`: the drum speed over a run
 Fig 8          :func:`plot_response`: drum speed and the sensor's X/Y/Z displacement
 Fig 9          :func:`plot_sweep`: the one-at-a-time parametric analysis
-Figs 10, 14    :func:`plot_convergence`: best so far against the infill iteration
+Figs 10, 14    :func:`plot_convergence`: best so far against the evaluation, LHS too
 Figs 11, 15    :func:`plot_standard_vs_optimum`: X response, standard against optimum
 Figs 12, 13,   :func:`plot_dv_traces`: each DV against the iteration (0 = standard)
 16, 17
@@ -17,7 +17,9 @@ Tables 2, 3    :func:`optimum_table`, :func:`write_table`
 =============  ===========================================================================
 
 Iterations follow the paper: 0 is the standard design and ``k >= 1`` the k-th infill
-(``history.csv``'s ``infill_iteration``); the best so far at ``k`` includes the LHS points.
+(``history.csv``'s ``infill_iteration``); the best so far at ``k`` includes the LHS points. The
+convergence plot is drawn against the evaluation (``history.csv``'s ``iteration``), so that
+the LHS points are on it too.
 """
 
 from __future__ import annotations
@@ -170,31 +172,8 @@ def plot_sweep(sweep: pd.DataFrame, path: str | Path) -> Path:
     return save_figure(fig, path)
 
 
-def paper_iterations(history: pd.DataFrame) -> pd.DataFrame:
-    """Per paper iteration (0 = standard, k = k-th infill): the best so far and the sample.
-
-    A run with no standard row (a study's baselines) starts at iteration 1; a run with no
-    infill row (an initial design alone, or a run stopped before its infills) is given by
-    evaluation, every row.
-
-    Returns:
-        Columns ``iteration`` (the paper iteration, or the evaluation number for an initial
-        design alone), ``phase``, ``best_so_far_mm`` (at iteration k, over the standard, the
-        LHS and infills 1..k) and ``objective_mm`` (of the point evaluated at that
-        iteration).
-
-    """
-    cols = ["infill_iteration", "phase", "best_so_far_mm", "objective_mm"]
-    if not (history["phase"] == "infill").any():
-        out = history[["iteration", "phase", "best_so_far_mm", "objective_mm"]]
-        return out.reset_index(drop=True)
-    standard = history[history["phase"] == "standard"].iloc[:1]
-    rows = pd.concat([standard, history[history["phase"] == "infill"]])[cols]
-    return rows.rename(columns={"infill_iteration": "iteration"}).reset_index(drop=True)
-
-
 def _iteration_axis(history: pd.DataFrame) -> str:
-    """The x label of a plot against :func:`paper_iterations`."""
+    """The x label of a plot against the paper iteration (or, without infills, evaluation)."""
     phases = set(history["phase"])
     if "infill" not in phases:
         return "evaluation (0 = standard)" if "standard" in phases else "evaluation"
@@ -210,50 +189,64 @@ def best_row(history: pd.DataFrame) -> int | None:
 
 
 def _found_text(history: pd.DataFrame, row: int) -> str:
-    """Where the best row lies, in the paper's numbering."""
+    """Where the best row lies, in the paper's numbering (and its evaluation, if another)."""
     found = history.iloc[row]
+    evaluation = int(found["iteration"])
     if found["phase"] == "infill":
-        return f"iteration {int(found['infill_iteration'])}"
+        k = int(found["infill_iteration"])
+        return f"iteration {k}" + (f" (evaluation {evaluation})" if k != evaluation else "")
     if found["phase"] == "standard":
         return "iteration 0 (standard)"
-    return f"{found['phase']} point (evaluation {int(found['iteration'])})"
+    return f"{found['phase']} point (evaluation {evaluation})"
+
+
+def _evaluation_axis(history: pd.DataFrame) -> str:
+    """The x label of a plot against every evaluation (``history.csv``'s ``iteration``)."""
+    return "evaluation (0 = standard)" if (history["phase"] == "standard").any() else "evaluation"
 
 
 def plot_convergence(runs: Mapping[str, pd.DataFrame], path: str | Path, title: str = "") -> Path:
-    """Figs 10, 14: one panel per run, best so far (mm) against the paper iteration.
+    """Figs 10, 14: one panel per run, best so far (mm) against the evaluation.
 
-    The marker sits where the best so far first reaches the run's best and its label says
-    where that point was evaluated (an infill iteration, or a point of the initial design).
-    A run with no successful evaluation has no best-so-far line and says so.
+    Every evaluation is drawn, the initial design's (the LHS of an ``optimize`` run) in a
+    shaded span: against the infill iteration alone, as the paper plots it, the best so far
+    would stay at the standard design's value up to the first infill though an LHS point was
+    lower. The marker sits at the evaluation that found the run's best and its label says
+    where that lies in the paper's numbering (an infill iteration, or a point of the initial
+    design). A run with no successful evaluation has no best-so-far line and says so.
     """
     fig = Figure(figsize=(5.0 * len(runs), 3.8))
     axes = np.atleast_1d(fig.subplots(1, len(runs), squeeze=False)[0])
     for i, (ax, (label, history)) in enumerate(zip(axes, runs.items(), strict=True)):
-        it = paper_iterations(history)
-        sample = it[it["phase"] != "standard"]
-        ax.plot(sample["iteration"], sample["objective_mm"], ".", color="0.6", label="sample")
+        evaluation = history["iteration"].to_numpy()
+        phase = history["phase"].to_numpy()
+        initial = evaluation[phase == "initial"]
+        if len(initial):
+            ax.axvspan(
+                initial.min() - 0.5, initial.max() + 0.5, color="0.92", label="initial design"
+            )
+        sample = phase != "standard"
+        y = history["objective_mm"].to_numpy(float)
+        ax.plot(evaluation[sample], y[sample], ".", color="0.6", label="sample")
         row = best_row(history)
         if row is None:
             ax.text(0.5, 0.5, "no successful evaluation", transform=ax.transAxes, ha="center")
         else:
             ax.step(
-                it["iteration"],
-                it["best_so_far_mm"],
+                evaluation,
+                history["best_so_far_mm"],
                 where="post",
                 color=OPTIMUM_COLOR,
                 label="best so far",
             )
-            best = float(history["objective_mm"].iloc[row])
-            reached = it["best_so_far_mm"].to_numpy(float) <= best
-            first = it["iteration"].iloc[int(np.argmax(reached))] if reached.any() else 0
             ax.plot(
-                [first],
-                [best],
+                [evaluation[row]],
+                [y[row]],
                 "o",
                 color=STANDARD_COLOR,
-                label=f"{best:.4f} mm at {_found_text(history, row)}",
+                label=f"{y[row]:.4f} mm at {_found_text(history, row)}",
             )
-        ax.set(xlabel=_iteration_axis(history), ylabel="max |X| (mm)")
+        ax.set(xlabel=_evaluation_axis(history), ylabel="max |X| (mm)")
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         _style_panel(ax, i, label)
     return save_figure(fig, path, title)
