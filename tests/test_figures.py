@@ -2,6 +2,8 @@
 found the best, on the histories a user meets (a study's baselines without a standard row, an
 initial design alone, a run whose every evaluation failed, a failed standard)."""
 
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -9,6 +11,8 @@ from matplotlib.figure import Figure
 
 import wm_bo.figures as figures
 from wm_bo.design_space import DV_BY_NAME, DesignSpace
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 def history(phases, values, names=("W", "K")):
@@ -168,3 +172,22 @@ def test_response_prints_the_summarys_maxima_the_spin_speed_and_the_design(drawn
     assert speed.get_ylabel() == "drum speed (rpm)"
     np.testing.assert_array_equal(speed.get_lines()[0].get_ydata(), series["speed_rpm"])
     assert any("K = 0.8 kgf/mm" in t and "C = 1 " in t for t in text), text
+
+
+def test_a_failed_sweep_point_is_an_x_on_the_level_axis_named_with_its_reason(drawn, tmp_path):
+    # The paper's committed sweep: C = 0 collides.
+    sweep = pd.read_csv(REPO / "results" / "paper" / "sweep" / "sweep.csv")
+    (failed,) = sweep[sweep["status"] == "failed"].itertuples()
+    assert (failed.dv, failed.level) == ("C", 0.0) and failed.reason.startswith("collision:")
+    sweep.loc[sweep["dv"] == "K", ["objective_mm", "status", "reason"]] = [np.nan, "failed", ""]
+    figures.plot_sweep(sweep, tmp_path / "s.png")
+    got = lines(drawn[0])
+    c_mark = got["C = level 0: failed (collision)"]
+    assert c_mark.get_marker() == "x"
+    np.testing.assert_array_equal(c_mark.get_xdata(), [0.0])
+    assert c_mark.get_color() == got["C"].get_color()
+    k_mark = got["K = level 0, 0.25, 0.5, 0.75, 1: failed (no reason recorded)"]
+    assert len(k_mark.get_xdata()) == 5
+    legend = [t.get_text() for t in drawn[0].axes[0].get_legend().get_texts()]
+    assert "C = level 0: failed (collision)" in legend
+    assert figures.failure_kind("timeout: 60 s") == "timeout"

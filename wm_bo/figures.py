@@ -157,11 +157,32 @@ def design_lines(design: Mapping[str, float], per_line: int = 5) -> str:
 
 
 def plot_sweep(sweep: pd.DataFrame, path: str | Path) -> Path:
-    """Fig 9: max |dX| (mm) against each DV's normalised level, the rest nominal."""
+    """Fig 9: max |dX| (mm) against each DV's normalised level, the rest nominal.
+
+    A simulation that failed (C = 0 collides) has no value: it is an x on the level axis in
+    its DV's colour, and the legend names the DV, the kind of failure (the reason's first
+    word: ``collision``, ``diverged``, ``timeout``, ...) and the levels, so that a gap in a
+    line is never a point left out unsaid.
+    """
     fig = Figure(figsize=(7.0, 4.5))
     ax = fig.add_subplot()
     for dv, group in sweep.groupby("dv", sort=False):
-        ax.plot(group["level"], group["objective_mm"], marker="o", label=dv)
+        (line,) = ax.plot(group["level"], group["objective_mm"], marker="o", label=dv)
+        failed = group[~np.isfinite(group["objective_mm"].to_numpy(float))]
+        reasons = failed["reason"] if "reason" in failed else pd.Series("", index=failed.index)
+        for kind, rows in failed.groupby(reasons.map(failure_kind), sort=False):
+            levels = ", ".join(f"{level:g}" for level in rows["level"])
+            ax.plot(
+                rows["level"],
+                np.zeros(len(rows)),
+                "x",
+                color=line.get_color(),
+                ms=9,
+                mew=2,
+                clip_on=False,
+                transform=ax.get_xaxis_transform(),  # y in axes units: on the level axis
+                label=f"{dv} = level {levels}: failed ({kind})",
+            )
     ax.set(
         xlabel="normalised DV value (0 = lower bound, 1 = upper bound)",
         ylabel="front sensor max |X| (mm)",
@@ -170,6 +191,16 @@ def plot_sweep(sweep: pd.DataFrame, path: str | Path) -> Path:
     ax.grid(alpha=0.3)
     ax.legend(ncol=3, fontsize=8)
     return save_figure(fig, path)
+
+
+def failure_kind(reason: object) -> str:
+    """The kind of a failed evaluation's reason: its text before the first colon.
+
+    ``"collision: sensor displacement ..."`` is ``"collision"``; an empty or missing reason
+    (a CSV's empty cell reads as NaN) is ``"no reason recorded"``.
+    """
+    text = reason.strip() if isinstance(reason, str) else ""
+    return text.partition(":")[0].strip() or "no reason recorded"
 
 
 def _iteration_axis(history: pd.DataFrame) -> str:
