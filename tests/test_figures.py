@@ -132,9 +132,9 @@ def test_dv_traces_show_no_best_design_before_a_success_and_the_damping_unit(dra
     best = {ln.get_label(): ln for ln in w_axis.get_lines()}["best design"].get_ydata()
     assert np.isnan(best[0])  # the failed standard is no best design
     np.testing.assert_array_equal(best[1:], [h["W"].iloc[2], h["W"].iloc[2]])
-    assert c_axis.get_ylabel() == "C (kgf.s/mm; Table 1: kgf.s/mm)"
+    assert c_axis.get_ylabel() == "C (kgf.s/mm)"
     figures.plot_dv_traces(h, space, tmp_path / "e.png")
-    assert drawn[1].axes[1].get_ylabel() == "C (N.s/mm; Table 1: kgf.s/mm)"
+    assert drawn[1].axes[1].get_ylabel() == "C (N.s/mm)"
 
 
 def texts(fig):

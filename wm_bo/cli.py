@@ -447,7 +447,8 @@ def _add_study_command(command: Callable[[str, str], argparse.ArgumentParser]) -
 
 def _add_design_commands(command: Callable[[str, str], argparse.ArgumentParser]) -> None:
     """Register ``simulate``, ``export`` and ``sweep``: one design, its model, Fig 9."""
-    dv_help = f"set a DV (Table 1 units): one of {', '.join(DV_BY_NAME)}; repeatable"
+    units = ", ".join(f"{name} ({dv.unit})" for name, dv in DV_BY_NAME.items())
+    dv_help = f"set a DV: one of {units}; repeatable"
     p = command("simulate", "simulate one design: summary.json, timeseries.csv, response.png")
     p.add_argument("--set", action="append", metavar="NAME=VALUE", help=dv_help)
     p.add_argument("--duration", type=_duration, metavar="S", help="simulated time (default 120)")

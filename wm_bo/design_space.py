@@ -2,6 +2,10 @@
 
 A design is a mapping from DV name to a value in Table 1's physical units. Optimisers work on a
 subset of the DVs in the unit cube; DVs outside the subset keep their nominal value.
+
+The damping C is the one DV whose unit is read, not copied: Table 1 prints kgf·s/mm, and the
+model reads the number as N·s/mm, a plausibility correction that docs/model.md ("Damping
+units") argues. Every message, axis and table names C's unit through :data:`DAMPING_UNIT`.
 """
 
 from __future__ import annotations
@@ -12,6 +16,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from wm_bo.errors import UserInputError
+
+DAMPING_UNIT = "N.s/mm"
+"""The unit of DV C's number, the one every message, axis label and table names.
+
+The model's default reading of Table 1's damping (``WasherParameters.damping_unit``); a run
+of the literal reading (:data:`LITERAL_DAMPING_UNIT`) names that one on its axes instead.
+"""
+LITERAL_DAMPING_UNIT = "kgf.s/mm"
+"""The unit Table 1 prints for C, read literally: ``[model] damping_unit``'s other choice."""
 
 
 class DesignError(UserInputError):
@@ -50,14 +63,15 @@ class DesignVariable:
         return self.lower + u * (self.upper - self.lower)
 
 
-# Table 1 of the paper, in its units. DFR/DRR are the dampers' side angles (deg) as in Table 1;
-# the lower ends' Z (mm), which Table 3 reports, follows from the geometry.
+# Table 1 of the paper, in its units but C's (DAMPING_UNIT says why). DFR/DRR are the dampers'
+# side angles (deg) as in Table 1; the lower ends' Z (mm), which Table 3 reports, follows from
+# the geometry.
 DESIGN_VARIABLES: tuple[DesignVariable, ...] = (
     DesignVariable("W", "W", "Rotation speed", "rpm", 1300.0, 800.0, 1700.0),
     DesignVariable("K", "K", "Spring stiffness", "kgf/mm", 1.20, 0.65, 1.75),
     DesignVariable("A", "alpha", "Spring angle", "deg", 12.87, 5.0, 18.0),
     DesignVariable("MD", "m", "Weight balancer mass density", "kg/mm^3", 4.50e-6, 4.07e-6, 9.37e-6),
-    DesignVariable("C", "C", "Damping coefficient", "kgf.s/mm", 0.50, 0.0, 1.50),
+    DesignVariable("C", "C", "Damping coefficient", DAMPING_UNIT, 0.50, 0.0, 1.50),
     DesignVariable("FA", "beta1", "Front damper front angle", "deg", 68.28, 65.50, 71.50),
     DesignVariable("RA", "beta2", "Rear damper front angle", "deg", 80.96, 77.90, 84.40),
     DesignVariable("DFR", "gamma1", "Front damper side angle", "deg", 80.24, 70.25, 90.22),
@@ -216,7 +230,7 @@ class DesignSpace:
 
 
 def design_text(design: Mapping[str, float]) -> str:
-    """A design on one line, each variable with its Table 1 unit: ``W = 1300 rpm, K = ...``."""
+    """A design on one line, each variable with its unit: ``W = 1300 rpm, K = ...``."""
     parts = []
     for name, value in design.items():
         dv = DV_BY_NAME.get(name)

@@ -34,7 +34,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
-from wm_bo.design_space import DV_BY_NAME, DesignSpace, design_text
+from wm_bo.design_space import DAMPING_UNIT, DV_BY_NAME, DesignSpace, design_text
 from wm_bo.files import atomic_write
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
 from wm_bo.washer.simulate import SimulationSettings
@@ -150,7 +150,7 @@ def plot_response(
 
 
 def design_lines(design: Mapping[str, float], per_line: int = 5) -> str:
-    """A design as a few short lines, each DV with its Table 1 unit (a figure's subtitle)."""
+    """A design as a few short lines, each DV with its unit (a figure's subtitle)."""
     items = list(design.items())
     chunks = [dict(items[i : i + per_line]) for i in range(0, len(items), per_line)]
     return "\n".join(design_text(chunk) for chunk in chunks)
@@ -321,7 +321,7 @@ def plot_dv_traces(
     which jumps to the optimum at the iteration that found it (the paper's "abrupt change"),
     and is absent before the first successful evaluation. ``damping_unit`` is the unit C was
     simulated in (the model's ``damping_unit``; None: the default model's), which the C
-    panel names beside Table 1's.
+    panel names.
     """
     n = space.dim
     cols = min(n, 3)
@@ -345,11 +345,8 @@ def plot_dv_traces(
         ax.step(it, best_value, where="post", color=OPTIMUM_COLOR, label="best design")
         for bound in (dv.lower, dv.upper):
             ax.axhline(bound, color="0.3", ls="--", lw=0.7)
-        unit = dv.unit
-        if name == "C":
-            # Table 1 prints kgf.s/mm; the unit it is simulated in is a model parameter
-            # (docs/model.md, "Damping units"), as the optimum table says too.
-            unit = f"{damping_unit or DEFAULT_PARAMETERS.damping_unit}; Table 1: {dv.unit}"
+        # C's number is read in the run's damping unit (design_space.DAMPING_UNIT says why).
+        unit = (damping_unit or DAMPING_UNIT) if name == "C" else dv.unit
         ax.set(xlabel=_iteration_axis(history), ylabel=f"{name} ({unit})")
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.set_title(f"{_panel_label(i)} {dv.label}", fontsize=9)
@@ -390,16 +387,11 @@ def optimum_table(summaries: Mapping[str, RunSummary], dvs: Sequence[str]) -> pd
 
     """
     rows: dict[str, dict[str, object]] = {}
-    units = {s.damping_unit or DEFAULT_PARAMETERS.damping_unit for s in summaries.values()}
+    # C's number is read in each run's damping unit (design_space.DAMPING_UNIT says why).
+    damping = "/".join(sorted({s.damping_unit or DAMPING_UNIT for s in summaries.values()}))
     for name in dvs:
         dv = DV_BY_NAME[name]
-        rows[name] = {"definition": f"{dv.label} ({dv.unit})"}
-        if name == "C":
-            # Table 1 prints kgf.s/mm; which unit the number is simulated in is a model
-            # parameter (docs/model.md, "Damping units").
-            rows[name]["definition"] = f"{dv.label} (Table 1: {dv.unit}; simulated as " + (
-                "/".join(sorted(units)) + ")"
-            )
+        rows[name] = {"definition": f"{dv.label} ({damping if name == 'C' else dv.unit})"}
     for name, metric, label in (
         ("DFR", "front_damper_z_mm", "Front damper floor-end Z (mm)"),
         ("DRR", "rear_damper_z_mm", "Rear damper floor-end Z (mm)"),

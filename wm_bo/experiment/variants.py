@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from wm_bo.design_space import DV_BY_NAME, DV_NAMES, make_design
+from wm_bo.design_space import DV_BY_NAME, DV_NAMES, LITERAL_DAMPING_UNIT, make_design
 from wm_bo.errors import UserInputError
 from wm_bo.evaluators import make_evaluator
 from wm_bo.experiment.config import ExperimentConfig, load_config
@@ -48,13 +48,16 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "unbalance_heavy": ("a 2 kg unbalance", {"unbalance_mass": 2.0}),
     "friction": ("dampers with 100 N Coulomb friction besides C", {"damper_friction_n": 100.0}),
     "v_lean": ("dampers lean as a V", {"damper_lean": "v"}),
-    "kgf_damping": ("damping read literally as kgf.s/mm", {"damping_unit": "kgf.s/mm"}),
+    "kgf_damping": (
+        f"damping read literally as {LITERAL_DAMPING_UNIT}",
+        {"damping_unit": LITERAL_DAMPING_UNIT},
+    ),
 }
 # Variants whose model needs a finer step than the default RK4 4 ms (docs/model.md, "Integrator
 # and timestep"; results/convergence/convergence_study.py --variant NAME): the fixed-rate profile's
 # corners in the speed history (an earlier check: 1.05 % at 4 ms, 0.39 % at 2 ms, against half
 # the step); the friction dampers' stick-slip (MuJoCo's frictionloss is a soft constraint: 22 %
-# at 4 ms, 9 % at 2 ms, 1.8 % at 1 ms, 0.48 % at 0.5 ms against half); and the literal kgf.s/mm
+# at 4 ms, 9 % at 2 ms, 1.8 % at 1 ms, 0.48 % at 0.5 ms against half); and the literal damping
 # reading, whose dampers (up to 14 710 N.s/m) make RK4 at 4 ms diverge at C = 1.5.
 VARIANT_TIMESTEP_S: dict[str, float] = {"fixed_rate": 2e-3, "friction": 5e-4, "kgf_damping": 2e-3}
 # The paper's optimum bounds in both case studies (its "findings" 4 and 5).

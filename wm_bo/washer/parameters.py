@@ -11,15 +11,15 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from typing import Any
 
-from wm_bo.design_space import DV_BY_NAME
+from wm_bo.design_space import DAMPING_UNIT, DV_BY_NAME, LITERAL_DAMPING_UNIT
 
 KGF = 9.80665  # N per kgf (standard gravity), for Table 1's kgf units
 
 DAMPING_UNITS: dict[str, float] = {
     # A plausibility reading (docs/model.md "Damping units"): damping ratios 0.1-0.8.
-    "N.s/mm": 1000.0,
+    DAMPING_UNIT: 1000.0,
     # Table 1's printed unit, read literally.
-    "kgf.s/mm": KGF * 1000.0,
+    LITERAL_DAMPING_UNIT: KGF * 1000.0,
 }
 DAMPER_LEANS: tuple[str, ...] = ("a_frame", "v")
 SPIN_PROFILES: tuple[str, ...] = ("fixed_duration", "fixed_rate")
@@ -76,7 +76,7 @@ class WasherParameters:
     rear_damper_floor: tuple[float, float] = (190.0, -460.0)  # (X_f, Y_f) mm
     front_damper_z_nominal: float = 530.0  # Z_m at the nominal side angle (mm)
     rear_damper_z_nominal: float = 125.0  # Z_f at the nominal side angle (mm)
-    damping_unit: str = "N.s/mm"  # reading of Table 1's damping (DAMPING_UNITS)
+    damping_unit: str = DAMPING_UNIT  # reading of Table 1's damping (DAMPING_UNITS)
     # Which way the dampers lean (DAMPER_LEANS): "a_frame", the tub ends inboard of the floor
     # ends, is Eq 8 with damper A on the +X side (the viewer's right).
     damper_lean: str = "a_frame"
