@@ -19,6 +19,7 @@ from wm_bo.cli import main
 from wm_bo.design_space import DV_BY_NAME, make_design
 from wm_bo.evaluators import MAX_WORKERS_PER_CORE, available_cores
 from wm_bo.experiment.runner import TIMING_COLUMNS
+from wm_bo.experiment.single import mjcf_header
 from wm_bo.experiment.store import read_history
 from wm_bo.washer.model import SolverSettings, build_model
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS
@@ -377,12 +378,21 @@ def test_simulate_writes_summary_timeseries_and_plot(tmp_path):
     assert (tmp_path / "response.png").stat().st_size > 0
 
 
-def test_export_is_the_model_simulate_runs(tmp_path):
+def test_export_is_the_model_simulate_runs(tmp_path, capsys):
     path = tmp_path / "washer.xml"
     assert main(["export", "--set", "A=9", "--set", "DFR=75", "--out", str(path)]) == 0
     loaded = mujoco.MjModel.from_xml_path(str(path))
     wm = build_model(make_design({"A": 9.0, "DFR": 75.0}), DEFAULT_PARAMETERS, SolverSettings())
-    assert path.read_text() == wm.mjcf
+    # The model simulate runs, after a comment that says what the file lacks: the spin profile.
+    text = path.read_text()
+    assert text == mjcf_header(wm.design) + wm.mjcf
+    assert text.startswith("<!-- ") and "The spin profile is not in this file" in text
+    assert "A = 9 deg" in text.split("-->")[0]
+    from_string = mujoco.MjModel.from_xml_string(text)
+    np.testing.assert_array_equal(from_string.body_mass, loaded.body_mass)
+    with pytest.raises(SystemExit):
+        main(["export", "--help"])
+    assert "but not its spin profile" in " ".join(capsys.readouterr().out.split())
     assert loaded.opt.timestep == wm.model.opt.timestep
     assert loaded.opt.integrator == wm.model.opt.integrator
     np.testing.assert_allclose(loaded.body_mass, wm.model.body_mass)

@@ -461,7 +461,13 @@ def _add_design_commands(command: Callable[[str, str], argparse.ArgumentParser])
     )
     p.set_defaults(func=_cmd_simulate)
 
-    p = command("export", "write the exact MJCF model that simulate runs")
+    p = command("export", "write the MJCF model that simulate runs (its spin profile not included)")
+    p.description = (
+        "Write the exact MJCF model that simulate runs, options included, but not its spin "
+        "profile: the drum's speed is the target of the drum_servo actuator (its ctrl, in "
+        "rad/s), which simulate sets at every step, so in MuJoCo's viewer the drum stands "
+        "still until that control is set. The file's opening comment says so too."
+    )
     p.add_argument("--set", action="append", metavar="NAME=VALUE", help=dv_help)
     p.add_argument("--out", required=True, metavar="FILE.xml")
     p.set_defaults(func=_cmd_export)

@@ -10,7 +10,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from wm_bo.design_space import make_design
+from wm_bo.design_space import design_text, make_design
 from wm_bo.errors import UserInputError
 from wm_bo.experiment.records import SimulationSummary
 from wm_bo.experiment.store import (
@@ -116,6 +116,10 @@ def export_mjcf(
 ) -> Path:
     """Write the exact MJCF model (options included) that :func:`simulate` runs for a design.
 
+    The file is :attr:`WasherModel.mjcf` after an XML comment (:func:`mjcf_header`) that names
+    the design and says what the file lacks: the spin profile, which the simulation sets as the
+    drum servo's target speed at every step, so that in MuJoCo's viewer the drum stands still.
+
     Raises:
         DesignError: for an unknown DV, an out-of-range value or an infeasible geometry.
         OutputFolderError: if ``path`` is a folder, or its folder cannot be written.
@@ -129,5 +133,21 @@ def export_mjcf(
         )
     writable_folder(path.parent)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(wm.mjcf)
+    path.write_text(mjcf_header(wm.design) + wm.mjcf)
     return path
+
+
+def mjcf_header(design: Mapping[str, float]) -> str:
+    """The XML comment at the top of an exported MJCF file (it ends in a newline)."""
+    # "--" may not appear inside an XML comment; no design text has one.
+    items = list(design.items())
+    chunks = [dict(items[i : i + 5]) for i in range(0, len(items), 5)]
+    lines = "\n".join(f"     {design_text(chunk)}" for chunk in chunks)
+    return (
+        "<!-- wm-bo export: the MuJoCo model that wm-bo simulate runs for the design\n"
+        f"{lines}.\n"
+        "     The spin profile is not in this file: a simulation sets the drum servo's target\n"
+        "     speed (actuator drum_servo, ctrl in rad/s) at every step from\n"
+        "     wm_bo.washer.spin.speed_rpm, so in MuJoCo's viewer the drum stands still until\n"
+        "     that control is set (the viewer's Control panel). -->\n"
+    )
