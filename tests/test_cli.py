@@ -280,6 +280,24 @@ def test_a_commands_own_folder_is_still_rerun_or_resumed(command_folders, comman
     assert run.returncode == 0, run.stderr
 
 
+def test_a_refused_resume_leaves_the_folder_as_it_was_without_a_lock(
+    command_folders, tmp_path, capsys
+):
+    empty, new = tmp_path / "empty", tmp_path / "new"
+    empty.mkdir()
+    for out in (empty, new):
+        assert main(["optimize", str(SMOKE), "--out", str(out), "--resume"]) == 2
+        assert_one_line_error(capsys.readouterr().err, "--resume", "does not exist")
+    assert list(empty.iterdir()) == []  # was: .lock
+    assert not new.exists()
+    # Any refusal: another command's folder, copied without the lock its own run left.
+    folder = tmp_path / "simulate"
+    shutil.copytree(command_folders["simulate"], folder, ignore=shutil.ignore_patterns(".lock"))
+    before = sorted(p.name for p in folder.iterdir())
+    assert main(["optimize", str(SMOKE), "--out", str(folder)]) == 2
+    assert sorted(p.name for p in folder.iterdir()) == before
+
+
 def test_mismatched_resume_exits_2(smoke_cli, tmp_path):
     out = smoke_cli[0]
     before = (out / "history.csv").read_text()

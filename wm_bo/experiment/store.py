@@ -62,8 +62,9 @@ def run_lock(root: str | Path) -> Iterator[None]:
 
     The lock is the operating system's (``flock``): it goes with the process, so a killed run
     leaves no stale lock behind. Within one process it nests (the CLI holds a command's folder,
-    and the library function it calls takes the same lock). A folder this call created and
-    nothing else wrote (the command was refused) is removed again with its lock file.
+    and the library function it calls takes the same lock). A command that wrote nothing (it
+    was refused: ``--resume`` on an empty folder) leaves the folder as it found it: the lock
+    file this call made is removed, and so is the folder if this call made it.
 
     Raises:
         FolderInUseError: if another process holds it.
@@ -74,6 +75,7 @@ def run_lock(root: str | Path) -> Iterator[None]:
         yield
         return
     created = not path.parent.exists()
+    before = set() if created else {p.name for p in path.parent.iterdir()}
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "a+") as fh:
         try:
@@ -93,9 +95,12 @@ def run_lock(root: str | Path) -> Iterator[None]:
             yield
         finally:
             _HELD.discard(path)
-            if created and [p.name for p in path.parent.iterdir()] == [LOCK]:
+            # Unlinked before it is released: a process that opens it meanwhile is refused
+            # rather than handed a lock on a file that is gone.
+            if LOCK not in before and {p.name for p in path.parent.iterdir()} == before | {LOCK}:
                 path.unlink()
-                path.parent.rmdir()
+                if created:
+                    path.parent.rmdir()
             fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
 
 
