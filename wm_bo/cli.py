@@ -16,12 +16,20 @@ import sys
 import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import NoReturn, TextIO
+from typing import TYPE_CHECKING, NoReturn, TextIO
 
 from wm_bo import __version__
-from wm_bo.design_space import DV_BY_NAME, DesignError, design_text
-from wm_bo.errors import FaultWarning, MissingFileError, RunStoppedError, UserInputError
-from wm_bo.washer.simulate import SimulationSettings
+from wm_bo.design_space import DV_BY_NAME, DesignError, design_text, make_design
+from wm_bo.errors import (
+    FaultWarning,
+    MissingFileError,
+    RunStoppedError,
+    UserInputError,
+    suggestion,
+)
+
+if TYPE_CHECKING:
+    from wm_bo.washer.simulate import SimulationSettings
 
 MAX_DURATION_S = 3600.0
 MIN_DURATION_S = 0.05
@@ -139,8 +147,6 @@ def parse_sets(items: Sequence[str] | None) -> dict[str, float]:
             )
         dv = DV_BY_NAME.get(name)
         if dv is None:
-            from wm_bo.bo.validation import suggestion  # only on this error: it loads torch
-
             raise DesignError(
                 f"--set {name}: unknown design variable{suggestion(name, DV_BY_NAME)}; "
                 f"allowed: {', '.join(DV_BY_NAME)}"
@@ -156,16 +162,17 @@ def parse_sets(items: Sequence[str] | None) -> dict[str, float]:
 
 
 def _settings(duration: float | None) -> SimulationSettings:
+    from wm_bo.washer.simulate import SimulationSettings  # MuJoCo: not for bad input
+
     return SimulationSettings() if duration is None else SimulationSettings(duration=duration)
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
+    values = make_design(parse_sets(args.set))  # before MuJoCo loads: a bad DV is answered at once
     from wm_bo.experiment.run_figures import figures_for_dir
     from wm_bo.experiment.single import simulate_to_dir
 
-    result = simulate_to_dir(
-        parse_sets(args.set), args.out, settings=_settings(args.duration), force=args.force
-    )
+    result = simulate_to_dir(values, args.out, settings=_settings(args.duration), force=args.force)
     figures_for_dir(args.out)
     if result.status != "ok":
         print(f"simulation failed: {result.reason} (written to {args.out})", file=sys.stderr)
@@ -175,9 +182,10 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
+    values = make_design(parse_sets(args.set))  # before MuJoCo loads: a bad DV is answered at once
     from wm_bo.experiment.single import export_mjcf
 
-    print(f"wrote {export_mjcf(parse_sets(args.set), args.out)}")
+    print(f"wrote {export_mjcf(values, args.out)}")
     return 0
 
 
@@ -199,12 +207,25 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _found(name: str, path: Path) -> Path:
+    """``path``, the file ``name`` was found as; a packaged one is said on stderr."""
+    if path != Path(name):
+        note = f"note: {name} is not in the working folder; using the packaged {path}"
+        print(note, file=sys.stderr)
+    return path
+
+
 def _cmd_optimize(args: argparse.Namespace) -> int:
+    from wm_bo.experiment.config_file import find_config, read_config
+
+    path = _found(args.config, find_config(args.config, "config"))
+    # The file and its keys before torch and MuJoCo load: a typo is answered at once.
+    read_config(path)
     from wm_bo.experiment.config import load_config
     from wm_bo.experiment.run_figures import figures_for_dir
     from wm_bo.experiment.runner import run_optimization
 
-    config = load_config(args.config).with_seed(args.seed).with_scheduler(args.scheduler)
+    config = load_config(path).with_seed(args.seed).with_scheduler(args.scheduler)
     summary = run_optimization(config, args.out, resume=args.resume, progress=not args.quiet)
     best = summary.best
     if best is None:
@@ -301,10 +322,13 @@ def _cmd_variants(args: argparse.Namespace) -> int:
 
 
 def _cmd_study(args: argparse.Namespace) -> int:
+    from wm_bo.experiment.config_file import find_config
+
+    path = _found(args.study, find_config(args.study, "study", "studies"))
     from wm_bo.experiment.study import load_study, run_study
     from wm_bo.experiment.study_report import write_outputs
 
-    study = load_study(args.study)
+    study = load_study(path)
     if args.quick:
         study = study.quick()
     if args.seeds:
@@ -407,7 +431,10 @@ def _add_study_command(command: Callable[[str, str], argparse.ArgumentParser]) -
     """Register ``wm-bo study``."""
     p = command("study", "many runs over problems, methods and seeds: runs.csv, figures, REPORT.md")
     p.add_argument(
-        "study", metavar="STUDY.toml", help="a study file, e.g. configs/studies/quick.toml"
+        "study",
+        metavar="STUDY.toml",
+        help="a study file, e.g. configs/studies/quick.toml; a bare name that is not in the "
+        "working folder (quick.toml, or quick) is one of the packaged studies",
     )
     p.add_argument("--out", required=True, metavar="DIR")
     p.add_argument("--resume", action="store_true", help="continue the study in DIR")
@@ -488,7 +515,12 @@ def _add_design_commands(command: Callable[[str, str], argparse.ArgumentParser])
 def _add_run_commands(command: Callable[[str, str], argparse.ArgumentParser]) -> None:
     """Register ``optimize`` and ``figures``."""
     p = command("optimize", "run (or resume) a case study from a TOML config")
-    p.add_argument("config", metavar="CONFIG", help="a TOML config, e.g. configs/smoke.toml")
+    p.add_argument(
+        "config",
+        metavar="CONFIG",
+        help="a TOML config, e.g. configs/smoke.toml; a bare name that is not in the working "
+        "folder (smoke.toml, or smoke) is one of the packaged configs",
+    )
     p.add_argument("--out", required=True, metavar="DIR")
     p.add_argument("--seed", type=_count, metavar="N", help="override the config's seed")
     p.add_argument(

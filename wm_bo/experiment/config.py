@@ -67,7 +67,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import re
-import sys
 import typing
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -75,11 +74,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # Python 3.10: the same parser, from PyPI
-    import tomli as tomllib
 
 from wm_bo.bo import validation
 from wm_bo.bo.settings import (
@@ -92,14 +86,18 @@ from wm_bo.bo.validation import SettingsError, matches
 from wm_bo.design_space import DV_BY_NAME, DV_NAMES, DesignError, DesignSpace
 from wm_bo.errors import UserInputError
 from wm_bo.evaluators import EVALUATOR_KINDS, check_workers
+from wm_bo.experiment.config_file import (
+    DESIGN_KEYS,
+    TOP_KEYS,
+    ConfigError,
+    EvaluatorConfig,
+    model_hints,
+    read_config,
+)
 from wm_bo.experiment.imports import add_to_path, import_modules
 from wm_bo.washer.model import INTEGRATORS, SolverSettings, build_model
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
 from wm_bo.washer.simulate import X_PEAK_WINDOWS, SimulationSettings
-
-
-class ConfigError(UserInputError):
-    """An invalid config; the message names the file, the key and what is allowed."""
 
 
 def _settings_fields(cls: type) -> dict[str, Any]:
@@ -148,17 +146,6 @@ class SimulationConfig:
         solver = SolverSettings(**{k: v for k, v in self.values.items() if k in solver_keys})
         rest = {k: v for k, v in self.values.items() if k not in solver_keys}
         return SimulationSettings(solver=solver, **rest)
-
-
-@dataclass(frozen=True)
-class EvaluatorConfig:
-    """Where the simulations run (does not change any result), and how faults are survived."""
-
-    kind: str = "process"
-    workers: int = 0
-    address: str = ""
-    retries: int = 1
-    timeout_s: float = 0.0
 
 
 _ADDRESS = re.compile(r"((tcp|tls|ucx|ws|wss)://)?(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+)(:\d{1,5})?")
@@ -325,11 +312,6 @@ def config_errors() -> typing.Iterator[None]:
         raise ConfigError(str(err)) from None
 
 
-def _scalar_param_hints() -> dict[str, Any]:
-    hints = typing.get_type_hints(WasherParameters)
-    return {k: h for k, h in hints.items() if h in (int, float, str, bool)}
-
-
 def _hints(cls: type) -> dict[str, Any]:
     return typing.get_type_hints(cls)
 
@@ -341,18 +323,7 @@ def config_from_dict(raw: Mapping[str, Any]) -> ExperimentConfig:
         ConfigError: naming the first offending key and what is allowed there.
 
     """
-    top = {
-        "name": str,
-        "description": str,
-        "seed": int,
-        "design": dict,
-        "bo": dict,
-        "simulation": dict,
-        "model": dict,
-        "evaluator": dict,
-        "imports": list,
-    }
-    raw = typed_table(raw, top, "config")
+    raw = typed_table(raw, TOP_KEYS, "config")
     for key in ("name", "design", "bo"):
         if key not in raw:
             raise ConfigError(f"config.{key} is missing; it is required")
@@ -384,7 +355,7 @@ def config_from_dict(raw: Mapping[str, Any]) -> ExperimentConfig:
 
 def _design_table(table: Any) -> DesignSpace:
     """``[design]``: the varied DVs and the fixed values."""
-    design = typed_table(table, {"dvs": str | list, "fixed": dict}, "design")
+    design = typed_table(table, DESIGN_KEYS, "design")
     if "dvs" not in design:
         raise ConfigError("design.dvs is missing; allowed: a subset name (5dv, 9dv) or DV names")
     for name, value in (design.get("fixed") or {}).items():
@@ -443,7 +414,7 @@ def _simulation_table(table: Any) -> SimulationConfig:
 
 def _model_table(table: Any, space: DesignSpace, sim_cfg: SimulationConfig) -> dict[str, Any]:
     """``[model]``: overrides of the model's constants; the standard design must build."""
-    model = typed_table(table, _scalar_param_hints(), "model")
+    model = typed_table(table, model_hints(), "model")
     for key, value in model.items():
         if isinstance(value, float):
             check_range(f"model.{key}", value, True, "a finite number")
@@ -491,21 +462,6 @@ def _evaluator_table(table: Any) -> EvaluatorConfig:
     return ev_cfg
 
 
-def read_toml(path: Path, what: str) -> dict[str, Any]:
-    """The table of a TOML file; ``what`` ("config", "study") names it in the errors.
-
-    Raises:
-        ConfigError: if the file is missing or is not TOML.
-
-    """
-    try:
-        return tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"{what} file {str(path)!r} does not exist") from None
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as err:
-        raise ConfigError(f"{what} {path}: not a readable TOML file: {err}") from None
-
-
 def load_config(path: str | Path) -> ExperimentConfig:
     """Read and validate a TOML config.
 
@@ -515,7 +471,7 @@ def load_config(path: str | Path) -> ExperimentConfig:
 
     """
     path = Path(path)
-    raw = read_toml(path, "config")
+    raw = read_config(path)  # the file and its keys, as the CLI checks them before this loads
     if "imports" in raw:
         add_to_path(path.parent)  # a package beside the config is found
     try:

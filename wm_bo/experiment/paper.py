@@ -12,7 +12,6 @@ import shutil
 import subprocess
 import time
 from collections.abc import Mapping
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +21,7 @@ from wm_bo.design_space import DV_BY_NAME, make_design
 from wm_bo.errors import UserInputError
 from wm_bo.evaluators import make_evaluator
 from wm_bo.experiment.config import ExperimentConfig, load_config
+from wm_bo.experiment.config_file import packaged_configs_dir
 from wm_bo.experiment.mechanism import mechanism_table, mechanism_text, peak_speed
 from wm_bo.experiment.records import BestPoint, RunSummary
 from wm_bo.experiment.run_figures import figures_for_dir, iteration_text
@@ -87,7 +87,7 @@ def default_configs_dir() -> Path:
     In a checkout ``wm_bo/configs`` links to the repository's ``configs/``; a wheel carries
     the files, so ``reproduce`` works from a non-editable install too.
     """
-    return Path(str(resources.files("wm_bo") / "configs"))
+    return packaged_configs_dir()
 
 
 # --- the whole paper -------------------------------------------------------------------------

@@ -30,7 +30,6 @@ from typing import TYPE_CHECKING, Any
 import pandas as pd
 
 from wm_bo.errors import FaultWarning, MissingFileError, UserInputError
-from wm_bo.experiment.fingerprints import migrate
 from wm_bo.files import atomic_write
 
 if TYPE_CHECKING:  # records imports this module
@@ -557,7 +556,11 @@ class RunStore:
                 f"--resume: {self.history_path} does not exist; allowed: a folder wm-bo "
                 "optimize wrote, or no --resume to start a run there"
             )
-        # A run written under an older settings schema is compared in the current one.
+        # A run written under an older settings schema is compared in the current one. (Here,
+        # not at the top: the migration knows the BO settings, and so loads torch, which the
+        # CLI's checks of a command's folder must not.)
+        from wm_bo.experiment.fingerprints import migrate
+
         stored = json_ready(migrate(read_own_json(self.root / RUN_CONFIG)))
         if not isinstance(stored, dict):
             raise RunMismatchError(

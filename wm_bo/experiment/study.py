@@ -101,9 +101,9 @@ from wm_bo.experiment.config import (
     check_budget,
     check_range,
     load_config,
-    read_toml,
     typed_table,
 )
+from wm_bo.experiment.config_file import read_toml
 from wm_bo.experiment.imports import add_to_path, import_modules
 from wm_bo.experiment.methods import METHODS, method_catalog
 from wm_bo.experiment.problems import (
