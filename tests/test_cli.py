@@ -250,14 +250,25 @@ def test_a_folder_another_command_wrote_is_refused_by_every_command(
     assert _files(folder) == before  # nothing written, nothing mixed in
 
 
-def test_figures_of_a_test_function_run_names_the_folder_and_what_it_draws(command_folders):
-    run_dir = command_folders["study"] / "runs" / "branin" / "random" / "seed_0"
-    assert (run_dir / "history.csv").exists()
-    run = wm_bo("figures", run_dir)
-    assert run.returncode == 2
-    # Was: "unknown design variable 'x1'; allowed: W, K, ..." (as if x1 were a typo).
-    assert_one_line_error(run.stderr, str(run_dir), "'branin'", "washer runs only")
-    assert not (run_dir / "figures").exists()
+def test_figures_draws_a_study_and_its_test_function_runs(command_folders, tmp_path, capsys):
+    study = tmp_path / "study"
+    shutil.copytree(command_folders["study"], study)
+    drawn = sorted((study / "figures").rglob("*.png"))
+    assert drawn  # branin: convergence, final_best, ecdf, final_designs
+    originals = {p.relative_to(study): p.read_bytes() for p in drawn}
+    shutil.rmtree(study / "figures")
+    run_dir = study / "runs" / "branin" / "random" / "seed_0"
+    # Was: exit 2, "... is a study's run on the test function 'branin'" (and a study folder
+    # had no history.csv, sweep.csv or timeseries.csv).
+    assert main(["figures", str(study), str(run_dir)]) == 0
+    printed = capsys.readouterr().out.split()
+    # The study's figures again, from its tables: the very files wm-bo study drew.
+    assert {p.relative_to(study): p.read_bytes() for p in (study / "figures").rglob("*.png")} == (
+        originals
+    )
+    assert str(run_dir / "figures" / "convergence.png") in printed
+    assert (run_dir / "figures" / "convergence.png").stat().st_size > 0
+    assert not (run_dir / "figures" / "dv_traces.png").exists()  # x1, x2 are no washer DVs
 
 
 @pytest.mark.parametrize("command", ["simulate", "sweep", "export"])

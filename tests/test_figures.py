@@ -98,6 +98,13 @@ def test_the_best_so_far_falls_at_the_lhs_point_that_was_lower_in_a_shaded_lhs_s
     assert "initial design" in legend
 
 
+def test_a_test_functions_convergence_names_its_values_f_without_a_unit(drawn, tmp_path):
+    h = history(["initial", "initial", "infill"], [3.0, 1.5, 2.0], names=())
+    figures.plot_convergence({"branin": h}, tmp_path / "c.png", objective="f(x)", unit="")
+    assert drawn[0].axes[0].get_ylabel() == "f(x)"
+    assert "1.5000 at initial point (evaluation 2)" in lines(drawn[0])
+
+
 def test_a_run_with_no_success_and_an_initial_design_alone_are_drawn(drawn, tmp_path):
     failed = history(["standard", "initial", "infill"], [np.nan] * 3)
     lhs = history(["initial"] * 4, [3.0, 1.0, 2.0, 4.0])

@@ -246,19 +246,15 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
 
 def _cmd_figures(args: argparse.Namespace) -> int:
     from wm_bo.experiment.run_figures import figures_for_dir
-    from wm_bo.experiment.study_run import function_of_run
+    from wm_bo.experiment.study import STUDY_JSON
+    from wm_bo.experiment.study_report import redraw_figures
 
     for run_dir in args.run_dirs:
-        function = function_of_run(run_dir)
-        if function is not None:
-            # Its variables (x1, ...) are no washer DVs: the figures would name none of them.
-            raise UserInputError(
-                f"{run_dir} is a study's run on the test function {function!r}; allowed: a "
-                "washer folder (optimize, sweep, simulate, a study's washer run): figures draws "
-                "washer runs only"
-            )
         try:
-            paths = figures_for_dir(run_dir)
+            if (Path(run_dir) / STUDY_JSON).exists():
+                paths = redraw_figures(run_dir)  # the study's figures/<problem>/
+            else:
+                paths = figures_for_dir(run_dir)
         except FileNotFoundError as err:
             # figures_for_dir's documented answer to a folder that holds no run.
             raise MissingFileError(str(err)) from err
@@ -536,7 +532,11 @@ def _add_run_commands(command: Callable[[str, str], argparse.ArgumentParser]) ->
     )
     p.set_defaults(func=_cmd_optimize)
 
-    p = command("figures", "draw the paper's figures for run, sweep or simulate folders")
+    p = command(
+        "figures",
+        "draw the figures of optimize, sweep, simulate or study folders again (a study's: "
+        "figures/<problem>/ from its tables; a study's run: its own)",
+    )
     p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
     p.set_defaults(func=_cmd_figures)
 

@@ -236,7 +236,14 @@ def _evaluation_axis(history: pd.DataFrame) -> str:
     return "evaluation (0 = standard)" if (history["phase"] == "standard").any() else "evaluation"
 
 
-def plot_convergence(runs: Mapping[str, pd.DataFrame], path: str | Path, title: str = "") -> Path:
+def plot_convergence(
+    runs: Mapping[str, pd.DataFrame],
+    path: str | Path,
+    title: str = "",
+    *,
+    objective: str = "max |X|",
+    unit: str = "mm",
+) -> Path:
     """Figs 10, 14: one panel per run, best so far (mm) against the evaluation.
 
     Every evaluation is drawn, the initial design's (the LHS of an ``optimize`` run) in a
@@ -245,7 +252,9 @@ def plot_convergence(runs: Mapping[str, pd.DataFrame], path: str | Path, title: 
     lower. The marker sits at the evaluation that found the run's best and its label says
     where that lies in the paper's numbering (an infill iteration, or a point of the initial
     design). A run with no successful evaluation has no best-so-far line and says so.
+    ``objective`` and ``unit`` name the values (a study's test function: ``"f(x)"``, ``""``).
     """
+    units = f" {unit}" if unit else ""
     fig = Figure(figsize=(5.0 * len(runs), 3.8))
     axes = np.atleast_1d(fig.subplots(1, len(runs), squeeze=False)[0])
     for i, (ax, (label, history)) in enumerate(zip(axes, runs.items(), strict=True)):
@@ -275,9 +284,10 @@ def plot_convergence(runs: Mapping[str, pd.DataFrame], path: str | Path, title: 
                 [y[row]],
                 "o",
                 color=STANDARD_COLOR,
-                label=f"{y[row]:.4f} mm at {_found_text(history, row)}",
+                label=f"{y[row]:.4f}{units} at {_found_text(history, row)}",
             )
-        ax.set(xlabel=_evaluation_axis(history), ylabel="max |X| (mm)")
+        ylabel = f"{objective} ({unit})" if unit else objective
+        ax.set(xlabel=_evaluation_axis(history), ylabel=ylabel)
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         _style_panel(ax, i, label)
     return save_figure(fig, path, title)

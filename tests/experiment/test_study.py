@@ -3,6 +3,7 @@
 import json
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -328,6 +329,17 @@ def test_a_study_run_folder_is_drawn_by_wm_bo_figures(killed_and_resumed):
         assert (run / "figures" / "dv_traces.png").exists()
 
 
+def test_wm_bo_figures_redraws_the_studys_figures_from_its_folder(killed_and_resumed, tmp_path):
+    out = tmp_path / "out"
+    shutil.copytree(killed_and_resumed[0], out)  # the fixture's folder is shared
+    originals = {p.relative_to(out): p.read_bytes() for p in (out / "figures").rglob("*.png")}
+    assert len(originals) == 3 * 4  # branin and both washers: four figures each
+    shutil.rmtree(out / "figures")
+    assert main(["figures", str(out)]) == 0
+    redrawn = {p.relative_to(out): p.read_bytes() for p in (out / "figures").rglob("*.png")}
+    assert redrawn == originals  # the figures wm-bo study drew, to the byte
+
+
 def test_an_existing_study_needs_resume(killed_and_resumed, capsys):
     out = killed_and_resumed[0]
     study = out.parent / "study.toml"
@@ -339,8 +351,6 @@ def test_an_existing_study_needs_resume(killed_and_resumed, capsys):
 def test_a_piece_of_the_study_reports_its_seeds_and_reuses_their_runs(
     killed_and_resumed, tmp_path, capsys
 ):
-    import shutil
-
     out = tmp_path / "out"
     shutil.copytree(killed_and_resumed[0], out)  # the fixture's folder is shared
     study = str(killed_and_resumed[0].parent / "study.toml")

@@ -21,6 +21,7 @@ from wm_bo.experiment.store import (
     read_history,
     read_own_json,
 )
+from wm_bo.experiment.study_run import function_of_run
 from wm_bo.experiment.sweep import SWEEP_CSV, SWEEP_PLOT, trend_directions
 from wm_bo.figures import (
     optimum_table,
@@ -38,6 +39,8 @@ def figures_for_dir(run_dir: str | Path) -> list[Path]:
 
     - a case study (``history.csv``): ``figures/convergence.png``, ``figures/dv_traces.png``,
       ``figures/standard_vs_optimum.png`` (complete runs) and ``figures/optimum.{csv,md}``;
+    - a study's run on a test function (``history.csv``, its variables ``x1, ...`` no DVs):
+      ``figures/convergence.png``;
     - a sweep (``sweep.csv``): ``sweep.png`` and ``trends.{csv,md}``;
     - a simulation (``timeseries.csv``): ``response.png``.
 
@@ -46,6 +49,13 @@ def figures_for_dir(run_dir: str | Path) -> list[Path]:
 
     """
     run_dir = Path(run_dir)
+    function = function_of_run(run_dir) if (run_dir / HISTORY).exists() else None
+    if function is not None:
+        # Named as the study's folders name it: <problem>/<method>/seed_<n>.
+        label = "/".join(run_dir.absolute().parts[-3:])
+        history = read_history(run_dir / HISTORY)
+        path = run_dir / "figures" / "convergence.png"
+        return [plot_convergence({label: history}, path, objective="f(x)", unit="")]
     if (run_dir / HISTORY).exists():
         summary = _summary_or_config(run_dir)
         history = read_history(run_dir / HISTORY)
@@ -82,7 +92,7 @@ def figures_for_dir(run_dir: str | Path) -> list[Path]:
         return [response_figure(SimulationSummary.from_json(run_dir / SUMMARY), series, run_dir)]
     raise FileNotFoundError(
         f"{run_dir}: no {HISTORY}, {SWEEP_CSV} or {TIMESERIES}; allowed: a folder written by "
-        "wm-bo optimize, sweep or simulate"
+        "wm-bo optimize, sweep or simulate, or a study's run folder"
     )
 
 

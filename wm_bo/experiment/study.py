@@ -246,6 +246,8 @@ class Study:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form (``study.json``)."""
+        # A declared function's unit, which its figures name (wm-bo figures redraws them).
+        units = {p.id: p.unit for p in self.problems if p.unit}
         return {
             "name": self.name,
             "description": self.description,
@@ -260,6 +262,7 @@ class Study:
             ),
             "best_known": {k: dataclasses.asdict(v) for k, v in self.best_known.items()},
             **({"claims": [dataclasses.asdict(c) for c in self.claims]} if self.claims else {}),
+            **({"units": units} if units else {}),
         }
 
 

@@ -27,7 +27,7 @@ one-sided tests Holm-corrected together; a study that declares none has no claim
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -35,13 +35,14 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from wm_bo.errors import MissingFileError
 from wm_bo.experiment.claims import Claim, censored, claim_tests, definitions, equal_budget_tests
 from wm_bo.experiment.methods import METHODS
 from wm_bo.experiment.paper import code_version
 from wm_bo.experiment.problems import Problem
-from wm_bo.experiment.records import RunSummary
-from wm_bo.experiment.store import HISTORY, SUMMARY, read_history
-from wm_bo.experiment.study import BestKnown, Study, Task, run_dir
+from wm_bo.experiment.records import RecordError, RunSummary
+from wm_bo.experiment.store import HISTORY, SUMMARY, read_history, read_own_json
+from wm_bo.experiment.study import STUDY_JSON, BestKnown, Study, Task, run_dir
 from wm_bo.files import atomic_write
 from wm_bo.study_figures import (
     plot_ecdf,
@@ -93,21 +94,12 @@ def load_run(out: Path, task: Task) -> RunData | None:
     if not (folder / HISTORY).exists():
         return None
     problem = task.problem
-    history = read_history(folder / HISTORY)
     include_standard = problem.config is not None and problem.config.include_standard
-    if not include_standard:
-        history = history[history["phase"] != "standard"]
-    history = history.iloc[: problem.budget]
+    history = budget_rows(read_history(folder / HISTORY), problem.budget, include_standard)
     values = np.full(problem.budget, math.nan)
     values[: len(history)] = history["objective_mm"].to_numpy(dtype=float)
     u_cols = [f"u_{n}" for n in problem.names]
     initial = history.loc[history["phase"] == "initial", u_cols].to_numpy(dtype=float)
-    finite = np.isfinite(values[: len(history)])
-    best_u = np.full(problem.dim, math.nan)
-    if finite.any():
-        best_u = history[u_cols].to_numpy(dtype=float)[
-            np.nanargmin(np.where(finite, values[: len(history)], np.nan))
-        ]
     wall_time_s = (
         RunSummary.from_json(folder / SUMMARY).wall_time_s
         if (folder / SUMMARY).exists()
@@ -118,11 +110,31 @@ def load_run(out: Path, task: Task) -> RunData | None:
         values,
         len(history),
         initial,
-        best_u,
+        best_point(history, problem.names),
         int((history["status"] != "ok").sum()),
         wall_time_s,
         len(history) >= problem.budget,
     )
+
+
+def budget_rows(history: pd.DataFrame, budget: int, include_standard: bool) -> pd.DataFrame:
+    """The rows of a run's history that are its budget's evaluations, in order.
+
+    The standard design that wm-bo's washer runs simulate first is one of them only where the
+    problem's config trains on it (``include_standard``).
+    """
+    if not include_standard:
+        history = history[history["phase"] != "standard"]
+    return history.iloc[:budget]
+
+
+def best_point(rows: pd.DataFrame, names: Sequence[str]) -> np.ndarray:
+    """Unit-cube point of the first lowest value among ``rows``; NaN if none succeeded."""
+    values = rows["objective_mm"].to_numpy(dtype=float)
+    if not np.isfinite(values).any():
+        return np.full(len(names), math.nan)
+    best = int(np.nanargmin(np.where(np.isfinite(values), values, np.nan)))
+    return rows[[f"u_{n}" for n in names]].to_numpy(dtype=float)[best]
 
 
 def resolve_best_known(study: Study, problem: Problem, runs: list[RunData]) -> BestKnown:
@@ -468,6 +480,104 @@ def write_report(
     return path
 
 
+def value_label(is_washer: bool, unit: str) -> str:
+    """How a study's figures name a problem's values: ``max |X| (mm)``, ``f(x) (J)``."""
+    return "max |X| (mm)" if is_washer else f"f(x) ({unit})" if unit else "f(x)"
+
+
+def _u_columns(names: Sequence[str], u: np.ndarray) -> dict[str, float]:
+    return dict(zip((f"u_{n}" for n in names), u, strict=True))
+
+
+def problem_figures(
+    out: Path,
+    problem_id: str,
+    names: Sequence[str],
+    budget: int,
+    label: str,
+    rows: pd.DataFrame,
+    curves: pd.DataFrame,
+    designs: pd.DataFrame,
+) -> list[Path]:
+    """Draw ``figures/<problem>/``: convergence, final bests, ECDF and final designs.
+
+    Args:
+        out: The study folder.
+        problem_id: The problem.
+        names: Its variables.
+        budget: Its evaluations per run.
+        label: How its values are named (:func:`value_label`).
+        rows: Its complete runs' rows of ``runs.csv`` (none: nothing is drawn).
+        curves: ``curves.csv`` (the problem's rows are drawn).
+        designs: ``method`` and ``u_<name>`` of each complete run's final best point.
+
+    """
+    if rows.empty:
+        return []
+    fig_dir = out / "figures" / problem_id
+    best_known = float(rows["best_known"].iloc[0])  # the problem's f*, on each of its rows
+    return [
+        plot_study_convergence(
+            curves[curves["problem"] == problem_id],
+            best_known,
+            fig_dir / "convergence.png",
+            problem_id,
+            f"best so far, {label}",
+        ),
+        plot_final_best(rows, fig_dir / "final_best.png", problem_id, f"final best, {label}"),
+        plot_ecdf(rows, budget, fig_dir / "ecdf.png", problem_id),
+        plot_final_designs(designs, names, fig_dir / "final_designs.png"),
+    ]
+
+
+def redraw_figures(out: str | Path) -> list[Path]:
+    """Draw a study folder's figures again, from the tables its report was written from.
+
+    ``runs.csv`` and ``curves.csv`` give the curves, final bests and ECDFs, each complete
+    run's history its final best point, and ``study.json`` the problems: the figures
+    :func:`write_outputs` drew, without the study file or a run.
+
+    Raises:
+        MissingFileError: if the folder lacks ``study.json`` or a table.
+        RecordError: if ``study.json`` names no problems.
+
+    """
+    out = Path(out)
+    for name in (RUNS_CSV, CURVES_CSV):
+        if not (out / name).exists():
+            raise MissingFileError(
+                f"{out / name} does not exist; allowed: a study folder whose report was "
+                "written (wm-bo study ... --resume writes it)"
+            )
+    stored = read_own_json(out / STUDY_JSON)
+    problems = stored.get("problems") if isinstance(stored, dict) else None
+    if not isinstance(problems, list) or not all(
+        isinstance(p, dict) and {"id", "names", "n_init", "n_iter"} <= set(p) for p in problems
+    ):
+        raise RecordError(f"{out / STUDY_JSON} names no study's problems; allowed: a study folder")
+    units = stored.get("units") or {}
+    table = pd.read_csv(out / RUNS_CSV)
+    curves = pd.read_csv(out / CURVES_CSV)
+    figures: list[Path] = []
+    for p in problems:
+        names, budget = p["names"], int(p["n_init"]) + int(p["n_iter"])
+        washer = p.get("washer")
+        include_standard = isinstance(washer, dict) and bool(
+            (washer.get("bo") or {}).get("include_standard", False)
+        )
+        rows = table[(table["problem"] == p["id"]) & table["complete"].astype(bool)]
+        designs = []
+        for _, r in rows.iterrows():
+            history = read_history(out / r["run_dir"] / HISTORY)
+            u = best_point(budget_rows(history, budget, include_standard), names)
+            designs.append({"method": r["method"], **_u_columns(names, u)})
+        label = value_label(washer is not None, str(units.get(p["id"], "")))
+        figures += problem_figures(
+            out, p["id"], names, budget, label, rows, curves, pd.DataFrame(designs)
+        )
+    return figures
+
+
 def write_outputs(out: str | Path, study: Study, context: Mapping[str, Any]) -> Path:
     """Read every run folder of a study and write its tables, figures and report."""
     out = Path(out)
@@ -487,33 +597,14 @@ def write_outputs(out: str | Path, study: Study, context: Mapping[str, Any]) -> 
     figures: list[Path] = []
     for p in study.problems:
         rows = table[(table["problem"] == p.id) & table["complete"].astype(bool)]
-        if rows.empty:
-            continue
-        unit = "max |X| (mm)" if p.is_washer else f"f(x) ({p.unit})" if p.unit else "f(x)"
-        fig_dir = out / "figures" / p.id
-        figures.append(
-            plot_study_convergence(
-                curves[curves["problem"] == p.id],
-                best[p.id].value,
-                fig_dir / "convergence.png",
-                p.id,
-                f"best so far, {unit}",
-            )
-        )
-        figures.append(
-            plot_final_best(rows, fig_dir / "final_best.png", p.id, f"final best, {unit}")
-        )
-        figures.append(plot_ecdf(rows, p.budget, fig_dir / "ecdf.png", p.id))
         designs = pd.DataFrame(
             [
-                {
-                    "method": r.task.method,
-                    **dict(zip((f"u_{n}" for n in p.names), r.best_u, strict=True)),
-                }
+                {"method": r.task.method, **_u_columns(p.names, r.best_u)}
                 for r in runs
                 if r.task.problem.id == p.id and r.complete
             ]
         )
-        figures.append(plot_final_designs(designs, p.names, fig_dir / "final_designs.png"))
+        label = value_label(p.is_washer, p.unit)
+        figures += problem_figures(out, p.id, p.names, p.budget, label, rows, curves, designs)
     equal = equal_budget_tests(table, runs, study.claims) if len(table) else pd.DataFrame()
     return write_report(out, study, table, tests, best, figures, context, equal)
