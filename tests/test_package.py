@@ -85,8 +85,8 @@ def test_the_wheel_runs_outside_the_checkout(installed):
     )
     configs = Path(run(bin_dir / "python", "-c", check, **kw).stdout.strip())
     assert configs.is_relative_to(bin_dir.parent)
-    # A smoke run of the packaged smoke config, from a folder outside the checkout.
-    run(bin_dir / "wm-bo", "optimize", configs / "smoke.toml", "--out", "run", "--quiet", **kw)
+    # A smoke run of the packaged smoke config, from a folder outside the checkout, by its name.
+    run(bin_dir / "wm-bo", "optimize", "smoke.toml", "--out", "run", "--quiet", **kw)
     summary = json.loads((kw["cwd"] / "run" / "summary.json").read_text())
     assert summary["complete"] and summary["n_evaluations"] == 8  # the standard, 4 LHS, 3 EI
     assert summary["best"]["objective_mm"] > 0
@@ -95,3 +95,10 @@ def test_the_wheel_runs_outside_the_checkout(installed):
     from wm_bo.experiment.methods import METHODS
 
     assert run(bin_dir / "python", "-c", presets, **kw).stdout.strip() == str(list(METHODS))
+    # So are the studies, which `wm-bo study NAME` finds.
+    studies = (
+        "from wm_bo.experiment.config_file import find_config\n"
+        "from wm_bo.experiment.study import load_study\n"
+        "print(load_study(find_config('quick.toml', 'study', 'studies')).name)\n"
+    )
+    assert run(bin_dir / "python", "-c", studies, **kw).stdout.strip() == "quick"

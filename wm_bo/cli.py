@@ -52,8 +52,9 @@ examples:
   wm-bo optimize configs/smoke.toml --out runs/s   a case study (add --resume after a stop)
   wm-bo reproduce --out results/paper              the paper's results, with REPORT.md
 
-'wm-bo COMMAND --help' describes each command. The paper's case-study configs (and
-smoke.toml) ship with the package: 'reproduce' finds them without a checkout."""
+'wm-bo COMMAND --help' describes each command. The paper's case-study configs, smoke.toml
+and the studies ship with the package: 'reproduce' finds them without a checkout, and
+'optimize' and 'study' take their bare names (smoke.toml, quick.toml)."""
 
 
 class _Parser(argparse.ArgumentParser):
