@@ -19,6 +19,7 @@ from wm_bo.cli import main
 from wm_bo.design_space import DV_BY_NAME, make_design
 from wm_bo.evaluators import MAX_WORKERS_PER_CORE, available_cores
 from wm_bo.experiment.runner import TIMING_COLUMNS
+from wm_bo.experiment.single import mjcf_header
 from wm_bo.experiment.store import read_history
 from wm_bo.washer.model import SolverSettings, build_model
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS
@@ -249,14 +250,25 @@ def test_a_folder_another_command_wrote_is_refused_by_every_command(
     assert _files(folder) == before  # nothing written, nothing mixed in
 
 
-def test_figures_of_a_test_function_run_names_the_folder_and_what_it_draws(command_folders):
-    run_dir = command_folders["study"] / "runs" / "branin" / "random" / "seed_0"
-    assert (run_dir / "history.csv").exists()
-    run = wm_bo("figures", run_dir)
-    assert run.returncode == 2
-    # Was: "unknown design variable 'x1'; allowed: W, K, ..." (as if x1 were a typo).
-    assert_one_line_error(run.stderr, str(run_dir), "'branin'", "washer runs only")
-    assert not (run_dir / "figures").exists()
+def test_figures_draws_a_study_and_its_test_function_runs(command_folders, tmp_path, capsys):
+    study = tmp_path / "study"
+    shutil.copytree(command_folders["study"], study)
+    drawn = sorted((study / "figures").rglob("*.png"))
+    assert drawn  # branin: convergence, final_best, ecdf, final_designs
+    originals = {p.relative_to(study): p.read_bytes() for p in drawn}
+    shutil.rmtree(study / "figures")
+    run_dir = study / "runs" / "branin" / "random" / "seed_0"
+    # Was: exit 2, "... is a study's run on the test function 'branin'" (and a study folder
+    # had no history.csv, sweep.csv or timeseries.csv).
+    assert main(["figures", str(study), str(run_dir)]) == 0
+    printed = capsys.readouterr().out.split()
+    # The study's figures again, from its tables: the very files wm-bo study drew.
+    assert {p.relative_to(study): p.read_bytes() for p in (study / "figures").rglob("*.png")} == (
+        originals
+    )
+    assert str(run_dir / "figures" / "convergence.png") in printed
+    assert (run_dir / "figures" / "convergence.png").stat().st_size > 0
+    assert not (run_dir / "figures" / "dv_traces.png").exists()  # x1, x2 are no washer DVs
 
 
 @pytest.mark.parametrize("command", ["simulate", "sweep", "export"])
@@ -277,6 +289,24 @@ def test_a_commands_own_folder_is_still_rerun_or_resumed(command_folders, comman
     shutil.copytree(command_folders[command], folder)
     run = wm_bo(*_command_into(command, folder, tmp_path), *extra)
     assert run.returncode == 0, run.stderr
+
+
+def test_a_refused_resume_leaves_the_folder_as_it_was_without_a_lock(
+    command_folders, tmp_path, capsys
+):
+    empty, new = tmp_path / "empty", tmp_path / "new"
+    empty.mkdir()
+    for out in (empty, new):
+        assert main(["optimize", str(SMOKE), "--out", str(out), "--resume"]) == 2
+        assert_one_line_error(capsys.readouterr().err, "--resume", "does not exist")
+    assert list(empty.iterdir()) == []  # was: .lock
+    assert not new.exists()
+    # Any refusal: another command's folder, copied without the lock its own run left.
+    folder = tmp_path / "simulate"
+    shutil.copytree(command_folders["simulate"], folder, ignore=shutil.ignore_patterns(".lock"))
+    before = sorted(p.name for p in folder.iterdir())
+    assert main(["optimize", str(SMOKE), "--out", str(folder)]) == 2
+    assert sorted(p.name for p in folder.iterdir()) == before
 
 
 def test_mismatched_resume_exits_2(smoke_cli, tmp_path):
@@ -377,12 +407,21 @@ def test_simulate_writes_summary_timeseries_and_plot(tmp_path):
     assert (tmp_path / "response.png").stat().st_size > 0
 
 
-def test_export_is_the_model_simulate_runs(tmp_path):
+def test_export_is_the_model_simulate_runs(tmp_path, capsys):
     path = tmp_path / "washer.xml"
     assert main(["export", "--set", "A=9", "--set", "DFR=75", "--out", str(path)]) == 0
     loaded = mujoco.MjModel.from_xml_path(str(path))
     wm = build_model(make_design({"A": 9.0, "DFR": 75.0}), DEFAULT_PARAMETERS, SolverSettings())
-    assert path.read_text() == wm.mjcf
+    # The model simulate runs, after a comment that says what the file lacks: the spin profile.
+    text = path.read_text()
+    assert text == mjcf_header(wm.design) + wm.mjcf
+    assert text.startswith("<!-- ") and "The spin profile is not in this file" in text
+    assert "A = 9 deg" in text.split("-->")[0]
+    from_string = mujoco.MjModel.from_xml_string(text)
+    np.testing.assert_array_equal(from_string.body_mass, loaded.body_mass)
+    with pytest.raises(SystemExit):
+        main(["export", "--help"])
+    assert "but not its spin profile" in " ".join(capsys.readouterr().out.split())
     assert loaded.opt.timestep == wm.model.opt.timestep
     assert loaded.opt.integrator == wm.model.opt.integrator
     np.testing.assert_allclose(loaded.body_mass, wm.model.body_mass)

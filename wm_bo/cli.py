@@ -16,12 +16,20 @@ import sys
 import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import NoReturn, TextIO
+from typing import TYPE_CHECKING, NoReturn, TextIO
 
 from wm_bo import __version__
-from wm_bo.design_space import DV_BY_NAME, DesignError, design_text
-from wm_bo.errors import FaultWarning, MissingFileError, RunStoppedError, UserInputError
-from wm_bo.washer.simulate import SimulationSettings
+from wm_bo.design_space import DV_BY_NAME, DesignError, design_text, make_design
+from wm_bo.errors import (
+    FaultWarning,
+    MissingFileError,
+    RunStoppedError,
+    UserInputError,
+    suggestion,
+)
+
+if TYPE_CHECKING:
+    from wm_bo.washer.simulate import SimulationSettings
 
 MAX_DURATION_S = 3600.0
 MIN_DURATION_S = 0.05
@@ -44,8 +52,9 @@ examples:
   wm-bo optimize configs/smoke.toml --out runs/s   a case study (add --resume after a stop)
   wm-bo reproduce --out results/paper              the paper's results, with REPORT.md
 
-'wm-bo COMMAND --help' describes each command. The paper's case-study configs (and
-smoke.toml) ship with the package: 'reproduce' finds them without a checkout."""
+'wm-bo COMMAND --help' describes each command. The paper's case-study configs, smoke.toml
+and the studies ship with the package: 'reproduce' finds them without a checkout, and
+'optimize' and 'study' take their bare names (smoke.toml, quick.toml)."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -139,8 +148,6 @@ def parse_sets(items: Sequence[str] | None) -> dict[str, float]:
             )
         dv = DV_BY_NAME.get(name)
         if dv is None:
-            from wm_bo.bo.validation import suggestion  # only on this error: it loads torch
-
             raise DesignError(
                 f"--set {name}: unknown design variable{suggestion(name, DV_BY_NAME)}; "
                 f"allowed: {', '.join(DV_BY_NAME)}"
@@ -156,16 +163,17 @@ def parse_sets(items: Sequence[str] | None) -> dict[str, float]:
 
 
 def _settings(duration: float | None) -> SimulationSettings:
+    from wm_bo.washer.simulate import SimulationSettings  # MuJoCo: not for bad input
+
     return SimulationSettings() if duration is None else SimulationSettings(duration=duration)
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
+    values = make_design(parse_sets(args.set))  # before MuJoCo loads: a bad DV is answered at once
     from wm_bo.experiment.run_figures import figures_for_dir
     from wm_bo.experiment.single import simulate_to_dir
 
-    result = simulate_to_dir(
-        parse_sets(args.set), args.out, settings=_settings(args.duration), force=args.force
-    )
+    result = simulate_to_dir(values, args.out, settings=_settings(args.duration), force=args.force)
     figures_for_dir(args.out)
     if result.status != "ok":
         print(f"simulation failed: {result.reason} (written to {args.out})", file=sys.stderr)
@@ -175,9 +183,10 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
+    values = make_design(parse_sets(args.set))  # before MuJoCo loads: a bad DV is answered at once
     from wm_bo.experiment.single import export_mjcf
 
-    print(f"wrote {export_mjcf(parse_sets(args.set), args.out)}")
+    print(f"wrote {export_mjcf(values, args.out)}")
     return 0
 
 
@@ -199,12 +208,25 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _found(name: str, path: Path) -> Path:
+    """``path``, the file ``name`` was found as; a packaged one is said on stderr."""
+    if path != Path(name):
+        note = f"note: {name} is not in the working folder; using the packaged {path}"
+        print(note, file=sys.stderr)
+    return path
+
+
 def _cmd_optimize(args: argparse.Namespace) -> int:
+    from wm_bo.experiment.config_file import find_config, read_config
+
+    path = _found(args.config, find_config(args.config, "config"))
+    # The file and its keys before torch and MuJoCo load: a typo is answered at once.
+    read_config(path)
     from wm_bo.experiment.config import load_config
     from wm_bo.experiment.run_figures import figures_for_dir
     from wm_bo.experiment.runner import run_optimization
 
-    config = load_config(args.config).with_seed(args.seed).with_scheduler(args.scheduler)
+    config = load_config(path).with_seed(args.seed).with_scheduler(args.scheduler)
     summary = run_optimization(config, args.out, resume=args.resume, progress=not args.quiet)
     best = summary.best
     if best is None:
@@ -225,19 +247,15 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
 
 def _cmd_figures(args: argparse.Namespace) -> int:
     from wm_bo.experiment.run_figures import figures_for_dir
-    from wm_bo.experiment.study_run import function_of_run
+    from wm_bo.experiment.study import STUDY_JSON
+    from wm_bo.experiment.study_report import redraw_figures
 
     for run_dir in args.run_dirs:
-        function = function_of_run(run_dir)
-        if function is not None:
-            # Its variables (x1, ...) are no washer DVs: the figures would name none of them.
-            raise UserInputError(
-                f"{run_dir} is a study's run on the test function {function!r}; allowed: a "
-                "washer folder (optimize, sweep, simulate, a study's washer run): figures draws "
-                "washer runs only"
-            )
         try:
-            paths = figures_for_dir(run_dir)
+            if (Path(run_dir) / STUDY_JSON).exists():
+                paths = redraw_figures(run_dir)  # the study's figures/<problem>/
+            else:
+                paths = figures_for_dir(run_dir)
         except FileNotFoundError as err:
             # figures_for_dir's documented answer to a folder that holds no run.
             raise MissingFileError(str(err)) from err
@@ -301,10 +319,13 @@ def _cmd_variants(args: argparse.Namespace) -> int:
 
 
 def _cmd_study(args: argparse.Namespace) -> int:
+    from wm_bo.experiment.config_file import find_config
+
+    path = _found(args.study, find_config(args.study, "study", "studies"))
     from wm_bo.experiment.study import load_study, run_study
     from wm_bo.experiment.study_report import write_outputs
 
-    study = load_study(args.study)
+    study = load_study(path)
     if args.quick:
         study = study.quick()
     if args.seeds:
@@ -407,7 +428,10 @@ def _add_study_command(command: Callable[[str, str], argparse.ArgumentParser]) -
     """Register ``wm-bo study``."""
     p = command("study", "many runs over problems, methods and seeds: runs.csv, figures, REPORT.md")
     p.add_argument(
-        "study", metavar="STUDY.toml", help="a study file, e.g. configs/studies/quick.toml"
+        "study",
+        metavar="STUDY.toml",
+        help="a study file, e.g. configs/studies/quick.toml; a bare name that is not in the "
+        "working folder (quick.toml, or quick) is one of the packaged studies",
     )
     p.add_argument("--out", required=True, metavar="DIR")
     p.add_argument("--resume", action="store_true", help="continue the study in DIR")
@@ -447,7 +471,8 @@ def _add_study_command(command: Callable[[str, str], argparse.ArgumentParser]) -
 
 def _add_design_commands(command: Callable[[str, str], argparse.ArgumentParser]) -> None:
     """Register ``simulate``, ``export`` and ``sweep``: one design, its model, Fig 9."""
-    dv_help = f"set a DV (Table 1 units): one of {', '.join(DV_BY_NAME)}; repeatable"
+    units = ", ".join(f"{name} ({dv.unit})" for name, dv in DV_BY_NAME.items())
+    dv_help = f"set a DV: one of {units}; repeatable"
     p = command("simulate", "simulate one design: summary.json, timeseries.csv, response.png")
     p.add_argument("--set", action="append", metavar="NAME=VALUE", help=dv_help)
     p.add_argument("--duration", type=_duration, metavar="S", help="simulated time (default 120)")
@@ -460,7 +485,13 @@ def _add_design_commands(command: Callable[[str, str], argparse.ArgumentParser])
     )
     p.set_defaults(func=_cmd_simulate)
 
-    p = command("export", "write the exact MJCF model that simulate runs")
+    p = command("export", "write the MJCF model that simulate runs (its spin profile not included)")
+    p.description = (
+        "Write the exact MJCF model that simulate runs, options included, but not its spin "
+        "profile: the drum's speed is the target of the drum_servo actuator (its ctrl, in "
+        "rad/s), which simulate sets at every step, so in MuJoCo's viewer the drum stands "
+        "still until that control is set. The file's opening comment says so too."
+    )
     p.add_argument("--set", action="append", metavar="NAME=VALUE", help=dv_help)
     p.add_argument("--out", required=True, metavar="FILE.xml")
     p.set_defaults(func=_cmd_export)
@@ -481,7 +512,12 @@ def _add_design_commands(command: Callable[[str, str], argparse.ArgumentParser])
 def _add_run_commands(command: Callable[[str, str], argparse.ArgumentParser]) -> None:
     """Register ``optimize`` and ``figures``."""
     p = command("optimize", "run (or resume) a case study from a TOML config")
-    p.add_argument("config", metavar="CONFIG", help="a TOML config, e.g. configs/smoke.toml")
+    p.add_argument(
+        "config",
+        metavar="CONFIG",
+        help="a TOML config, e.g. configs/smoke.toml; a bare name that is not in the working "
+        "folder (smoke.toml, or smoke) is one of the packaged configs",
+    )
     p.add_argument("--out", required=True, metavar="DIR")
     p.add_argument("--seed", type=_count, metavar="N", help="override the config's seed")
     p.add_argument(
@@ -497,7 +533,11 @@ def _add_run_commands(command: Callable[[str, str], argparse.ArgumentParser]) ->
     )
     p.set_defaults(func=_cmd_optimize)
 
-    p = command("figures", "draw the paper's figures for run, sweep or simulate folders")
+    p = command(
+        "figures",
+        "draw the figures of optimize, sweep, simulate or study folders again (a study's: "
+        "figures/<problem>/ from its tables; a study's run: its own)",
+    )
     p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
     p.set_defaults(func=_cmd_figures)
 

@@ -7,9 +7,9 @@ display), so they work on headless machines and in worker processes.
 Paper          Function
 =============  ===========================================================================
 Fig 3          :func:`plot_spin_profile`: the drum speed over a run
-Fig 8          :func:`plot_response`: the standard design's X/Y/Z sensor displacement
+Fig 8          :func:`plot_response`: drum speed and the sensor's X/Y/Z displacement
 Fig 9          :func:`plot_sweep`: the one-at-a-time parametric analysis
-Figs 10, 14    :func:`plot_convergence`: best so far against the infill iteration
+Figs 10, 14    :func:`plot_convergence`: best so far against the evaluation, LHS too
 Figs 11, 15    :func:`plot_standard_vs_optimum`: X response, standard against optimum
 Figs 12, 13,   :func:`plot_dv_traces`: each DV against the iteration (0 = standard)
 16, 17
@@ -17,7 +17,9 @@ Tables 2, 3    :func:`optimum_table`, :func:`write_table`
 =============  ===========================================================================
 
 Iterations follow the paper: 0 is the standard design and ``k >= 1`` the k-th infill
-(``history.csv``'s ``infill_iteration``); the best so far at ``k`` includes the LHS points.
+(``history.csv``'s ``infill_iteration``); the best so far at ``k`` includes the LHS points. The
+convergence plot is drawn against the evaluation (``history.csv``'s ``iteration``), so that
+the LHS points are on it too.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
-from wm_bo.design_space import DV_BY_NAME, DesignSpace
+from wm_bo.design_space import DAMPING_UNIT, DV_BY_NAME, DesignSpace, design_text
 from wm_bo.files import atomic_write
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
 from wm_bo.washer.simulate import SimulationSettings
@@ -90,28 +92,97 @@ def plot_spin_profile(
     return save_figure(fig, path)
 
 
-def plot_response(timeseries: pd.DataFrame, path: str | Path, title: str = "") -> Path:
-    """Fig 8: the front-top sensor's X, Y and Z displacement (mm) against time (s)."""
-    fig = Figure(figsize=(7.0, 7.5))
-    axes = fig.subplots(3, 1, sharex=True)
-    for i, (ax, c) in enumerate(zip(axes, "xyz", strict=True)):
-        ax.plot(timeseries["time_s"], timeseries[f"{c}_mm"], lw=0.6)
-        peak = np.abs(timeseries[f"{c}_mm"]).max()
+def plot_response(
+    timeseries: pd.DataFrame,
+    path: str | Path,
+    title: str = "",
+    *,
+    peaks_mm: Mapping[str, float] | None = None,
+    design: Mapping[str, float] | None = None,
+    time_of_max_x_s: float | None = None,
+) -> Path:
+    """Fig 8: the drum speed (rpm) and the front-top sensor's X, Y, Z displacement (mm).
+
+    Args:
+        timeseries: ``time_s``, ``speed_rpm`` (drawn when present) and ``x_mm``, ``y_mm``,
+            ``z_mm``.
+        path: The PNG to write.
+        title: The figure's title.
+        peaks_mm: ``"x"``, ``"y"``, ``"z"`` to the simulation's max |d| (mm), which the
+            panels print. They come from the summary: the objective takes its peak over every
+            solver step, the time series keeps every other one, so a peak read off the
+            series is a little low and would contradict the summary. A panel without one
+            prints the series' own, marked "(sampled)".
+        design: The simulated design, printed under the title (two runs' figures differ in
+            it); None: not printed.
+        time_of_max_x_s: Where the X peak is (s), marked on the X panel; None: not marked.
+
+    """
+    has_speed = "speed_rpm" in timeseries
+    fig = Figure(figsize=(7.0, 9.5 if has_speed else 7.5))
+    axes = fig.subplots(3 + has_speed, 1, sharex=True)
+    t = timeseries["time_s"]
+    if has_speed:
+        axes[0].plot(t, timeseries["speed_rpm"], lw=0.8, color="0.3")
+        axes[0].set(ylabel="drum speed (rpm)")
+        axes[0].set_title(f"{_panel_label(0)} drum speed", fontsize=9)
+        axes[0].grid(alpha=0.3)
+    for i, (ax, c) in enumerate(zip(axes[has_speed:], "xyz", strict=True), start=has_speed):
+        ax.plot(t, timeseries[f"{c}_mm"], lw=0.6)
+        given = (peaks_mm or {}).get(c)
+        peak = given if given is not None else float(np.abs(timeseries[f"{c}_mm"]).max())
+        shown = f"{peak:.4f} mm" if np.isfinite(peak) else "n/a"
         ax.set(ylabel=f"{c.upper()} displacement (mm)")
         ax.set_title(
-            f"{_panel_label(i)} front sensor {c.upper()}: max |d| = {peak:.3f} mm", fontsize=9
+            f"{_panel_label(i)} front sensor {c.upper()}: max |{c.upper()}| = {shown}"
+            + (" (sampled)" if given is None else ""),
+            fontsize=9,
         )
+        if c == "x" and time_of_max_x_s is not None and np.isfinite(time_of_max_x_s):
+            ax.axvline(time_of_max_x_s, color=STANDARD_COLOR, ls=":", lw=0.8, label="peak")
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("time (s)")
+    if design:
+        # Under the title, above the first panel's title.
+        fig.subplots_adjust(top=0.9)
+        fig.text(0.5, 0.955, design_lines(design), ha="center", va="top", fontsize=7.5)
     return save_figure(fig, path, title)
 
 
+def design_lines(design: Mapping[str, float], per_line: int = 5) -> str:
+    """A design as a few short lines, each DV with its unit (a figure's subtitle)."""
+    items = list(design.items())
+    chunks = [dict(items[i : i + per_line]) for i in range(0, len(items), per_line)]
+    return "\n".join(design_text(chunk) for chunk in chunks)
+
+
 def plot_sweep(sweep: pd.DataFrame, path: str | Path) -> Path:
-    """Fig 9: max |dX| (mm) against each DV's normalised level, the rest nominal."""
+    """Fig 9: max |dX| (mm) against each DV's normalised level, the rest nominal.
+
+    A simulation that failed (C = 0 collides) has no value: it is an x on the level axis in
+    its DV's colour, and the legend names the DV, the kind of failure (the reason's first
+    word: ``collision``, ``diverged``, ``timeout``, ...) and the levels, so that a gap in a
+    line is never a point left out unsaid.
+    """
     fig = Figure(figsize=(7.0, 4.5))
     ax = fig.add_subplot()
     for dv, group in sweep.groupby("dv", sort=False):
-        ax.plot(group["level"], group["objective_mm"], marker="o", label=dv)
+        (line,) = ax.plot(group["level"], group["objective_mm"], marker="o", label=dv)
+        failed = group[~np.isfinite(group["objective_mm"].to_numpy(float))]
+        reasons = failed["reason"] if "reason" in failed else pd.Series("", index=failed.index)
+        for kind, rows in failed.groupby(reasons.map(failure_kind), sort=False):
+            levels = ", ".join(f"{level:g}" for level in rows["level"])
+            ax.plot(
+                rows["level"],
+                np.zeros(len(rows)),
+                "x",
+                color=line.get_color(),
+                ms=9,
+                mew=2,
+                clip_on=False,
+                transform=ax.get_xaxis_transform(),  # y in axes units: on the level axis
+                label=f"{dv} = level {levels}: failed ({kind})",
+            )
     ax.set(
         xlabel="normalised DV value (0 = lower bound, 1 = upper bound)",
         ylabel="front sensor max |X| (mm)",
@@ -122,31 +193,18 @@ def plot_sweep(sweep: pd.DataFrame, path: str | Path) -> Path:
     return save_figure(fig, path)
 
 
-def paper_iterations(history: pd.DataFrame) -> pd.DataFrame:
-    """Per paper iteration (0 = standard, k = k-th infill): the best so far and the sample.
+def failure_kind(reason: object) -> str:
+    """The kind of a failed evaluation's reason: its text before the first colon.
 
-    A run with no standard row (a study's baselines) starts at iteration 1; a run with no
-    infill row (an initial design alone, or a run stopped before its infills) is given by
-    evaluation, every row.
-
-    Returns:
-        Columns ``iteration`` (the paper iteration, or the evaluation number for an initial
-        design alone), ``phase``, ``best_so_far_mm`` (at iteration k, over the standard, the
-        LHS and infills 1..k) and ``objective_mm`` (of the point evaluated at that
-        iteration).
-
+    ``"collision: sensor displacement ..."`` is ``"collision"``; an empty or missing reason
+    (a CSV's empty cell reads as NaN) is ``"no reason recorded"``.
     """
-    cols = ["infill_iteration", "phase", "best_so_far_mm", "objective_mm"]
-    if not (history["phase"] == "infill").any():
-        out = history[["iteration", "phase", "best_so_far_mm", "objective_mm"]]
-        return out.reset_index(drop=True)
-    standard = history[history["phase"] == "standard"].iloc[:1]
-    rows = pd.concat([standard, history[history["phase"] == "infill"]])[cols]
-    return rows.rename(columns={"infill_iteration": "iteration"}).reset_index(drop=True)
+    text = reason.strip() if isinstance(reason, str) else ""
+    return text.partition(":")[0].strip() or "no reason recorded"
 
 
 def _iteration_axis(history: pd.DataFrame) -> str:
-    """The x label of a plot against :func:`paper_iterations`."""
+    """The x label of a plot against the paper iteration (or, without infills, evaluation)."""
     phases = set(history["phase"])
     if "infill" not in phases:
         return "evaluation (0 = standard)" if "standard" in phases else "evaluation"
@@ -162,50 +220,74 @@ def best_row(history: pd.DataFrame) -> int | None:
 
 
 def _found_text(history: pd.DataFrame, row: int) -> str:
-    """Where the best row lies, in the paper's numbering."""
+    """Where the best row lies, in the paper's numbering (and its evaluation, if another)."""
     found = history.iloc[row]
+    evaluation = int(found["iteration"])
     if found["phase"] == "infill":
-        return f"iteration {int(found['infill_iteration'])}"
+        k = int(found["infill_iteration"])
+        return f"iteration {k}" + (f" (evaluation {evaluation})" if k != evaluation else "")
     if found["phase"] == "standard":
         return "iteration 0 (standard)"
-    return f"{found['phase']} point (evaluation {int(found['iteration'])})"
+    return f"{found['phase']} point (evaluation {evaluation})"
 
 
-def plot_convergence(runs: Mapping[str, pd.DataFrame], path: str | Path, title: str = "") -> Path:
-    """Figs 10, 14: one panel per run, best so far (mm) against the paper iteration.
+def _evaluation_axis(history: pd.DataFrame) -> str:
+    """The x label of a plot against every evaluation (``history.csv``'s ``iteration``)."""
+    return "evaluation (0 = standard)" if (history["phase"] == "standard").any() else "evaluation"
 
-    The marker sits where the best so far first reaches the run's best and its label says
-    where that point was evaluated (an infill iteration, or a point of the initial design).
-    A run with no successful evaluation has no best-so-far line and says so.
+
+def plot_convergence(
+    runs: Mapping[str, pd.DataFrame],
+    path: str | Path,
+    title: str = "",
+    *,
+    objective: str = "max |X|",
+    unit: str = "mm",
+) -> Path:
+    """Figs 10, 14: one panel per run, best so far (mm) against the evaluation.
+
+    Every evaluation is drawn, the initial design's (the LHS of an ``optimize`` run) in a
+    shaded span: against the infill iteration alone, as the paper plots it, the best so far
+    would stay at the standard design's value up to the first infill though an LHS point was
+    lower. The marker sits at the evaluation that found the run's best and its label says
+    where that lies in the paper's numbering (an infill iteration, or a point of the initial
+    design). A run with no successful evaluation has no best-so-far line and says so.
+    ``objective`` and ``unit`` name the values (a study's test function: ``"f(x)"``, ``""``).
     """
+    units = f" {unit}" if unit else ""
     fig = Figure(figsize=(5.0 * len(runs), 3.8))
     axes = np.atleast_1d(fig.subplots(1, len(runs), squeeze=False)[0])
     for i, (ax, (label, history)) in enumerate(zip(axes, runs.items(), strict=True)):
-        it = paper_iterations(history)
-        sample = it[it["phase"] != "standard"]
-        ax.plot(sample["iteration"], sample["objective_mm"], ".", color="0.6", label="sample")
+        evaluation = history["iteration"].to_numpy()
+        phase = history["phase"].to_numpy()
+        initial = evaluation[phase == "initial"]
+        if len(initial):
+            ax.axvspan(
+                initial.min() - 0.5, initial.max() + 0.5, color="0.92", label="initial design"
+            )
+        sample = phase != "standard"
+        y = history["objective_mm"].to_numpy(float)
+        ax.plot(evaluation[sample], y[sample], ".", color="0.6", label="sample")
         row = best_row(history)
         if row is None:
             ax.text(0.5, 0.5, "no successful evaluation", transform=ax.transAxes, ha="center")
         else:
             ax.step(
-                it["iteration"],
-                it["best_so_far_mm"],
+                evaluation,
+                history["best_so_far_mm"],
                 where="post",
                 color=OPTIMUM_COLOR,
                 label="best so far",
             )
-            best = float(history["objective_mm"].iloc[row])
-            reached = it["best_so_far_mm"].to_numpy(float) <= best
-            first = it["iteration"].iloc[int(np.argmax(reached))] if reached.any() else 0
             ax.plot(
-                [first],
-                [best],
+                [evaluation[row]],
+                [y[row]],
                 "o",
                 color=STANDARD_COLOR,
-                label=f"{best:.4f} mm at {_found_text(history, row)}",
+                label=f"{y[row]:.4f}{units} at {_found_text(history, row)}",
             )
-        ax.set(xlabel=_iteration_axis(history), ylabel="max |X| (mm)")
+        ylabel = f"{objective} ({unit})" if unit else objective
+        ax.set(xlabel=_evaluation_axis(history), ylabel=ylabel)
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         _style_panel(ax, i, label)
     return save_figure(fig, path, title)
@@ -249,7 +331,7 @@ def plot_dv_traces(
     which jumps to the optimum at the iteration that found it (the paper's "abrupt change"),
     and is absent before the first successful evaluation. ``damping_unit`` is the unit C was
     simulated in (the model's ``damping_unit``; None: the default model's), which the C
-    panel names beside Table 1's.
+    panel names.
     """
     n = space.dim
     cols = min(n, 3)
@@ -273,11 +355,8 @@ def plot_dv_traces(
         ax.step(it, best_value, where="post", color=OPTIMUM_COLOR, label="best design")
         for bound in (dv.lower, dv.upper):
             ax.axhline(bound, color="0.3", ls="--", lw=0.7)
-        unit = dv.unit
-        if name == "C":
-            # Table 1 prints kgf.s/mm; the unit it is simulated in is a model parameter
-            # (docs/model.md, "Damping units"), as the optimum table says too.
-            unit = f"{damping_unit or DEFAULT_PARAMETERS.damping_unit}; Table 1: {dv.unit}"
+        # C's number is read in the run's damping unit (design_space.DAMPING_UNIT says why).
+        unit = (damping_unit or DAMPING_UNIT) if name == "C" else dv.unit
         ax.set(xlabel=_iteration_axis(history), ylabel=f"{name} ({unit})")
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.set_title(f"{_panel_label(i)} {dv.label}", fontsize=9)
@@ -318,16 +397,11 @@ def optimum_table(summaries: Mapping[str, RunSummary], dvs: Sequence[str]) -> pd
 
     """
     rows: dict[str, dict[str, object]] = {}
-    units = {s.damping_unit or DEFAULT_PARAMETERS.damping_unit for s in summaries.values()}
+    # C's number is read in each run's damping unit (design_space.DAMPING_UNIT says why).
+    damping = "/".join(sorted({s.damping_unit or DAMPING_UNIT for s in summaries.values()}))
     for name in dvs:
         dv = DV_BY_NAME[name]
-        rows[name] = {"definition": f"{dv.label} ({dv.unit})"}
-        if name == "C":
-            # Table 1 prints kgf.s/mm; which unit the number is simulated in is a model
-            # parameter (docs/model.md, "Damping units").
-            rows[name]["definition"] = f"{dv.label} (Table 1: {dv.unit}; simulated as " + (
-                "/".join(sorted(units)) + ")"
-            )
+        rows[name] = {"definition": f"{dv.label} ({damping if name == 'C' else dv.unit})"}
     for name, metric, label in (
         ("DFR", "front_damper_z_mm", "Front damper floor-end Z (mm)"),
         ("DRR", "rear_damper_z_mm", "Rear damper floor-end Z (mm)"),

@@ -30,7 +30,6 @@ from typing import TYPE_CHECKING, Any
 import pandas as pd
 
 from wm_bo.errors import FaultWarning, MissingFileError, UserInputError
-from wm_bo.experiment.fingerprints import migrate
 from wm_bo.files import atomic_write
 
 if TYPE_CHECKING:  # records imports this module
@@ -62,8 +61,9 @@ def run_lock(root: str | Path) -> Iterator[None]:
 
     The lock is the operating system's (``flock``): it goes with the process, so a killed run
     leaves no stale lock behind. Within one process it nests (the CLI holds a command's folder,
-    and the library function it calls takes the same lock). A folder this call created and
-    nothing else wrote (the command was refused) is removed again with its lock file.
+    and the library function it calls takes the same lock). A command that wrote nothing (it
+    was refused: ``--resume`` on an empty folder) leaves the folder as it found it: the lock
+    file this call made is removed, and so is the folder if this call made it.
 
     Raises:
         FolderInUseError: if another process holds it.
@@ -74,6 +74,7 @@ def run_lock(root: str | Path) -> Iterator[None]:
         yield
         return
     created = not path.parent.exists()
+    before = set() if created else {p.name for p in path.parent.iterdir()}
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "a+") as fh:
         try:
@@ -93,9 +94,12 @@ def run_lock(root: str | Path) -> Iterator[None]:
             yield
         finally:
             _HELD.discard(path)
-            if created and [p.name for p in path.parent.iterdir()] == [LOCK]:
+            # Unlinked before it is released: a process that opens it meanwhile is refused
+            # rather than handed a lock on a file that is gone.
+            if LOCK not in before and {p.name for p in path.parent.iterdir()} == before | {LOCK}:
                 path.unlink()
-                path.parent.rmdir()
+                if created:
+                    path.parent.rmdir()
             fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
 
 
@@ -552,7 +556,11 @@ class RunStore:
                 f"--resume: {self.history_path} does not exist; allowed: a folder wm-bo "
                 "optimize wrote, or no --resume to start a run there"
             )
-        # A run written under an older settings schema is compared in the current one.
+        # A run written under an older settings schema is compared in the current one. (Here,
+        # not at the top: the migration knows the BO settings, and so loads torch, which the
+        # CLI's checks of a command's folder must not.)
+        from wm_bo.experiment.fingerprints import migrate
+
         stored = json_ready(migrate(read_own_json(self.root / RUN_CONFIG)))
         if not isinstance(stored, dict):
             raise RunMismatchError(
