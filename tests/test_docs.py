@@ -74,7 +74,7 @@ def _table_rows(section: str) -> list[list[str]]:
 
 def test_the_readmes_design_variable_table_is_design_space():
     """Names, meanings, units, nominal values and bounds as wm_bo.design_space has them."""
-    from wm_bo.design_space import DESIGN_VARIABLES, SUBSETS
+    from wm_bo.design_space import DAMPING_UNIT, DESIGN_VARIABLES, LITERAL_DAMPING_UNIT, SUBSETS
     from wm_bo.washer.parameters import WasherParameters
 
     section = _section(README.read_text(), "The design variables")
@@ -86,9 +86,12 @@ def test_the_readmes_design_variable_table_is_design_space():
         assert float(nominal) == dv.nominal, (name, nominal)
         lower, upper = bounds.split(" to ")
         assert (float(lower), float(upper)) == (dv.lower, dv.upper), (name, bounds)
-    # C is given in Table 1's unit, and the unit the model reads it in by default is named.
+    # C is in the unit the model reads it in by default; the paper's literal one is named too.
     (c_unit,) = [row[2] for row in rows if row[0] == "C"]
-    assert f"simulated as {WasherParameters().damping_unit}" in c_unit
+    assert c_unit == WasherParameters().damping_unit == DAMPING_UNIT
+    assert f"Table 1 gives C in {LITERAL_DAMPING_UNIT.replace('.', '·')}" in " ".join(
+        section.split()
+    )
     # The 5-DV subset the text names.
     assert f"vary {', '.join(SUBSETS['5dv'][:-1])} and {SUBSETS['5dv'][-1]}," in " ".join(
         section.split()

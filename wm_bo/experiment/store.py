@@ -556,24 +556,7 @@ class RunStore:
                 f"--resume: {self.history_path} does not exist; allowed: a folder wm-bo "
                 "optimize wrote, or no --resume to start a run there"
             )
-        # A run written under an older settings schema is compared in the current one. (Here,
-        # not at the top: the migration knows the BO settings, and so loads torch, which the
-        # CLI's checks of a command's folder must not.)
-        from wm_bo.experiment.fingerprints import migrate
-
-        stored = json_ready(migrate(read_own_json(self.root / RUN_CONFIG)))
-        if not isinstance(stored, dict):
-            raise RunMismatchError(
-                f"--resume: {self.root / RUN_CONFIG} holds no run's settings; allowed: a "
-                "folder wm-bo optimize wrote, or a new --out"
-            )
-        current = json_ready(dict(run_config))
-        diff = _differences(stored, current)
-        if diff:
-            raise RunMismatchError(
-                f"--resume: {self.root} was made with other settings ({'; '.join(diff)}); "
-                "allowed: the same config and seed, or a new --out"
-            )
+        self._check_settings(run_config)
         if not self.history_path.exists():
             # Stopped between the run config and the history's header: no row was written.
             warnings.warn(
@@ -603,6 +586,26 @@ class RunStore:
             raise RunMismatchError(
                 f"--resume: {self.history_path} has columns {header}, this run writes "
                 f"{self.header}; allowed: the same design variables, or a new --out"
+            )
+
+    def _check_settings(self, run_config: Mapping[str, Any]) -> None:
+        """Refuse a folder whose ``config.json`` differs from this run's fingerprint."""
+        # A run written under an older settings schema is compared in the current one. (Here,
+        # not at the top: the migration knows the BO settings, and so loads torch, which the
+        # CLI's checks of a command's folder must not.)
+        from wm_bo.experiment.fingerprints import migrate
+
+        stored = json_ready(migrate(read_own_json(self.root / RUN_CONFIG)))
+        if not isinstance(stored, dict):
+            raise RunMismatchError(
+                f"--resume: {self.root / RUN_CONFIG} holds no run's settings; allowed: a "
+                "folder wm-bo optimize wrote, or a new --out"
+            )
+        diff = _differences(stored, json_ready(dict(run_config)))
+        if diff:
+            raise RunMismatchError(
+                f"--resume: {self.root} was made with other settings ({'; '.join(diff)}); "
+                "allowed: the same config and seed, or a new --out"
             )
 
     def load(self) -> pd.DataFrame:
