@@ -27,6 +27,7 @@ LAYERS = {
     "wm_bo.objective": 2,
     "wm_bo.figures": 3,
     "wm_bo.study_figures": 3,
+    "wm_bo.render": 3,
     "wm_bo.experiment": 3,
     "wm_bo.cli": 4,
     "wm_bo": 4,  # the package's __init__
