@@ -547,6 +547,125 @@ def _add_paper_commands(command: Callable[[str, str], argparse.ArgumentParser]) 
     p.set_defaults(func=_cmd_variants)
 
 
+def _window(text: str) -> tuple[float, float]:
+    """``--window T0:T1``: simulated seconds, ``0 <= T0 < T1`` (the run's end is checked later)."""
+    try:
+        start, end = (float(v) for v in text.split(":"))
+    except ValueError:
+        start, end = -1.0, -1.0
+    if not (0.0 <= start < end <= MAX_DURATION_S):
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not allowed; allowed: T0:T1 in seconds with 0 <= T0 < T1, e.g. 4:7"
+        )
+    return start, end
+
+
+def _magnify(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not 0.0 < value <= 1000.0:  # NaN fails too
+        raise argparse.ArgumentTypeError(f"{text!r} is not allowed; allowed: a factor in (0, 1000]")
+    return value
+
+
+def _fps(text: str) -> int:
+    value = _positive(text)
+    if value > 100:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not allowed; allowed: an integer in [1, 100]"
+        )
+    return value
+
+
+def _size(text: str) -> tuple[int, int]:
+    """``--size WxH`` in pixels, each in [16, 4096]."""
+    try:
+        width, height = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        width, height = 0, 0
+    if not (16 <= width <= 4096 and 16 <= height <= 4096):
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not allowed; allowed: WxH in pixels, each in [16, 4096], e.g. 800x600"
+        )
+    return width, height
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    from wm_bo.render import RenderOptions, render_film
+
+    options = RenderOptions(
+        magnify=args.magnify,
+        window=args.window,
+        fps=args.fps,
+        size=args.size,
+        compare={"standard": {}} if args.compare else None,
+    )
+    design = parse_sets(args.set)
+    path, frames = render_film(
+        design, args.out_file, settings=_settings(args.duration), options=options
+    )
+    print(f"wrote {path} ({frames} frames)")
+    return 0
+
+
+def _cmd_view(args: argparse.Namespace) -> int:
+    from wm_bo.render import view_run
+
+    design = parse_sets(args.set)
+    view_run(design, settings=_settings(args.duration), magnify=args.magnify, window=args.window)
+    return 0
+
+
+def _motion_options(p: argparse.ArgumentParser, window_help: str) -> None:
+    """The options ``render`` and ``view`` share: the design, its run, the magnification."""
+    dv_help = f"set a DV (Table 1 units): one of {', '.join(DV_BY_NAME)}; repeatable"
+    p.add_argument("--set", action="append", metavar="NAME=VALUE", help=dv_help)
+    p.add_argument("--duration", type=_duration, metavar="S", help="simulated time (default 120)")
+    p.add_argument(
+        "--magnify",
+        type=_magnify,
+        default=20.0,
+        metavar="N",
+        help="factor on the tub's displacement from its start pose (default 20; 1: true scale)",
+    )
+    p.add_argument("--window", type=_window, metavar="T0:T1", help=window_help)
+
+
+def _add_motion_commands(command: Callable[[str, str], argparse.ArgumentParser]) -> None:
+    """Register ``render`` and ``view``: one design's run replayed (``docs/render.md``)."""
+    p = command("render", "a film (GIF, or MP4 with ffmpeg) of the tub's motion in one run")
+    _motion_options(p, "simulated seconds shown (default: 1.5 s either side of the peak |X|)")
+    # Not dest "out": main's folder checks are for folders; render checks its file itself.
+    p.add_argument("--out", dest="out_file", required=True, metavar="FILE.gif|FILE.mp4")
+    p.add_argument(
+        "--compare",
+        choices=["standard"],
+        help="the standard design beside it: with --window the same times, without it each "
+        "run's own peak",
+    )
+    p.add_argument(
+        "--fps",
+        type=_fps,
+        default=25,
+        metavar="N",
+        help="frames per simulated and played second (default 25: real time)",
+    )
+    p.add_argument(
+        "--size",
+        type=_size,
+        default=(800, 600),
+        metavar="WxH",
+        help="frame size in pixels (default 800x600)",
+    )
+    p.set_defaults(func=_cmd_render)
+
+    p = command("view", "MuJoCo's interactive viewer replaying one run (needs a display)")
+    _motion_options(p, "simulated seconds replayed, over and over (default: the whole run)")
+    p.set_defaults(func=_cmd_view)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``wm-bo`` argument parser."""
     parser = _Parser(
@@ -568,6 +687,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_paper_commands(command)
     _add_study_command(command)
     _add_result_commands(command)
+    _add_motion_commands(command)
     return parser
 
 
