@@ -23,9 +23,11 @@ from wm_bo.washer.simulate import SimulationSettings
 REPO = Path(__file__).resolve().parents[1]
 
 
-def wm_bo(*args, gl="egl"):
+def wm_bo(*args, gl="egl", display=None):
     """``wm-bo`` in a process of its own: MuJoCo reads ``MUJOCO_GL`` when it is imported."""
     env = {**os.environ, "MUJOCO_GL": gl}
+    if display is not None:
+        env.update(DISPLAY=display, WAYLAND_DISPLAY="")
     return subprocess.run(
         [sys.executable, "-m", "wm_bo.cli", *map(str, args)],
         capture_output=True,
@@ -121,6 +123,23 @@ def test_view_without_a_display_is_one_error_line(monkeypatch, capsys):
     assert_one_line_error(capsys.readouterr().err, "display", "wm-bo render")
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the display check is X/Wayland")
+def test_view_on_a_display_no_server_answers_is_one_error_line():
+    # GLFW does not start there; the viewer, left to find that out itself, ends the process
+    # (exit status 1, "ERROR: could not initialize GLFW").
+    run = wm_bo("view", "--duration", 1, display=":4711")
+    assert run.returncode == 2, run.stderr
+    assert_one_line_error(run.stderr, "cannot open a window", "':4711'", "wm-bo render")
+
+
+def test_help_lists_render_and_view(capsys):
+    for command in ("render", "view"):
+        with pytest.raises(SystemExit) as exit_:
+            main([command, "--help"])
+        assert exit_.value.code == 0
+        assert capsys.readouterr().out.startswith(f"usage: wm-bo {command}")
+
+
 class FakeViewer:
     """A passive viewer's handle that records the positions it is shown, for one pass."""
 
@@ -146,6 +165,7 @@ class FakeViewer:
 
 def test_view_replays_the_states_of_the_shared_replay_function(monkeypatch):
     monkeypatch.setenv("DISPLAY", ":99")  # the fake viewer needs none
+    monkeypatch.setattr(render_module, "glfw_starts", lambda: True)
     settings = SimulationSettings(duration=1.0)
     design = {"K": 0.9}
     reference = replay(design, DEFAULT_PARAMETERS, settings)

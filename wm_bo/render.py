@@ -96,7 +96,7 @@ def check_output(out: str | Path) -> Path:
     """
     path = Path(out)
     if path.suffix.lower() not in WRITERS:
-        raise UserInputError(f"--out {out}: not a .gif or .mp4 file; allowed: FILE.gif, FILE.mp4")
+        raise UserInputError(f"--out {out!r}: not a .gif or .mp4 file; allowed: FILE.gif, FILE.mp4")
     if path.is_dir():
         raise UserInputError(f"--out {out} is a folder; allowed: a file's path")
     if path.suffix.lower() == ".mp4" and not animation.FFMpegWriter.isAvailable():
@@ -165,6 +165,8 @@ def render_model(run: Replay, width: int = 640, height: int = 480) -> mujoco.MjM
     spec = mujoco.MjSpec.from_string(run.model.mjcf)
     spec.visual.global_.offwidth = max(width, 640)
     spec.visual.global_.offheight = max(height, 480)
+    spec.visual.headlight.ambient = [0.35, 0.35, 0.35]  # the only light: brighter shells
+    spec.visual.headlight.diffuse = [0.75, 0.75, 0.75]
     centre = np.array([0.0, 0.0, 0.06])  # m: the tub's middle, a little ahead of P_c
     back, xyaxes = _camera_axes(35.0, 22.0)
     distance = 2.1 * max(1.0, (4.0 / 3.0) / (width / height)) ** 0.75  # m
@@ -428,15 +430,31 @@ def render_film(
     return path, count
 
 
+def glfw_starts() -> bool:
+    """Whether GLFW, the viewer's window system, starts on this display.
+
+    Asked before the viewer is launched: the viewer's own start ends the process where GLFW
+    does not start (``ERROR: could not initialize GLFW``, exit status 1).
+    """
+    import glfw  # a dependency of mujoco's viewer
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # GLFW warns why it fails: the error line says so
+        return bool(glfw.init())
+
+
 def _check_display() -> None:
     """Refuse ``wm-bo view`` where no display is: the viewer needs a window."""
+    hint = "without one, write a film: wm-bo render --out FILE.gif"
     if sys.platform.startswith("linux") and not (
         os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
     ):
         raise UserInputError(
-            "wm-bo view needs a display (neither DISPLAY nor WAYLAND_DISPLAY is set); "
-            "without one, write a film: wm-bo render --out FILE.gif"
+            f"wm-bo view needs a display (neither DISPLAY nor WAYLAND_DISPLAY is set); {hint}"
         )
+    if not glfw_starts():
+        display = os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY", "")
+        raise UserInputError(f"wm-bo view cannot open a window on the display {display!r}; {hint}")
 
 
 def play(
