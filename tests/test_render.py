@@ -107,6 +107,13 @@ def test_an_mp4_without_ffmpeg_is_refused_before_any_run(tmp_path, capsys, monke
     assert_one_line_error(capsys.readouterr().err, "--out", "ffmpeg", ".gif")
 
 
+def test_an_mp4_of_an_odd_size_is_refused_before_any_run(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(animation.FFMpegWriter, "isAvailable", classmethod(lambda cls: True))
+    monkeypatch.setattr(render_module, "simulate", None)
+    assert main(["render", "--size", "161x120", "--out", str(tmp_path / "a.mp4")]) == 2
+    assert_one_line_error(capsys.readouterr().err, "--size", "even")
+
+
 def test_a_film_without_an_opengl_backend_is_one_error_line_naming_mujoco_gl(tmp_path):
     run = wm_bo("render", "--duration", 0.2, "--out", tmp_path / "a.gif", gl="disable")
     assert run.returncode == 2, run.stderr

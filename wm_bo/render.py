@@ -167,7 +167,7 @@ def render_model(run: Replay, width: int = 640, height: int = 480) -> mujoco.MjM
     spec.visual.global_.offheight = max(height, 480)
     spec.visual.headlight.ambient = [0.35, 0.35, 0.35]  # the only light: brighter shells
     spec.visual.headlight.diffuse = [0.75, 0.75, 0.75]
-    centre = np.array([0.0, 0.0, 0.06])  # m: the tub's middle, a little ahead of P_c
+    centre = np.array([0.0, 0.0, 0.06])  # m: below P_c (0, 0.05, 0.07), the floor in view too
     back, xyaxes = _camera_axes(35.0, 22.0)
     distance = 2.1 * max(1.0, (4.0 / 3.0) / (width / height)) ** 0.75  # m
     spec.worldbody.add_camera(name="film", pos=centre + distance * back, xyaxes=xyaxes, fovy=40.0)
@@ -240,6 +240,11 @@ def clip(
             f"0:{end:g}"
         )
     return Clip(label, run, series, peak_s=peak, peak_mm=peak_mm, window=window)
+
+
+def label(design: Mapping[str, float] | None) -> str:
+    """A design's name in a film: the DVs it sets (``"K=0.8, C=0.3"``), or ``"standard"``."""
+    return ", ".join(f"{k}={v:g}" for k, v in (design or {}).items()) or "standard"
 
 
 def frame_times(window: tuple[float, float], fps: int) -> np.ndarray:
@@ -406,8 +411,13 @@ def render_film(
     path = check_output(out)
     settings = settings or SimulationSettings()
     options = options or RenderOptions()
-    designs = {"design": design, **(options.compare or {})}
-    clips = [clip(k, d, params, settings, options.window) for k, d in designs.items()]
+    if path.suffix.lower() == ".mp4" and (options.size[0] % 2 or options.size[1] % 2):
+        raise UserInputError(
+            f"--size {options.size[0]}x{options.size[1]}: an .mp4 (H.264) needs an even "
+            "width and height; allowed: even WxH, e.g. 800x600"
+        )
+    designs = [(label(design), design), *(options.compare or {}).items()]
+    clips = [clip(k, d, params, settings, options.window) for k, d in designs]
     background, panels = _background(clips, options.size, options.magnify)
     first = panels[0]
     image_px = (first.columns[1] - first.columns[0], first.rows[1] - first.rows[0])
@@ -504,7 +514,7 @@ def view_run(
     import mujoco.viewer  # only here: it loads GLFW
 
     settings = settings or SimulationSettings()
-    c = clip("design", design, params, settings, window)
+    c = clip(label(design), design, params, settings, window)
     model = render_model(c.run)
     data = mujoco.MjData(model)
     try:
