@@ -1,14 +1,16 @@
-"""The held-out benchmark's exact transforms of BoTorch's test functions.
+"""The held-out benchmark: exact transforms, the suite and its split, and a study that runs it.
 
 Every transformed function is evaluated at its stated optimiser (the optimal value, to 1e-9
 of max(|f*|, 1)) and at random points of its box (none below it).
 """
 
 import math
+from pathlib import Path
 
 import pytest
 import torch
 
+from wm_bo.experiment import benchmark_suite
 from wm_bo.experiment.benchmark import (
     FAMILIES,
     SHIFT_FROM_CENTRE,
@@ -16,7 +18,11 @@ from wm_bo.experiment.benchmark import (
     box_of,
     known_optimum,
 )
+from wm_bo.experiment.benchmark_suite import default_split, load_split
+from wm_bo.experiment.config import ConfigError
+from wm_bo.experiment.problems import FunctionSpecError, function_problem
 
+REPO = Path(__file__).resolve().parents[2]
 FAMILY_DIMS = [(name, d) for name, f in FAMILIES.items() for d in (f.dims or (2, 5))]
 
 
@@ -164,3 +170,43 @@ def test_a_chain_is_the_same_for_the_same_seed_and_another_for_another():
     X = _points(FAMILIES["levy"].make(5), 32)
     a, b, c = (TransformedFunction("levy", 5, ["shift", "rotate"], s) for s in (7, 7, 8))
     assert torch.equal(a(X), b(X)) and not torch.equal(a(X), c(X))
+
+
+# --- the suite and its split -----------------------------------------------------------------
+
+SPLIT = default_split()
+TEST_FUNCTIONS = [p for p in SPLIT.problems if not p.is_washer]
+
+
+@pytest.mark.parametrize("problem", TEST_FUNCTIONS, ids=lambda p: p.name)
+def test_every_suite_problem_is_exact_and_follows_the_budget_rule(problem):
+    f = problem.function()
+    _check_exact(f)
+    assert f.dim == problem.d and (problem.n_init, problem.n_iter) == SPLIT.rule_budget(f.dim)
+    assert getattr(benchmark_suite, problem.name) is benchmark_suite.suite_function(problem.name)
+
+
+def test_the_suite_spans_the_families_dimensions_and_both_sets():
+    families = {p.family for p in SPLIT.problems}
+    assert len(SPLIT.problems) >= 24 and len(families - {"washer"}) >= 8
+    assert {p.d for p in TEST_FUNCTIONS} >= {2, 12} and all(2 <= p.d <= 12 for p in SPLIT.problems)
+    assert {"branin", "hartmann", "levy"} <= set(SPLIT.tuning)
+    assert families == set(SPLIT.tuning) | set(SPLIT.held_out)
+    assert not set(SPLIT.tuning) & set(SPLIT.held_out)
+    for name in ("tuning", "held_out"):
+        assert len({p.family for p in SPLIT.of_set(name)}) >= 4
+    assert len({p.name for p in SPLIT.problems}) == len(SPLIT.problems)
+    assert SPLIT.rule["regret_floor"] == 1e-6 and SPLIT.rule["choose_on"] == "tuning"
+
+
+def test_a_split_with_a_family_in_both_sets_is_refused(tmp_path):
+    text = (REPO / "configs" / "benchmark" / "split.toml").read_text()
+    path = tmp_path / "split.toml"
+    path.write_text(text.replace("held_out = [\n", 'held_out = [\n    "levy",\n', 1))
+    with pytest.raises(ConfigError, match="in both sets"):
+        load_split(path)
+
+
+def test_a_study_names_a_suite_problem_that_does_not_exist_as_bad_input():
+    with pytest.raises(FunctionSpecError, match="has no attribute 'levy99'"):
+        function_problem("x", "wm_bo.experiment.benchmark_suite:levy99", 5, 5)
