@@ -4,10 +4,16 @@ Every transformed function is evaluated at its stated optimiser (the optimal val
 of max(|f*|, 1)) and at random points of its box (none below it).
 """
 
+import json
 import math
+import subprocess
+import sys
 from pathlib import Path
 
+import numpy as np
+import pandas as pd
 import pytest
+import tomllib
 import torch
 
 from wm_bo.experiment import benchmark_suite
@@ -21,8 +27,10 @@ from wm_bo.experiment.benchmark import (
 from wm_bo.experiment.benchmark_suite import default_split, load_split
 from wm_bo.experiment.config import ConfigError
 from wm_bo.experiment.problems import FunctionSpecError, function_problem
+from wm_bo.experiment.study import load_study
 
 REPO = Path(__file__).resolve().parents[2]
+WM_BO = str(Path(sys.executable).with_name("wm-bo"))
 FAMILY_DIMS = [(name, d) for name, f in FAMILIES.items() for d in (f.dims or (2, 5))]
 
 
@@ -199,6 +207,28 @@ def test_the_suite_spans_the_families_dimensions_and_both_sets():
     assert SPLIT.rule["regret_floor"] == 1e-6 and SPLIT.rule["choose_on"] == "tuning"
 
 
+def test_the_washer_problems_are_the_built_in_ones_with_a_best_known_value():
+    best = json.loads((REPO / "results" / "best_known.json").read_text())
+    washers = [p for p in SPLIT.problems if p.is_washer]
+    assert {p.name for p in washers} == {"washer_5dv", "washer_9dv"}
+    study = load_study(REPO / "configs" / "studies" / "benchmark.toml")
+    for p in washers:
+        built = next(q for q in study.problems if q.id == p.name)
+        assert (built.n_init, built.n_iter, built.dim) == (p.n_init, p.n_iter, p.dim)
+        assert p.name in best and p.set == "tuning"
+
+
+def test_the_benchmark_study_lists_every_suite_problem_and_the_peers():
+    raw = tomllib.loads((REPO / "configs" / "studies" / "benchmark.toml").read_text())
+    assert raw["problems"] == {p.name: p.study_table() for p in SPLIT.problems}
+    assert raw["seeds"] == 10
+    peers = {"ax_default", "optuna_gp", "optuna_tpe", "botorch_qlognei", "cma_es", "random"}
+    assert peers <= set(raw["methods"])
+    study = load_study(REPO / "configs" / "studies" / "benchmark.toml")
+    optima = {q.id: q.optimum for q in study.problems}
+    assert all(optima[p.name] == p.function().optimal_value for p in TEST_FUNCTIONS)
+
+
 def test_a_split_with_a_family_in_both_sets_is_refused(tmp_path):
     text = (REPO / "configs" / "benchmark" / "split.toml").read_text()
     path = tmp_path / "split.toml"
@@ -210,3 +240,25 @@ def test_a_split_with_a_family_in_both_sets_is_refused(tmp_path):
 def test_a_study_names_a_suite_problem_that_does_not_exist_as_bad_input():
     with pytest.raises(FunctionSpecError, match="has no attribute 'levy99'"):
         function_problem("x", "wm_bo.experiment.benchmark_suite:levy99", 5, 5)
+
+
+# --- a study of it ---------------------------------------------------------------------------
+
+
+def test_the_quick_benchmark_study_runs_and_reports(tmp_path):
+    study = REPO / "configs" / "studies" / "benchmark_quick.toml"
+    out = tmp_path / "out"
+    done = subprocess.run(
+        [WM_BO, "study", str(study), "--out", str(out), "--quiet"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+    runs = pd.read_csv(out / "runs.csv")
+    assert len(runs) == 8 and runs["complete"].all()  # 2 problems x 2 methods x 2 seeds
+    assert set(runs["problem"]) == {"hartmann6_perm_fail", "six_hump_camel2_shift_rotate"}
+    assert (runs["best_known_source"] == "known optimum").all() and (runs["regret"] > 0).all()
+    report = (out / "REPORT.md").read_text()
+    assert "hartmann6_perm_fail (6 variables" in report
+    assert np.isfinite(runs["final_best"]).all()
