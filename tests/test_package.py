@@ -95,3 +95,9 @@ def test_the_wheel_runs_outside_the_checkout(installed):
     from wm_bo.experiment.methods import METHODS
 
     assert run(bin_dir / "python", "-c", presets, **kw).stdout.strip() == str(list(METHODS))
+    # So is the held-out benchmark's split: its problems' functions resolve from the wheel.
+    suite = (
+        "from wm_bo.experiment.benchmark_suite import default_split, levy9_shift\n"
+        "print(len(default_split().problems), levy9_shift.dim)"
+    )
+    assert run(bin_dir / "python", "-c", suite, **kw).stdout.split() == ["30", "9"]

@@ -6,6 +6,7 @@ of max(|f*|, 1)) and at random points of its box (none below it).
 
 import json
 import math
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -262,3 +263,24 @@ def test_the_quick_benchmark_study_runs_and_reports(tmp_path):
     report = (out / "REPORT.md").read_text()
     assert "hartmann6_perm_fail (6 variables" in report
     assert np.isfinite(runs["final_best"]).all()
+
+
+def test_the_docs_suite_table_is_the_split_file():
+    rows = re.findall(
+        r"^\| `(\w+)` \| (\w+) \| (\d+) \| ([^|]+) \| (\d+) \+ (\d+) \| ([\w-]+) \|$",
+        (REPO / "docs" / "benchmark.md").read_text(),
+        flags=re.M,
+    )
+    expected = [
+        (
+            p.name,
+            p.family,
+            str(p.d),
+            ", ".join(p.transforms) or "none",
+            str(p.n_init),
+            str(p.n_iter),
+            p.set.replace("_", "-"),
+        )
+        for p in SPLIT.problems
+    ]
+    assert [tuple(c.strip() for c in r) for r in rows] == expected
