@@ -102,3 +102,9 @@ def test_the_wheel_runs_outside_the_checkout(installed):
         "print(load_study(find_config('quick.toml', 'study', 'studies')).name)\n"
     )
     assert run(bin_dir / "python", "-c", studies, **kw).stdout.strip() == "quick"
+    # So is the held-out benchmark's split: its problems' functions resolve from the wheel.
+    suite = (
+        "from wm_bo.experiment.benchmark_suite import default_split, levy9_shift\n"
+        "print(len(default_split().problems), levy9_shift.dim)"
+    )
+    assert run(bin_dir / "python", "-c", suite, **kw).stdout.split() == ["30", "9"]
