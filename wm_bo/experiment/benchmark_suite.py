@@ -24,7 +24,8 @@ from pathlib import Path
 from typing import Any
 
 from wm_bo.experiment.benchmark import TransformedFunction, parse_transform
-from wm_bo.experiment.config import ConfigError, read_toml, typed_table
+from wm_bo.experiment.config import typed_table
+from wm_bo.experiment.config_file import ConfigError, read_toml
 
 SPLIT_FILE = "configs/benchmark/split.toml"
 """The split, below the package (``wm_bo/configs`` links to the repository's ``configs/``)."""
