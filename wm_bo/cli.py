@@ -213,7 +213,7 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
     # The evaluation's number, as the progress bar, history.csv and summary.json count it.
     where = f"infill {best.infill_iteration}" if best.phase == "infill" else f"{best.phase} point"
     print(
-        f"best max |X| = {best.objective_mm:.4f} mm at evaluation {best.iteration} ({where}); "
+        f"best max |X| = {best.objective:.4f} mm at evaluation {best.iteration} ({where}); "
         f"wrote {args.out}"
     )
     print(f"best design: {design_text(best.design)}")

@@ -18,6 +18,8 @@ Tables 2, 3    :func:`optimum_table`, :func:`write_table`
 
 Iterations follow the paper: 0 is the standard design and ``k >= 1`` the k-th infill
 (``history.csv``'s ``infill_iteration``); the best so far at ``k`` includes the LHS points.
+The histories are the washer's: their objective's columns are ``objective_mm`` and
+``best_so_far_mm`` (:data:`OBJECTIVE`, :data:`BEST_SO_FAR`).
 """
 
 from __future__ import annotations
@@ -33,13 +35,17 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
 from wm_bo.design_space import DV_BY_NAME, DesignSpace
+from wm_bo.experiment.objective_names import objective_columns
 from wm_bo.files import atomic_write
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
-from wm_bo.washer.simulate import SimulationSettings
+from wm_bo.washer.simulate import OBJECTIVE_UNIT, SimulationSettings
 from wm_bo.washer.spin import speed_rpm
 
 if TYPE_CHECKING:
     from wm_bo.experiment.records import RunSummary
+
+OBJECTIVE, BEST_SO_FAR = objective_columns(OBJECTIVE_UNIT)
+"""The objective's columns of a washer run's ``history.csv`` (``objective_mm``, ...)."""
 
 STANDARD_COLOR = "tab:red"
 OPTIMUM_COLOR = "tab:blue"
@@ -136,9 +142,9 @@ def paper_iterations(history: pd.DataFrame) -> pd.DataFrame:
         iteration).
 
     """
-    cols = ["infill_iteration", "phase", "best_so_far_mm", "objective_mm"]
+    cols = ["infill_iteration", "phase", BEST_SO_FAR, OBJECTIVE]
     if not (history["phase"] == "infill").any():
-        out = history[["iteration", "phase", "best_so_far_mm", "objective_mm"]]
+        out = history[["iteration", "phase", BEST_SO_FAR, OBJECTIVE]]
         return out.reset_index(drop=True)
     standard = history[history["phase"] == "standard"].iloc[:1]
     rows = pd.concat([standard, history[history["phase"] == "infill"]])[cols]
@@ -155,7 +161,7 @@ def _iteration_axis(history: pd.DataFrame) -> str:
 
 def best_row(history: pd.DataFrame) -> int | None:
     """Position of the first row with the lowest finite objective; None if none succeeded."""
-    y = history["objective_mm"].to_numpy(float)
+    y = history[OBJECTIVE].to_numpy(float)
     if not np.isfinite(y).any():
         return None
     return int(_best_so_far_index(y)[-1])
@@ -183,20 +189,20 @@ def plot_convergence(runs: Mapping[str, pd.DataFrame], path: str | Path, title: 
     for i, (ax, (label, history)) in enumerate(zip(axes, runs.items(), strict=True)):
         it = paper_iterations(history)
         sample = it[it["phase"] != "standard"]
-        ax.plot(sample["iteration"], sample["objective_mm"], ".", color="0.6", label="sample")
+        ax.plot(sample["iteration"], sample[OBJECTIVE], ".", color="0.6", label="sample")
         row = best_row(history)
         if row is None:
             ax.text(0.5, 0.5, "no successful evaluation", transform=ax.transAxes, ha="center")
         else:
             ax.step(
                 it["iteration"],
-                it["best_so_far_mm"],
+                it[BEST_SO_FAR],
                 where="post",
                 color=OPTIMUM_COLOR,
                 label="best so far",
             )
-            best = float(history["objective_mm"].iloc[row])
-            reached = it["best_so_far_mm"].to_numpy(float) <= best
+            best = float(history[OBJECTIVE].iloc[row])
+            reached = it[BEST_SO_FAR].to_numpy(float) <= best
             first = it["iteration"].iloc[int(np.argmax(reached))] if reached.any() else 0
             ax.plot(
                 [first],
@@ -262,7 +268,7 @@ def plot_dv_traces(
     trace = history.iloc[positions]
     it = (trace["infill_iteration"] if by_iteration else trace["iteration"]).to_numpy()
     # The design holding the best so far after each of those rows (LHS points included).
-    y = history["objective_mm"].to_numpy(float)
+    y = history[OBJECTIVE].to_numpy(float)
     best_at = _best_so_far_index(y)[positions]
     best_rows = history.iloc[best_at]
     succeeded = np.isfinite(y[best_at])  # the index is 0 before any success
@@ -344,7 +350,7 @@ def optimum_table(summaries: Mapping[str, RunSummary], dvs: Sequence[str]) -> pd
             elif key in DV_BY_NAME:
                 row[run] = best.design[key]
             elif key == "F_X":
-                row[run] = best.objective_mm
+                row[run] = best.objective
             elif key == "IN":
                 row[run] = (
                     best.infill_iteration

@@ -50,6 +50,8 @@ def test_the_docs_study_of_ones_own_acquisition_and_problem_runs(tmp_path):
     # The user's acquisition ran under its own name, with the user's option.
     h = read_history(out / "runs" / "bumpy3" / "ucb4" / "seed_0" / "history.csv")
     assert set(h.loc[h["phase"] == "infill", "acquisition"]) == {"gp_ucb"}
+    # Its values are in the problem's unit, J: the columns are named for it.
+    assert {"objective_J", "best_so_far_J"} <= set(h.columns) and "objective_mm" not in h
     report = (out / "REPORT.md").read_text()
     assert "## Claim" not in report and "Not tested" not in report  # no paper claims
     assert "bumpy3 (3 variables, f in J" in report and "- ucb4: GP-UCB, beta = 4" in report

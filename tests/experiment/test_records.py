@@ -4,6 +4,7 @@ import dataclasses
 import json
 import math
 import re
+import shutil
 from pathlib import Path
 
 import pytest
@@ -12,6 +13,7 @@ import torch
 from wm_bo.bo import EvaluationRecord
 from wm_bo.design_space import DV_BY_NAME
 from wm_bo.errors import MissingFileError
+from wm_bo.experiment.objective_names import objective_columns, unit_of_columns
 from wm_bo.experiment.records import (
     BestPoint,
     HistoryRow,
@@ -20,9 +22,16 @@ from wm_bo.experiment.records import (
     SimulationSummary,
     StandardPoint,
     best_of,
+    migrate_objective_names,
 )
 from wm_bo.experiment.runner import history_columns
-from wm_bo.experiment.store import CRC_COLUMN, RunStore, json_ready, read_history
+from wm_bo.experiment.store import (
+    CRC_COLUMN,
+    RunMismatchError,
+    RunStore,
+    json_ready,
+    read_history,
+)
 
 REPO = Path(__file__).resolve().parents[2]
 RESULTS = REPO / "results"
@@ -76,7 +85,8 @@ def test_a_committed_summary_reads_as_typed_fields():
     assert isinstance(best, BestPoint) and best.phase == raw["best"]["phase"]
     assert best.iteration == raw["best"]["iteration"] and isinstance(best.iteration, int)
     assert best.infill_iteration == raw["best"]["infill_iteration"]
-    assert best.objective_mm == raw["best"]["objective_mm"]  # the very float
+    assert best.objective == raw["best"]["objective_mm"]  # the very float
+    assert best.objective_key == "objective_mm" == summary.standard.objective_key  # the washer
     assert best.design == raw["best"]["design"] and best.metrics == raw["best"]["metrics"]
     assert isinstance(summary.standard, StandardPoint)
     assert summary.dvs == ("W", "K", "A", "MD", "C") and summary.fixed == {}
@@ -112,20 +122,23 @@ def test_the_committed_simulation_summary_reads_and_writes_back(tmp_path):
 @pytest.mark.parametrize("path", HISTORIES, ids=_ids(HISTORIES))
 def test_committed_history_rows_write_back_to_the_same_bytes(path, tmp_path):
     summary = RunSummary.from_json(path.parent / "summary.json")
-    rows = HistoryRow.from_frame(read_history(path), summary.dvs)
-    assert len(rows) == summary.n_evaluations
     # A washer run's columns follow its design space; a study's test-function run has its own
     # (x1, x2, ...), which its header gives.
-    header = path.read_text().split("\n", 1)[0].split(",")
+    header = path.read_text().split("\n", 1)[0].strip().split(",")
     washer = all(n in DV_BY_NAME for n in summary.dvs)
+    # The objective's columns are named for the run's unit, and so is its summary's key.
+    unit = unit_of_columns(header)
+    assert summary.best.objective_key == objective_columns(unit)[0]
+    rows = HistoryRow.from_frame(read_history(path), summary.dvs, unit)
+    assert len(rows) == summary.n_evaluations
     columns = history_columns(summary.space) if washer else header
     # Committed before the CRC column existed, or after: written back in its own format.
     crc = header[-1].strip() == CRC_COLUMN
     store = RunStore(tmp_path, columns[:-1] if crc and not washer else columns, crc=crc)
     store.start({})
     for row in rows:
-        assert list(row.to_record()) == store.columns
-        store.append(row.to_record())
+        assert list(row.to_record(unit)) == store.columns
+        store.append(row.to_record(unit))
     assert store.history_path.read_bytes() == path.read_bytes()
     assert best_of(rows).iteration == summary.best.iteration
 
@@ -137,8 +150,8 @@ def test_a_history_row_round_trips_bit_exactly(tmp_path):
         infill_iteration=1,
         phase="infill",
         design={"K": 0.1 + 0.2, "C": 1 / 3},
-        objective_mm=math.nan,  # failed: no objective
-        best_so_far_mm=9.3749e-06,
+        objective=math.nan,  # failed: no objective
+        best_so_far=9.3749e-06,
         status="failed",
         reason="diverged, at  t = 3 s",  # written on one line, spaces collapsed
         sim_time_s=1.25,
@@ -149,17 +162,17 @@ def test_a_history_row_round_trips_bit_exactly(tmp_path):
         gp_noise=1e-6,
         gp_lengthscales={"K": 0.7},  # no C: NaN in the file
     )
-    store = RunStore(tmp_path, HistoryRow.columns(names), first=1)
+    store = RunStore(tmp_path, HistoryRow.columns(names, "mm"), first=1)
     store.start({})
-    store.append(row.to_record())
-    (back,) = HistoryRow.from_frame(store.load(), names)
+    store.append(row.to_record("mm"))
+    (back,) = HistoryRow.from_frame(store.load(), names, "mm")
     assert back.design == row.design and back.unit == row.unit
-    assert math.isnan(back.objective_mm) and back.best_so_far_mm == row.best_so_far_mm
+    assert math.isnan(back.objective) and back.best_so_far == row.best_so_far
     assert math.copysign(1.0, back.acq_value) == -1.0
     assert back.reason == "diverged, at t = 3 s"
     assert back.gp_lengthscales["K"] == 0.7 and math.isnan(back.gp_lengthscales["C"])
     assert back.lengthscales is not None and math.isnan(back.lengthscales[1])
-    store.append(back.to_record())
+    store.append(back.to_record("mm"))
     first, second = store.history_path.read_text().splitlines()[1:]
     assert first == second
 
@@ -170,13 +183,13 @@ def test_a_row_without_gp_or_acquisition_columns_takes_the_initial_defaults():
         "infill_iteration": 0,
         "phase": "initial",
         "x1": 0.5,
-        "objective_mm": 2.0,
-        "best_so_far_mm": 2.0,
+        "objective": 2.0,
+        "best_so_far": 2.0,
         "status": "ok",
         "sim_time_s": 0.0,
         "u_x1": 0.5,
     }
-    row = HistoryRow.from_record(record, ["x1"])
+    row = HistoryRow.from_record(record, ["x1"], "")
     assert row.acquisition == "" and row.reason == "" and row.fit_time_s == 0.0
     assert math.isnan(row.acq_value) and row.lengthscales is None
     assert row.names == ("x1",)
@@ -187,7 +200,8 @@ def test_a_row_without_gp_or_acquisition_columns_takes_the_initial_defaults():
     [
         ({"phase": "warmup"}, ["phase", "'warmup'", "standard, initial, infill"]),
         ({"iteration": 1.5}, ["iteration", "integer"]),
-        ({"objective_mm": "lots"}, ["objective_mm", "number"]),
+        ({"objective": "lots"}, ["objective", "number"]),
+        ({"objective": None}, ["objective", "missing"]),  # an objective_mm is not read here
         ({"u_x1": None}, ["u_x1", "missing"]),
     ],
 )
@@ -197,8 +211,9 @@ def test_a_bad_history_row_names_its_column(change, words):
         "infill_iteration": 0,
         "phase": "initial",
         "x1": 0.5,
+        "objective": 2.0,
+        "best_so_far": 2.0,
         "objective_mm": 2.0,
-        "best_so_far_mm": 2.0,
         "status": "ok",
         "sim_time_s": 0.0,
         "u_x1": 0.5,
@@ -206,7 +221,7 @@ def test_a_bad_history_row_names_its_column(change, words):
     }
     record = {k: v for k, v in record.items() if v is not None}
     with pytest.raises(RecordError) as err:
-        HistoryRow.from_record(record, ["x1"])
+        HistoryRow.from_record(record, ["x1"], "")
     for word in words:
         assert word in str(err.value), err.value
 
@@ -217,8 +232,8 @@ def test_an_infill_record_fills_the_gp_and_acquisition_columns():
         infill_iteration=1,
         phase="infill",
         design={"a": 1.0, "b": 2.0},
-        objective_mm=3.0,
-        best_so_far_mm=3.0,
+        objective=3.0,
+        best_so_far=3.0,
         status="ok",
         reason="",
         sim_time_s=0.5,
@@ -239,12 +254,12 @@ def test_an_infill_record_fills_the_gp_and_acquisition_columns():
         fit_time_s=0.01,
         acq_time_s=0.02,
     )
-    filled = row.with_infill(record).to_record()
+    filled = row.with_infill(record).to_record("")
     assert filled["acquisition"] == "ei" and filled["acq_value"] == 0.25
     assert (filled["fit_time_s"], filled["acq_time_s"]) == (0.01, 0.02)
     assert (filled["gp_outputscale"], filled["gp_noise"]) == (1.2, 1e-4)
     assert (filled["gp_lengthscale_a"], filled["gp_lengthscale_b"]) == (0.3, 0.4)
-    assert row.to_record()["acquisition"] == ""  # rows are values: the original is unchanged
+    assert row.to_record("")["acquisition"] == ""  # rows are values: the original is unchanged
 
 
 def _rows(values):
@@ -297,7 +312,7 @@ def test_unknown_keys_are_kept_after_the_known_ones(tmp_path):
         "iteration": 1,
         "infill_iteration": 0,
         "phase": "initial",
-        "objective_mm": 0.4,
+        "objective": 0.4,
         "design": {"x1": 0.1, "x2": 0.2},
         "rank": 1,
     }
@@ -305,6 +320,7 @@ def test_unknown_keys_are_kept_after_the_known_ones(tmp_path):
     summary = RunSummary.from_dict(raw)
     assert summary.extra == {"notes": ["from a newer wm-bo"]}
     assert summary.best.extra == {"rank": 1} and summary.best.metrics is None
+    assert summary.best.objective == 0.4 and summary.best.objective_key == "objective"
     summary.write(tmp_path / "summary.json")
     back = json.loads((tmp_path / "summary.json").read_text())
     assert back == raw and list(back) == list(raw) and list(back["best"]) == list(raw["best"])
@@ -322,7 +338,7 @@ def test_absent_optional_keys_read_as_none_or_empty():
 def test_a_failed_standard_is_null_on_disk_and_nan_in_memory(tmp_path):
     raw = {**_study_summary(), "standard": {"objective_mm": None}}
     summary = RunSummary.from_dict(raw)
-    assert math.isnan(summary.standard.objective_mm)
+    assert math.isnan(summary.standard.objective)
     assert summary.standard.design is None and summary.standard.metrics is None
     summary.write(tmp_path / "summary.json")
     assert json.loads((tmp_path / "summary.json").read_text())["standard"] == {"objective_mm": None}
@@ -336,6 +352,10 @@ def test_a_failed_standard_is_null_on_disk_and_nan_in_memory(tmp_path):
         ({"seed": 1.0}, ["seed", "integer"]),
         ({"best": {"iteration": 1}}, ["best", "infill_iteration", "missing"]),
         ({"best": [1, 2]}, ["[1, 2]", "table"]),
+        (
+            {"best": {"iteration": 1, "infill_iteration": 0, "phase": "initial", "design": {}}},
+            ["best", "objective", "missing", "objective_<unit>"],
+        ),
         ({"timings": {"wall_time_s": "1 s"}}, ["timings.wall_time_s", "number"]),
     ],
 )
@@ -387,3 +407,133 @@ def test_every_committed_study_run_is_complete_under_the_current_code(study_file
     for task in tasks:
         where = run_dir(RESULTS / folder, task)
         assert is_complete(where, task.problem, METHODS[task.method], task.seed), task.key
+
+
+# --- the objective's names follow the problem's unit -------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("unit", "names"),
+    [
+        ("mm", ("objective_mm", "best_so_far_mm")),  # the washer's, as always
+        ("", ("objective", "best_so_far")),  # a test function's
+        ("N", ("objective_N", "best_so_far_N")),
+        ("kWh_per_cycle", ("objective_kWh_per_cycle", "best_so_far_kWh_per_cycle")),
+        # Not an identifier: the names carry no unit (the summary's config.unit does).
+        ("N·m", ("objective", "best_so_far")),
+        ("m/s^2", ("objective", "best_so_far")),
+        ("%", ("objective", "best_so_far")),
+        ("2nd", ("objective", "best_so_far")),
+        (" mm", ("objective", "best_so_far")),
+    ],
+)
+def test_the_objective_columns_are_named_for_the_unit(unit, names):
+    assert objective_columns(unit) == names
+    columns = HistoryRow.columns(["x1", "x2"], unit)
+    assert columns[3:7] == ["x1", "x2", *names] and len(set(columns)) == len(columns)
+    # The inverse reads the unit back where the names carry it.
+    assert unit_of_columns(columns) == (unit if names[0] != "objective" else "")
+    assert objective_columns(unit_of_columns(columns)) == names
+
+
+def test_unit_of_columns_finds_no_unit_where_there_is_no_objective():
+    assert unit_of_columns(["iteration", "x1", "objectives", "objective_m/s"]) is None
+
+
+def test_a_row_is_written_and_read_under_its_units_columns(tmp_path):
+    row = dataclasses.replace(_rows([2.5])[0], iteration=1)  # a study's runs count from 1
+    store = RunStore(tmp_path, HistoryRow.columns(["x"], "N"), first=1)
+    store.start({})
+    store.append(row.to_record("N"))
+    frame = store.load()
+    assert frame["objective_N"].tolist() == [2.5] and frame["best_so_far_N"].tolist() == [2.5]
+    assert "objective_mm" not in frame and "objective" not in frame
+    (back,) = HistoryRow.from_frame(frame, ["x"], "N")
+    assert back.objective == 2.5 and back.best_so_far == 2.5
+    with pytest.raises(RecordError, match="objective is missing"):
+        HistoryRow.from_frame(frame, ["x"], "")
+
+
+def test_a_best_point_is_written_under_its_units_key():
+    row = _rows([0.5])[0]
+    for unit, key in (("", "objective"), ("N", "objective_N"), ("mm", "objective_mm")):
+        best = BestPoint.from_row(row, {"x": 0.0}, unit)
+        table = best.to_dict()
+        assert list(table) == ["iteration", "infill_iteration", "phase", key, "design"]
+        back = BestPoint.from_dict(table)
+        assert back == best and back.objective == 0.5 and back.extra == {}
+
+
+def test_a_resumed_run_under_another_unit_says_the_unit_changed(tmp_path):
+    RunStore(tmp_path, HistoryRow.columns(["x1"], ""), first=1).start({"seed": 0})
+    with pytest.raises(RunMismatchError, match="names its objective objective, this run "):
+        RunStore(tmp_path, HistoryRow.columns(["x1"], "N"), first=1).check({"seed": 0})
+    with pytest.raises(RunMismatchError, match="the same design variables"):
+        RunStore(tmp_path, HistoryRow.columns(["x2"], ""), first=1).check({"seed": 0})
+
+
+# --- run folders written before the names followed the unit ------------------------------------
+
+BRANIN = RESULTS / "study" / "runs" / "branin" / "random" / "seed_0"
+WASHER = RESULTS / "study" / "runs" / "washer_5dv" / "random" / "seed_0"
+
+
+def _in_mm(source: Path, folder: Path) -> Path:
+    """A copy of a study's run folder as wm-bo wrote it when every objective was in mm."""
+    shutil.copytree(source, folder)
+    history = folder / "history.csv"
+    header, rows = history.read_bytes().split(b"\n", 1)
+    header = header.replace(b",objective,best_so_far,", b",objective_mm,best_so_far_mm,")
+    history.write_bytes(header + b"\n" + rows)
+    summary = folder / "summary.json"
+    summary.write_text(summary.read_text().replace('"objective": ', '"objective_mm": '))
+    return folder
+
+
+def test_a_test_function_run_in_mm_is_migrated_to_unit_free_names(tmp_path):
+    old = _in_mm(BRANIN, tmp_path / "run")
+    before = {p.name: p.read_bytes() for p in old.iterdir()}
+    assert b",objective_mm,best_so_far_mm," in before["history.csv"]
+    would = migrate_objective_names(old, "", dry_run=True)
+    assert {p.name: p.read_bytes() for p in old.iterdir()} == before  # a dry run writes nothing
+    changed = migrate_objective_names(old, "")
+    assert changed == would
+    assert sorted(p.name for p in changed) == ["history.csv", "summary.json"]
+    header, rows = (old / "history.csv").read_bytes().split(b"\r\n", 1)
+    assert b",x2,objective,best_so_far,acquisition," in header and b"_mm" not in header
+    assert rows == before["history.csv"].split(b"\r\n", 1)[1]  # every row's bytes as they were
+    assert (old / "config.json").read_bytes() == before["config.json"]
+    # Every row still checks: a row's crc32 covers its cells, not the header.
+    frame = read_history(old / "history.csv")
+    rows = HistoryRow.from_frame(frame, ("x1", "x2"), "")
+    assert len(rows) == 30 and "objective_mm" not in frame
+    # The summary as RunSummary writes it, its key renamed in its place and nothing else.
+    text = (old / "summary.json").read_text()
+    assert text == before["summary.json"].decode().replace('"objective_mm": ', '"objective": ')
+    summary = RunSummary.from_json(old / "summary.json")
+    assert summary.best.objective_key == "objective"
+    assert summary.best.objective == best_of(rows).objective
+    assert migrate_objective_names(old, "") == []  # once is enough
+    assert {p.name: p.read_bytes() for p in old.iterdir()}["summary.json"] == text.encode()
+
+
+def test_a_run_in_mm_of_a_unit_gets_the_units_names(tmp_path):
+    old = _in_mm(BRANIN, tmp_path / "n")
+    migrate_objective_names(old, "N")
+    assert unit_of_columns(read_history(old / "history.csv").columns) == "N"
+    assert RunSummary.from_json(old / "summary.json").best.objective_key == "objective_N"
+    # A unit the names cannot carry is recorded in the summary's config.
+    other = _in_mm(BRANIN, tmp_path / "nm")
+    migrate_objective_names(other, "N·m")
+    assert unit_of_columns(read_history(other / "history.csv").columns) == ""
+    summary = RunSummary.from_json(other / "summary.json")
+    assert summary.best.objective_key == "objective" and summary.config["unit"] == "N·m"
+
+
+def test_a_washer_run_is_left_as_it_is(tmp_path):
+    folder = tmp_path / "washer"
+    shutil.copytree(WASHER, folder)
+    assert migrate_objective_names(folder, "mm") == []
+    for name in ("history.csv", "summary.json", "config.json"):
+        assert (folder / name).read_bytes() == (WASHER / name).read_bytes()
+    assert migrate_objective_names(tmp_path / "empty", "") == []  # nothing there yet

@@ -49,14 +49,14 @@ def test_summary_matches_best_row(smoke_config, smoke_run):
     assert summary.complete is True
     assert summary.seed == smoke_config.seed
     assert summary.best.iteration == best["iteration"]
-    assert summary.best.objective_mm == best["objective_mm"] == h["best_so_far_mm"].iloc[-1]
+    assert summary.best.objective == best["objective_mm"] == h["best_so_far_mm"].iloc[-1]
     for name in smoke_config.dvs:
         assert summary.best.design[name] == best[name]
     # The best design, re-simulated for Figs 11/15, gives the same number (deterministic).
     assert summary.best.metrics["max_abs_x_mm"] == pytest.approx(best["objective_mm"], rel=1e-12)
     ts = pd.read_csv(out / "best_timeseries.csv")
     assert np.abs(ts["x_mm"]).max() <= best["objective_mm"] + 1e-9
-    assert summary.standard.objective_mm == h["objective_mm"].iloc[0]
+    assert summary.standard.objective == h["objective_mm"].iloc[0]
     assert set(summary.versions) >= {"python", "torch", "botorch", "mujoco"}
     assert summary.config["dvs"] == list(smoke_config.dvs) and summary.dvs == smoke_config.dvs
     assert summary.wall_time_s == summary.timings["wall_time_s"] > 0
@@ -129,7 +129,7 @@ def test_failed_evaluations_are_recorded(smoke_config, tmp_path):
     assert h["objective_mm"].isna().all() and h["best_so_far_mm"].isna().all()
     assert summary.best is None and summary.n_failed == 3
     # The standard design failed too: NaN in the returned summary, null in summary.json.
-    assert math.isnan(summary.standard.objective_mm)
+    assert math.isnan(summary.standard.objective)
     on_disk = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert on_disk["best"] is None and on_disk["n_failed"] == 3
     assert on_disk["standard"]["objective_mm"] is None

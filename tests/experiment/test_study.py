@@ -241,7 +241,9 @@ def test_quick_study_outputs(killed_and_resumed):
     for _, r in runs.iterrows():
         h = read_history(out / r["run_dir"] / "history.csv")
         h = h[h["phase"] != "standard"]
-        assert r["final_best"] == h["objective_mm"].min()
+        # Branin's values have no unit, the washer's are in mm: the columns say so.
+        objective = "objective_mm" if r["problem"].startswith("washer") else "objective"
+        assert r["final_best"] == h[objective].min()
     curves = pd.read_csv(out / "curves.csv")
     c = curves[(curves["problem"] == "branin") & (curves["method"] == "random")]
     assert list(c["evaluation"]) == list(range(1, 8)) and (c["n_runs"] == 2).all()
@@ -261,6 +263,9 @@ def test_quick_study_outputs(killed_and_resumed):
         assert heading in report
     assert "supported" in report and "wm-bo study" in report
     assert "--quick --resume" in report  # the command that made it: the last was a resume
+    # Values are labelled in their problem's unit: Branin's have none, the washer's are mm.
+    assert re.search(r"^### branin \(2 variables, budget ", report, flags=re.M)
+    assert "### washer_5dv (5 variables, max |X| in mm, budget " in report
     # Claim 2 at equal evaluations: here both washers have the same budget, so it is the
     # claim's own test again, p for p.
     assert "At equal evaluations" in report

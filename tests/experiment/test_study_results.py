@@ -104,6 +104,16 @@ def test_study_compare_finds_a_rerun_equal_and_a_changed_history(studies, tmp_pa
     assert main(["study-compare", str(rerun), str(full)]) == 0
     out = capsys.readouterr().out
     assert "washer_5dv/random/seed_0" in out and "2 of 2 histories equal" in out
+    # A committed study written when every objective was named in mm is the same study.
+    older = tmp_path / "older"
+    shutil.copytree(full, older)
+    branin = older / "runs" / "branin" / "random" / "seed_0" / "history.csv"
+    header, rest = branin.read_text().split("\n", 1)
+    assert ",objective,best_so_far," in header  # a test function's values have no unit
+    header = header.replace(",objective,best_so_far,", ",objective_mm,best_so_far_mm,")
+    branin.write_text(f"{header}\n{rest}")
+    assert main(["study-compare", str(rerun), str(older)]) == 0
+    assert "2 of 2 histories equal" in capsys.readouterr().out
     # A rerun the committed study does not hold, and a history that differs.
     history = rerun / "runs" / "branin" / "random" / "seed_0" / "history.csv"
     lines = history.read_text().splitlines(keepends=True)

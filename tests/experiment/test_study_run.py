@@ -9,10 +9,10 @@ import torch
 
 from wm_bo.experiment.baselines import initial_design
 from wm_bo.experiment.methods import METHODS
-from wm_bo.experiment.problems import builtin_problem
+from wm_bo.experiment.problems import builtin_problem, function_problem
 from wm_bo.experiment.runner import history_columns, standard_point
 from wm_bo.experiment.store import RunMismatchError, read_history, read_json
-from wm_bo.experiment.study_run import run_one, wmbo_config
+from wm_bo.experiment.study_run import is_complete, run_columns, run_one, wmbo_config
 from wm_bo.parent_watch import ParentGuard
 
 BRANIN = builtin_problem("branin").with_budget(4, 5)
@@ -55,10 +55,13 @@ def test_each_method_resumes_to_the_uninterrupted_history(tmp_path, method):
     assert list(h.columns)[:5] == ["iteration", "infill_iteration", "phase", "x1", "x2"]
     assert len(h) == BRANIN.budget and (h["status"] == "ok").all()
     assert list(h["iteration"]) == list(range(1, BRANIN.budget + 1))
-    assert (np.diff(h["best_so_far_mm"]) <= 0).all()
-    assert h["best_so_far_mm"].iloc[-1] == h["objective_mm"].min()
+    # A test function's values have no unit: its columns and key carry none.
+    assert "objective_mm" not in h and "best_so_far_mm" not in h
+    assert (np.diff(h["best_so_far"]) <= 0).all()
+    assert h["best_so_far"].iloc[-1] == h["objective"].min()
     summary = read_json(full / "summary.json")
-    assert summary["complete"] and summary["best"]["objective_mm"] == h["objective_mm"].min()
+    assert summary["complete"] and summary["best"]["objective"] == h["objective"].min()
+    assert "objective_mm" not in summary["best"] and "unit" not in summary["config"]
     resumed = tmp_path / "resumed"
     shutil.copytree(full, resumed)
     _truncate(resumed, 6)
@@ -117,6 +120,8 @@ def test_wmbo_on_the_washer_is_an_optimize_run(tmp_path):
     assert summary["config"]["bo"]["acquisition_options"] == {"A": 2.0}
     assert summary["seed"] == 1 and summary["config"]["simulation"]["duration"] == 3.0
     assert list(h["phase"]) == ["standard", "initial", "initial", "initial", "infill"]
+    assert {"objective_mm", "best_so_far_mm"} <= set(h.columns)
+    assert summary["best"]["objective_mm"] == h["objective_mm"].min()
     space = problem.config.space
     u0 = h.loc[0, [f"u_{n}" for n in space.names]].to_numpy(dtype=float)
     assert np.allclose(u0, standard_point(space))
@@ -157,9 +162,68 @@ def test_a_baseline_on_the_washer_writes_the_same_columns(tmp_path):
     run_one(problem, METHODS["random"], 0, tmp_path, NO_GUARD)
     h = read_history(tmp_path / "history.csv")
     assert list(h.columns) == history_columns(problem.config.space)
+    assert {"objective_mm", "best_so_far_mm"} <= set(h.columns)  # the washer's are in mm
     assert len(h) == 4 and (h["sim_time_s"] > 0).all()
     summary = read_json(tmp_path / "summary.json")
+    assert summary["best"]["objective_mm"] == h["objective_mm"].min()
     assert set(summary["best"]["design"]) == {"W", "K", "A", "MD", "C", "FA", "RA", "DFR", "DRR"}
+
+
+@pytest.mark.parametrize(
+    ("unit", "objective", "note"),
+    [("N", "objective_N", None), ("N·m", "objective", "N·m"), ("", "objective", None)],
+)
+def test_a_function_of_ones_own_names_its_columns_for_its_unit(tmp_path, unit, objective, note):
+    problem = function_problem("mine", "botorch.test_functions:Branin", 4, 3, unit=unit)
+    best_so_far = objective.replace("objective", "best_so_far")
+    run_one(problem, METHODS["random"], 0, tmp_path / "full", NO_GUARD)
+    h = read_history(tmp_path / "full" / "history.csv")
+    assert list(h.columns) == run_columns(problem)
+    assert list(h.columns)[5:7] == [objective, best_so_far] and "objective_mm" not in h
+    summary = read_json(tmp_path / "full" / "summary.json")
+    assert summary["best"][objective] == h[objective].min()
+    assert summary["config"].get("unit") == note  # a unit the names cannot carry
+    # A cut-off run resumes under the same names.
+    shutil.copytree(tmp_path / "full", tmp_path / "cut")
+    _truncate(tmp_path / "cut", 3)
+    assert run_one(problem, METHODS["random"], 0, tmp_path / "cut", NO_GUARD) == "done"
+    cols = [c for c in h.columns if c not in TIMING]
+    assert read_history(tmp_path / "cut" / "history.csv")[cols].equals(h[cols])
+
+
+def _in_mm(run):
+    """The run folder as wm-bo wrote it when every problem's objective was in mm."""
+    history = run / "history.csv"
+    text = history.read_text()
+    header, rest = text.split("\n", 1)
+    header = header.replace(",objective,best_so_far,", ",objective_mm,best_so_far_mm,")
+    history.write_text(f"{header}\n{rest}")
+    if (run / "summary.json").exists():
+        summary = (run / "summary.json").read_text()
+        (run / "summary.json").write_text(summary.replace('"objective": ', '"objective_mm": '))
+
+
+def test_a_test_function_run_written_in_mm_is_reused_or_resumed_under_the_new_names(tmp_path):
+    full = tmp_path / "full"
+    run_one(BRANIN, METHODS["random"], 0, full, NO_GUARD)
+    h = read_history(full / "history.csv")
+    for name, cut in (("reused", None), ("done", 4)):
+        old = tmp_path / name
+        shutil.copytree(full, old)
+        if cut is not None:
+            _truncate(old, cut)
+        _in_mm(old)
+        files = {p.name: p.read_bytes() for p in old.iterdir()}
+        assert "objective_mm" in read_history(old / "history.csv")
+        # The study's look at it writes nothing (a run of a killed study may still append
+        # to it): the run, under the folder's lock, renames and then reuses or resumes it.
+        assert not is_complete(old, BRANIN, METHODS["random"], 0)
+        assert {p.name: p.read_bytes() for p in old.iterdir()} == files
+        assert run_one(BRANIN, METHODS["random"], 0, old, NO_GUARD) == name
+        again = read_history(old / "history.csv")
+        cols = [c for c in h.columns if c not in TIMING]
+        assert list(again.columns) == list(h.columns) and again[cols].equals(h[cols])
+        assert read_json(old / "summary.json")["best"]["objective"] == h["objective"].min()
 
 
 def test_a_folder_of_another_run_is_refused(tmp_path):

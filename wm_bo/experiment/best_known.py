@@ -23,9 +23,11 @@ from typing import Any
 
 from wm_bo.design_space import DV_BY_NAME, make_design
 from wm_bo.errors import MissingFileError, UserInputError
+from wm_bo.experiment.objective_names import objective_columns
 from wm_bo.experiment.paper import code_version
 from wm_bo.experiment.problems import WASHER_PROBLEMS, builtin_problem
 from wm_bo.experiment.store import read_history, read_json
+from wm_bo.washer.simulate import OBJECTIVE_UNIT
 
 BOUND_TOLERANCE = 0.01
 """Within this share of a DV's range from a bound counts as at the bound."""
@@ -40,9 +42,10 @@ def _best_of_run(run: Path) -> tuple[float, dict[str, float], int] | None:
     h = h[(h["status"] == "ok") & (h["phase"] != "standard")]
     if h.empty:
         return None
-    row = h.loc[h["objective_mm"].astype(float).idxmin()]
+    objective = objective_columns(OBJECTIVE_UNIT)[0]  # a washer run's (only those are read)
+    row = h.loc[h[objective].astype(float).idxmin()]
     names = [c for c in h.columns if c in DV_BY_NAME]
-    return float(row["objective_mm"]), {n: float(row[n]) for n in names}, int(row["iteration"])
+    return float(row[objective]), {n: float(row[n]) for n in names}, int(row["iteration"])
 
 
 def _settings(config: dict[str, Any]) -> tuple[Any, Any]:

@@ -338,7 +338,7 @@ def _report_table(
         best = best_point(summaries[case])
         dvs = list(summaries[case].dvs)
         lines.append(
-            f"- {label}: ours {best.objective_mm:.4f} mm at "
+            f"- {label}: ours {best.objective:.4f} mm at "
             f"{iteration_text(best)} (paper {PAPER_RESULTS[case]['F_X']:.4f} mm at "
             f"iteration {PAPER_RESULTS[case]['IN']}); at a bound: ours "
             f"{_at_bounds(best.design, dvs)}; paper {_at_bounds(_paper_design(case), dvs)}."
@@ -350,9 +350,9 @@ def _report_table(
 def _report_dimensions(summaries: Mapping[str, RunSummary]) -> list[str]:
     lines = []
     for label in ("LB", "EI"):
-        c1 = best_point(summaries[STUDIES["case1"][label]]).objective_mm
+        c1 = best_point(summaries[STUDIES["case1"][label]]).objective
         run2 = summaries[STUDIES["case2"][label]]
-        c2 = best_point(run2).objective_mm
+        c2 = best_point(run2).objective
         lines.append(
             f"- 9 DVs beat 5 under {label}: {'yes' if c2 < c1 else 'no'} ({c2:.4f} vs "
             f"{c1:.4f} mm; the paper: yes, "
@@ -374,17 +374,17 @@ def _report_followup(summaries: Mapping[str, RunSummary]) -> list[str]:
     if follow is None or follow.best is None:
         return []
     fb = follow.best
-    c1 = min(best_point(summaries[c]).objective_mm for c in STUDIES["case1"].values())
+    c1 = min(best_point(summaries[c]).objective for c in STUDIES["case1"].values())
     angles = ", ".join(f"{k} = {fb.design[k]:.2f}" for k in DAMPER_ANGLES)
     verdict = (
         "so in our model the damper angles do improve on the best 5-DV design"
-        if fb.objective_mm < c1
+        if fb.objective < c1
         else "so in our model the damper angles add nothing to the best 5-DV design"
     )
     return [
         f"- Follow-up (`{FOLLOWUP}/`): the four damper angles optimised with the other "
         f"five DVs fixed at the best case-1 optimum ({follow.n_init} + "
-        f"{follow.n_iter} EI evaluations) reach {fb.objective_mm:.4f} mm against "
+        f"{follow.n_iter} EI evaluations) reach {fb.objective:.4f} mm against "
         f"{c1:.4f} mm ({angles}; at a bound: {_at_bounds(fb.design, list(follow.dvs))})"
         f", {verdict}."
     ]
@@ -397,13 +397,13 @@ def _report_acquisitions(summaries: Mapping[str, RunSummary]) -> list[str]:
         p_lb, p_ei = (PAPER_RESULTS[runs[k]] for k in ("LB", "EI"))
         lines.append(
             f"- EI beats LB in {study}: lower value "
-            f"{'yes' if ei.objective_mm < lb.objective_mm else 'no'} "
-            f"({ei.objective_mm:.4f} vs {lb.objective_mm:.4f} mm), found earlier "
+            f"{'yes' if ei.objective < lb.objective else 'no'} "
+            f"({ei.objective:.4f} vs {lb.objective:.4f} mm), found earlier "
             f"{'yes' if ei.iteration < lb.iteration else 'no'} ({iteration_text(ei)} vs "
             f"{iteration_text(lb)}); the paper: {p_ei['F_X']} vs {p_lb['F_X']} mm at "
             f"iterations {p_ei['IN']} vs {p_lb['IN']}."
         )
-        gap = abs(ei.objective_mm - lb.objective_mm) / lb.objective_mm
+        gap = abs(ei.objective - lb.objective) / lb.objective
         lines.append(
             f"  The two differ by {100 * gap:.2f} %, from one seed each: which acquisition is "
             "better is a question for repeated seeds (the paper's runs are single too)."
@@ -603,7 +603,7 @@ def reproduce(
     t = time.perf_counter()
     case1_best = min(
         (best_point(summaries[c]) for c in STUDIES["case1"].values()),
-        key=lambda b: b.objective_mm,
+        key=lambda b: b.objective,
     )
     followup = followup_config(config_paths[STUDIES["case1"]["LB"]], case1_best.design)
     summaries[FOLLOWUP] = run_case(followup, out / FOLLOWUP, progress, series=True)

@@ -52,6 +52,7 @@ from wm_bo.evaluation_cache import EvaluationCache
 from wm_bo.evaluators import Evaluator, SerialEvaluator
 from wm_bo.experiment.config import ExperimentConfig, SimulationConfig, config_from_dict
 from wm_bo.objective import Evaluation, WasherObjective
+from wm_bo.washer.simulate import OBJECTIVE_UNIT
 
 TEST_FUNCTIONS: dict[str, tuple[Callable[[], SyntheticTestFunction], int, int]] = {
     "branin": (Branin, 5, 25),
@@ -102,7 +103,10 @@ class Problem:
             (:func:`resolve_function`); None for the washer.
         optimum: The known optimal value (test functions), else None.
         bounds: The box of a plain function of one's own (``d`` pairs), else None.
-        unit: The objective's unit, for reports (the washer's: mm).
+        unit: The objective's unit: the washer's is mm (always: given or not), a test
+            function's none (``""``), one's own function's what its study file says. It
+            labels the report's values and names the run folder's objective columns
+            (:func:`~wm_bo.experiment.objective_names.objective_columns`).
 
     """
 
@@ -115,6 +119,16 @@ class Problem:
     optimum: float | None = None
     bounds: tuple[tuple[float, float], ...] | None = None
     unit: str = ""
+
+    def __post_init__(self) -> None:
+        if self.config is not None and self.unit != OBJECTIVE_UNIT:
+            if self.unit:
+                raise ValueError(
+                    f"problem {self.id}: unit = {self.unit!r}; allowed: {OBJECTIVE_UNIT!r} "
+                    "(a washer problem's objective is in mm), or none"
+                )
+            # Its run folders' columns are the washer's objective_mm, whoever made it.
+            object.__setattr__(self, "unit", OBJECTIVE_UNIT)
 
     @property
     def dim(self) -> int:

@@ -11,12 +11,19 @@ Keys a reader does not know (a file from a newer or an older wm-bo) are kept in 
 written back after the known ones. JSON has no NaN: a non-finite float is written as
 ``null`` and read back as NaN where the field is a float.
 
+The objective's column and key names follow the problem's unit
+(:func:`~wm_bo.experiment.objective_names.objective_columns`: ``objective_mm`` for the
+washer, ``objective`` for a test function); :func:`migrate_objective_names` renames a run
+folder written when every problem's were ``objective_mm``.
+
 Units: lengths in mm, times in s, angles in degrees, forces in N, masses in kg; design
 variables in the units of the paper's Table 1 (:mod:`wm_bo.design_space`).
 """
 
 from __future__ import annotations
 
+import csv
+import io
 import json
 import math
 import typing
@@ -29,7 +36,15 @@ import pandas as pd
 
 from wm_bo.design_space import DesignSpace
 from wm_bo.errors import UserInputError
-from wm_bo.experiment.store import read_json, write_json
+from wm_bo.experiment.objective_names import (
+    LEGACY_UNIT,
+    objective_columns,
+    renamed_columns,
+    unit_note,
+    unit_of_columns,
+)
+from wm_bo.experiment.store import HISTORY, SUMMARY, read_json, write_json
+from wm_bo.files import atomic_write
 
 if TYPE_CHECKING:
     from wm_bo.bo import EvaluationRecord
@@ -110,6 +125,22 @@ def _extra(data: Mapping[str, Any], known: Sequence[str]) -> dict[str, Any]:
     return {k: v for k, v in data.items() if k not in known}
 
 
+def _objective_key(data: Mapping[str, Any], where: str) -> str:
+    """The key that a ``best`` or ``standard`` table holds its objective under, whatever its unit.
+
+    Raises:
+        RecordError: if it has none.
+
+    """
+    unit = unit_of_columns(data)
+    if unit is None:
+        raise RecordError(
+            f"{where}: objective is missing; allowed: objective or objective_<unit>, as wm-bo "
+            "writes it"
+        )
+    return objective_columns(unit)[0]
+
+
 def _load(path: str | Path) -> dict[str, Any]:
     """A JSON file's top-level table; a file that is not one is a :class:`RecordError`."""
     try:
@@ -132,8 +163,12 @@ class BestPoint:
         infill_iteration: The paper's iteration number: k for the k-th infill, 0 outside the
             infill phase.
         phase: The phase of its row.
-        objective_mm: Its objective: max |X| of the front-top sensor (mm) on the washer, the
+        objective: Its objective: max |X| of the front-top sensor (mm) on the washer, the
             function's value on a test function.
+        objective_key: The key ``objective`` has in the file, from the problem's unit
+            (:func:`~wm_bo.experiment.objective_names.objective_columns`: ``objective_mm``
+            on the washer, ``objective`` on a test function); read from the file, so a
+            summary is written back as it was.
         design: Every DV of the design (the fixed ones included), in Table 1 units (mm,
             degrees, ...); for a test function its variables ``x1 .. xd``.
         metrics: The design's simulation metrics (mm, N, s, kg; see
@@ -146,7 +181,8 @@ class BestPoint:
     iteration: int
     infill_iteration: int
     phase: HistoryPhase
-    objective_mm: float
+    objective: float
+    objective_key: str
     design: dict[str, float]
     metrics: dict[str, float] | None = None
     extra: dict[str, Any] = field(default_factory=dict)
@@ -155,10 +191,10 @@ class BestPoint:
         "iteration",
         "infill_iteration",
         "phase",
-        "objective_mm",
         "design",
         "metrics",
     )
+    """The keys besides the objective's, whose name is ``objective_key``."""
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], where: str = "best") -> BestPoint:
@@ -169,26 +205,35 @@ class BestPoint:
 
         """
         metrics = data.get("metrics")
+        # Read in the file's key order, so a missing key is the first one missing.
+        iteration = _int(_get(data, "iteration", where), f"{where}.iteration")
+        infill = _int(_get(data, "infill_iteration", where), f"{where}.infill_iteration")
+        phase = as_phase(_get(data, "phase", where), f"{where}.phase")
+        key = _objective_key(data, where)
         return cls(
-            iteration=_int(_get(data, "iteration", where), f"{where}.iteration"),
-            infill_iteration=_int(
-                _get(data, "infill_iteration", where), f"{where}.infill_iteration"
-            ),
-            phase=as_phase(_get(data, "phase", where), f"{where}.phase"),
-            objective_mm=_float(_get(data, "objective_mm", where), f"{where}.objective_mm"),
+            iteration=iteration,
+            infill_iteration=infill,
+            phase=phase,
+            objective=_float(data[key], f"{where}.{key}"),
+            objective_key=key,
             design=_numbers(_get(data, "design", where), f"{where}.design"),
             metrics=None if metrics is None else _numbers(metrics, f"{where}.metrics"),
-            extra=_extra(data, cls.KEYS),
+            extra=_extra(data, (*cls.KEYS, key)),
         )
 
     @classmethod
-    def from_row(cls, row: HistoryRow, design: Mapping[str, float]) -> BestPoint:
-        """The best point of a history, at its row ``row``, with the full ``design``."""
+    def from_row(cls, row: HistoryRow, design: Mapping[str, float], unit: str) -> BestPoint:
+        """The best point of a history, at its row ``row``, with the full ``design``.
+
+        ``unit`` is the problem's (``"mm"`` for the washer, ``""`` for a test function): it
+        names the objective's key.
+        """
         return cls(
             iteration=row.iteration,
             infill_iteration=row.infill_iteration,
             phase=row.phase,
-            objective_mm=float(row.objective_mm),
+            objective=float(row.objective),
+            objective_key=objective_columns(unit)[0],
             design=dict(design),
         )
 
@@ -198,7 +243,7 @@ class BestPoint:
             "iteration": self.iteration,
             "infill_iteration": self.infill_iteration,
             "phase": self.phase,
-            "objective_mm": self.objective_mm,
+            self.objective_key: self.objective,
             "design": dict(self.design),
         }
         if self.metrics is not None:
@@ -211,7 +256,9 @@ class StandardPoint:
     """The standard design's evaluation in a run: ``summary.json``'s ``standard``.
 
     Attributes:
-        objective_mm: Its max |X| (mm); NaN if its simulation failed (``null`` in the file).
+        objective: Its max |X| (mm); NaN if its simulation failed (``null`` in the file).
+        objective_key: The key ``objective`` has in the file, from the problem's unit
+            (``objective_mm``: only a washer run has a standard design).
         design: Every DV of the standard design in Table 1 units, written by a complete run;
             None before.
         metrics: Its simulation metrics (mm, N, s, kg), written by a complete run; None before.
@@ -219,12 +266,14 @@ class StandardPoint:
 
     """
 
-    objective_mm: float
+    objective: float
+    objective_key: str
     design: dict[str, float] | None = None
     metrics: dict[str, float] | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
-    KEYS: typing.ClassVar[tuple[str, ...]] = ("objective_mm", "design", "metrics")
+    KEYS: typing.ClassVar[tuple[str, ...]] = ("design", "metrics")
+    """The keys besides the objective's, whose name is ``objective_key``."""
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], where: str = "standard") -> StandardPoint:
@@ -235,16 +284,18 @@ class StandardPoint:
 
         """
         design, metrics = data.get("design"), data.get("metrics")
+        key = _objective_key(data, where)
         return cls(
-            objective_mm=_float(_get(data, "objective_mm", where), f"{where}.objective_mm"),
+            objective=_float(data[key], f"{where}.{key}"),
+            objective_key=key,
             design=None if design is None else _numbers(design, f"{where}.design"),
             metrics=None if metrics is None else _numbers(metrics, f"{where}.metrics"),
-            extra=_extra(data, cls.KEYS),
+            extra=_extra(data, (*cls.KEYS, key)),
         )
 
     def to_dict(self) -> dict[str, Any]:
         """The ``standard`` table as ``summary.json`` holds it (None fields left out)."""
-        out: dict[str, Any] = {"objective_mm": self.objective_mm}
+        out: dict[str, Any] = {self.objective_key: self.objective}
         if self.design is not None:
             out["design"] = dict(self.design)
         if self.metrics is not None:
@@ -267,7 +318,9 @@ class RunSummary:
             study's non-``optimize`` runs and in a run with no rows.
         config: The settings the run was made with, as JSON: an ``optimize`` run's
             :meth:`~wm_bo.experiment.config.ExperimentConfig.to_dict`, or a study run's
-            ``dvs``, ``fixed``, ``problem``, ``method`` and ``seed``.
+            ``dvs``, ``fixed``, ``problem``, ``method`` and ``seed``, and ``unit`` where the
+            objective's names do not carry the problem's unit
+            (:func:`~wm_bo.experiment.objective_names.unit_note`).
         versions: Python's and the packages' versions.
         timings: Seconds: ``wall_time_s`` of the run (this process's part of it), and in an
             ``optimize`` run the totals of the history's timing columns
@@ -537,10 +590,13 @@ class SimulationSummary:
 class HistoryRow:
     """One evaluation: a row of ``history.csv``.
 
-    The columns are :meth:`columns` of the run's variable names; the per-variable ones
-    (``<name>``, ``gp_lengthscale_<name>``, ``u_<name>``) are the dicts below, keyed by name
-    in column order. Floats are written with ``repr`` and read back with ``float``, so a row
-    read back is bit-identical to the one written.
+    The columns are :meth:`columns` of the run's variable names and its problem's unit; the
+    per-variable ones (``<name>``, ``gp_lengthscale_<name>``, ``u_<name>``) are the dicts
+    below, keyed by name in column order, and the objective's two are named for the unit
+    (:func:`~wm_bo.experiment.objective_names.objective_columns`: ``objective_mm`` and
+    ``best_so_far_mm`` on the washer, ``objective`` and ``best_so_far`` on a test function).
+    Floats are written with ``repr`` and read back with ``float``, so a row read back is
+    bit-identical to the one written.
 
     Attributes:
         iteration: The row's position (0 is the standard design of an ``optimize`` run; a
@@ -548,9 +604,9 @@ class HistoryRow:
         infill_iteration: k for the k-th infill (the paper's iteration number), 0 before.
         phase: ``"standard"``, ``"initial"`` or ``"infill"``.
         design: The varied DVs' values in Table 1 units (a test function's ``x1 .. xd``).
-        objective_mm: Max |X| of the front-top sensor (mm), the function's value on a test
-            function; NaN if the evaluation failed.
-        best_so_far_mm: The lowest finite objective up to this row (mm); NaN before any.
+        objective: Max |X| of the front-top sensor (mm) on the washer, the function's value
+            on a test function; NaN if the evaluation failed.
+        best_so_far: The lowest finite objective up to this row; NaN before any.
         status: ``"ok"`` or ``"failed"``.
         reason: Why it failed (empty when ok; ``timeout: ...``, ``worker lost: ...``, ...).
         sim_time_s: Wall time of its simulation (s).
@@ -570,8 +626,8 @@ class HistoryRow:
     infill_iteration: int
     phase: HistoryPhase
     design: dict[str, float]
-    objective_mm: float
-    best_so_far_mm: float
+    objective: float
+    best_so_far: float
     status: str
     reason: str
     sim_time_s: float
@@ -587,15 +643,21 @@ class HistoryRow:
     TIMING_COLUMNS: typing.ClassVar[tuple[str, ...]] = ("sim_time_s", "fit_time_s", "acq_time_s")
 
     @staticmethod
-    def columns(names: Sequence[str]) -> list[str]:
-        """The columns of ``history.csv`` for variables ``names``, in order."""
+    def columns(names: Sequence[str], unit: str) -> list[str]:
+        """The columns of ``history.csv`` for variables ``names`` and the unit ``unit``.
+
+        Args:
+            names: The variables, in column order.
+            unit: The problem's unit (``"mm"`` for the washer, ``""`` for a test function),
+                which names the objective's two columns.
+
+        """
         return [
             "iteration",
             "infill_iteration",
             "phase",
             *names,
-            "objective_mm",
-            "best_so_far_mm",
+            *objective_columns(unit),
             "acquisition",
             "acq_value",
             "status",
@@ -613,9 +675,10 @@ class HistoryRow:
         return tuple(self.design)
 
     @classmethod
-    def from_record(cls, record: Mapping[str, Any], names: Sequence[str]) -> HistoryRow:
+    def from_record(cls, record: Mapping[str, Any], names: Sequence[str], unit: str) -> HistoryRow:
         """A row from a column-to-value mapping (a ``read_history`` record, cells parsed).
 
+        The objective is read from the columns of the unit ``unit`` (:meth:`columns`).
         Missing GP and acquisition columns take their defaults (an initial row's values).
 
         Raises:
@@ -623,6 +686,7 @@ class HistoryRow:
 
         """
         where = f"history row {record.get('iteration', '?')}"
+        objective, best_so_far = objective_columns(unit)
 
         def number(column: str, default: float | None = None) -> float:
             value = record.get(column, default)
@@ -654,8 +718,8 @@ class HistoryRow:
             infill_iteration=integer("infill_iteration"),
             phase=as_phase(_get(record, "phase", where), f"{where}: phase"),
             design={n: number(n) for n in names},
-            objective_mm=number("objective_mm"),
-            best_so_far_mm=number("best_so_far_mm"),
+            objective=number(objective),
+            best_so_far=number(best_so_far),
             status=text("status"),
             reason=text("reason", ""),
             sim_time_s=number("sim_time_s"),
@@ -670,23 +734,34 @@ class HistoryRow:
         )
 
     @classmethod
-    def from_frame(cls, frame: pd.DataFrame, names: Sequence[str]) -> list[HistoryRow]:
-        """The rows of a history read by :func:`~wm_bo.experiment.store.read_history`."""
+    def from_frame(cls, frame: pd.DataFrame, names: Sequence[str], unit: str) -> list[HistoryRow]:
+        """The rows of a history read by :func:`~wm_bo.experiment.store.read_history`.
+
+        Args:
+            frame: The history.
+            names: Its variables, in column order.
+            unit: The problem's unit, which names the objective's columns (:meth:`columns`).
+
+        """
         return [
-            cls.from_record({str(k): v for k, v in r.items()}, names)
+            cls.from_record({str(k): v for k, v in r.items()}, names, unit)
             for r in frame.to_dict("records")
         ]
 
-    def to_record(self) -> dict[str, Any]:
-        """Column to value, in :meth:`columns` order (what :meth:`RunStore.append` writes)."""
+    def to_record(self, unit: str) -> dict[str, Any]:
+        """Column to value, in :meth:`columns` order (what :meth:`RunStore.append` writes).
+
+        ``unit`` is the problem's, which names the objective's two columns.
+        """
         names = self.names
+        objective, best_so_far = objective_columns(unit)
         return {
             "iteration": self.iteration,
             "infill_iteration": self.infill_iteration,
             "phase": self.phase,
             **{n: self.design[n] for n in names},
-            "objective_mm": self.objective_mm,
-            "best_so_far_mm": self.best_so_far_mm,
+            objective: self.objective,
+            best_so_far: self.best_so_far,
             "acquisition": self.acquisition,
             "acq_value": self.acq_value,
             "status": self.status,
@@ -724,5 +799,76 @@ class HistoryRow:
 
 def best_of(rows: Sequence[HistoryRow]) -> HistoryRow | None:
     """The first row with the lowest finite objective (None if every evaluation failed)."""
-    finite = [r for r in rows if math.isfinite(r.objective_mm)]
-    return min(finite, key=lambda r: r.objective_mm, default=None)
+    finite = [r for r in rows if math.isfinite(r.objective)]
+    return min(finite, key=lambda r: r.objective, default=None)
+
+
+# --- run folders written before the objective's names followed the unit ----------------------
+
+
+def migrate_objective_names(run_dir: str | Path, unit: str, *, dry_run: bool = False) -> list[Path]:
+    """Give a run folder written as ``objective_mm`` the names of its problem's unit ``unit``.
+
+    Before the objective's names followed the problem's unit, every run folder named it
+    ``objective_mm`` and ``best_so_far_mm``
+    (:data:`~wm_bo.experiment.objective_names.LEGACY_UNIT`), a test function's too. This
+    renames them to what a run of a problem of unit ``unit`` writes now
+    (:func:`~wm_bo.experiment.objective_names.objective_columns`):
+
+    - ``history.csv``: the header's two columns; every row's bytes are kept (a row's
+      ``crc32`` covers its cells, not the header, so each row still checks);
+    - ``summary.json``: the objective's key in ``best`` (and ``standard``), in its place,
+      the file otherwise as :class:`RunSummary` writes it (the same bytes as before for a
+      file wm-bo wrote), and ``config.unit`` where the names do not carry the unit
+      (:func:`~wm_bo.experiment.objective_names.unit_note`).
+
+    A file already under other names is left as it is, and so is every file of a problem
+    whose names are the old ones (the washer's ``mm``): a second call changes nothing. Each
+    file is replaced atomically, so a stop midway leaves each either old or new, and a
+    later call finishes the rest. A run that may be writing the folder must not: the caller
+    holds the folder (a study, its run's lock).
+
+    Args:
+        run_dir: The run folder (either file may be missing).
+        unit: The unit of its problem's objective (``""``: none).
+        dry_run: Only tell which files it would rewrite; write nothing.
+
+    Returns:
+        The files it rewrote, or would (empty: the folder needs nothing).
+
+    Raises:
+        RecordError: for a ``summary.json`` that is not a run's.
+
+    """
+    run_dir = Path(run_dir)
+    legacy = objective_columns(LEGACY_UNIT)
+    if objective_columns(unit) == legacy:
+        return []
+    changed = []
+    history = run_dir / HISTORY
+    data = history.read_bytes() if history.exists() else b""
+    end = data.find(b"\n") + 1  # 0: no whole header yet, which the run writes again
+    header = next(csv.reader([data[:end].decode(errors="replace")]), []) if end else []
+    if unit_of_columns(header) == LEGACY_UNIT:
+        line = io.StringIO(newline="")
+        ending = "\r\n" if data[:end].endswith(b"\r\n") else "\n"  # as written (csv's \r\n)
+        csv.writer(line, lineterminator=ending).writerow(renamed_columns(header, LEGACY_UNIT, unit))
+        if not dry_run:
+            atomic_write(history, line.getvalue().encode() + data[end:])
+        changed.append(history)
+    path = run_dir / SUMMARY
+    if path.exists():
+        summary = RunSummary.from_json(path)
+        key = objective_columns(unit)[0]
+        best, standard = summary.best, summary.standard
+        if legacy[0] in {p.objective_key for p in (best, standard) if p is not None}:
+            summary = replace(
+                summary,
+                best=None if best is None else replace(best, objective_key=key),
+                standard=None if standard is None else replace(standard, objective_key=key),
+                config={**summary.config, **unit_note(unit)},
+            )
+            if not dry_run:
+                summary.write(path)
+            changed.append(path)
+    return changed

@@ -45,6 +45,7 @@ from wm_bo.design_space import DV_BY_NAME, DesignSpace
 from wm_bo.evaluation_cache import EvaluationCache
 from wm_bo.evaluators import Evaluator, make_evaluator
 from wm_bo.experiment.config import ExperimentConfig
+from wm_bo.experiment.objective_names import objective_columns
 from wm_bo.experiment.records import (
     BestPoint,
     HistoryPhase,
@@ -62,7 +63,7 @@ from wm_bo.experiment.store import (
 )
 from wm_bo.files import atomic_write
 from wm_bo.objective import Evaluation, WasherObjective, default_timeout_s
-from wm_bo.washer.simulate import SimulationResult, simulate
+from wm_bo.washer.simulate import OBJECTIVE_UNIT, SimulationResult, simulate
 
 TIMING_COLUMNS = HistoryRow.TIMING_COLUMNS
 STANDARD_TIMESERIES = "standard_timeseries.csv"
@@ -71,8 +72,8 @@ PACKAGES = ("wm-bo", "torch", "botorch", "gpytorch", "mujoco", "numpy", "scipy",
 
 
 def history_columns(space: DesignSpace) -> list[str]:
-    """Columns of ``history.csv`` for a design space (:meth:`HistoryRow.columns`)."""
-    return HistoryRow.columns(space.names)
+    """Columns of ``history.csv`` for a design space (:meth:`HistoryRow.columns`, in mm)."""
+    return HistoryRow.columns(space.names, OBJECTIVE_UNIT)
 
 
 def run_columns(config: ExperimentConfig) -> list[str]:
@@ -107,8 +108,8 @@ class _History:
     def __init__(self, store: RunStore, space: DesignSpace, rows: pd.DataFrame) -> None:
         self.store = store
         self.space = space
-        self.rows = HistoryRow.from_frame(rows, space.names)
-        finite = [r.objective_mm for r in self.rows if math.isfinite(r.objective_mm)]
+        self.rows = HistoryRow.from_frame(rows, space.names, OBJECTIVE_UNIT)
+        finite = [r.objective for r in self.rows if math.isfinite(r.objective)]
         self.best = min(finite, default=math.nan)
 
     def __len__(self) -> int:
@@ -130,8 +131,8 @@ class _History:
             infill_iteration=infill_iteration,
             phase=phase,
             design={n: float(ev.design[n]) for n in names},
-            objective_mm=ev.objective_mm,
-            best_so_far_mm=self.best,
+            objective=ev.objective_mm,
+            best_so_far=self.best,
             status=ev.status,
             reason=ev.reason,
             sim_time_s=ev.sim_time_s,
@@ -139,7 +140,7 @@ class _History:
         )
         if record is not None:
             row = row.with_infill(record)
-        self.store.append(row.to_record())
+        self.store.append(row.to_record(OBJECTIVE_UNIT))
         self.rows.append(row)
         return row
 
@@ -161,7 +162,7 @@ class _History:
         U = [[r.unit[n] for n in self.space.names] for r in rows]
         dim = self.space.dim
         X = torch.tensor(U, dtype=torch.float64).reshape(-1, dim)
-        return X, torch.tensor([r.objective_mm for r in rows], dtype=torch.float64)
+        return X, torch.tensor([r.objective for r in rows], dtype=torch.float64)
 
 
 def _open_store(
@@ -410,10 +411,10 @@ def restore_timeseries(
     wanted: dict[str, tuple[dict[str, float], float] | None] = {
         STANDARD_TIMESERIES: None
         if summary.standard is None
-        else (standard_design(config.space), summary.standard.objective_mm),
+        else (standard_design(config.space), summary.standard.objective),
         BEST_TIMESERIES: None
         if summary.best is None
-        else (summary.best.design, summary.best.objective_mm),
+        else (summary.best.design, summary.best.objective),
     }
     written = []
     for name, point in wanted.items():
@@ -474,12 +475,14 @@ def finish(
     """
     out_dir = Path(out_dir)
     space = config.space
-    history = pd.DataFrame([r.to_record() for r in rows], columns=run_columns(config))
+    history = pd.DataFrame([r.to_record(OBJECTIVE_UNIT) for r in rows], columns=run_columns(config))
     row = best_of(rows)
     best = None
     if row is not None:
-        best = BestPoint.from_row(row, space.design([row.design[n] for n in space.names]))
-    standard = StandardPoint(float(rows[0].objective_mm)) if rows else None
+        design = space.design([row.design[n] for n in space.names])
+        best = BestPoint.from_row(row, design, OBJECTIVE_UNIT)
+    key = objective_columns(OBJECTIVE_UNIT)[0]
+    standard = StandardPoint(float(rows[0].objective), key) if rows else None
     if complete:
         if standard is not None:
             result = _resimulate(config, standard_design(space), out_dir / STANDARD_TIMESERIES)

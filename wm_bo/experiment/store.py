@@ -31,6 +31,11 @@ import pandas as pd
 
 from wm_bo.errors import FaultWarning, MissingFileError, UserInputError
 from wm_bo.experiment.fingerprints import migrate
+from wm_bo.experiment.objective_names import (
+    objective_columns,
+    renamed_columns,
+    unit_of_columns,
+)
 from wm_bo.files import atomic_write
 
 if TYPE_CHECKING:  # records imports this module
@@ -342,13 +347,24 @@ def _cells(header: Sequence[str], cells: Sequence[str]) -> dict[str, Any]:
     return {c: _parse(c, cell) for c, cell in zip(header, cells, strict=True) if c != CRC_COLUMN}
 
 
+def _objective_column(header: Sequence[str]) -> str | None:
+    """The objective's column of a history's header, whatever unit names it (None: none)."""
+    unit = unit_of_columns(header)
+    return None if unit is None else objective_columns(unit)[0]
+
+
 def _row_fault(
-    cells: list[str], header: Sequence[str], previous: dict[str, Any] | None, first: int
+    cells: list[str],
+    header: Sequence[str],
+    previous: dict[str, Any] | None,
+    first: int,
+    objective: str | None,
 ) -> str:
     """Why one row of a history is not a row wm-bo wrote after ``previous``, or ``""``.
 
     ``first`` is the iteration of a history's first row: 0 (the standard design) for a run
-    of ``optimize``, 1 for a study's run of another method.
+    of ``optimize``, 1 for a study's run of another method. ``objective`` is the header's
+    objective column (:func:`_objective_column`).
     """
     if len(cells) != len(header):
         return f"{len(cells)} cells where the header has {len(header)}"
@@ -362,12 +378,10 @@ def _row_fault(
         (row.get("status", "ok") in ("ok", "failed"), f"status {row.get('status')!r}"),
         (row.get("phase", "infill") in PHASE_ORDER, f"phase {row.get('phase')!r}"),
     ]
-    if "status" in row and "objective_mm" in row:
-        finite = math.isfinite(row["objective_mm"])
+    if "status" in row and objective in row:
+        finite = math.isfinite(row[objective])
         ok = row["status"] == "ok"
-        checks.append(
-            (finite == ok, f"status {row['status']} with objective {row['objective_mm']}")
-        )
+        checks.append((finite == ok, f"status {row['status']} with objective {row[objective]}"))
         checks.append(((row.get("reason", "") == "") == ok, f"status {row['status']} with reason"))
     units = [(c, v) for c, v in row.items() if c.startswith("u_")]
     checks += [(0.0 <= v <= 1.0, f"{c} = {v} outside the unit box") for c, v in units]
@@ -425,6 +439,7 @@ class HistoryText:
         raw = data.splitlines(keepends=True)
         lines = [line.decode(errors="replace") for line in raw]
         header = next(csv.reader(lines[:1]), [])
+        objective = _objective_column(header)
         rows: list[list[str]] = []
         previous: dict[str, Any] | None = None
         for number, line in enumerate(lines[1:], start=1):
@@ -432,7 +447,11 @@ class HistoryText:
             whole = line.endswith("\n") and "\0" not in line
             if first is None:
                 first = 0 if cells[:1] == ["0"] else 1
-            why = _row_fault(cells, header, previous, first) if whole else "it is cut short"
+            why = (
+                _row_fault(cells, header, previous, first, objective)
+                if whole
+                else "it is cut short"
+            )
             if why and number == len(lines) - 1 and not whole:
                 return cls(header, rows, raw[-1])
             if why:
@@ -592,6 +611,19 @@ class RunStore:
         if header == self.columns:  # written before the CRC column existed
             self.header = self.columns
         elif header != self.header:
+            written, wanted = unit_of_columns(header), unit_of_columns(self.header)
+            if (
+                written is not None
+                and wanted is not None
+                and renamed_columns(header, written, wanted) in (self.header, self.columns)
+            ):
+                # Only the unit in the objective's names differs: say so, not "other DVs".
+                raise RunMismatchError(
+                    f"--resume: {self.history_path} names its objective "
+                    f"{objective_columns(written)[0]}, this run {objective_columns(wanted)[0]} "
+                    "(the problem's unit changed); allowed: the unit it was run with, or a new "
+                    "--out"
+                )
             raise RunMismatchError(
                 f"--resume: {self.history_path} has columns {header}, this run writes "
                 f"{self.header}; allowed: the same design variables, or a new --out"

@@ -789,6 +789,8 @@ def _run_locked(
     def record(key: str, status: str, error: str) -> None:
         if status == "error":
             errors[key] = error
+        elif status == "reused":  # finished, but left to its worker (an older folder's names)
+            summary["reused"] += 1
         else:
             summary["done"] += 1
         bar.set_postfix(last=key, errors=len(errors), refresh=False)

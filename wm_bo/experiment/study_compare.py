@@ -20,6 +20,7 @@ from pathlib import Path
 import pandas as pd
 
 from wm_bo.errors import MissingFileError
+from wm_bo.experiment.objective_names import renamed_columns, unit_of_columns
 from wm_bo.experiment.records import HistoryRow
 from wm_bo.experiment.store import read_history, read_json
 
@@ -28,8 +29,17 @@ COLUMNS = ["run", "same_history", "rerun_s", "committed_s", "ratio"]
 
 
 def _same_history(new: Path, old: Path) -> bool:
-    """Whether two ``history.csv`` files hold the same rows, timing columns aside."""
+    """Whether two ``history.csv`` files hold the same rows, timing columns aside.
+
+    The objective's columns are compared by value whatever unit names them: a committed
+    study written when every problem's were ``objective_mm``
+    (:mod:`wm_bo.experiment.objective_names`) is the same run as a rerun that names them
+    for the problem's unit.
+    """
     a, b = read_history(new), read_history(old)
+    unit, committed_unit = unit_of_columns(a.columns), unit_of_columns(b.columns)
+    if unit is not None and committed_unit is not None:
+        b.columns = pd.Index(renamed_columns(b.columns, committed_unit, unit))
     timing = set(HistoryRow.TIMING_COLUMNS)
     columns = [c for c in a.columns if c not in timing]
     return list(a.columns) == list(b.columns) and a[columns].equals(b[columns])

@@ -37,6 +37,7 @@ import pandas as pd
 
 from wm_bo.experiment.claims import Claim, censored, claim_tests, definitions, equal_budget_tests
 from wm_bo.experiment.methods import METHODS
+from wm_bo.experiment.objective_names import objective_columns
 from wm_bo.experiment.paper import code_version
 from wm_bo.experiment.problems import Problem
 from wm_bo.experiment.records import RunSummary
@@ -99,7 +100,9 @@ def load_run(out: Path, task: Task) -> RunData | None:
         history = history[history["phase"] != "standard"]
     history = history.iloc[: problem.budget]
     values = np.full(problem.budget, math.nan)
-    values[: len(history)] = history["objective_mm"].to_numpy(dtype=float)
+    # Named for the problem's unit; is_complete gave an older folder these names.
+    objective = objective_columns(problem.unit)[0]
+    values[: len(history)] = history[objective].to_numpy(dtype=float)
     u_cols = [f"u_{n}" for n in problem.names]
     initial = history.loc[history["phase"] == "initial", u_cols].to_numpy(dtype=float)
     finite = np.isfinite(values[: len(history)])

@@ -5,7 +5,12 @@ with the problem's config, the method's acquisition and the run's seed, so the f
 exactly what ``optimize`` writes and ``wm-bo figures`` draws it. Every other run writes the
 same files (``config.json``, ``history.csv`` with the same columns, ``summary.json``) through
 a :class:`Recorder`; for a test function the variables are ``x1 .. xd`` in the function's own
-box and ``objective_mm`` holds the function's value.
+box and ``objective`` holds the function's value. The objective's columns are named for the
+problem's unit (:func:`~wm_bo.experiment.objective_names.objective_columns`:
+``objective_mm`` on the washer, ``objective`` on a test function, ``objective_N`` for a
+function of one's own in N); a run folder written when every problem's were ``objective_mm``
+is renamed to them, under the run's lock, before it is reused or resumed
+(:func:`~wm_bo.experiment.records.migrate_objective_names`).
 
 Kill safety: a row is on disk (fsync'ed) as soon as its evaluation completes; a killed run
 resumes, and a finished one (``summary.json`` with ``complete: true`` under the same
@@ -35,6 +40,7 @@ from wm_bo.bo.settings import SETTINGS_SCHEMA, BOSettings
 from wm_bo.evaluators import Failed, SerialEvaluator
 from wm_bo.experiment.baselines import BudgetExhausted, Method
 from wm_bo.experiment.imports import import_modules
+from wm_bo.experiment.objective_names import unit_note
 from wm_bo.experiment.problems import Problem
 from wm_bo.experiment.records import (
     BestPoint,
@@ -43,6 +49,7 @@ from wm_bo.experiment.records import (
     RunSummary,
     as_phase,
     best_of,
+    migrate_objective_names,
 )
 from wm_bo.experiment.runner import package_versions, run_optimization
 from wm_bo.experiment.runner import run_columns as runner_columns
@@ -71,8 +78,8 @@ class _GuardedEvaluator(SerialEvaluator):
 
 
 def run_columns(problem: Problem) -> list[str]:
-    """``history.csv``'s columns for a problem (those of ``optimize``, the problem's names)."""
-    return HistoryRow.columns(problem.names)
+    """``history.csv``'s columns for a problem: ``optimize``'s, the problem's names and unit."""
+    return HistoryRow.columns(problem.names, problem.unit)
 
 
 def run_fingerprint(problem: Problem, method: Method, seed: int) -> dict[str, Any]:
@@ -121,10 +128,17 @@ def wmbo_config(problem: Problem, method: Method, seed: int) -> Any:
 def is_complete(run_dir: Path, problem: Problem, method: Method, seed: int) -> bool:
     """Whether ``run_dir`` holds this run, finished (so it is reused as it is).
 
+    A folder written when every problem's objective was ``objective_mm`` is not, yet: it is
+    left to :func:`run_one`, which gives it the problem's names
+    (:func:`~wm_bo.experiment.records.migrate_objective_names`) under the run's lock (a run
+    of a killed study may still be appending its last row) and then reuses or resumes it.
+
     Raises:
         RunMismatchError: if the folder holds another run.
 
     """
+    if migrate_objective_names(run_dir, problem.unit, dry_run=True):
+        return False
     summary_path = run_dir / SUMMARY
     if not summary_path.exists():
         return False
@@ -160,7 +174,7 @@ class Recorder:
     ) -> None:
         self.store = store
         self.problem = problem
-        self.rows = HistoryRow.from_frame(done, problem.names)
+        self.rows = HistoryRow.from_frame(done, problem.names, problem.unit)
         self.n_stored = len(self.rows)
         self.budget = problem.budget
         self.count = 0
@@ -177,11 +191,11 @@ class Recorder:
                 f"the method now proposes {u.tolist()}; allowed: a deterministic method, or a "
                 "new --out"
             )
-        return float(row.objective_mm)
+        return float(row.objective)
 
     def _row(self, phase: HistoryPhase, u: np.ndarray, ev: Evaluation) -> HistoryRow:
         names = self.problem.names
-        previous = self.rows[-1].best_so_far_mm if self.rows else math.nan
+        previous = self.rows[-1].best_so_far if self.rows else math.nan
         value = ev.objective_mm
         best = value if math.isfinite(value) and not value >= previous else previous
         return HistoryRow(
@@ -189,8 +203,8 @@ class Recorder:
             infill_iteration=sum(r.phase == "infill" for r in self.rows) + (phase == "infill"),
             phase=phase,
             design={n: float(ev.design[n]) for n in names},
-            objective_mm=value,
-            best_so_far_mm=best,
+            objective=value,
+            best_so_far=best,
             status=ev.status,
             reason=ev.reason,
             sim_time_s=ev.sim_time_s,
@@ -224,7 +238,7 @@ class Recorder:
                 row = self._row(row_phase, u, ev)
                 self.rows.append(row)
                 if commit:
-                    self.store.append(row.to_record())
+                    self.store.append(row.to_record(self.problem.unit))
                 else:
                     self.pending.append(len(self.rows) - 1)
                 values.append(ev.objective_mm)
@@ -245,7 +259,7 @@ class Recorder:
         index = self.pending.pop(0)
         if record.phase == "infill":
             self.rows[index] = self.rows[index].with_infill(record)
-        self.store.append(self.rows[index].to_record())
+        self.store.append(self.rows[index].to_record(self.problem.unit))
 
 
 def _run_wmbo_function(recorder: Recorder, problem: Problem, method: Method, seed: int) -> None:
@@ -277,7 +291,7 @@ def _run_wmbo_function(recorder: Recorder, problem: Problem, method: Method, see
             "X_init": torch.tensor(
                 [[r.unit[n] for n in names] for r in given], dtype=torch.float64
             ),
-            "y_init": torch.tensor([r.objective_mm for r in given], dtype=torch.float64),
+            "y_init": torch.tensor([r.objective for r in given], dtype=torch.float64),
             "hyperparameters_init": [
                 None
                 if r.lengthscales is None
@@ -300,7 +314,7 @@ def _summary(
             if problem.config is not None
             else {n: row.design[n] for n in problem.names}
         )
-        best = BestPoint.from_row(row, design)
+        best = BestPoint.from_row(row, design, problem.unit)
     fixed = dict(problem.config.fixed) if problem.config is not None else {}
     return RunSummary(
         name=f"{problem.id}_{method.id}_seed{seed}",
@@ -314,6 +328,7 @@ def _summary(
             "dvs": list(problem.names),
             "fixed": fixed,
             **run_fingerprint(problem, method, seed),
+            **unit_note(problem.unit),  # a unit the columns' names cannot carry
         },
         versions=package_versions(),
         timings={"wall_time_s": wall_time_s},
@@ -351,6 +366,9 @@ def run_one(
     if problem.config is not None:  # its acquisition may be registered by them
         import_modules(problem.config.imports, f"problems.{problem.id}: imports")
     with _locked(run_dir):
+        # An older folder's objective columns, renamed for the problem's unit; under the lock,
+        # so that no run of an earlier study appends a row to the file being replaced.
+        migrate_objective_names(run_dir, problem.unit)
         if is_complete(run_dir, problem, method, seed):
             return "reused"
         resume = RunStore.started(run_dir)
@@ -381,7 +399,7 @@ def run_one(
                 method.run(recorder, problem.dim, problem.n_init, seed)
         except BudgetExhausted:
             pass
-        rows = HistoryRow.from_frame(store.load(), problem.names)
+        rows = HistoryRow.from_frame(store.load(), problem.names, problem.unit)
         store.write_summary(_summary(problem, method, seed, rows, time.perf_counter() - start))
         return "done"
 

@@ -29,8 +29,10 @@ from pathlib import Path
 import pandas as pd
 
 from wm_bo.errors import MissingFileError
+from wm_bo.experiment.objective_names import objective_columns
 from wm_bo.experiment.paper import code_version
 from wm_bo.experiment.problems import WASHER_PROBLEMS
+from wm_bo.washer.simulate import OBJECTIVE_UNIT
 
 REQUIRED = {
     # The study design: its problems and methods (the 9-DV washer has the longest list).
@@ -86,7 +88,8 @@ def shared_rows(study: Path, runs: pd.DataFrame) -> pd.DataFrame:
         rows = history[history.phase.isin(["standard", "initial"])]
         if rows.empty:  # random search: every point is its own
             continue
-        names = list(history.columns[3 : history.columns.get_loc("objective_mm")])  # the DVs
+        objective = objective_columns(OBJECTIVE_UNIT)[0]  # a washer run's
+        names = list(history.columns[3 : history.columns.get_loc(objective)])  # the DVs
         key = problem + "|" + rows.phase + "|" + rows[names].agg(",".join, axis=1)
         frames.append(
             pd.DataFrame({"run": index, "key": key, "sim_s": rows.sim_time_s.astype(float)})

@@ -169,7 +169,7 @@ def _run_one(
     summary = run_case(variant_config(base, name, *budget), folder / "optimum", progress)
     best = summary.best
     design = {} if best is None else best.design
-    row["optimum_mm"] = np.nan if best is None else best.objective_mm
+    row["optimum_mm"] = np.nan if best is None else best.objective
     for dv in base.dvs:
         row[f"opt_{dv}"] = bound_of(dv, design[dv]) if dv in design else ""
     row["paper_bounds_kept"] = int(

@@ -117,6 +117,12 @@ class SimulationSettings:
         return min(self.nstep, int(math.ceil(end_s / self.solver.timestep - 1e-9)))
 
 
+OBJECTIVE_UNIT = "mm"
+"""The unit of the washer's objective, max |dX| of the front-top sensor: its run folders'
+columns are ``objective_mm`` and ``best_so_far_mm``
+(:func:`wm_bo.experiment.objective_names.objective_columns`)."""
+
+
 @dataclass
 class SimulationResult:
     """Outcome of one simulation.
