@@ -537,3 +537,19 @@ def test_a_washer_run_is_left_as_it_is(tmp_path):
     for name in ("history.csv", "summary.json", "config.json"):
         assert (folder / name).read_bytes() == (WASHER / name).read_bytes()
     assert migrate_objective_names(tmp_path / "empty", "") == []  # nothing there yet
+
+
+def test_no_committed_test_function_run_names_its_objective_in_mm():
+    # Migrated by migrate_objective_names: a test function's values have no unit, and its
+    # run folders say so; the washer's stay objective_mm.
+    from wm_bo.experiment.study_run import function_of_run
+
+    runs = sorted(p.parent for p in RESULTS.glob("*/runs/*/*/seed_*/history.csv"))
+    functions = [r for r in runs if function_of_run(r) is not None]
+    assert len(functions) >= 450 and len(runs) > len(functions)
+    for run in runs:
+        unit = "" if run in functions else "mm"
+        header = (run / "history.csv").read_text().split("\n", 1)[0].strip().split(",")
+        assert unit_of_columns(header) == unit, run
+        key = RunSummary.from_json(run / "summary.json").best.objective_key
+        assert key == objective_columns(unit)[0], run

@@ -32,13 +32,20 @@ def _task(problem: str, method: str):
     )
 
 
-def _cut_copy(task, tmp_path: Path, keep: int) -> tuple[Path, pd.DataFrame]:
-    """A copy of the committed run with its first ``keep`` rows and no summary."""
+def _cut_copy(task, tmp_path: Path, keep: int, in_mm: bool = False) -> tuple[Path, pd.DataFrame]:
+    """A copy of the committed run with its first ``keep`` rows and no summary.
+
+    ``in_mm``: with the objective's columns named as wm-bo named every problem's before they
+    followed its unit (``objective_mm``, ``best_so_far_mm``), as a user's older folder is.
+    """
     source = run_dir(REPO / "results" / "study", task)
     copy = tmp_path / "run"
     shutil.copytree(source, copy)
     (copy / "summary.json").unlink()
     lines = (copy / "history.csv").read_text().splitlines(True)
+    if in_mm:
+        lines[0] = lines[0].replace(",objective,best_so_far,", ",objective_mm,best_so_far_mm,")
+        assert "objective_mm" in lines[0]
     (copy / "history.csv").write_text("".join(lines[: keep + 1]))
     return copy, read_history(source / "history.csv")
 
@@ -51,10 +58,14 @@ def _untimed(frame: pd.DataFrame) -> pd.DataFrame:
     return out.assign(reason=out["reason"].str.split(" sensor").str[0])
 
 
-@pytest.mark.parametrize(("problem", "keep"), [("branin", 10), ("washer_5dv", 48)])
-def test_a_peers_cut_off_run_resumes_to_its_committed_history(tmp_path, problem, keep):
+@pytest.mark.parametrize(
+    ("problem", "keep", "in_mm"),
+    [("branin", 10, False), ("branin", 10, True), ("washer_5dv", 48, False)],
+    ids=["branin", "branin-written-in-mm", "washer_5dv"],
+)
+def test_a_peers_cut_off_run_resumes_to_its_committed_history(tmp_path, problem, keep, in_mm):
     task = _task(problem, "random")
-    copy, committed = _cut_copy(task, tmp_path, keep)
+    copy, committed = _cut_copy(task, tmp_path, keep, in_mm)
     assert run_one(task.problem, METHODS["random"], 0, copy, ParentGuard(None)) == "done"
     pd.testing.assert_frame_equal(_untimed(read_history(copy / "history.csv")), _untimed(committed))
 
@@ -69,7 +80,7 @@ def test_a_wmbo_test_function_run_resumes_from_its_rows_without_proposing_them_a
     pd.testing.assert_frame_equal(_untimed(resumed.iloc[:keep]), _untimed(committed.iloc[:keep]))
     infill = resumed.iloc[keep:]
     assert (infill["phase"] == "infill").all() and (infill["acquisition"] == "ei").all()
-    assert np.isfinite(infill["objective_mm"]).all() and infill["gp_noise"].notna().all()
+    assert np.isfinite(infill["objective"]).all() and infill["gp_noise"].notna().all()
     assert list(resumed["iteration"]) == list(range(1, len(resumed) + 1))
 
 
