@@ -19,7 +19,8 @@ Tables 2, 3    :func:`optimum_table`, :func:`write_table`
 Iterations follow the paper: 0 is the standard design and ``k >= 1`` the k-th infill
 (``history.csv``'s ``infill_iteration``); the best so far at ``k`` includes the LHS points. The
 convergence plot is drawn against the evaluation (``history.csv``'s ``iteration``), so that
-the LHS points are on it too.
+the LHS points are on it too. A history's objective columns are named for its unit
+(``objective_mm`` on the washer, ``objective`` on a test function: :func:`history_columns`).
 """
 
 from __future__ import annotations
@@ -35,13 +36,17 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
 from wm_bo.design_space import DAMPING_UNIT, DV_BY_NAME, DesignSpace, design_text
+from wm_bo.experiment.objective_names import objective_columns, unit_of_columns
 from wm_bo.files import atomic_write
 from wm_bo.washer.parameters import DEFAULT_PARAMETERS, WasherParameters
-from wm_bo.washer.simulate import SimulationSettings
+from wm_bo.washer.simulate import OBJECTIVE_UNIT, SimulationSettings
 from wm_bo.washer.spin import speed_rpm
 
 if TYPE_CHECKING:
     from wm_bo.experiment.records import RunSummary
+
+OBJECTIVE, BEST_SO_FAR = objective_columns(OBJECTIVE_UNIT)
+"""The objective's columns of a washer run's ``history.csv`` (``objective_mm``, ...)."""
 
 STANDARD_COLOR = "tab:red"
 OPTIMUM_COLOR = "tab:blue"
@@ -211,9 +216,15 @@ def _iteration_axis(history: pd.DataFrame) -> str:
     return "iteration (0 = standard)" if "standard" in phases else "iteration"
 
 
+def history_columns(history: pd.DataFrame) -> tuple[str, str]:
+    """The objective's and the best so far's columns of a history, named for its unit."""
+    unit = unit_of_columns(history.columns)
+    return objective_columns(OBJECTIVE_UNIT if unit is None else unit)
+
+
 def best_row(history: pd.DataFrame) -> int | None:
     """Position of the first row with the lowest finite objective; None if none succeeded."""
-    y = history["objective_mm"].to_numpy(float)
+    y = history[history_columns(history)[0]].to_numpy(float)
     if not np.isfinite(y).any():
         return None
     return int(_best_so_far_index(y)[-1])
@@ -266,7 +277,8 @@ def plot_convergence(
                 initial.min() - 0.5, initial.max() + 0.5, color="0.92", label="initial design"
             )
         sample = phase != "standard"
-        y = history["objective_mm"].to_numpy(float)
+        objective_col, best_col = history_columns(history)
+        y = history[objective_col].to_numpy(float)
         ax.plot(evaluation[sample], y[sample], ".", color="0.6", label="sample")
         row = best_row(history)
         if row is None:
@@ -274,7 +286,7 @@ def plot_convergence(
         else:
             ax.step(
                 evaluation,
-                history["best_so_far_mm"],
+                history[best_col],
                 where="post",
                 color=OPTIMUM_COLOR,
                 label="best so far",
@@ -344,7 +356,7 @@ def plot_dv_traces(
     trace = history.iloc[positions]
     it = (trace["infill_iteration"] if by_iteration else trace["iteration"]).to_numpy()
     # The design holding the best so far after each of those rows (LHS points included).
-    y = history["objective_mm"].to_numpy(float)
+    y = history[OBJECTIVE].to_numpy(float)
     best_at = _best_so_far_index(y)[positions]
     best_rows = history.iloc[best_at]
     succeeded = np.isfinite(y[best_at])  # the index is 0 before any success
@@ -418,7 +430,7 @@ def optimum_table(summaries: Mapping[str, RunSummary], dvs: Sequence[str]) -> pd
             elif key in DV_BY_NAME:
                 row[run] = best.design[key]
             elif key == "F_X":
-                row[run] = best.objective_mm
+                row[run] = best.objective
             elif key == "IN":
                 row[run] = (
                     best.infill_iteration

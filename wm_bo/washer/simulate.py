@@ -237,6 +237,12 @@ def _phase_of(layout: list[_Phase], k: int) -> _Phase:
     return next(p for p in layout if k < p.stop)
 
 
+OBJECTIVE_UNIT = "mm"
+"""The unit of the washer's objective, max |dX| of the front-top sensor: its run folders'
+columns are ``objective_mm`` and ``best_so_far_mm``
+(:func:`wm_bo.experiment.objective_names.objective_columns`)."""
+
+
 @dataclass
 class SimulationResult:
     """Outcome of one simulation.
