@@ -19,14 +19,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn, TextIO
 
 from wm_bo import __version__
+from wm_bo.bo.validation import suggestion
 from wm_bo.design_space import DV_BY_NAME, DesignError, design_text, make_design
-from wm_bo.errors import (
-    FaultWarning,
-    MissingFileError,
-    RunStoppedError,
-    UserInputError,
-    suggestion,
-)
+from wm_bo.errors import FaultWarning, MissingFileError, RunStoppedError, UserInputError
 
 if TYPE_CHECKING:
     from wm_bo.washer.simulate import SimulationSettings

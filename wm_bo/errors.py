@@ -12,9 +12,6 @@ written against earlier versions still works.
 
 from __future__ import annotations
 
-import difflib
-from collections.abc import Iterable
-
 
 class UserInputError(ValueError):
     """Bad input: a config key, a CLI value, a design, a run folder, a missing file."""
@@ -37,17 +34,3 @@ class RunStoppedError(RuntimeError):
 
 class FaultWarning(UserWarning):
     """A fault that a run survived: a torn history line dropped, a worker lost and retried."""
-
-
-def suggestion(word: str, choices: Iterable[str]) -> str:
-    """`` (did you mean 'x'?)`` for the choice closest to a mistyped ``word``, or ``""``.
-
-    A choice that differs only in case comes first (``k`` for ``K``); then ``difflib``'s
-    closest match, if it is close enough (ratio >= 0.6). The same rule as the BO engine's
-    ``wm_bo.bo.validation.suggestion``, kept here so that the messages of bad input found
-    before the engine loads (a ``--set`` DV name, a config's key) need neither it nor torch.
-    """
-    choices = [str(c) for c in choices]
-    close = [c for c in choices if c.lower() == str(word).lower()]
-    close = close or difflib.get_close_matches(str(word), choices, n=1, cutoff=0.6)
-    return f" (did you mean {close[0]!r}?)" if close else ""

@@ -23,7 +23,8 @@ if sys.version_info >= (3, 11):
 else:  # Python 3.10: the same parser, from PyPI
     import tomli as tomllib
 
-from wm_bo.errors import UserInputError, suggestion
+from wm_bo.bo.validation import suggestion
+from wm_bo.errors import UserInputError
 from wm_bo.washer.parameters import WasherParameters
 
 

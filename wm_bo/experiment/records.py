@@ -34,6 +34,7 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import pandas as pd
 
+from wm_bo.bo import validation
 from wm_bo.design_space import DesignSpace
 from wm_bo.errors import UserInputError
 from wm_bo.experiment.objective_names import (
@@ -61,41 +62,30 @@ class RecordError(UserInputError):
 # --- checked reads of JSON values ------------------------------------------------------------
 
 
+# The one validator's checks (wm_bo.bo.validation), raising RecordError.
+
+
 def _get(data: Mapping[str, Any], key: str, where: str) -> Any:
-    if key not in data:
-        raise RecordError(f"{where}: {key} is missing; allowed: a file written by wm-bo")
-    return data[key]
-
-
-def _wrong(where: str, value: Any, allowed: str) -> RecordError:
-    return RecordError(f"{where} = {value!r} has the wrong type; allowed: {allowed}")
+    return validation.check_present(
+        data, key, f"{where}: {key}", allowed="a file written by wm-bo", error=RecordError
+    )
 
 
 def _int(value: Any, where: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise _wrong(where, value, "an integer")
-    return value
+    return validation.check_int(value, where, error=RecordError)
 
 
 def _bool(value: Any, where: str) -> bool:
-    if not isinstance(value, bool):
-        raise _wrong(where, value, "true or false")
-    return value
+    return validation.check_bool(value, where, error=RecordError)
 
 
 def _str(value: Any, where: str) -> str:
-    if not isinstance(value, str):
-        raise _wrong(where, value, "a string")
-    return value
+    return validation.check_str(value, where, error=RecordError)
 
 
 def _float(value: Any, where: str) -> float:
     """A JSON number as read (an int stays an int, written back as one); null is NaN."""
-    if value is None:
-        return math.nan
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise _wrong(where, value, "a number or null")
-    return value
+    return validation.check_float(value, where, null=True, error=RecordError)
 
 
 def as_phase(value: Any, where: str = "phase") -> HistoryPhase:
@@ -105,16 +95,12 @@ def as_phase(value: Any, where: str = "phase") -> HistoryPhase:
         RecordError: if it is not one of :data:`HISTORY_PHASES`.
 
     """
-    for phase in HISTORY_PHASES:
-        if value == phase:
-            return phase
-    raise RecordError(f"{where} = {value!r} is not known; allowed: {', '.join(HISTORY_PHASES)}")
+    validation.check_one_of(where, value, HISTORY_PHASES, error=RecordError)
+    return typing.cast(HistoryPhase, value)
 
 
 def _table(value: Any, where: str) -> dict[str, Any]:
-    if not isinstance(value, Mapping):
-        raise _wrong(where, value, "a table")
-    return {str(k): v for k, v in value.items()}
+    return validation.check_table(value, where, error=RecordError)
 
 
 def _numbers(value: Any, where: str) -> dict[str, float]:
@@ -696,7 +682,9 @@ class HistoryRow:
             try:
                 return float(value)
             except (TypeError, ValueError):
-                raise _wrong(f"{where}: {column}", value, "a number") from None
+                raise validation.wrong_type(
+                    f"{where}: {column}", value, "a number", RecordError
+                ) from None
 
         def integer(column: str) -> int:
             value = _get(record, column, where)
@@ -705,7 +693,7 @@ class HistoryRow:
             except (TypeError, ValueError, OverflowError):
                 out = None
             if out is None or out != value:
-                raise _wrong(f"{where}: {column}", value, "an integer")
+                raise validation.wrong_type(f"{where}: {column}", value, "an integer", RecordError)
             return out
 
         def text(column: str, default: str | None = None) -> str:
@@ -807,6 +795,21 @@ def best_of(rows: Sequence[HistoryRow]) -> HistoryRow | None:
 # --- run folders written before the objective's names followed the unit ----------------------
 
 
+def _migrate_history_header(history: Path, unit: str, dry_run: bool) -> list[Path]:
+    """Rename a legacy ``history.csv`` header's objective columns for ``unit``; rows kept."""
+    data = history.read_bytes() if history.exists() else b""
+    end = data.find(b"\n") + 1  # 0: no whole header yet, which the run writes again
+    header = next(csv.reader([data[:end].decode(errors="replace")]), []) if end else []
+    if unit_of_columns(header) != LEGACY_UNIT:
+        return []
+    line = io.StringIO(newline="")
+    ending = "\r\n" if data[:end].endswith(b"\r\n") else "\n"  # as written (csv's \r\n)
+    csv.writer(line, lineterminator=ending).writerow(renamed_columns(header, LEGACY_UNIT, unit))
+    if not dry_run:
+        atomic_write(history, line.getvalue().encode() + data[end:])
+    return [history]
+
+
 def migrate_objective_names(run_dir: str | Path, unit: str, *, dry_run: bool = False) -> list[Path]:
     """Give a run folder written as ``objective_mm`` the names of its problem's unit ``unit``.
 
@@ -845,18 +848,7 @@ def migrate_objective_names(run_dir: str | Path, unit: str, *, dry_run: bool = F
     legacy = objective_columns(LEGACY_UNIT)
     if objective_columns(unit) == legacy:
         return []
-    changed = []
-    history = run_dir / HISTORY
-    data = history.read_bytes() if history.exists() else b""
-    end = data.find(b"\n") + 1  # 0: no whole header yet, which the run writes again
-    header = next(csv.reader([data[:end].decode(errors="replace")]), []) if end else []
-    if unit_of_columns(header) == LEGACY_UNIT:
-        line = io.StringIO(newline="")
-        ending = "\r\n" if data[:end].endswith(b"\r\n") else "\n"  # as written (csv's \r\n)
-        csv.writer(line, lineterminator=ending).writerow(renamed_columns(header, LEGACY_UNIT, unit))
-        if not dry_run:
-            atomic_write(history, line.getvalue().encode() + data[end:])
-        changed.append(history)
+    changed = _migrate_history_header(run_dir / HISTORY, unit, dry_run)
     path = run_dir / SUMMARY
     if path.exists():
         summary = RunSummary.from_json(path)
