@@ -38,7 +38,7 @@ import pandas as pd
 from wm_bo.errors import MissingFileError
 from wm_bo.experiment.claims import Claim, censored, claim_tests, definitions, equal_budget_tests
 from wm_bo.experiment.methods import METHODS
-from wm_bo.experiment.objective_names import objective_columns
+from wm_bo.experiment.objective_names import LEGACY_UNIT, objective_columns, unit_of_columns
 from wm_bo.experiment.paper import code_version
 from wm_bo.experiment.problems import Problem
 from wm_bo.experiment.records import RecordError, RunSummary
@@ -133,7 +133,8 @@ def budget_rows(history: pd.DataFrame, budget: int, include_standard: bool) -> p
 
 def best_point(rows: pd.DataFrame, names: Sequence[str]) -> np.ndarray:
     """Unit-cube point of the first lowest value among ``rows``; NaN if none succeeded."""
-    values = rows["objective_mm"].to_numpy(dtype=float)
+    unit = unit_of_columns(rows.columns)  # the names the history has, its problem's unit's
+    values = rows[objective_columns(LEGACY_UNIT if unit is None else unit)[0]].to_numpy(float)
     if not np.isfinite(values).any():
         return np.full(len(names), math.nan)
     best = int(np.nanargmin(np.where(np.isfinite(values), values, np.nan)))
