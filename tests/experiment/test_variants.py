@@ -15,16 +15,27 @@ from wm_bo.washer.parameters import DEFAULT_PARAMETERS
 def test_variants_command_writes_tables_and_a_report_of_its_own_numbers(tmp_path, capsys):
     out = tmp_path / "variants"
     args = ["variants", "--out", str(out), "--duration", "12", "--workers", "2"]
-    args += ["--n-init", "3", "--n-iter", "1", "--variant", "default", "--variant", "friction"]
+    # A variant at the default step (friction's finer one costs 8 times as much per run).
+    args += [
+        "--n-init",
+        "3",
+        "--n-iter",
+        "1",
+        "--variant",
+        "default",
+        "--variant",
+        "unbalance_light",
+    ]
     assert main([*args, "--quiet"]) == 0
     table = pd.read_csv(out / "variants.csv", index_col=0)
     directions = pd.read_csv(out / "directions.csv")
     mech = pd.read_csv(out / "mechanism.csv", index_col=0)
-    assert list(table.index) == ["default", "friction"]
-    assert set(directions["variant"]) == {"default", "friction"}
+    assert list(table.index) == ["default", "unbalance_light"]
+    assert set(directions["variant"]) == {"default", "unbalance_light"}
     assert len(directions) == 18 and len(mech) == 18
-    # Friction damps the standard design's peak; both optimisations ran their budget.
-    assert table.loc["friction", "standard_peak_mm"] < table.loc["default", "standard_peak_mm"]
+    # A lighter unbalance forces the standard design less; both optimisations ran their budget.
+    light = table.loc["unbalance_light", "standard_peak_mm"]
+    assert light < table.loc["default", "standard_peak_mm"]
     for name in table.index:
         history = pd.read_csv(out / name / "optimum" / "history.csv")
         assert len(history) == 1 + 3 + 1
