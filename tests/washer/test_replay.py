@@ -9,13 +9,15 @@ from wm_bo.washer.simulate import SimulationSettings, simulate
 
 
 @pytest.mark.parametrize(
-    ("design", "duration"),
-    [(None, 3.0), ({"W": 800.0, "K": 0.65, "C": 0.0}, 4.5)],
-    ids=["standard", "soft-undamped"],
+    ("design", "duration", "split"),
+    [(None, 3.0, False), ({"W": 800.0, "K": 0.65, "C": 0.0}, 4.5, False), (None, 3.0, True)],
+    ids=["standard", "soft-undamped", "split-step"],
 )
-def test_the_replayed_positions_give_simulates_displacements_bit_for_bit(design, duration):
-    # 4.5 s spans three rollout pieces of COLLISION_CHECK_S, the last one short.
-    settings = SimulationSettings(duration=duration)
+def test_the_replayed_positions_give_simulates_displacements_bit_for_bit(design, duration, split):
+    # 4.5 s spans three rollout pieces of COLLISION_CHECK_S, the last one short; the split
+    # step's two phases are sampled each at its own step's times.
+    extra = {"split_step": True, "coarse_until_s": 1.5} if split else {}
+    settings = SimulationSettings(duration=duration, **extra)
     result = simulate(design, DEFAULT_PARAMETERS, settings)
     run = replay(design, DEFAULT_PARAMETERS, settings)
     series = result.timeseries

@@ -301,12 +301,18 @@ _ROLLOUT = rollout.Rollout(nthread=0)
 
 
 def _roll(
-    wm: WasherModel, data: mujoco.MjData, state: np.ndarray, control: np.ndarray, out: np.ndarray
+    wm: WasherModel,
+    data: mujoco.MjData,
+    state: np.ndarray,
+    control: np.ndarray,
+    out: np.ndarray,
+    states: np.ndarray | None = None,
 ) -> None:
     """Roll ``len(control)`` steps from ``state`` (``1 x nstate``) into ``out``.
 
     ``out`` is ``1 x len(control) x nsensor``, C-contiguous (a slice of a run's array);
-    ``data`` ends in the last step's state.
+    ``data`` ends in the last step's state. ``states`` (``1 x len(control) x nstate``), if
+    given, receives the state after each step.
     """
     _ROLLOUT.rollout(
         [wm.model],
@@ -316,6 +322,7 @@ def _roll(
         skip_checks=True,
         nstep=len(control),
         sensordata=out,
+        **({} if states is None else {"state": states}),
     )
 
 
@@ -404,6 +411,7 @@ def _run(
     control: np.ndarray,
     settings: SimulationSettings,
     stop_at_collision: bool = True,
+    states: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, str]:
     """Roll a run out piece by piece; returns ``(sensordata, disp_mm, reason)``.
 
@@ -416,7 +424,8 @@ def _run(
     Each phase of the run (:meth:`SimulationSettings.phases`) is rolled out at its own step,
     set on ``wm.model`` for its pieces (the model's own step again when the run ends): a
     piece ends where a phase does, and the next piece goes on from the full physics state at
-    the new step.
+    the new step. ``states`` (``1 x (nstep + 1) x nstate``), if given, receives the start
+    state and the state after each step.
     """
     n = len(control)
     reason = ""
@@ -424,6 +433,8 @@ def _run(
     disp_mm = np.empty((n, 3))
     pos = wm.sensor_slices["sensor_pos"]
     state = wm.initial_state[None].copy()
+    if states is not None:
+        states[0, 0] = wm.initial_state
     built_dt = wm.model.opt.timestep
     try:
         for phase in _layout(settings, n):
@@ -433,7 +444,8 @@ def _run(
                 k1 = min(phase.stop, k0 + piece)
                 if k0:
                     mujoco.mj_getState(wm.model, wm.data, state[0], STATE_SPEC)
-                _roll(wm, wm.data, state, control[k0:k1], sensordata[:, k0:k1])
+                after = None if states is None else states[:, k0 + 1 : k1 + 1]
+                _roll(wm, wm.data, state, control[k0:k1], sensordata[:, k0:k1], after)
                 chunk = sensordata[0, k0:k1]
                 disp_mm[k0:k1] = (chunk[:, pos] - wm.sensor_start) * 1000.0
                 diverged = _diverged(chunk, k0, wm.data, phase)
@@ -595,21 +607,39 @@ def stage_timers(duration: float = 0.04) -> tuple[float, int]:
     return float(sum(t.duration for t in timers)), int(sum(t.number for t in timers))
 
 
-def _series(settings: SimulationSettings, speed: np.ndarray, disp_mm: np.ndarray) -> pd.DataFrame:
-    """The run's sampled time series: ``time_s, speed_rpm, x_mm, y_mm, z_mm``.
+def sample_points(settings: SimulationSettings, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The steps a run of ``n`` steps is sampled at, and their times (s): the time series'.
 
     Each phase is sampled at the whole number of its steps nearest to ``output_interval``,
     from the phase's first step; each sample at its own step's time.
     """
     idx_parts, time_parts = [], []
-    for phase in _layout(settings, len(disp_mm)):
+    for phase in _layout(settings, n):
         every = max(1, int(round(settings.output_interval / phase.dt)))
         idx_parts.append(np.arange(phase.start, phase.stop, every))
         time_parts.append(phase.times(idx_parts[-1]))
-    idx = np.concatenate(idx_parts)
+    return np.concatenate(idx_parts), np.concatenate(time_parts)
+
+
+def run_states(
+    wm: WasherModel, control: np.ndarray, settings: SimulationSettings, stop_at_collision: bool
+) -> tuple[np.ndarray, str]:
+    """The state before every step of the run :func:`simulate` makes, and its first failure.
+
+    ``nstep x nstate`` (mjSTATE_FULLPHYSICS: time, qpos, qvel, ...), rolled out exactly as
+    ``simulate`` rolls out (its pieces, phases and checks), ending where its series ends.
+    """
+    states = np.empty((1, len(control) + 1, len(wm.initial_state)))
+    sensordata, _, reason = _run(wm, control, settings, stop_at_collision, states)
+    return states[0, : len(sensordata)], reason
+
+
+def _series(settings: SimulationSettings, speed: np.ndarray, disp_mm: np.ndarray) -> pd.DataFrame:
+    """The run's sampled time series (:func:`sample_points`): ``time_s, speed_rpm, x_mm, ...``."""
+    idx, time_s = sample_points(settings, len(disp_mm))
     return pd.DataFrame(
         {
-            "time_s": np.concatenate(time_parts),
+            "time_s": time_s,
             "speed_rpm": speed[idx] / RPM_TO_RAD_S,
             "x_mm": disp_mm[idx, 0],
             "y_mm": disp_mm[idx, 1],
